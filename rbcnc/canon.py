@@ -1,0 +1,95 @@
+"""The canon: the one seam between what a program means and what a machine does.
+
+A compiled program is a flat list of small immutable :class:`Op` records, each a
+canonical operation with the absolute targets of the axes it moves (mm; kN for
+P), its feed (mm/min) or duration, and the source line it came from.  Checking,
+dry-run, simulation and the drive link all consume this list and nothing else.
+Its text form (:func:`trace`) is stable and diffable, in the manner of
+LinuxCNC's ``rs274 -g``; golden tests live on it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+AXES = ("Z", "X1", "X2", "U", "P")
+
+# kinds
+RAPID = "rapid"  # G0: each axis at its own maximum rate
+FEED = "feed"  # G1: coordinated, at `feed` mm/min of Z
+DWELL = "dwell"  # G4: `seconds`
+CLAMP = "clamp"  # M10: lower roll closed (U), clamp force (P)
+UNCLAMP = "unclamp"  # M11: clamp released (P), lower roll open (U)
+HOME = "home"  # G28: side rolls to 0, lower roll open, clamp released
+STOP = "stop"  # M0 (optional=False) / M1 (optional=True): wait for the operator
+END = "end"  # M2 / M30
+MESSAGE = "message"  # (MSG, …)
+
+KINDS = (RAPID, FEED, DWELL, CLAMP, UNCLAMP, HOME, STOP, END, MESSAGE)
+
+
+@dataclass(frozen=True, slots=True)
+class Op:
+    kind: str
+    line: int
+    axes: tuple[tuple[str, float], ...] = ()  # absolute targets, in AXES order
+    feed: float | None = None  # mm/min, for FEED
+    seconds: float | None = None  # for DWELL
+    message: str | None = None  # for MESSAGE and STOP
+    optional: bool = False  # M1
+    seq: int | None = None  # the block's N number
+    origin: str | None = None  # what made it: "G0", "G70", "G72 pass 2/3", …
+    # where in the source: the block (for the column, mapped only when asked)
+    block: object = field(default=None, compare=False, repr=False)
+    block_col: int = field(default=1, compare=False, repr=False)
+
+    @property
+    def column(self) -> int:
+        """1-based source column of the word that made this operation."""
+        return self.block.column(self.block_col) if self.block is not None else self.block_col
+
+    def target(self, axis: str) -> float | None:
+        for name, value in self.axes:
+            if name == axis:
+                return value
+        return None
+
+    def to_json(self) -> dict:
+        return {
+            "kind": self.kind,
+            "line": self.line,
+            "axes": dict(self.axes),
+            "feed": self.feed,
+            "seconds": self.seconds,
+            "message": self.message,
+        }
+
+
+def ordered(targets: dict[str, float]) -> tuple[tuple[str, float], ...]:
+    """Targets in the canonical axis order (so traces are stable)."""
+    return tuple((axis, targets[axis]) for axis in AXES if axis in targets)
+
+
+def _num(value: float) -> str:
+    text = f"{value:.3f}"
+    return "0.000" if text == "-0.000" else text
+
+
+def format_op(op: Op) -> str:
+    """One line of the trace: ``  12 N20  FEED     Z=650.000 X1=12.500 F=2400.0``."""
+    seq = f"N{op.seq}" if op.seq is not None else ""
+    parts = [f"{op.line:5d} {seq:<6} {op.kind.upper():<8}"]
+    parts.extend(f"{axis}={_num(value)}" for axis, value in op.axes)
+    if op.feed is not None:
+        parts.append(f"F={op.feed:.1f}")
+    if op.seconds is not None:
+        parts.append(f"T={op.seconds:.3f}s")
+    if op.optional:
+        parts.append("optional")
+    if op.message is not None:
+        parts.append(f"({op.message})")
+    return " ".join(parts).rstrip()
+
+
+def trace(ops: list[Op]) -> str:
+    return "".join(format_op(op) + "\n" for op in ops)

@@ -1,0 +1,62 @@
+"""Materials: bilinear hardening data from the library, with per-program overrides."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from functools import lru_cache
+from importlib import resources
+
+
+class FormingError(ValueError):
+    """Input the forming model cannot use; the message says what and where."""
+
+
+@dataclass(frozen=True, slots=True)
+class Material:
+    name: str
+    modulus: float  # E, MPa
+    poisson: float
+    yield_stress: float  # sigma_y, MPa
+    hardening: float  # E_t, MPa
+
+    @property
+    def yield_strain(self) -> float:
+        return self.yield_stress / self.modulus
+
+
+@lru_cache(maxsize=1)
+def library() -> dict[str, Material]:
+    import yaml
+
+    text = resources.files("rbcnc.forming").joinpath("materials.yaml").read_text("utf-8")
+    doc = yaml.safe_load(text)
+    found = {}
+    for name, row in doc["materials"].items():
+        name = str(name)
+        found[name.upper()] = Material(name, row["modulus"] * 1000.0, row["poisson"], row["yield"], row["hardening"])
+    return found
+
+
+def material(
+    name: str,
+    yield_stress: float | None = None,
+    modulus_gpa: float | None = None,
+    hardening: float | None = None,
+) -> Material:
+    """A library material by name (case-insensitive), with optional overrides."""
+    found = library().get(name.strip().upper())
+    if found is None:
+        known = ", ".join(m.name for m in library().values())
+        raise FormingError(f"unknown material {name!r}; the library has: {known}")
+    for label, value in (("YIELD", yield_stress), ("MODULUS", modulus_gpa), ("HARDENING", hardening)):
+        if value is not None and not value > 0 and not (label == "HARDENING" and value == 0):
+            raise FormingError(f"{label}= must be positive, not {value:g}")
+    if yield_stress is not None:
+        found = replace(found, yield_stress=float(yield_stress))
+    if modulus_gpa is not None:
+        found = replace(found, modulus=float(modulus_gpa) * 1000.0)
+    if hardening is not None:
+        found = replace(found, hardening=float(hardening))
+    if found.hardening >= found.modulus:
+        raise FormingError(f"the hardening modulus ({found.hardening:g} MPa) must be below Young's modulus")
+    return found

@@ -1,0 +1,131 @@
+"""Cross-sections as stacks of rectangles across the depth H of the bending plane.
+
+y runs from 0 (the inner face of the bend: the side toward the centre of
+curvature) to H.  A section is the list of (y0, y1, width) bands; a tube is
+sliced into thin bands of the exact area.  Stresses over a band are integrated
+exactly (rbcnc.forming.springback), which is why rectangles reproduce Gardiner's
+closed form to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .materials import FormingError
+
+KINDS = {
+    "RECT": ("H", "B"),
+    "Z": ("H", "B", "T"),
+    "CHANNEL": ("H", "B", "T"),
+    "TEE": ("H", "B", "T"),
+    "ANGLE": ("H", "B", "T"),
+    "BOX": ("H", "B", "T"),
+    "TUBE": ("D", "T"),
+}
+TUBE_BANDS = 400
+
+
+@dataclass(frozen=True, slots=True)
+class Section:
+    kind: str
+    dims: tuple[tuple[str, float], ...]  # in KINDS order
+    bands: tuple[tuple[float, float, float], ...]  # (y0, y1, width)
+
+    @property
+    def depth(self) -> float:
+        return max(b[1] for b in self.bands)
+
+    def dim(self, name: str) -> float:
+        return dict(self.dims)[name]
+
+    @property
+    def area(self) -> float:
+        return sum((y1 - y0) * w for y0, y1, w in self.bands)
+
+    @property
+    def centroid(self) -> float:
+        """Elastic neutral axis, from the inner face."""
+        return sum((y1 * y1 - y0 * y0) / 2 * w for y0, y1, w in self.bands) / self.area
+
+    @property
+    def inertia(self) -> float:
+        """Second moment of area about the elastic neutral axis, mm⁴."""
+        c = self.centroid
+        return sum(w * ((y1 - c) ** 3 - (y0 - c) ** 3) / 3 for y0, y1, w in self.bands)
+
+    @property
+    def plastic_axis(self) -> float:
+        """The fully plastic neutral axis (halves the area), from the inner face."""
+        half = self.area / 2
+        below = 0.0
+        for y0, y1, w in self.bands:
+            band = (y1 - y0) * w
+            if below + band >= half:
+                return y0 + (half - below) / w
+            below += band
+        return self.depth
+
+    def describe(self) -> str:
+        return " ".join([self.kind] + [f"{k}={v:g}" for k, v in self.dims])
+
+    def to_json(self) -> dict:
+        return {"kind": self.kind, **{k: v for k, v in self.dims}}
+
+
+def section(kind: str, dims: dict[str, float]) -> Section:
+    """Build a section from its kind and dimension words (mm)."""
+    kind = kind.strip().upper()
+    if kind not in KINDS:
+        raise FormingError(f"unknown section kind {kind!r}; the kinds are {', '.join(KINDS)}")
+    wanted = KINDS[kind]
+    dims = {k.upper(): float(v) for k, v in dims.items()}
+    missing = [w for w in wanted if w not in dims]
+    if missing:
+        raise FormingError(f"SECTION {kind} needs {' '.join(w + '=' for w in missing)} (it takes {' '.join(wanted)})")
+    extra = [k for k in dims if k not in wanted]
+    if extra:
+        raise FormingError(f"SECTION {kind} takes {' '.join(wanted)}, not {' '.join(extra)}")
+    for name in wanted:
+        if not dims[name] > 0 or not math.isfinite(dims[name]):
+            raise FormingError(f"SECTION {kind} {name}= must be a positive length, not {dims[name]:g}")
+    return Section(kind, tuple((w, dims[w]) for w in wanted), _bands(kind, dims))
+
+
+def _bands(kind: str, d: dict[str, float]) -> tuple[tuple[float, float, float], ...]:
+    if kind == "RECT":
+        return ((0.0, d["H"], d["B"]),)
+    if kind == "TUBE":
+        return _tube(d["D"], d["T"])
+    h, b, t = d["H"], d["B"], d["T"]
+    if kind in ("Z", "CHANNEL", "BOX"):
+        if not 2 * t < h:
+            raise FormingError(f"SECTION {kind}: T= ({t:g}) must be less than half of H= ({h:g})")
+        if not t < b or (kind == "BOX" and not 2 * t < b):
+            raise FormingError(f"SECTION {kind}: T= ({t:g}) is too thick for B= ({b:g})")
+        web = 2 * t if kind == "BOX" else t
+        return ((0.0, t, b), (t, h - t, web), (h - t, h, b))
+    if not t < h or not t < b:
+        raise FormingError(f"SECTION {kind}: T= ({t:g}) must be less than H= ({h:g}) and B= ({b:g})")
+    if kind == "TEE":  # flange on the outer face, web toward the centre of curvature
+        return ((0.0, h - t, t), (h - t, h, b))
+    # ANGLE: the B leg on the inner face
+    return ((0.0, t, b), (t, h, t))
+
+
+def _tube(diameter: float, wall: float) -> tuple[tuple[float, float, float], ...]:
+    if not 2 * wall < diameter:
+        raise FormingError(f"SECTION TUBE: T= ({wall:g}) must be less than half of D= ({diameter:g})")
+    outer, inner = diameter / 2, diameter / 2 - wall
+
+    def under(radius: float, y: float) -> float:  # area of the disc below height y (from centre)
+        y = max(-radius, min(radius, y))
+        return radius * radius * math.asin(y / radius) + y * math.sqrt(radius * radius - y * y)
+
+    bands = []
+    # cosine spacing: thin bands where the width changes fastest
+    edges = [outer * -math.cos(math.pi * i / TUBE_BANDS) for i in range(TUBE_BANDS + 1)]
+    for y0, y1 in zip(edges, edges[1:]):
+        area = (under(outer, y1) - under(outer, y0)) - (under(inner, y1) - under(inner, y0))
+        bands.append((y0 + outer, y1 + outer, area / (y1 - y0)))
+    return tuple(bands)

@@ -1,0 +1,77 @@
+"""Source -> canon and diagnostics: the one entry point of check, compile and run.
+
+Checking is compiling: ``rbcnc check`` and every executor call
+:func:`compile_file`, and only the executors go on to move anything.
+"""
+
+from __future__ import annotations
+
+import os
+import traceback
+from dataclasses import dataclass, field
+
+from rbcnc.canon import Op
+from rbcnc.lang.diagnostics import Diagnostic
+from rbcnc.lang.parser import Program, parse_program
+
+from .interpreter import Options, interpret
+from .setup import SetupState
+
+
+@dataclass(slots=True)
+class Compiled:
+    path: str
+    ops: list[Op] = field(default_factory=list)
+    diagnostics: list[Diagnostic] = field(default_factory=list)
+    program: Program | None = None
+    setup: SetupState | None = None
+
+    @property
+    def errors(self) -> int:
+        return sum(1 for d in self.diagnostics if d.is_error)
+
+    @property
+    def warnings(self) -> int:
+        return sum(1 for d in self.diagnostics if not d.is_error)
+
+    @property
+    def internal_error(self) -> bool:
+        return any(d.code == "E900" for d in self.diagnostics)
+
+
+def compile_source(data: bytes | str, path: str = "<string>", options: Options | None = None) -> Compiled:
+    result = Compiled(path)
+    try:
+        program = parse_program(data, path)
+        result.program = program
+        result.diagnostics.extend(program.diagnostics)
+        if not program.has_errors:
+            base_dir = os.path.dirname(os.path.abspath(path)) if path != "<string>" else os.getcwd()
+            interp = interpret(program, options, base_dir)
+            result.ops = interp.ops
+            result.setup = interp.setup
+            result.diagnostics.extend(interp.diagnostics)
+    except Exception as exc:  # a bug: report it as data, never a traceback
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        result.diagnostics.append(
+            Diagnostic(
+                "E900",
+                1,
+                1,
+                f"internal error: {type(exc).__name__}: {exc} ({os.path.basename(where.filename)}:{where.lineno})",
+                "this is a bug in rbcnc; please report it with the program",
+            )
+        )
+    result.diagnostics.sort(key=lambda d: (d.line, d.column))
+    return result
+
+
+def compile_file(path: str, options: Options | None = None) -> Compiled:
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read()
+    except OSError as exc:
+        result = Compiled(path)
+        result.diagnostics.append(Diagnostic("E100", 1, 1, f"cannot read the file: {exc.strerror or exc}"))
+        return result
+    return compile_source(data, path, options)

@@ -1,0 +1,19 @@
+"""The interpreter's internal signal for a bad block (it becomes a Diagnostic)."""
+
+from __future__ import annotations
+
+
+class BlockError(Exception):
+    """Raised while a block is evaluated; the block is thrown away whole.
+
+    ``col`` is a template (shape) column; the interpreter maps it to the source.
+    ``fatal`` errors stop the run (control flow can no longer be followed).
+    """
+
+    def __init__(self, code: str, col: int, message: str, hint: str | None = None, fatal: bool = False):
+        super().__init__(message)
+        self.code = code
+        self.col = col
+        self.message = message
+        self.hint = hint
+        self.fatal = fatal

@@ -1,0 +1,47 @@
+"""Parameters: numbered #1…#5000, named locals per call frame, named globals."""
+
+from __future__ import annotations
+
+from .errors import BlockError
+from .expressions import MAX_NUMBERED
+
+CALL_LOCALS = 30  # #1…#30 are saved across a call and hold its arguments (LinuxCNC)
+
+
+class Parameters:
+    def __init__(self) -> None:
+        self.numbered = [0.0] * (MAX_NUMBERED + 1)
+        self.globals: dict[str, float] = {}
+        self.frames: list[dict[str, float]] = [{}]  # named locals, innermost last
+        self._saved: list[list[float]] = []
+
+    def read_named(self, name: str, col: int) -> float:
+        table = self.globals if name.startswith("_") else self.frames[-1]
+        try:
+            return table[name]
+        except KeyError:
+            if not name:
+                raise BlockError("E304", col, "#<> has no name") from None
+            scope = "global" if name.startswith("_") else "local"
+            raise BlockError(
+                "E304",
+                col,
+                f"#<{name}> is read before it is set",
+                f"set it first (#<{name}> = …); a {scope} parameter has no default",
+            ) from None
+
+    def write_named(self, name: str, value: float, col: int) -> None:
+        if not name:
+            raise BlockError("E304", col, "#<> has no name")
+        (self.globals if name.startswith("_") else self.frames[-1])[name] = value
+
+    def enter(self, args: list[float]) -> None:
+        numbered = self.numbered
+        self._saved.append(numbered[1 : CALL_LOCALS + 1])
+        values = args[:CALL_LOCALS] + [0.0] * (CALL_LOCALS - min(len(args), CALL_LOCALS))
+        numbered[1 : CALL_LOCALS + 1] = values
+        self.frames.append({})
+
+    def leave(self) -> None:
+        self.numbered[1 : CALL_LOCALS + 1] = self._saved.pop()
+        self.frames.pop()

@@ -1,0 +1,134 @@
+"""Setup statements (spec §4): what is bent, on what.
+
+Each statement is read into :class:`SetupState` once; the machine, material and
+section are resolved through the machine profile and forming libraries so that
+an unknown name is reported at its own word.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+from rbcnc.forming.materials import FormingError, Material, material
+from rbcnc.forming.sections import Section, section
+from rbcnc.lang.ast import Field, Name, Setup, Str
+from rbcnc.machine.profile import MachineProfile, ProfileError, load_profile
+
+from .errors import BlockError
+
+DEFAULT_MACHINE = "jing2023"
+DEFAULT_TOLERANCE = 1.0  # percent
+
+
+@dataclass(slots=True)
+class SetupState:
+    base_dir: str
+    lines: dict[str, int] = field(default_factory=dict)  # keyword -> line it was given at
+    machine_name: str = DEFAULT_MACHINE
+    _machine: MachineProfile | None = None
+    material: Material | None = None
+    section: Section | None = None
+    stock_length: float | None = None
+    curve_path: str | None = None
+    tolerance: float = DEFAULT_TOLERANCE
+
+    @property
+    def machine(self) -> MachineProfile:
+        """The machine profile, loaded on first use (plain programs never need it)."""
+        if self._machine is None:
+            self._machine = load_profile(self.machine_name, self.base_dir)
+        return self._machine
+
+    def missing_for_cycles(self) -> list[str]:
+        return [k for k in ("MATERIAL", "SECTION", "STOCK") if k not in self.lines]
+
+
+def _fields(statement: Setup, value, allowed: tuple[str, ...]) -> tuple[dict[str, float], list]:
+    fields: dict[str, float] = {}
+    positional = []
+    for item in statement.items:
+        if isinstance(item, Field):
+            if item.name in fields:
+                raise BlockError("E503", item.col, f"{item.name}= is given twice")
+            if item.name not in allowed:
+                what = " ".join(a + "=" for a in allowed) or "no fields"
+                raise BlockError(
+                    "E503", item.col, f"{statement.keyword} does not take {item.name}=", f"it takes {what}"
+                )
+            fields[item.name] = value(item.value)
+        else:
+            positional.append(item)
+    return fields, positional
+
+
+def apply(state: SetupState, statement: Setup, value, line: int) -> None:
+    """Read one setup statement into ``state``; ``value`` evaluates an expression."""
+    keyword = statement.keyword
+    head = statement.head
+
+    def need_string(example: str) -> str:
+        if isinstance(head, Str):
+            return head.text
+        col = head.col if head is not None else statement.col
+        raise BlockError("E503", col, f"{keyword} needs a quoted name", f"write {keyword} {example}")
+
+    def no_positional(positional) -> None:
+        if positional:
+            raise BlockError("E503", positional[0].col, f"{keyword} takes no value here")
+
+    if keyword == "MACHINE":
+        name = need_string('"jing2023"')
+        _, positional = _fields(statement, value, ())
+        no_positional(positional)
+        try:
+            profile = load_profile(name, state.base_dir)
+        except ProfileError as exc:
+            raise BlockError(
+                "E505", head.col, str(exc), "give a built-in profile name or the path of a profile YAML file"
+            ) from None
+        state.machine_name, state._machine = name, profile
+    elif keyword == "MATERIAL":
+        name = need_string('"6063-T5"')
+        fields, positional = _fields(statement, value, ("YIELD", "MODULUS", "HARDENING"))
+        no_positional(positional)
+        try:
+            state.material = material(name, fields.get("YIELD"), fields.get("MODULUS"), fields.get("HARDENING"))
+        except FormingError as exc:
+            code = "E506" if "unknown material" in str(exc) else "E503"
+            raise BlockError(code, head.col, str(exc)) from None
+    elif keyword == "SECTION":
+        if not isinstance(head, Name):
+            col = head.col if head is not None else statement.col
+            raise BlockError("E507", col, "SECTION needs a kind", "for example SECTION Z H=40 B=20 T=2")
+        fields, positional = _fields(statement, value, ("H", "B", "T", "D"))
+        no_positional(positional)
+        try:
+            state.section = section(head.text, fields)
+        except FormingError as exc:
+            raise BlockError("E507", head.col, str(exc)) from None
+    elif keyword == "STOCK":
+        fields, positional = _fields(statement, value, ("LENGTH",))
+        no_positional(positional)
+        if "LENGTH" not in fields:
+            raise BlockError("E503", statement.col, "STOCK needs LENGTH=", "for example STOCK LENGTH=1300")
+        if not fields["LENGTH"] > 0:
+            raise BlockError("E412", statement.items[0].col, f"LENGTH= must be positive, not {fields['LENGTH']:g}")
+        state.stock_length = fields["LENGTH"]
+    elif keyword == "CURVE":
+        path = need_string('"curves/z40.yaml"')
+        _, positional = _fields(statement, value, ())
+        no_positional(positional)
+        full = path if os.path.isabs(path) else os.path.join(state.base_dir, path)
+        if not os.path.isfile(full):
+            raise BlockError("E508", head.col, f"curve file {path!r} does not exist", f"looked for {full}")
+        state.curve_path = full
+    elif keyword == "TOLERANCE":
+        _, positional = _fields(statement, value, ())
+        if len(positional) != 1 or head is not None:
+            raise BlockError("E503", statement.col, "TOLERANCE takes one value (percent)", "for example TOLERANCE 0.5")
+        tolerance = value(positional[0])
+        if not tolerance > 0:
+            raise BlockError("E412", positional[0].col, f"TOLERANCE must be positive, not {tolerance:g}")
+        state.tolerance = tolerance
+    state.lines[keyword] = line

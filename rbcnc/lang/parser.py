@@ -1,0 +1,459 @@
+"""Parsing: program text -> :class:`Program` (blocks and syntax diagnostics).
+
+Each line is one block.  A line is shaped (its numbers lifted out, see
+``rbcnc.lang.shape``) and the shape is parsed once by the lark grammar; lines of
+the same shape share the :class:`~rbcnc.lang.ast.Template`.  The exact parser,
+from the same grammar with no holes, parses the rare line that cannot be shaped
+and is the reference that the shape cache is tested against.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from functools import lru_cache
+from importlib import resources
+
+from .ast import (
+    Assign,
+    Binary,
+    Block,
+    Call,
+    Const,
+    Field,
+    Hole,
+    Message,
+    Name,
+    NamedParam,
+    NumParam,
+    OWord,
+    Setup,
+    Str,
+    Template,
+    Unary,
+    Word,
+    Words,
+)
+from .diagnostics import Diagnostic
+from .shape import HOLE, Shape, fast_shape, shape_of
+
+MAX_LINE = 4096  # characters; LinuxCNC allows 256
+MAX_NESTING = 64  # bracket depth
+MAX_DIAGNOSTICS = 200  # per file; past this the file is reported as too broken
+
+_PERCENT = re.compile(r"[ \t]*%[ \t\r]*\Z")
+_NUMBER_RE = re.compile(r"[0-9]+\.?[0-9]*|\.[0-9]+")
+
+
+def _name(text: str) -> str:
+    """Normalise a <name>: blanks are insignificant, case is folded."""
+    return "".join(text[1:-1].split()).lower()
+
+
+class _Builder:
+    """Inline LALR callbacks that build AST nodes (faster than a lark Tree)."""
+
+    def __init__(self) -> None:
+        self.text = ""  # the shape being parsed (for hole indices)
+
+    def start(self, c):
+        delete, seq, body = c
+        if seq is None:
+            return Template(body, delete is not None)
+        return Template(body, delete is not None, seq[0], seq[1])
+
+    def block_delete(self, c):
+        return True
+
+    def seqnum(self, c):
+        return (c[1], c[0].column)
+
+    def words(self, c):
+        return Words(tuple(c))
+
+    def word(self, c):
+        return Word(c[0].value.upper(), c[1], c[0].column)
+
+    def ext_word(self, c):
+        name = "".join(c[0].value[:-1].split()).upper()
+        return Word(name, c[1], c[0].column)
+
+    def assignment(self, c):
+        return Assign(c[0], c[2], c[1].column)
+
+    def setup(self, c):
+        return Setup(c[0].value.upper(), c[1], tuple(c[2:]), c[0].column)
+
+    def setup_string(self, c):
+        raw = c[0].value[1:-1]
+        return Str(re.sub(r"\\(.)", r"\1", raw), c[0].column)
+
+    def setup_name(self, c):
+        return Name(c[0].value.upper(), c[0].column)
+
+    def setup_field(self, c):
+        return Field("".join(c[0].value[:-1].split()).upper(), c[1], c[0].column)
+
+    def oword(self, c):
+        keyword = c[2]
+        args = tuple(a for a in c[3:] if a is not None)
+        if keyword is None:
+            return OWord(c[1], None, args, c[0].column, 0)
+        return OWord(c[1], keyword.value.lower(), args, c[0].column, keyword.column)
+
+    def olabel(self, c):
+        item = c[0]
+        if hasattr(item, "type"):  # ANGLE_NAME token
+            return _name(item.value)
+        return item
+
+    def number(self, c):
+        token = c[0]
+        if token.value == HOLE:
+            return Hole(self.text.count(HOLE, 0, token.start_pos), token.column)
+        return Const(float(token.value), token.column)
+
+    def num_param(self, c):
+        return NumParam(c[1], c[0].column)
+
+    def named_param(self, c):
+        return NamedParam(_name(c[1].value), c[0].column)
+
+    def neg(self, c):
+        return Unary("-", c[1], c[0].column)
+
+    def pos(self, c):
+        return Unary("+", c[1], c[0].column)
+
+    def call(self, c):
+        return Call(c[0].value.upper(), (c[1],), c[0].column)
+
+    def atan(self, c):
+        return Call("ATAN", (c[1], c[3]), c[0].column)
+
+    def binop(self, c):
+        op = c[1]
+        return Binary(op.value.upper(), c[0], c[2], op.column)
+
+
+@lru_cache(maxsize=2)
+def _parser(shaped: bool):
+    """The LALR parser; ``shaped`` lets NUMBER also match a hole."""
+    from lark import Lark
+
+    grammar = resources.files("rbcnc.lang").joinpath("grammar.lark").read_text("utf-8")
+    if shaped:
+        grammar = grammar.replace("NUMBER: /[0-9]+\\.?[0-9]*|\\.[0-9]+/", "NUMBER: /[0-9]+\\.?[0-9]*|\\.[0-9]+|\\$/")
+    builder = _Builder()
+    parser = Lark(grammar, parser="lalr", lexer="contextual", transformer=builder, cache=True)
+    return parser, builder
+
+
+@dataclass(slots=True)
+class SyntaxProblem:
+    """A syntax error in a shape, kept so that lines of one broken shape are cheap."""
+
+    code: str
+    col: int  # shape column
+    message: str
+    hint: str | None = None
+
+
+_HUMAN = {
+    "LETTER": "a word letter",
+    "EXT_NAME": "X1= or X2=",
+    "NUMBER": "a number",
+    "HASH": "a parameter (#)",
+    "LSQB": "[",
+    "RSQB": "]",
+    "MINUS": "-",
+    "PLUS": "+",
+    "FUNCNAME": "a function",
+    "ATAN": "ATAN",
+    "OKW": "an O-word keyword (sub, call, if, while, …)",
+    "SETUP_KW": "a setup statement",
+    "OWORD": "an O-word",
+    "FIELD": "a field (NAME=value)",
+    "STRING": 'a "string"',
+    "NAME": "a name",
+    "ANGLE_NAME": "a <name>",
+    "EQUALS": "=",
+    "SLASH": "/",
+    "STAR": "*",
+    "POW": "**",
+    "MOD": "MOD",
+    "CMPOP": "a comparison (EQ NE GT GE LT LE)",
+    "LOGOP": "AND, OR or XOR",
+    "SEQ": "N",
+    "$END": "the end of the line",
+}
+
+
+def _expected(names) -> str:
+    human = sorted({_HUMAN.get(n, n) for n in names})
+    if len(human) > 6:
+        human = human[:6] + ["…"]
+    return ", ".join(human)
+
+
+def _problem(exc, text: str) -> SyntaxProblem:
+    from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedToken
+
+    if isinstance(exc, UnexpectedCharacters):
+        col = exc.column
+        char = text[col - 1] if col - 1 < len(text) else ""
+        if char == "(":
+            return SyntaxProblem("E111", col, "comment is not closed", "close it with ')' on this line")
+        if char == '"':
+            return SyntaxProblem("E113", col, "string is not closed", "close it with '\"' on this line")
+        return SyntaxProblem("E110", col, f"unexpected '{{token}}'; expected {_expected(exc.allowed or ())}")
+    if isinstance(exc, UnexpectedToken):
+        token = exc.token
+        if token.type == "$END":
+            return SyntaxProblem(
+                "E110", len(text.rstrip()) + 1, f"line ends too early; expected {_expected(exc.expected)}"
+            )
+        col = token.column
+        prev = text[: col - 1].rstrip()
+        if token.type == "NUMBER" and prev and (prev[-1].isdigit() or prev[-1] in ".$"):
+            return SyntaxProblem("E112", col, "malformed number", "a number has at most one '.'")
+        return SyntaxProblem("E110", col, f"unexpected '{{token}}'; expected {_expected(exc.expected)}")
+    if isinstance(exc, UnexpectedEOF):
+        return SyntaxProblem("E110", len(text) + 1, "line ends too early")
+    return SyntaxProblem("E110", 1, str(exc).splitlines()[0])
+
+
+def parse_shape(text: str, shaped: bool = True) -> Template | SyntaxProblem:
+    """Parse one shape (or, with ``shaped=False``, one line exactly)."""
+    from lark.exceptions import UnexpectedInput
+
+    parser, builder = _parser(shaped)
+    builder.text = text
+    try:
+        return parser.parse(text)
+    except UnexpectedInput as exc:
+        return _problem(exc, text)
+
+
+def _nesting_problem(text: str) -> SyntaxProblem | None:
+    depth = 0
+    for col, char in enumerate(text, 1):
+        if char == "[":
+            depth += 1
+            if depth > MAX_NESTING:
+                return SyntaxProblem(
+                    "E105",
+                    col,
+                    f"brackets nested more than {MAX_NESTING} deep",
+                    "split the expression with parameter assignments",
+                )
+        elif char == "]":
+            depth -= 1
+    return None
+
+
+@dataclass(slots=True)
+class Program:
+    """A parsed program: its blocks in order, and what was wrong with its text."""
+
+    path: str
+    lines: list[str]
+    blocks: list[Block] = field(default_factory=list)
+    diagnostics: list[Diagnostic] = field(default_factory=list)
+    name: str | None = None  # from a leading O<number> block
+    truncated: bool = False  # too many diagnostics; the rest of the file was not read
+
+    @property
+    def has_errors(self) -> bool:
+        return any(d.is_error for d in self.diagnostics)
+
+
+class Parser:
+    """Parses programs, sharing the shape cache across files."""
+
+    def __init__(self) -> None:
+        self.cache: dict[str, Template | SyntaxProblem] = {}
+
+    def template(self, shape: Shape) -> Template | SyntaxProblem:
+        found = self.cache.get(shape.text)
+        if found is None:
+            found = self._parse(shape)
+            if not shape.exact:
+                self.cache[shape.text] = found
+        return found
+
+    def _parse(self, shape: Shape) -> Template | SyntaxProblem:
+        text = shape.text
+        if text.count("[") > MAX_NESTING:
+            problem = _nesting_problem(text)
+            if problem is not None:
+                return problem
+        found = parse_shape(text, shaped=not shape.exact)
+        if isinstance(found, Template) and shape.messages:
+            messages = tuple(Message(t, c) for t, c in shape.messages)
+            found = Template(found.body, found.delete, found.seq, found.seq_col, messages)
+        return found
+
+    def block(self, line_no: int, line: str) -> Block | Diagnostic:
+        """One line -> a Block, or the Diagnostic that says why it is not one."""
+        fast = fast_shape(line)
+        if fast is not None:
+            found = self.cache.get(fast[0])
+            if found.__class__ is Template:
+                return Block(line_no, found, tuple(map(float, fast[1])), line)
+        shape = shape_of(line)
+        found = self.template(shape)
+        if isinstance(found, SyntaxProblem):
+            block = Block(line_no, Template(None), tuple(map(float, shape.numbers)), line)
+            message = found.message
+            if "{token}" in message:
+                message = message.replace("{token}", _token_text(line, block.column(found.col)))
+            return Diagnostic(found.code, line_no, block.column(found.col), message, found.hint)
+        return Block(line_no, found, tuple(map(float, shape.numbers)), line)
+
+    def parse(self, data: bytes | str, path: str = "<string>") -> Program:
+        text, problem = decode(data)
+        if problem is not None:
+            return Program(path, [], diagnostics=[problem])
+        lines = text.split("\n")
+        program = Program(path, lines)
+        if not text.strip():
+            program.diagnostics.append(Diagnostic("E103", 1, 1, "the program is empty", "write at least one block"))
+            return program
+        add = program.diagnostics.append
+        blocks = program.blocks
+        errors = 0
+        started = False  # a leading % seen
+        first_code = True
+        seen_seq: dict[float, int] = {}
+        block_of = self.block
+        for index, line in enumerate(lines):
+            if line.endswith("\r"):
+                line = line[:-1]
+            line_no = index + 1
+            if "%" in line and _PERCENT.match(line):
+                if not started and first_code:
+                    started = True
+                    first_code = False
+                    continue
+                break  # the closing %: the rest of the file is ignored
+            if len(line) > MAX_LINE:
+                add(
+                    Diagnostic(
+                        "E104",
+                        line_no,
+                        MAX_LINE + 1,
+                        f"line is {len(line)} characters long; the limit is {MAX_LINE}",
+                        "break it into several blocks",
+                    )
+                )
+                errors += 1
+            else:
+                found = block_of(line_no, line)
+                if isinstance(found, Diagnostic):
+                    add(found)
+                    errors += 1
+                else:
+                    template = found.template
+                    if template.body is not None or template.messages:
+                        first_code = False
+                    if template.seq is not None:
+                        self._sequence(found, seen_seq, add)
+                    blocks.append(found)
+            if errors >= MAX_DIAGNOSTICS:
+                add(
+                    Diagnostic(
+                        "E120",
+                        line_no,
+                        1,
+                        f"{errors} syntax errors; stopped reading at line {line_no}",
+                        "is this an .rbp part program?",
+                    )
+                )
+                program.truncated = True
+                break
+        self._program_name(program)
+        return program
+
+    @staticmethod
+    def _sequence(block: Block, seen: dict[float, int], add) -> None:
+        template = block.template
+        seq = template.seq
+        value = block.numbers[seq.index] if isinstance(seq, Hole) else seq.value
+        if value != int(value):
+            add(Diagnostic("E414", block.line, block.column(template.seq_col), "N needs a whole number"))
+            return
+        first = seen.setdefault(value, block.line)
+        if first != block.line:
+            add(
+                Diagnostic(
+                    "W101",
+                    block.line,
+                    block.column(template.seq_col),
+                    f"N{int(value)} was already used at line {first}",
+                    "sequence numbers label messages; keep them unique to keep messages clear",
+                )
+            )
+
+    @staticmethod
+    def _program_name(program: Program) -> None:
+        for block in program.blocks:
+            body = block.template.body
+            if body is None:
+                continue
+            if isinstance(body, OWord) and body.keyword is None and not isinstance(body.label, str):
+                label = body.label
+                value = block.numbers[label.index] if isinstance(label, Hole) else label.value
+                program.name = f"O{int(value)}" if value == int(value) else None
+                block.template = Template(None, messages=block.template.messages)
+            return
+
+
+def _token_text(line: str, col: int) -> str:
+    rest = line[col - 1 :]
+    match = _NUMBER_RE.match(rest)
+    if match:
+        return match.group(0)
+    match = re.match(r"[A-Za-z_]+|\S", rest)
+    return match.group(0) if match else rest[:1]
+
+
+def decode(data: bytes | str) -> tuple[str, Diagnostic | None]:
+    """Bytes -> text, or the diagnostic that says where the file is not text."""
+    if isinstance(data, str):
+        text = data
+    else:
+        if data.startswith(b"\xef\xbb\xbf"):
+            data = data[3:]
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            before = data[: exc.start]
+            line = before.count(b"\n") + 1
+            column = len(before[before.rfind(b"\n") + 1 :].decode("utf-8", "replace")) + 1
+            return "", Diagnostic(
+                "E101",
+                line,
+                column,
+                f"byte 0x{data[exc.start]:02x} is not UTF-8 text",
+                "save the program as UTF-8",
+            )
+    nul = text.find("\0")
+    if nul >= 0:
+        before = text[:nul]
+        line = before.count("\n") + 1
+        column = nul - (before.rfind("\n") + 1) + 1
+        return "", Diagnostic(
+            "E102", line, column, "the file holds NUL bytes: is it a binary file?", "check the file name"
+        )
+    return text, None
+
+
+_default_parser: Parser | None = None
+
+
+def parse_program(data: bytes | str, path: str = "<string>") -> Program:
+    global _default_parser
+    if _default_parser is None:
+        _default_parser = Parser()
+    return _default_parser.parse(data, path)

@@ -1,0 +1,104 @@
+"""Line shapes: a line with its numbers lifted out.
+
+``G1 Z650 X1=12.5 F2400`` has the shape ``G$ Z$ X1=$ F$`` and the numbers
+(650, 12.5, 2400).  The grammar parses each distinct shape once; every line of
+that shape reuses the parse.  Numbers are lifted only where the grammar reads
+them as number tokens: not inside comments, strings or ``<names>``, and not
+before ``=`` (``X1=``, ``#1=`` keep their digits).  A line holding a ``$`` of
+its own is never shaped (``Shape.exact``): it is parsed as it stands.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+HOLE = "$"
+
+# A number token the grammar would read, not followed by "=" (possessive, so
+# that "12=" is not split into a lifted "1" and a kept "2=").
+_NUMBER = r"(\d++\.?+\d*+|\.\d++)(?![ \t]*=)"
+_PLAIN = re.compile(_NUMBER)
+# Protected regions first: comments, strings and <names> (each possibly unclosed).
+_GUARDED = re.compile(r'(\([^)\n]*\)?|;[^\n]*|"(?:[^"\\\n]|\\.)*"?|<[^>\n]*>?)|' + _NUMBER)
+_MSG = re.compile(r"\(\s*MSG\s*,(.*)\)\Z", re.IGNORECASE | re.DOTALL)
+_SPECIAL = frozenset('(;"<')
+
+
+@dataclass(frozen=True, slots=True)
+class Shape:
+    text: str  # the shape: the line with each lifted number replaced by HOLE
+    numbers: tuple[str, ...]  # the lifted numbers' source text, in order
+    offsets: tuple[tuple[int, int], ...]  # (1-based shape column, extra width) per hole
+    messages: tuple[tuple[str, int], ...]  # (MSG text, 1-based shape column)
+    exact: bool = False  # True when nothing was lifted because of a stray HOLE
+
+
+def fast_shape(line: str) -> tuple[str, list[str]] | None:
+    """The shape and numbers of a plain line (no comment, string, name or hole);
+    None for any other line, which :func:`shape_of` handles.  The hot path."""
+    if not _SPECIAL.isdisjoint(line) or HOLE in line:
+        return None
+    parts = _PLAIN.split(line)
+    return HOLE.join(parts[0::2]), parts[1::2]
+
+
+def shape_of(line: str) -> Shape:
+    """Lift the numbers out of one line (no line terminator)."""
+    if HOLE in line:
+        return Shape(line, (), (), _messages_exact(line), exact=True)
+    if _SPECIAL.isdisjoint(line):
+        parts = _PLAIN.split(line)
+        if len(parts) == 1:
+            return Shape(line, (), (), ())
+        numbers = tuple(parts[1::2])
+        text = HOLE.join(parts[0::2])
+        return Shape(text, numbers, _offsets(parts), ())
+    return _shape_guarded(line)
+
+
+def _offsets(parts: list[str]) -> tuple[tuple[int, int], ...]:
+    offsets = []
+    col = 1
+    for i in range(0, len(parts) - 1, 2):
+        col += len(parts[i])
+        offsets.append((col, len(parts[i + 1]) - 1))
+        col += 1
+    return tuple(offsets)
+
+
+def _shape_guarded(line: str) -> Shape:
+    pieces: list[str] = []
+    numbers: list[str] = []
+    offsets: list[tuple[int, int]] = []
+    messages: list[tuple[str, int]] = []
+    pos = 0
+    shape_len = 0
+    for match in _GUARDED.finditer(line):
+        start = match.start()
+        pieces.append(line[pos:start])
+        shape_len += start - pos
+        guarded, number = match.group(1), match.group(2)
+        if number is None:
+            pieces.append(guarded)
+            message = _MSG.match(guarded)
+            if message:
+                messages.append((message.group(1).strip(), shape_len + 1))
+            shape_len += len(guarded)
+        else:
+            pieces.append(HOLE)
+            numbers.append(number)
+            offsets.append((shape_len + 1, len(number) - 1))
+            shape_len += 1
+        pos = match.end()
+    pieces.append(line[pos:])
+    return Shape("".join(pieces), tuple(numbers), tuple(offsets), tuple(messages))
+
+
+def _messages_exact(line: str) -> tuple[tuple[str, int], ...]:
+    found = []
+    for match in _GUARDED.finditer(line):
+        guarded = match.group(1)
+        if guarded and _MSG.match(guarded):
+            found.append((_MSG.match(guarded).group(1).strip(), match.start() + 1))
+    return tuple(found)

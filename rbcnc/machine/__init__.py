@@ -1,0 +1,6 @@
+"""The machine: profiles (geometry, limits, interlocks, register map) and the
+executors of the canon.
+
+``rbcnc.machine.profile`` is data that both the interpreter and the executors
+read, so it sits below the interpreter; the executors consume only the canon.
+"""

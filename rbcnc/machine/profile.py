@@ -1,0 +1,216 @@
+"""Machine profiles: YAML files, by name from the built-in library or by path.
+
+A profile is validated when it is loaded; a problem raises :class:`ProfileError`
+whose message names the file and the field.  The records it builds for forming
+(:class:`~rbcnc.forming.geometry.RollGeometry`) are defined there.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+
+from rbcnc.canon import AXES
+from rbcnc.forming.geometry import RollGeometry
+
+
+class ProfileError(ValueError):
+    """A machine profile that cannot be used; the message says where and why."""
+
+
+@dataclass(frozen=True, slots=True)
+class AxisLimits:
+    min: float
+    max: float
+    rate: float  # unit/s
+    accel: float  # unit/s²
+
+
+@dataclass(frozen=True, slots=True)
+class LinkMap:
+    """Where each axis' CiA 402 objects sit in the Modbus holding registers."""
+
+    unit: int
+    high_word_first: bool
+    bases: dict
+    offsets: dict
+    scale: dict
+
+
+@dataclass(frozen=True, slots=True)
+class MachineProfile:
+    name: str
+    source: str  # file it was loaded from
+    description: str
+    rolls: RollGeometry
+    axes: dict  # axis -> AxisLimits
+    default_clamp_force: float
+    feeding_minimum: float
+    open_position: float
+    default_bending_feed: float
+    min_margin: float
+    link: LinkMap
+
+    def limits(self, axis: str) -> AxisLimits:
+        return self.axes[axis]
+
+
+_LINK_OFFSETS = (
+    "controlword",
+    "statusword",
+    "mode",
+    "mode_display",
+    "target",
+    "velocity",
+    "acceleration",
+    "actual",
+    "error_code",
+)
+
+
+def builtin_names() -> list[str]:
+    folder = resources.files("rbcnc.machine").joinpath("profiles")
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def resolve(name: str, base_dir: str | None = None) -> str:
+    """The file of a profile given by built-in name or by path."""
+    if name.endswith((".yaml", ".yml")) or os.sep in name or "/" in name:
+        path = name if os.path.isabs(name) or base_dir is None else os.path.join(base_dir, name)
+        if not os.path.isfile(path):
+            raise ProfileError(f"machine profile file {path!r} does not exist")
+        return path
+    path = resources.files("rbcnc.machine").joinpath("profiles", f"{name.lower()}.yaml")
+    if not path.is_file():
+        known = ", ".join(builtin_names())
+        raise ProfileError(f"unknown machine {name!r}; the built-in profiles are: {known}")
+    return str(path)
+
+
+def load_profile(name: str = "jing2023", base_dir: str | None = None) -> MachineProfile:
+    return _load(resolve(name, base_dir))
+
+
+@lru_cache(maxsize=16)
+def _load(path: str) -> MachineProfile:
+    import yaml
+
+    try:
+        with open(path, encoding="utf-8") as handle:
+            doc = yaml.safe_load(handle)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProfileError(f"{path}: cannot be read: {exc}") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f":{mark.line + 1}:{mark.column + 1}" if mark else ""
+        raise ProfileError(f"{path}{where}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    return build_profile(doc, path)
+
+
+class _Reader:
+    def __init__(self, path: str) -> None:
+        self.path = path
+
+    def fail(self, where: str, what: str):
+        raise ProfileError(f"{self.path}: field '{where}': {what}")
+
+    def table(self, doc, where: str) -> dict:
+        node = doc
+        for part in where.split("."):
+            if not isinstance(node, dict) or part not in node:
+                self.fail(where, "is missing")
+            node = node[part]
+        if not isinstance(node, dict):
+            self.fail(where, "must be a mapping")
+        return node
+
+    def number(self, table: dict, key: str, where: str, low=None, high=None, positive=False) -> float:
+        if key not in table:
+            self.fail(f"{where}.{key}", "is missing")
+        value = table[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(f"{where}.{key}", f"must be a number, not {value!r}")
+        value = float(value)
+        if value != value or value in (float("inf"), float("-inf")):
+            self.fail(f"{where}.{key}", "must be finite")
+        if positive and value <= 0:
+            self.fail(f"{where}.{key}", f"must be > 0, not {value:g}")
+        if low is not None and value < low:
+            self.fail(f"{where}.{key}", f"must be >= {low:g}, not {value:g}")
+        if high is not None and value > high:
+            self.fail(f"{where}.{key}", f"must be <= {high:g}, not {value:g}")
+        return value
+
+
+def build_profile(doc, path: str) -> MachineProfile:
+    """Validate a parsed profile document and build the records."""
+    read = _Reader(path)
+    if not isinstance(doc, dict):
+        raise ProfileError(f"{path}: a machine profile must be a YAML mapping")
+    if doc.get("rbcnc-machine") != 1:
+        read.fail("rbcnc-machine", "must be 1 (the profile format version)")
+    name = doc.get("name")
+    if not isinstance(name, str) or not name:
+        read.fail("name", "must be a non-empty string")
+    rolls = read.table(doc, "rolls")
+    axes_doc = read.table(doc, "axes")
+    axes = {}
+    for axis in AXES:
+        table = read.table(axes_doc, axis)
+        where = f"axes.{axis}"
+        low = read.number(table, "min", where)
+        high = read.number(table, "max", where)
+        if high <= low:
+            read.fail(f"{where}.max", f"must be above min ({low:g})")
+        axes[axis] = AxisLimits(
+            low,
+            high,
+            read.number(table, "rate", where, positive=True),
+            read.number(table, "accel", where, positive=True),
+        )
+    for side in ("X1", "X2"):
+        if axes[side].min > 0:
+            read.fail(f"axes.{side}.min", "must be <= 0 (0 is first contact with the straight profile)")
+    accuracy = read.number(doc, "position_accuracy", "", positive=True)
+    geometry = RollGeometry(
+        upper_diameter=read.number(rolls, "upper_diameter", "rolls", positive=True),
+        lower_diameter=read.number(rolls, "lower_diameter", "rolls", positive=True),
+        side_diameter=read.number(rolls, "side_diameter", "rolls", positive=True),
+        inclination_deg=read.number(rolls, "side_inclination_deg", "rolls", low=0, high=80),
+        x0=read.number(rolls, "side_x0", "rolls", positive=True),
+        travel=min(axes["X1"].max, axes["X2"].max),
+        accuracy=accuracy,
+    )
+    clamp = read.table(doc, "clamp")
+    bending = read.table(doc, "bending")
+    p_max = axes["P"].max
+    link_doc = read.table(doc, "link")
+    return MachineProfile(
+        name=name,
+        source=path,
+        description=str(doc.get("description", "")),
+        rolls=geometry,
+        axes=axes,
+        default_clamp_force=read.number(clamp, "default_force", "clamp", positive=True, high=p_max),
+        feeding_minimum=read.number(clamp, "feeding_minimum", "clamp", low=0, high=p_max),
+        open_position=read.number(clamp, "open_position", "clamp", low=axes["U"].min, high=axes["U"].max),
+        default_bending_feed=read.number(bending, "default_feed", "bending", positive=True),
+        min_margin=read.number(bending, "min_margin", "bending", low=0),
+        link=_link(read, link_doc),
+    )
+
+
+def _link(read: _Reader, doc: dict) -> LinkMap:
+    unit = read.number(doc, "unit", "link", low=0, high=255)
+    order = doc.get("word_order", "high_first")
+    if order not in ("high_first", "low_first"):
+        read.fail("link.word_order", "must be high_first or low_first")
+    bases_doc = read.table(doc, "bases")
+    offsets_doc = read.table(doc, "offsets")
+    scale_doc = read.table(doc, "scale")
+    bases = {a: int(read.number(bases_doc, a, "link.bases", low=0, high=65535)) for a in AXES}
+    offsets = {k: int(read.number(offsets_doc, k, "link.offsets", low=0, high=65535)) for k in _LINK_OFFSETS}
+    scale = {a: read.number(scale_doc, a, "link.scale", positive=True) for a in AXES}
+    return LinkMap(int(unit), order == "high_first", bases, offsets, scale)

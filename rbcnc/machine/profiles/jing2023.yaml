@@ -1,0 +1,57 @@
+# rbcnc machine profile: the four-roll CNC profile bending machine of
+# Jing et al., "Design and development of high precision four roll CNC roll
+# bending machine and automatic control model", Sci. Rep. 13:12954 (2023).
+# Values marked (paper) come from the paper; the rest are rbcnc's documented
+# choices (docs/forming.md), to be changed for another machine.
+rbcnc-machine: 1
+name: jing2023
+description: Four-roll CNC profile bending machine of Jing et al. (2023)
+
+rolls:
+  upper_diameter: 200.0        # mm (paper)
+  lower_diameter: 200.0        # mm (paper)
+  side_diameter: 104.0         # mm (paper)
+  side_inclination_deg: 25.0   # guide angle from vertical, leaning toward the pinch as the roll rises (paper)
+  side_x0: 190.0               # mm, horizontal pinch -> side-roll centre at d = 0 (rbcnc choice)
+
+position_accuracy: 0.01        # mm, servo electric cylinders (paper)
+
+axes:                          # travel, max rate (unit/s) and acceleration (unit/s^2)
+  Z:  {min: -5000.0, max: 5000.0, rate: 100.0, accel: 200.0}   # mm (rbcnc choice)
+  X1: {min: 0.0, max: 60.0, rate: 10.0, accel: 50.0}           # mm along the guide (rbcnc choice)
+  X2: {min: 0.0, max: 60.0, rate: 10.0, accel: 50.0}           # mm along the guide (rbcnc choice)
+  U:  {min: 0.0, max: 40.0, rate: 20.0, accel: 100.0}          # mm of opening, 0 = closed (rbcnc choice)
+  P:  {min: 0.0, max: 20.0, rate: 10.0, accel: 50.0}           # kN of clamp force (rbcnc choice)
+
+clamp:
+  default_force: 8.0           # kN, M10 / G70 without P (rbcnc choice)
+  feeding_minimum: 2.0         # kN: Z moves only when clamped at least this hard (rbcnc choice)
+  open_position: 20.0          # mm of U for M11 / G28: clears the profile (rbcnc choice)
+
+bending:
+  default_feed: 3000.0         # mm/min of Z for a cycle with no F in force (rbcnc choice)
+  min_margin: 60.0             # mm: shortest straight edge a pre-bend can leave (rbcnc choice:
+                               #   the end must still reach past the side roll's contact point)
+
+# Drive link register map (shared/spec/drive-link.md defaults).
+link:
+  unit: 1
+  word_order: high_first       # 32-bit values: high word first
+  block_size: 32               # holding registers per axis
+  bases: {Z: 0, X1: 32, X2: 64, U: 96, P: 128}
+  offsets:
+    controlword: 0
+    statusword: 1
+    mode: 2
+    mode_display: 3
+    target: 4
+    velocity: 6
+    acceleration: 8
+    actual: 10
+    error_code: 12
+  scale:                       # register counts per axis unit (0.001 unit)
+    Z: 1000
+    X1: 1000
+    X2: 1000
+    U: 1000
+    P: 1000
