@@ -28,7 +28,8 @@ def render_text(results: list[Compiled], console) -> None:
             colour = "red" if diag.is_error else "yellow"
             console.print(
                 f"[bold]{escape(result.path)}:{diag.line}:{diag.column}:[/bold] "
-                f"[bold {colour}]{diag.severity} {diag.code}[/bold {colour}]: {escape(diag.message)}"
+                f"[bold {colour}]{diag.severity} {diag.code}[/bold {colour}]: {escape(diag.message)}",
+                soft_wrap=True,
             )
             source = _source_line(result, diag.line)
             if source is not None and len(source) <= 400:

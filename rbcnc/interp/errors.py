@@ -10,8 +10,11 @@ class BlockError(Exception):
     ``fatal`` errors stop the run (control flow can no longer be followed).
     """
 
-    def __init__(self, code: str, col: int, message: str, hint: str | None = None, fatal: bool = False):
+    def __init__(
+        self, code: str, col: int, message: str, hint: str | None = None, fatal: bool = False, block=None
+    ):
         super().__init__(message)
+        self.block = block  # report at this block instead of the one running (a loop's opening word)
         self.code = code
         self.col = col
         self.message = message

@@ -81,6 +81,7 @@ class Interpreter:
         return tuple(CallSite(f.sub.strip("<>"), f.call_line, f.call_col) for f in reversed(self.frames))
 
     def report(self, block: Block, error: BlockError) -> None:
+        block = error.block or block
         diag = Diagnostic(error.code, block.line, block.column(error.col), error.message, error.hint, self.call_chain())
         key = diag.key()
         if key in self._seen:
@@ -453,12 +454,14 @@ class Interpreter:
         loops = self._loops()
         count = loops.get(loop_pc, 0) + 1
         if count > self.options.max_iterations:
+            opening = self.program.blocks[loop_pc]
             raise BlockError(
                 "E308",
-                self.program.blocks[loop_pc].template.body.col,
+                opening.template.body.col,
                 f"{show(label)} ran more than {self.options.max_iterations} iterations",
                 "check its condition, or raise --max-iterations",
                 fatal=True,
+                block=opening,
             )
         loops[loop_pc] = count
         self._spend(col)

@@ -12,7 +12,6 @@ indexing ``Block.numbers``; numbers that are part of the shape (``X1=``,
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, is_dataclass, replace
-from typing import Union
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,7 +72,7 @@ class Call:
     col: int
 
 
-Expr = Union[Const, Hole, NumParam, NamedParam, Unary, Binary, Call]
+Expr = Const | Hole | NumParam | NamedParam | Unary | Binary | Call
 
 
 @dataclass(frozen=True, slots=True)
@@ -145,7 +144,7 @@ class Message:
     col: int
 
 
-Body = Union[Words, Assign, Setup, OWord, None]
+Body = Words | Assign | Setup | OWord | None
 
 
 @dataclass(frozen=True, slots=True)

@@ -214,6 +214,9 @@ def _problem(exc, text: str) -> SyntaxProblem:
                 "E110", len(text.rstrip()) + 1, f"line ends too early; expected {_expected(exc.expected)}"
             )
         col = token.column
+        if token.type == "FIELD" and "EXT_NAME" in exc.expected:
+            name = "".join(token.value[:-1].split()).upper()
+            return SyntaxProblem("E413", col, f"{name}= is not an extended address", "the extended addresses are X1= and X2=")
         prev = text[: col - 1].rstrip()
         if token.type == "NUMBER" and prev and (prev[-1].isdigit() or prev[-1] in ".$"):
             return SyntaxProblem("E112", col, "malformed number", "a number has at most one '.'")
@@ -227,6 +230,10 @@ def parse_shape(text: str, shaped: bool = True) -> Template | SyntaxProblem:
     """Parse one shape (or, with ``shaped=False``, one line exactly)."""
     from lark.exceptions import UnexpectedInput
 
+    if text.count("[") > MAX_NESTING:
+        problem = _nesting_problem(text)
+        if problem is not None:
+            return problem
     parser, builder = _parser(shaped)
     builder.text = text
     try:
@@ -283,12 +290,7 @@ class Parser:
         return found
 
     def _parse(self, shape: Shape) -> Template | SyntaxProblem:
-        text = shape.text
-        if text.count("[") > MAX_NESTING:
-            problem = _nesting_problem(text)
-            if problem is not None:
-                return problem
-        found = parse_shape(text, shaped=not shape.exact)
+        found = parse_shape(shape.text, shaped=not shape.exact)
         if isinstance(found, Template) and shape.messages:
             messages = tuple(Message(t, c) for t, c in shape.messages)
             found = Template(found.body, found.delete, found.seq, found.seq_col, messages)
@@ -338,15 +340,19 @@ class Parser:
                     continue
                 break  # the closing %: the rest of the file is ignored
             if len(line) > MAX_LINE:
-                add(
-                    Diagnostic(
-                        "E104",
-                        line_no,
-                        MAX_LINE + 1,
-                        f"line is {len(line)} characters long; the limit is {MAX_LINE}",
-                        "break it into several blocks",
+                nesting = _nesting_problem(line) if line.count("[") > MAX_NESTING else None
+                if nesting is not None:
+                    add(Diagnostic(nesting.code, line_no, nesting.col, nesting.message, nesting.hint))
+                else:
+                    add(
+                        Diagnostic(
+                            "E104",
+                            line_no,
+                            MAX_LINE + 1,
+                            f"line is {len(line)} characters long; the limit is {MAX_LINE}",
+                            "break it into several blocks",
+                        )
                     )
-                )
                 errors += 1
             else:
                 found = block_of(line_no, line)
@@ -425,6 +431,16 @@ def decode(data: bytes | str) -> tuple[str, Diagnostic | None]:
     else:
         if data.startswith(b"\xef\xbb\xbf"):
             data = data[3:]
+        nul = data.find(b"\0")
+        if nul >= 0:  # binary, whatever else it is
+            before = data[:nul]
+            return "", Diagnostic(
+                "E102",
+                before.count(b"\n") + 1,
+                nul - (before.rfind(b"\n") + 1) + 1,
+                "the file holds NUL bytes: is it a binary file?",
+                "check the file name",
+            )
         try:
             text = data.decode("utf-8")
         except UnicodeDecodeError as exc:

@@ -1,0 +1,102 @@
+"""Benchmark: `rbcnc check` throughput on a 100 000-line program, beside yardsticks.
+
+The program is 70 % plain motion words, 20 % words with expressions and 10 %
+parameter assignments.  Printed, in one process and on the same text:
+
+- rbcnc: the full check (parse by shape + interpret into the canon), lines/s;
+- lark: the plain LALR parse of every line with the same grammar (no shape
+  cache, no semantics), lines/s;
+- gcodeparser (regex only, no semantics; `pip install gcodeparser`), lines/s.
+
+Run: python bench/check_speed.py [--lines N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import random
+import statistics
+import sys
+import time
+
+
+def program(lines: int, seed: int = 2023) -> str:
+    rng = random.Random(seed)
+    out = ["G21 G90", "#1 = 10", "#2 = 2.5", "F2400"]
+    for _ in range(lines - len(out)):
+        roll = rng.random()
+        if roll < 0.7:
+            out.append(
+                f"G1 Z{rng.uniform(0, 1000):.3f} X1={rng.uniform(0, 30):.3f} X2={rng.uniform(0, 30):.2f}"
+            )
+        elif roll < 0.9:
+            out.append(f"G1 Z[#1 * {rng.uniform(1, 9):.2f} + {rng.randint(0, 99)}] X1=[#2 + {rng.uniform(0, 5):.3f}]")
+        else:
+            out.append(f"#{rng.choice((1, 2))} = [#{rng.choice((1, 2))} + {rng.uniform(-1, 1):.4f}]")
+    return "\n".join(out) + "\n"
+
+
+def best_of(runs: int, func) -> float:
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        func()
+        times.append(time.perf_counter() - start)
+    return min(times), statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--lines", type=int, default=100_000)
+    parser.add_argument("--runs", type=int, default=3)
+    args = parser.parse_args()
+    text = program(args.lines)
+    lines = text.splitlines()
+
+    from rbcnc.interp.compile import compile_source
+    from rbcnc.lang.parser import Parser
+
+    def rbcnc_check():
+        import rbcnc.lang.parser as parsing
+
+        parsing._default_parser = Parser()  # a cold shape cache, as a fresh `rbcnc check`
+        result = compile_source(text, "bench.rbp")
+        assert result.errors == 0, result.diagnostics[:3]
+
+    rbcnc_check()  # warm the lark parser tables
+    results = {}
+    best, median = best_of(args.runs, rbcnc_check)
+    results["rbcnc check (full semantics)"] = (best, median)
+
+    from importlib import resources
+
+    from lark import Lark
+
+    grammar = resources.files("rbcnc.lang").joinpath("grammar.lark").read_text("utf-8")
+    lark_parser = Lark(grammar, parser="lalr")
+    sample = lines[: max(1, len(lines) // 10)]  # lark is slow: time a tenth, scale up
+
+    def lark_plain():
+        for line in sample:
+            lark_parser.parse(line)
+
+    best, median = best_of(1, lark_plain)
+    scale = len(lines) / len(sample)
+    results["lark LALR parse alone (same grammar)"] = (best * scale, median * scale)
+
+    try:
+        from gcodeparser import parse_gcode_lines
+    except ImportError:
+        parse_gcode_lines = None
+    if parse_gcode_lines is not None:
+        results["gcodeparser (regex, no semantics)"] = best_of(args.runs, lambda: list(parse_gcode_lines(text)))
+
+    print(f"check throughput, {len(lines)} lines (best of {args.runs}; median in brackets), python {sys.version.split()[0]}")
+    for name, (best, median) in results.items():
+        print(f"  {name:<40} {len(lines) / best:>10,.0f} lines/s  ({len(lines) / median:,.0f})")
+    if parse_gcode_lines is None:
+        print("  gcodeparser not installed: pip install gcodeparser")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+rbcnc-curve: 1

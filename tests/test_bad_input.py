@@ -1,0 +1,99 @@
+"""Hostile files: each gets a clear diagnostic and exit 1, and nothing hangs.
+
+Run through the real CLI; the timeout is a hang guard, not a speed target
+(speed is measured in bench/)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def check(path, *extra):
+    proc = subprocess.run(
+        [sys.executable, "-m", "rbcnc.cli", "check", "--format", "json", *extra, str(path)],
+        capture_output=True,
+        timeout=120,
+    )
+    assert b"Traceback" not in proc.stderr, proc.stderr.decode()
+    return proc.returncode, json.loads(proc.stdout)
+
+
+def codes(report):
+    return [d["code"] for f in report["files"] for d in f["diagnostics"]]
+
+
+@pytest.mark.parametrize(
+    "name, data, code",
+    [
+        ("latin1.rbp", "G0 Z1\nG0 Z2 (Größe)\n".encode("latin-1"), "E101"),
+        ("binary.rbp", bytes(range(256)) * 40, "E102"),
+        ("empty.rbp", b"", "E103"),
+        ("blank.rbp", b"\n  \n\t\n", "E103"),
+        ("nul.rbp", b"G0 Z1\nG0\x00 Z2\n", "E102"),
+        ("long_line.rbp", b"G0 Z1 " + b"(" + b"x" * (1 << 20) + b")\n", "E104"),
+        ("deep.rbp", b"G0 Z" + b"[" * 5000 + b"1" + b"]" * 5000 + b"\n", "E105"),
+        ("unclosed.rbp", b"".join(b"O%d if [1]\n" % i for i in range(20000)), "E201"),
+        ("garbage.rbp", b"".join(b"@@ %d\n" % i for i in range(5000)), "E110"),
+    ],
+    ids=lambda value: value if isinstance(value, str) else "",
+)
+def test_hostile_file_gets_a_diagnostic(tmp_path, name, data, code):
+    path = tmp_path / name
+    path.write_bytes(data)
+    rc, report = check(path)
+    assert rc == 1
+    assert codes(report)[0] == code
+    assert report["errors"] >= 1
+
+
+def test_not_utf8_names_the_place(tmp_path):
+    path = tmp_path / "latin1.rbp"
+    path.write_bytes("G0 Z1\nG0 Z2 (Größe)\n".encode("latin-1"))
+    _, report = check(path)
+    diag = report["files"][0]["diagnostics"][0]
+    assert (diag["line"], diag["column"]) == (2, 10)
+
+
+def test_too_many_errors_stop_reading(tmp_path):
+    path = tmp_path / "garbage.rbp"
+    path.write_bytes(b"".join(b"@@ %d\n" % i for i in range(5000)))
+    _, report = check(path)
+    assert codes(report)[-1] == "E120"
+    assert len(codes(report)) <= 201
+
+
+def test_400000_lines_are_checked(tmp_path):
+    path = tmp_path / "huge.rbp"
+    path.write_bytes(b"F1000\n" + b"".join(b"G1 Z%d X1=%d.5\n" % (i % 900, i % 50) for i in range(400_000)) + b"G0 Y1=2\n")
+    rc, report = check(path)
+    assert rc == 1
+    (diag,) = report["files"][0]["diagnostics"]
+    assert (diag["code"], diag["line"]) == ("E413", 400_002)
+
+
+def test_nested_loops_are_bounded_by_the_execution_budget(tmp_path):
+    path = tmp_path / "nested.rbp"
+    path.write_text("O1 repeat [900]\n O2 repeat [900]\n  #1 = [#1 + 1]\n O2 endrepeat\nO1 endrepeat\n")
+    rc, report = check(path, "--max-iterations", "1000")
+    assert rc == 1 and codes(report) == ["E310"]
+
+
+def test_unreadable_file(tmp_path):
+    path = tmp_path / "dir.rbp"
+    path.mkdir()
+    proc = subprocess.run([sys.executable, "-m", "rbcnc.cli", "check", str(path)], capture_output=True, timeout=60)
+    assert proc.returncode == 2 and b"Traceback" not in proc.stderr
+
+
+def test_internal_error_is_a_diagnostic_not_a_traceback(monkeypatch):
+    from rbcnc.interp import compile as compiling
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(compiling, "interpret", broken)
+    result = compiling.compile_source("G0 Z1\n")
+    assert [d.code for d in result.diagnostics] == ["E900"]
+    assert "internal error" in result.diagnostics[0].message and result.internal_error

@@ -1,0 +1,104 @@
+import math
+
+import pytest
+
+from rbcnc.interp.compile import compile_source
+from rbcnc.interp.errors import BlockError
+from rbcnc.interp.expressions import binary, call_function
+
+
+def value_of(expr: str) -> float:
+    result = compile_source(f"G0 Z[{expr}]\n")
+    assert result.errors == 0, result.diagnostics
+    return result.ops[0].target("Z")
+
+
+@pytest.mark.parametrize(
+    "expr, expected",
+    [
+        ("1 + 2 * 3", 7),
+        ("[1 + 2] * 3", 9),
+        ("2 ** 3 ** 2", 64),  # left to right, as LinuxCNC
+        ("-2 ** 2", 4),  # unary minus binds to its operand
+        ("8 / 4 / 2", 1),
+        ("10 MOD 4", 2),
+        ("-10 MOD 4", 2),
+        ("10 MOD -4", 2),
+        ("1 + 1 EQ 2", 1),
+        ("1 EQ 1 AND 0", 0),
+        ("0 OR 2", 1),
+        ("1 XOR 0", 1),
+        ("1 XOR 1", 0),
+        ("2 GT 1 EQ 1", 1),  # comparisons chain left to right
+        ("0.1 + 0.2 EQ 0.3", 1),
+        ("1 EQ 1.000002", 0),
+        ("SIN[90]", 1),
+        ("COS[180]", -1),
+        ("ATAN[1]/[0]", 90),
+        ("ATAN[0]/[-1]", 180),
+        ("ACOS[-1]", 180),
+        ("FIX[2.9]", 2),
+        ("FUP[2.1]", 3),
+        ("ROUND[0.5]", 1),
+        ("ROUND[-0.5]", -1),
+        ("ROUND[1.4999]", 1),
+        ("ABS[-0]", 0),
+    ],
+)
+def test_expression_values(expr, expected):
+    assert value_of(expr) == pytest.approx(expected, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    "op, a, b, code",
+    [("/", 1, 0, "E301"), ("MOD", 1, 0, "E301"), ("**", -8, 0.5, "E302"), ("**", 0, -1, "E301"), ("**", 10, 400, "E306")],
+)
+def test_binary_errors(op, a, b, code):
+    with pytest.raises(BlockError) as caught:
+        binary(op, a, b, col=7)
+    assert caught.value.code == code and caught.value.col == 7
+
+
+@pytest.mark.parametrize(
+    "name, x, code",
+    [("SQRT", -1, "E302"), ("LN", 0, "E302"), ("LN", -3, "E302"), ("ASIN", 1.5, "E302"), ("ACOS", -2, "E302"),
+     ("EXP", 1000, "E306"), ("FOO", 1, "E303")],
+)
+def test_function_errors(name, x, code):
+    with pytest.raises(BlockError) as caught:
+        call_function(name, (x,), col=3)
+    assert caught.value.code == code
+
+
+def test_trig_is_in_degrees():
+    assert call_function("TAN", (45.0,), 1) == pytest.approx(1.0)
+    assert call_function("ASIN", (0.5,), 1) == pytest.approx(30.0)
+    assert math.isclose(call_function("ATAN", (-1.0, -1.0), 1), -135.0)
+
+
+def test_numbered_parameters_default_to_zero_and_named_do_not():
+    assert compile_source("G0 Z#77\n").ops[0].target("Z") == 0
+    result = compile_source("G0 Z#<never>\n")
+    assert [d.code for d in result.diagnostics] == ["E304"]
+
+
+def test_locals_are_per_call_and_globals_shared():
+    source = """O<s> sub
+  #<x> = 5
+  #<_seen> = #1
+O<s> endsub
+#<x> = 1
+O<s> call [9]
+G0 Z#<x> X1=#<_seen>
+G0 Z#1
+"""
+    result = compile_source(source)
+    assert result.errors == 0, result.diagnostics
+    assert result.ops[0].axes == (("Z", 1.0), ("X1", 9.0))
+    assert result.ops[1].target("Z") == 0  # #1 restored after the call
+
+
+def test_sub_cannot_read_the_callers_locals():
+    source = "O<s> sub\n  G0 Z#<x>\nO<s> endsub\n#<x> = 1\nO<s> call\n"
+    codes = [d.code for d in compile_source(source).diagnostics]
+    assert codes == ["E304"]

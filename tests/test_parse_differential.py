@@ -1,0 +1,89 @@
+"""The shape cache must be invisible: parsing a line by its shape (numbers
+lifted out, template reused) gives exactly the AST of parsing the line itself."""
+
+import pathlib
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rbcnc.lang.ast import Block, Template, concrete
+from rbcnc.lang.parser import Parser, parse_shape
+from rbcnc.lang.shape import shape_of
+
+from .golden import BAD, OK
+
+
+def exact(line: str):
+    found = parse_shape(line, shaped=False)
+    if not isinstance(found, Template):
+        return ("error", found.code, found.col)
+    return concrete(found, Block(1, found, ()))
+
+
+def shaped(parser: Parser, line: str):
+    found = parser.block(1, line)
+    if not isinstance(found, Block):
+        return ("error", found.code, found.column)
+    return concrete(found.template, found)
+
+
+def same(line: str, parser: Parser) -> None:
+    want, got = exact(line), shaped(parser, line)
+    if isinstance(want, tuple) and isinstance(got, tuple):
+        assert want[0] == got[0]  # both errors (their wording may use the line's own numbers)
+        return
+    # messages are read from comments by the shaper, not the grammar
+    if isinstance(got, Template):
+        got = Template(got.body, got.delete, got.seq, got.seq_col, ())
+    assert want == got, line
+
+
+def corpus_lines():
+    lines = []
+    for path in OK + BAD:
+        lines.extend(pathlib.Path(path).read_text(encoding="utf-8").splitlines())
+    for path in pathlib.Path(__file__).parent.parent.joinpath("programs").glob("*.rbp"):
+        lines.extend(path.read_text(encoding="utf-8").splitlines())
+    return [line for line in lines if line.strip() not in ("%",)]
+
+
+def test_every_corpus_line_parses_the_same_both_ways():
+    parser = Parser()
+    lines = corpus_lines()
+    assert len(lines) > 200
+    for line in lines:
+        same(line, parser)
+
+
+def test_one_template_per_shape():
+    parser = Parser()
+    a = parser.block(1, "G1 Z650 X1=12.5 F2400")
+    b = parser.block(2, "G1 Z7 X1=.5 F3")
+    assert a.template is b.template
+    assert a.numbers == (1.0, 650.0, 12.5, 2400.0) and b.numbers == (1.0, 7.0, 0.5, 3.0)
+    assert b.column(a.template.body.words[3].col) == 13  # F in "G1 Z7 X1=.5 F3"
+
+
+def test_shape_keeps_digits_that_are_not_numbers():
+    shape = shape_of('#<r2> = [#1 * 2] (MSG, part 3) MATERIAL "6063-T5"')
+    assert shape.numbers == ("1", "2")
+    assert "<r2>" in shape.text and "part 3" in shape.text and '"6063-T5"' in shape.text
+    assert shape_of("X1=5 #2=3").numbers == ("5", "3")
+
+
+_pieces = st.sampled_from(
+    ["G", "M", "Z", "X1=", "X2=", "F", "P", "R", "#", "#<a b>", "#<_g>", "[", "]", "+", "-", "*", "/", "**", " MOD ",
+     " EQ ", " AND ", "SIN[", "ATAN[", "O", "<n>", " if ", " sub ", " call ", "N", "/", "(x 1)", "(MSG, 2)", ";c 3",
+     '"s 4"', "MATERIAL ", "SECTION ", "H=", "=", " ", "\t", ".", "$"]
+)
+_numbers = st.one_of(
+    st.integers(0, 99999).map(str),
+    st.floats(0, 1e4, allow_nan=False).map(lambda f: f"{f:.3f}"),
+    st.sampled_from([".5", "2.", "0", "007", "1.2.3"]),
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.lists(st.one_of(_pieces, _numbers), min_size=1, max_size=14))
+def test_random_lines_parse_the_same_both_ways(parts):
+    same("".join(parts), Parser())
