@@ -39,3 +39,13 @@ def test_error_inside_a_subroutine_names_the_call_chain():
     program = next(p for p in BAD if p.stem == "error_in_sub")
     (diag,) = [d for d in compile_file(str(program)).diagnostics if d.is_error]
     assert [(site.sub, site.line) for site in diag.call_chain] == [("s", 5)]
+
+
+def test_every_code_is_documented():
+    import pathlib
+
+    from rbcnc.lang.diagnostics import CODES
+
+    doc = (pathlib.Path(__file__).parent.parent / "docs" / "diagnostics.md").read_text()
+    for code, (severity, title) in CODES.items():
+        assert f"| `{code}` | {severity} | {title} |" in doc

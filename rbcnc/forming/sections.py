@@ -129,3 +129,20 @@ def _tube(diameter: float, wall: float) -> tuple[tuple[float, float, float], ...
         area = (under(outer, y1) - under(outer, y0)) - (under(inner, y1) - under(inner, y0))
         bands.append((y0 + outer, y1 + outer, area / (y1 - y0)))
     return tuple(bands)
+
+
+def parse_section(text: str) -> Section:
+    """``"Z H=40 B=20 T=2"`` -> Section (the SECTION statement's words)."""
+    parts = text.replace(",", " ").split()
+    if not parts:
+        raise FormingError("a section is a kind and its dimensions, e.g. \"Z H=40 B=20 T=2\"")
+    dims = {}
+    for part in parts[1:]:
+        name, sep, value = part.partition("=")
+        if not sep:
+            raise FormingError(f"section dimension {part!r} is not NAME=value")
+        try:
+            dims[name.upper()] = float(value)
+        except ValueError:
+            raise FormingError(f"section dimension {part!r}: {value!r} is not a number") from None
+    return section(parts[0], dims)

@@ -1,0 +1,69 @@
+"""Benchmark: the adaptive loop (forming.md) on a plant whose physics differ
+from the prior (tests/plant.py: Swift hardening, a loaded shape that is not a
+circular arc, machine compliance, 1 % yield scatter, 0.05 % measurement noise).
+
+For each model and each of several random sequences of targets between 900
+and 3000 mm (one curve): predict the feed, bend a new piece on the plant,
+measure, record, refit.  Prints the mean |R − target| / target trial by trial
+and the mean from the 4th trial on.  Goal: <= 0.5 % from the 4th trial on.
+
+Run: python bench/curve_convergence.py [--sequences N] [--trials N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import random
+import sys
+import time
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
+
+from rbcnc.forming.curve import Curve, Model, Trial  # noqa: E402
+from rbcnc.forming.materials import material  # noqa: E402
+from rbcnc.forming.prior import Prior  # noqa: E402
+from rbcnc.forming.sections import section  # noqa: E402
+from rbcnc.machine.profile import load_profile  # noqa: E402
+from tests.plant import Plant  # noqa: E402
+
+
+def run(model: str, seed: int, trials: int, prior: Prior) -> list[float]:
+    rng = random.Random(seed)
+    plant = Plant(seed)
+    curve = Curve("jing2023", "6063-T5", {"kind": "Z", "H": 40, "B": 20, "T": 2}, model=model)
+    errors = []
+    for _ in range(trials):
+        target = rng.uniform(900.0, 3000.0)
+        feed = Model(curve, prior).feed_for(target).value
+        radius = plant.bend(feed)
+        errors.append(abs(radius - target) / target * 100)
+        curve.trials.append(Trial(feed, radius))
+    return errors
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--sequences", type=int, default=8)
+    parser.add_argument("--trials", type=int, default=12)
+    args = parser.parse_args()
+    prior = Prior(load_profile().rolls, section("Z", {"H": 40, "B": 20, "T": 2}), material("6063-T5"))
+    started = time.perf_counter()
+    table = {}
+    for model in ("powerlaw", "default"):
+        runs = [run(model, seed, args.trials, prior) for seed in range(args.sequences)]
+        table[model] = [sum(r[k] for r in runs) / len(runs) for k in range(args.trials)]
+        late = [e for r in runs for e in r[3:]]
+        table[model + "_late"] = sum(late) / len(late)
+        table[model + "_worst"] = max(late)
+    print(f"adaptive loop on the plant: {args.sequences} sequences x {args.trials} trials, targets 900-3000 mm")
+    print(f"{'trial':>5} {'powerlaw %':>11} {'default %':>10}")
+    for k in range(args.trials):
+        print(f"{k + 1:>5} {table['powerlaw'][k]:>11.3f} {table['default'][k]:>10.3f}")
+    for model in ("powerlaw", "default"):
+        print(f"{model:>9}: mean from trial 4 on {table[model + '_late']:.3f} %, worst {table[model + '_worst']:.3f} %")
+    print(f"({time.perf_counter() - started:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,186 @@
+"""What the `rbcnc curve` and `rbcnc forming` commands do, as plain functions.
+
+The glue between a curve file (forming), the machine profile it names
+(machine) and the physical prior; the CLI only parses options and renders.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+from rbcnc.forming.curve import Curve, Model, Trial, fit_powerlaw
+from rbcnc.forming.materials import FormingError, Material, material
+from rbcnc.forming.prior import Prior
+from rbcnc.forming.sections import Section, parse_section, section
+from rbcnc.forming.store import create_curve, now_iso, read_curve, record_trial
+from rbcnc.machine.profile import ProfileError, load_profile
+
+
+def section_of(curve: Curve) -> Section:
+    dims = {k: v for k, v in curve.section.items() if k != "kind"}
+    return section(curve.section["kind"], dims)
+
+
+def material_of(curve: Curve) -> Material:
+    data = curve.prior_data or {}
+    return material(
+        curve.material,
+        data.get("yield_mpa"),
+        data["modulus_mpa"] / 1000 if "modulus_mpa" in data else None,
+        data.get("hardening_mpa"),
+    )
+
+
+def prior_for(machine: str, mat: Material, sec: Section, base_dir: str | None = None) -> Prior:
+    try:
+        profile = load_profile(machine, base_dir)
+    except ProfileError as exc:
+        raise FormingError(str(exc)) from None
+    return Prior(profile.rolls, sec, mat)
+
+
+def model_for(curve: Curve, base_dir: str | None = None) -> Model:
+    return Model(curve, prior_for(curve.machine, material_of(curve), section_of(curve), base_dir))
+
+
+def new_curve(out: str, machine: str, material_name: str, section_text: str, model: str = "default") -> Curve:
+    sec = parse_section(section_text)
+    mat = material(material_name)
+    profile_name = load_profile(machine).name  # validates the machine before anything is written
+    curve = Curve(
+        profile_name,
+        mat.name,
+        sec.to_json(),
+        model,
+        [],
+        {"modulus_mpa": mat.modulus, "yield_mpa": mat.yield_stress, "hardening_mpa": mat.hardening},
+    )
+    create_curve(out, curve)
+    return curve
+
+
+def record(path: str, feed: float, radius: float, program: str | None = None, note: str | None = None) -> Model:
+    curve = read_curve(path)
+    model = model_for(curve)
+    if feed > model.prior.rolls.travel:
+        raise FormingError(f"feed {feed:g} mm is past the side-roll travel (0 … {model.prior.rolls.travel:g} mm)")
+    updated = record_trial(path, Trial(feed, radius, now_iso(), program, note), curve.key())
+    return model_for(updated)
+
+
+def fit_summary(model: Model) -> dict:
+    fit = fit_powerlaw(model.trials)
+    summary = {"model": model.curve.model, "regime": model.regime, "n": len(model.trials)}
+    if fit is not None:
+        summary.update({"a": fit.a, "b": fit.b, "r2": fit.r2})
+    return summary
+
+
+def predict(path: str, radius: float | None = None, feed: float | None = None) -> dict:
+    model = model_for(read_curve(path))
+    if radius is not None:
+        found = model.feed_for(radius)
+        low, high = model.prior.reachable()
+        return {"d": found.value, "radius": radius, "regime": found.regime, "model": found.model, "trials": found.trials,
+                "explanation": found.describe(), "reachable": [low, high]}
+    found = model.radius_for(feed)
+    return {"radius": found.value, "d": feed, "regime": found.regime, "model": found.model, "trials": found.trials,
+            "explanation": found.describe()}
+
+
+def show(path: str) -> dict:
+    curve = read_curve(path)
+    model = model_for(curve)
+    residuals = model.residuals()
+    return {
+        "path": path,
+        "machine": curve.machine,
+        "material": curve.material,
+        "section": curve.section,
+        "fit": fit_summary(model),
+        "trials": [
+            {**t.to_yaml(), "residual_pct": None if math.isnan(r) else r} for t, r in zip(curve.trials, residuals)
+        ],
+    }
+
+
+def physical(machine: str, material_name: str, section_text: str, feed: float | None = None, radius: float | None = None) -> dict:
+    mat = material(material_name)
+    prior = prior_for(machine, mat, parse_section(section_text))
+    if radius is not None:
+        if not radius > 0 or not math.isfinite(radius):
+            raise FormingError(f"a radius must be positive, not {radius:g} mm")
+        low, high = prior.reachable()
+        if not low <= radius <= high:
+            raise FormingError(f"R{radius:g} is out of reach: this machine bends this section to {low:.1f} … {high:.4g} mm")
+        feed = prior.feed_for(radius)
+    result = prior.result(feed)
+    return {
+        "feed": result.feed,
+        "loaded_radius": result.loaded_radius,
+        "finished_radius": result.finished_radius,
+        "springs_back_straight": result.finished_radius is None,
+        "neutral_axis_mm": result.neutral_axis,
+        "modulus_mpa": mat.modulus,
+        "yield_mpa": mat.yield_stress,
+        "hardening_mpa": mat.hardening,
+        "section": prior.section.to_json(),
+        "machine": machine,
+    }
+
+
+def plot(path: str, out: str) -> str:
+    """The R–d curve with its trials and fit, and the residuals (the paper's Figs. 17, 18)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+
+    curve = read_curve(path)
+    model = model_for(curve)
+    low, high = model.prior.reachable()
+    radii = [t.R for t in curve.trials]
+    lo = max(low, min(radii) * 0.7) if radii else max(low, 300.0)
+    hi = max(radii) * 1.3 if radii else min(high, 5000.0)
+    grid = np.geomspace(lo, min(hi, high), 200)
+    fig, (ax_curve, ax_res) = plt.subplots(1, 2, figsize=(11, 4.5))
+    ax_curve.plot(grid, [model.prior.feed_for(r) for r in grid], ":", color="grey", label="physical prior")
+    ax_curve.plot(grid, [model.feed_for(r).value for r in grid], "-", color="C0", label=f"{curve.model} model ({model.regime})")
+    fit = fit_powerlaw(curve.trials)
+    if fit is not None:
+        ax_curve.plot(grid, fit.feed(grid), "--", color="C1", label=f"d = {fit.a:.4g}·R^{fit.b:.4f} (R² {fit.r2:.4f})")
+    if curve.trials:
+        ax_curve.plot(radii, [t.d for t in curve.trials], "o", color="C3", label="trials")
+    ax_curve.set_xlabel("finished radius R (mm)")
+    ax_curve.set_ylabel("side-roll feed d (mm)")
+    ax_curve.set_title(f"R–d curve: {curve.machine}, {curve.material}, {curve.section.get('kind')}")
+    ax_curve.grid(True, alpha=0.3)
+    ax_curve.legend()
+    residuals = model.residuals()
+    ax_res.axhline(0, color="grey", lw=0.8)
+    if curve.trials:
+        ax_res.bar(range(1, len(residuals) + 1), [0 if math.isnan(r) else r for r in residuals], color="C3")
+    ax_res.set_xlabel("trial")
+    ax_res.set_ylabel("residual (R_model − R) / R (%)")
+    ax_res.set_title("residuals")
+    ax_res.grid(True, alpha=0.3)
+    fig.tight_layout()
+    folder = os.path.dirname(os.path.abspath(out))
+    ext = os.path.splitext(out)[1].lower().lstrip(".")
+    if ext not in ("png", "svg"):
+        raise FormingError(f"plot file must end in .png or .svg, not {out!r}")
+    import tempfile
+
+    handle = tempfile.NamedTemporaryFile(dir=folder, prefix=".~", suffix="." + ext, delete=False)
+    handle.close()
+    try:
+        fig.savefig(handle.name, format=ext, dpi=120)
+        os.replace(handle.name, out)
+    finally:
+        plt.close(fig)
+        if os.path.exists(handle.name):
+            os.unlink(handle.name)
+    return out

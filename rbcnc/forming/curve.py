@@ -1,0 +1,244 @@
+"""The R–d curve: trials of one machine, material and section, and the models
+that turn a target radius into a side-roll feed (and a feed into a radius).
+
+Two models:
+
+- ``powerlaw`` — the paper's: d = a·R^b, least squares in log space.
+- ``default`` — the prior's shape corrected by the trials.  Each trial gives
+  the log-ratio r = ln(d_trial / d_prior(R_trial)) of what the machine needed
+  to what the physics predicted; r is a smooth function of ln R, fitted by
+  local (kernel-weighted) linear regression around the target, with a small
+  ridge on the slope so that clustered trials do not extrapolate wildly.  The
+  prior carries the shape (geometry, springback), the trials carry what the
+  prior gets wrong (the material as delivered, the machine's compliance, the
+  loaded shape).
+
+With fewer trials than a model needs, both fall back in the order forming.md
+states: one trial — the prior scaled to pass through it; none — the prior.
+Every prediction says its regime.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .materials import FormingError
+from .prior import Prior
+from .solve import root
+
+MODELS = ("default", "powerlaw")
+PRIOR, ONE_TRIAL, FIT = "prior", "one-trial", "fit"
+
+BANDWIDTH = 0.7  # kernel width, in ln R (a factor of 2 in radius)
+SLOPE_RIDGE = 0.05  # penalty on the correction's slope (per unit ln R)
+
+
+@dataclass(frozen=True, slots=True)
+class Trial:
+    d: float  # side-roll feed, mm
+    R: float  # measured finished radius, mm
+    at: str | None = None  # ISO 8601 time
+    program: str | None = None
+    note: str | None = None
+
+    def to_yaml(self) -> dict:
+        row = {"d": round(self.d, 6), "R": round(self.R, 6)}
+        for key in ("at", "program", "note"):
+            value = getattr(self, key)
+            if value is not None:
+                row[key] = value
+        return row
+
+
+@dataclass(frozen=True, slots=True)
+class PowerFit:
+    a: float
+    b: float
+    r2: float
+    n: int
+    residuals: tuple[float, ...]  # ln d − ln d_fit per trial
+
+    def feed(self, radius: float) -> float:
+        return self.a * radius**self.b
+
+    def radius(self, feed: float) -> float:
+        return (feed / self.a) ** (1 / self.b)
+
+    def to_yaml(self) -> dict:
+        return {"a": float(f"{self.a:.8g}"), "b": float(f"{self.b:.8g}"), "r2": float(f"{self.r2:.8g}"), "n": self.n}
+
+
+def fit_powerlaw(trials: list[Trial]) -> PowerFit | None:
+    """d = a·R^b by least squares in log space; None below two distinct radii."""
+    if len(trials) < 2 or len({t.R for t in trials}) < 2:
+        return None
+    import numpy as np
+
+    u = np.log([t.R for t in trials])
+    v = np.log([t.d for t in trials])
+    design = np.column_stack([np.ones_like(u), u])
+    (ln_a, b), *_ = np.linalg.lstsq(design, v, rcond=None)
+    fitted = ln_a + b * u
+    residuals = v - fitted
+    total = float(np.sum((v - v.mean()) ** 2))
+    r2 = 1.0 - float(np.sum(residuals**2)) / total if total > 0 else 1.0
+    return PowerFit(math.exp(ln_a), float(b), r2, len(trials), tuple(float(r) for r in residuals))
+
+
+@dataclass(frozen=True, slots=True)
+class Prediction:
+    value: float  # feed (mm) or radius (mm)
+    regime: str  # prior, one-trial, fit
+    model: str
+    trials: int
+    detail: dict = field(default_factory=dict)
+
+    def describe(self) -> str:
+        if self.regime == PRIOR:
+            return "physical prior (no trials)"
+        if self.regime == ONE_TRIAL:
+            return "physical prior scaled through the one trial"
+        if self.model == "powerlaw":
+            return f"power law d = {self.detail['a']:.6g}·R^{self.detail['b']:.5g} (R² {self.detail['r2']:.5f}, n = {self.trials})"
+        return f"prior corrected by {self.trials} trials (local fit, feed correction {self.detail['correction_pct']:+.3f} %)"
+
+
+@dataclass(slots=True)
+class Curve:
+    """One machine, material and section: its trials and how it predicts."""
+
+    machine: str
+    material: str
+    section: dict  # {"kind": "Z", "H": 40, …}
+    model: str = "default"
+    trials: list[Trial] = field(default_factory=list)
+    prior_data: dict | None = None  # the material data the prior was built with
+
+    def key(self) -> tuple:
+        return identity(self.machine, self.material, self.section)
+
+
+def identity(machine: str, material: str, section: dict) -> tuple:
+    dims = tuple(sorted((str(k).upper(), float(v)) for k, v in section.items() if str(k).lower() != "kind"))
+    return (machine.lower(), material.upper(), str(section.get("kind", "")).upper(), dims)
+
+
+class Model:
+    """Predictions from a curve's trials and its physical prior."""
+
+    def __init__(self, curve: Curve, prior: Prior) -> None:
+        if curve.model not in MODELS:
+            raise FormingError(f"unknown curve model {curve.model!r}; the models are {', '.join(MODELS)}")
+        self.curve = curve
+        self.prior = prior
+        self.trials = list(curve.trials)
+        self.power = fit_powerlaw(self.trials) if curve.model == "powerlaw" else None
+        self._corrections: list[tuple[float, float]] | None = None
+
+    @property
+    def regime(self) -> str:
+        n = len(self.trials)
+        if n == 0:
+            return PRIOR
+        if n == 1 or (self.curve.model == "powerlaw" and self.power is None):
+            return ONE_TRIAL
+        return FIT
+
+    # ------------------------------------------------------------ corrections
+    def corrections(self) -> list[tuple[float, float]]:
+        """(ln R, ln(d / d_prior(R))) of every trial."""
+        if self._corrections is None:
+            found = []
+            for trial in self.trials:
+                try:
+                    found.append((math.log(trial.R), math.log(trial.d / self.prior.feed_for(trial.R))))
+                except (FormingError, ValueError):
+                    continue  # a trial the prior cannot place (beyond its range) teaches nothing here
+            self._corrections = found
+        return self._corrections
+
+    def correction(self, radius: float) -> float:
+        """ln(d / d_prior) at ``radius`` for the default model."""
+        points = self.corrections()
+        if not points:
+            return 0.0
+        if len(points) == 1:
+            return points[0][1]
+        u0 = math.log(radius)
+        # weighted least squares for c0 + c1·(u − u0) with a ridge on c1
+        s_w = s_wu = s_wuu = s_wr = s_wur = 0.0
+        for u, r in points:
+            x = u - u0
+            w = math.exp(-0.5 * (x / BANDWIDTH) ** 2) + 1e-6
+            s_w += w
+            s_wu += w * x
+            s_wuu += w * x * x
+            s_wr += w * r
+            s_wur += w * x * r
+        ridge = SLOPE_RIDGE * s_w
+        det = s_w * (s_wuu + ridge) - s_wu * s_wu
+        if det <= 0:
+            return s_wr / s_w
+        return ((s_wuu + ridge) * s_wr - s_wu * s_wur) / det
+
+    # ------------------------------------------------------------ predictions
+    def _detail(self) -> dict:
+        if self.power is not None:
+            return {"a": self.power.a, "b": self.power.b, "r2": self.power.r2}
+        return {}
+
+    def feed_for(self, radius: float) -> Prediction:
+        if not radius > 0 or not math.isfinite(radius):
+            raise FormingError(f"a radius must be positive, not {radius:g} mm")
+        regime = self.regime
+        model = self.curve.model
+        n = len(self.trials)
+        if regime == FIT and self.power is not None:
+            return Prediction(self.power.feed(radius), regime, model, n, self._detail())
+        prior_feed = self.prior.feed_for(radius)
+        if regime == PRIOR:
+            return Prediction(prior_feed, regime, model, n, {"prior_feed": prior_feed})
+        if regime == ONE_TRIAL:
+            trial = self.trials[0]
+            scale = trial.d / self.prior.feed_for(trial.R)
+            return Prediction(prior_feed * scale, regime, model, n, {"prior_feed": prior_feed, "scale": scale})
+        r = self.correction(radius)
+        return Prediction(
+            prior_feed * math.exp(r), regime, model, n, {"prior_feed": prior_feed, "correction_pct": 100 * math.expm1(r)}
+        )
+
+    def radius_for(self, feed: float) -> Prediction:
+        """The finished radius a feed gives (None-free: raises when it springs back straight)."""
+        if not feed > 0:
+            raise FormingError(f"a feed must be positive, not {feed:g} mm")
+        if feed > self.prior.rolls.travel:
+            raise FormingError(f"feed {feed:g} mm is past the side-roll travel (0 … {self.prior.rolls.travel:g} mm)")
+        regime = self.regime
+        model = self.curve.model
+        n = len(self.trials)
+        if regime == FIT and self.power is not None:
+            return Prediction(self.power.radius(feed), regime, model, n, self._detail())
+        smallest, largest = self.prior.reachable()
+        lo, hi = math.log(smallest * 0.5), math.log(min(largest, smallest * 1e4))
+
+        def gap(u: float) -> float:
+            return math.log(self.feed_for(math.exp(u)).value) - math.log(feed)
+
+        if gap(hi) > 0:
+            raise FormingError(f"feed {feed:g} mm is too small: the part springs back (nearly) straight")
+        if gap(lo) < 0:
+            raise FormingError(f"feed {feed:g} mm is beyond what the curve can place")
+        u = root(gap, lo, hi, xtol=1e-12)
+        at = self.feed_for(math.exp(u))
+        return Prediction(math.exp(u), regime, model, n, at.detail)
+
+    def residuals(self) -> list[float]:
+        """Per trial, (R_model(d) − R) / R in percent, with the current fit."""
+        out = []
+        for trial in self.trials:
+            try:
+                out.append(100 * (self.radius_for(trial.d).value - trial.R) / trial.R)
+            except FormingError:
+                out.append(math.nan)
+        return out

@@ -1,0 +1,81 @@
+"""The physical prior: roll geometry + springback of the section.
+
+From side-roll feed d to the loaded radius (forming.md's contact geometry) and
+on to the finished radius (springback), and back.  The reachable range of
+finished radii follows from the side-roll travel, the upper roll (the inner
+fibre can be no tighter than the upper roll) and the elastic limit (a feed
+within the side rolls' position accuracy of first yield springs back straight).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .geometry import RollGeometry, feed_for_loaded_radius, loaded_radius, min_loaded_radius
+from .materials import FormingError, Material
+from .sections import Section
+from .springback import bend, elastic_limit_curvature, loaded_for_finished
+
+
+@dataclass(frozen=True, slots=True)
+class PhysicalResult:
+    feed: float
+    loaded_radius: float
+    finished_radius: float | None  # None: springs back straight
+    neutral_axis: float
+
+    def to_json(self) -> dict:
+        return {
+            "feed": self.feed,
+            "loaded_radius": self.loaded_radius,
+            "finished_radius": self.finished_radius,
+            "neutral_axis_mm": self.neutral_axis,
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class Prior:
+    rolls: RollGeometry
+    section: Section
+    material: Material
+
+    @property
+    def depth(self) -> float:
+        return self.section.depth
+
+    def max_feed(self) -> float:
+        """The largest usable feed: full travel, or the upper roll's limit."""
+        return min(self.rolls.travel, feed_for_loaded_radius(min_loaded_radius(self.depth, self.rolls), self.depth, self.rolls))
+
+    def elastic_feed(self) -> float:
+        """The feed at which the outer fibre just yields."""
+        return feed_for_loaded_radius(1 / elastic_limit_curvature(self.section, self.material), self.depth, self.rolls)
+
+    def result(self, feed: float) -> PhysicalResult:
+        if not feed > 0:
+            raise FormingError(f"a feed must be positive, not {feed:g} mm")
+        if feed > self.rolls.travel:
+            raise FormingError(f"feed {feed:g} mm is past the side-roll travel (0 … {self.rolls.travel:g} mm)")
+        loaded = loaded_radius(feed, self.depth, self.rolls)
+        state = bend(self.section, self.material, 1 / loaded)
+        finished = None if state.springs_back_straight else 1 / state.finished_curvature
+        return PhysicalResult(feed, loaded, finished, state.neutral_axis)
+
+    def finished_radius(self, feed: float) -> float | None:
+        return self.result(feed).finished_radius
+
+    def feed_for(self, radius: float) -> float:
+        """The feed that gives the finished radius ``radius`` (mm)."""
+        if not radius > 0 or not math.isfinite(radius):
+            raise FormingError(f"a radius must be positive, not {radius:g} mm")
+        kappa = loaded_for_finished(self.section, self.material, 1 / radius)
+        return feed_for_loaded_radius(1 / kappa, self.depth, self.rolls)
+
+    def reachable(self) -> tuple[float, float]:
+        """(smallest, largest) finished radius the machine can make and hold."""
+        smallest = self.finished_radius(self.max_feed())
+        largest = self.finished_radius(min(self.elastic_feed() + self.rolls.accuracy, self.max_feed()))
+        if smallest is None or largest is None:
+            raise FormingError("this section does not yield within the side-roll travel: it cannot be bent here")
+        return smallest, largest
