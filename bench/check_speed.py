@@ -1,7 +1,7 @@
 """Benchmark: `rbcnc check` throughput on a 100 000-line program, beside yardsticks.
 
 The program is 70 % plain motion words, 20 % words with expressions and 10 %
-parameter assignments.  Printed, in one process and on the same text:
+parameter assignments, and it passes every check (limits and interlocks too).  Printed, in one process and on the same text:
 
 - rbcnc: the full check (parse by shape + interpret into the canon), lines/s;
 - lark: the plain LALR parse of every line with the same grammar (no shape
@@ -21,18 +21,25 @@ import time
 
 
 def program(lines: int, seed: int = 2023) -> str:
+    """A valid program: Z walks to and fro over 0 … 1000 mm and the side rolls
+    taper slowly, so that it passes the machine's limits and interlocks too."""
     rng = random.Random(seed)
-    out = ["G21 G90", "#1 = 10", "#2 = 2.5", "F2400"]
+    out = ["G21 G90", "M10", "#1 = 10", "#2 = 2.5", "F2400"]
+    z, x1, x2 = 500.0, 10.0, 10.0
     for _ in range(lines - len(out)):
         roll = rng.random()
+        if roll >= 0.9:
+            out.append(f"#{rng.choice((3, 4))} = [#{rng.choice((1, 2))} + {rng.uniform(-1, 1):.4f}]")
+            continue
+        step = rng.uniform(5, 15) * rng.choice((-1, 1))
+        z = z + step if 0 <= z + step <= 1000 else z - step
+        x1 = min(30.0, max(0.0, x1 + rng.uniform(-0.3, 0.3)))
+        x2 = min(30.0, max(0.0, x2 + rng.uniform(-0.3, 0.3)))
         if roll < 0.7:
-            out.append(
-                f"G1 Z{rng.uniform(0, 1000):.3f} X1={rng.uniform(0, 30):.3f} X2={rng.uniform(0, 30):.2f}"
-            )
-        elif roll < 0.9:
-            out.append(f"G1 Z[#1 * {rng.uniform(1, 9):.2f} + {rng.randint(0, 99)}] X1=[#2 + {rng.uniform(0, 5):.3f}]")
+            out.append(f"G1 Z{z:.3f} X1={x1:.3f} X2={x2:.2f}")
         else:
-            out.append(f"#{rng.choice((1, 2))} = [#{rng.choice((1, 2))} + {rng.uniform(-1, 1):.4f}]")
+            a = rng.randint(0, 9)
+            out.append(f"G1 Z[#1 * {a} + {z - 10 * a:.3f}] X1=[#2 + {x1 - 2.5:.3f}]")
     return "\n".join(out) + "\n"
 
 

@@ -15,10 +15,10 @@ EXIT_OK, EXIT_ERRORS, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 _file = click.Path(exists=True, dir_okay=False, readable=True)
 
 
-def _options(block_delete: bool, max_iterations: int):
+def _options(block_delete: bool, max_iterations: int, curves: str | None = None):
     from rbcnc.interp.interpreter import Options
 
-    return Options(block_delete=block_delete, max_iterations=max_iterations)
+    return Options(block_delete=block_delete, max_iterations=max_iterations, curves_dir=curves)
 
 
 def _console(stderr: bool = False):
@@ -44,6 +44,12 @@ _run_options = [
         show_default=True,
         help="Most iterations one loop may run.",
     ),
+    click.option(
+        "--curves",
+        type=click.Path(file_okay=False),
+        default=None,
+        help="Curve store folder (default: $RBCNC_CURVES, else curves/ beside the program).",
+    ),
 ]
 
 
@@ -66,12 +72,12 @@ def main() -> None:
 )
 @click.option("--strict", is_flag=True, help="Fail on warnings too.")
 @run_options
-def check(files, fmt, strict, block_delete, max_iterations):
+def check(files, fmt, strict, block_delete, max_iterations, curves):
     """Check part programs: the same run as compiling, stopped before motion."""
     from rbcnc import report
     from rbcnc.interp.compile import compile_file
 
-    options = _options(block_delete, max_iterations)
+    options = _options(block_delete, max_iterations, curves)
     results = [compile_file(path, options) for path in files]
     if fmt == "text":
         report.render_text(results, _console())
@@ -89,24 +95,249 @@ def check(files, fmt, strict, block_delete, max_iterations):
 @main.command("compile")
 @click.argument("file", type=_file)
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
+@click.option("--explain", is_flag=True, help="Say, for each move made from a radius, which curve, regime and fit gave its feed.")
 @run_options
-def compile_command(file, fmt, block_delete, max_iterations):
+def compile_command(file, fmt, explain, block_delete, max_iterations, curves):
     """Compile a program to the canon: one operation per line (text) or JSON."""
     import json
 
     from rbcnc import report
-    from rbcnc.canon import trace
+    from rbcnc.canon import format_op
     from rbcnc.interp.compile import compile_file
 
-    result = compile_file(file, _options(block_delete, max_iterations))
+    result = compile_file(file, _options(block_delete, max_iterations, curves))
     if result.diagnostics:
         report.render_text([result], _console(stderr=True))
     if result.errors:
         sys.exit(_exit_code([result], False))
     if fmt == "json":
-        click.echo(json.dumps({"moves": [op.to_json() for op in result.ops]}, indent=2))
+        moves = []
+        for index, op in enumerate(result.ops):
+            move = op.to_json()
+            if explain and index in result.explanations:
+                move["explain"] = result.explanations[index].to_json()
+            moves.append(move)
+        click.echo(json.dumps({"moves": moves}, indent=2))
+        return
+    lines = []
+    for index, op in enumerate(result.ops):
+        lines.append(format_op(op))
+        if explain and index in result.explanations:
+            why = result.explanations[index]
+            lines.append(
+                f"      ; {why.what}: R{why.radius:.6g} -> d {why.feed:.3f} mm  [{why.regime}] {why.fit}; curve: {why.curve}"
+            )
+    click.echo("".join(line + "\n" for line in lines), nl=False)
+
+
+def _compile_failed(outcome) -> bool:
+    """Print a compile's diagnostics (stderr); True when it has errors (nothing runs)."""
+    from rbcnc import report
+
+    compiled = outcome.compiled
+    if compiled.diagnostics:
+        report.render_text([compiled], _console(stderr=True))
+    return bool(compiled.errors)
+
+
+def _progress_run(path, options, scatter, seed, quiet):
+    from rbcnc import runs
+
+    if quiet:
+        return runs.simulate(path, options, scatter, seed)
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    lines = _source_lines(path)
+    console = _console(stderr=True)
+    with Progress(
+        TextColumn("[bold]{task.fields[block]}"), BarColumn(), TextColumn("{task.completed}/{task.total} ops"),
+        TextColumn("{task.fields[clock]}"), TimeElapsedColumn(), console=console, transient=False,
+    ) as bar:
+        task = bar.add_task("run", total=None, block="compiling", clock="")
+
+        def progress(index, op, clock):
+            if bar.tasks[task].total is None:
+                bar.update(task, total=None)
+            text = lines[op.line - 1].strip() if 0 < op.line <= len(lines) else ""
+            bar.update(task, completed=index + 1, block=f"line {op.line}: {text[:40]}", clock=f"machine {clock:6.1f} s")
+
+        outcome = runs.simulate(path, options, scatter, seed, progress)
+        if outcome.sim is not None:
+            bar.update(task, total=outcome.sim.completed, completed=outcome.sim.completed)
+    return outcome
+
+
+def _source_lines(path) -> list[str]:
+    try:
+        with open(path, encoding="utf-8", errors="replace") as handle:
+            return handle.read().splitlines()
+    except OSError:
+        return []
+
+
+def _render_outcome(outcome, verify: bool = False) -> None:
+    from rich.table import Table
+
+    console = _console()
+    sim = outcome.sim
+    if sim is None:
+        return
+    if sim.problem is not None:
+        console.print(
+            f"[bold red]machine stopped[/bold red] at line {sim.failed_op.line} ({sim.failed_op.kind}): "
+            f"{_escape(sim.problem.code)} {_escape(sim.problem.message)}", soft_wrap=True)
+    for line, text in sim.messages:
+        console.print(f"[cyan]message[/cyan] (line {line}): {_escape(text)}", soft_wrap=True)
+    for line, optional in sim.stops:
+        console.print(f"[yellow]{'optional stop' if optional else 'program stop'}[/yellow] at line {line}: passed (simulated)", soft_wrap=True)
+    table = Table(title=f"{outcome.compiled.path}: simulated run", title_justify="left")
+    for column in ("line", "segment", "target R (mm)", "formed R (mm)", "error", f"within ±{outcome.tolerance:g} %"):
+        table.add_column(column, justify="right" if column not in ("segment",) else "left")
+    for seg in outcome.segments:
+        target = "straight" if seg.target_radius == 0 else f"{seg.target_radius:.1f}"
+        formed = "straight" if seg.radius is None else f"{seg.radius:.2f}"
+        error = "—" if seg.error_pct is None else f"{seg.error_pct:+.3f} %"
+        verdict = "[green]yes[/green]" if seg.ok else "[red]NO[/red]"
+        table.add_row(str(seg.line), seg.kind, target, formed, error, verdict)
+    console.print(table)
+    edges = outcome.straight_edges()
+    console.print(f"cycle time      {sim.cycle_time:8.1f} s", soft_wrap=True)
+    if edges:
+        console.print(f"straight edges  leading {edges[0]:.1f} mm, trailing {edges[1]:.1f} mm", soft_wrap=True)
+    if outcome.yield_factor != 1.0:
+        console.print(f"piece yield     {outcome.yield_factor * 100:.2f} % of nominal (scatter)", soft_wrap=True)
+    if verify:
+        verdict = "[bold green]OK[/bold green]: every segment within" if outcome.ok else "[bold red]FAIL[/bold red]: not every segment within"
+        console.print(f"{verdict} ±{outcome.tolerance:g} % (TOLERANCE)", soft_wrap=True)
+
+
+_sim_options = [
+    click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout."),
+    click.option("--scatter", type=click.FloatRange(min=0, max=20), default=None, help="Piece-to-piece yield scatter, % (s.d.)."),
+    click.option("--seed", type=int, default=None, help="Seed for --scatter (default: a new piece each run)."),
+]
+
+
+def sim_options(func):
+    for option in reversed(_sim_options):
+        func = option(func)
+    return func
+
+
+@main.command()
+@click.argument("file", type=_file)
+@sim_options
+@click.option("--learn", is_flag=True, help="Record each rolled segment's measured radius into the program's curve.")
+@run_options
+def run(file, as_json, scatter, seed, learn, block_delete, max_iterations, curves):
+    """Run a program on the simulated machine (checked first: a bad program never runs)."""
+    from rbcnc import runs
+
+    options = _options(block_delete, max_iterations, curves)
+    outcome = _progress_run(file, options, scatter, seed, quiet=as_json)
+    if _compile_failed(outcome):
+        sys.exit(EXIT_ERRORS)
+    recorded = runs.learn(outcome, options) if learn and outcome.sim and outcome.sim.problem is None else None
+    if as_json:
+        data = outcome.to_json()
+        if learn:
+            data["learned"] = None if recorded is None else {
+                "curve": recorded.curve_path, "created": recorded.created,
+                "trials": [{"line": line, "d": feed, "R": radius} for line, feed, radius in recorded.trials],
+            }
+        _print_json(data)
     else:
-        click.echo(trace(result.ops), nl=False)
+        _render_outcome(outcome)
+        if recorded is not None:
+            verb = "created and recorded into" if recorded.created else "recorded into"
+            for line, feed, radius in recorded.trials:
+                click.echo(f"learned: line {line}: d {feed:.3f} mm -> R {radius:.2f} mm, {verb} {recorded.curve_path}")
+        elif learn:
+            click.echo("learned nothing: the program rolls no radius")
+    sys.exit(EXIT_OK if outcome.sim is not None and outcome.sim.problem is None else EXIT_ERRORS)
+
+
+@main.command()
+@click.argument("file", type=_file)
+@sim_options
+@click.option("--plot", "plot_file", type=click.Path(dir_okay=False), default=None, help="FILE.png or FILE.svg: the part over its target.")
+@run_options
+def verify(file, as_json, scatter, seed, plot_file, block_delete, max_iterations, curves):
+    """Compile, simulate and judge every segment against TOLERANCE (exit 0 when all are within)."""
+    from rbcnc import runs
+
+    outcome = runs.simulate(file, _options(block_delete, max_iterations, curves), scatter, seed)
+    if _compile_failed(outcome):
+        sys.exit(EXIT_ERRORS)
+    if plot_file and outcome.sim is not None and outcome.sim.part is not None:
+        try:
+            runs.plot_part(outcome, plot_file)
+        except (OSError, ValueError) as exc:
+            _fail(str(exc))
+    if as_json:
+        _print_json(outcome.to_json(with_ok=True))
+    else:
+        _render_outcome(outcome, verify=True)
+        if plot_file:
+            click.echo(f"wrote {plot_file}")
+    sys.exit(EXIT_OK if outcome.ok else EXIT_ERRORS)
+
+
+@main.command("dry-run")
+@click.argument("file", type=_file)
+@click.option("--json", "as_json", is_flag=True)
+@run_options
+def dry_run(file, as_json, block_delete, max_iterations, curves):
+    """The axis moves as a timeline (no forming), with the estimated cycle time."""
+    from rbcnc import report, runs
+
+    compiled, rows = runs.timeline(file, _options(block_delete, max_iterations, curves))
+    if compiled.diagnostics:
+        report.render_text([compiled], _console(stderr=True))
+    if compiled.errors:
+        sys.exit(EXIT_ERRORS)
+    total = sum(duration for _, duration in rows)
+    if as_json:
+        _print_json({"cycle_time_s": total, "moves": [
+            {**op.to_json(), "start_s": start, "duration_s": duration, "origin": op.origin}
+            for op, (start, duration) in zip(compiled.ops, rows)]})
+        return
+    from rich.table import Table
+
+    table = Table(title=f"{file}: dry run", title_justify="left")
+    for column in ("#", "start s", "dur s", "line", "op", "targets", "F", "what"):
+        table.add_column(column, justify="right" if column in ("#", "start s", "dur s", "line", "F") else "left")
+    for index, (op, (start, duration)) in enumerate(zip(compiled.ops, rows), 1):
+        targets = " ".join(f"{axis}={value:.3f}" for axis, value in op.axes)
+        if op.kind == "dwell":
+            targets = f"{op.seconds:g} s"
+        elif op.message:
+            targets = op.message
+        table.add_row(str(index), f"{start:.2f}", f"{duration:.2f}", str(op.line), op.kind, targets,
+                      "" if op.feed is None else f"{op.feed:g}", op.origin or "")
+    console = _console()
+    console.print(table)
+    console.print(f"estimated cycle time {total:.1f} s ({len(rows)} operations)", soft_wrap=True)
+
+
+@main.command()
+@click.argument("file", type=_file)
+@click.option("--radius", type=float, required=True, help="The radius measured on the part, mm.")
+@click.option("--line", "line_no", type=int, default=None, help="Line of the G72 it was measured on.")
+@click.option("--note", default=None)
+@run_options
+def record(file, radius, line_no, note, block_delete, max_iterations, curves):
+    """Record a radius measured on the real machine for the G72 at --line."""
+    from rbcnc import runs
+    from rbcnc.forming.materials import FormingError
+
+    try:
+        done = runs.record_measurement(file, radius, line_no, _options(block_delete, max_iterations, curves), note)
+    except (runs.RecordError, FormingError) as exc:
+        _fail(str(exc))
+    for line, feed, measured in done.trials:
+        verb = "created and recorded into" if done.created else "recorded into"
+        click.echo(f"line {line}: d {feed:.3f} mm -> R {measured:.2f} mm, {verb} {done.curve_path}")
 
 
 def _fail(message: str, code: int = EXIT_ERRORS):

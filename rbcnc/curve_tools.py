@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import os
 
-from rbcnc.forming.curve import Curve, Model, Trial, fit_powerlaw
+from rbcnc.forming.curve import Curve, Model, Trial, fit_powerlaw, prior_material
 from rbcnc.forming.materials import FormingError, Material, material
 from rbcnc.forming.prior import Prior
 from rbcnc.forming.sections import Section, parse_section, section
@@ -23,13 +23,7 @@ def section_of(curve: Curve) -> Section:
 
 
 def material_of(curve: Curve) -> Material:
-    data = curve.prior_data or {}
-    return material(
-        curve.material,
-        data.get("yield_mpa"),
-        data["modulus_mpa"] / 1000 if "modulus_mpa" in data else None,
-        data.get("hardening_mpa"),
-    )
+    return prior_material(curve, material(curve.material))
 
 
 def prior_for(machine: str, mat: Material, sec: Section, base_dir: str | None = None) -> Prior:

@@ -73,12 +73,12 @@ def test_github_annotations():
     proc = rbcnc("check", "--format", "github", BAD, WARN)
     lines = proc.stdout.splitlines()
     assert lines[0].startswith(f"::error file={BAD},line=2,col=1,title=E403::G5 is not a code")
-    assert any(line.startswith("::warning ") and "title=W501" in line for line in lines)
+    assert any(line.startswith("::warning ") and "title=W502" in line for line in lines)
 
 
 def test_block_delete_flag(tmp_path):
     program = tmp_path / "bd.rbp"
-    program.write_text("G0 Z1\n/G0 Z2\n")
+    program.write_text("M10\nG0 Z1\n/G0 Z2\n")
     assert "Z=2.000" in rbcnc("compile", program).stdout
     assert "Z=2.000" not in rbcnc("compile", "--block-delete", program).stdout
 

@@ -7,10 +7,15 @@ from rbcnc.interp.errors import BlockError
 from rbcnc.interp.expressions import binary, call_function
 
 
-def value_of(expr: str) -> float:
-    result = compile_source(f"G0 Z[{expr}]\n")
+def moves(source: str):
+    """The compiled moves of ``source``, clamped first (Z moves only when clamped)."""
+    result = compile_source("M10\n" + source)
     assert result.errors == 0, result.diagnostics
-    return result.ops[0].target("Z")
+    return result.ops[1:]
+
+
+def value_of(expr: str) -> float:
+    return moves(f"G0 Z[{expr}]\n")[0].target("Z")
 
 
 @pytest.mark.parametrize(
@@ -77,7 +82,7 @@ def test_trig_is_in_degrees():
 
 
 def test_numbered_parameters_default_to_zero_and_named_do_not():
-    assert compile_source("G0 Z#77\n").ops[0].target("Z") == 0
+    assert moves("G0 Z#77\n")[0].target("Z") == 0
     result = compile_source("G0 Z#<never>\n")
     assert [d.code for d in result.diagnostics] == ["E304"]
 
@@ -92,10 +97,9 @@ O<s> call [9]
 G0 Z#<x> X1=#<_seen>
 G0 Z#1
 """
-    result = compile_source(source)
-    assert result.errors == 0, result.diagnostics
-    assert result.ops[0].axes == (("Z", 1.0), ("X1", 9.0))
-    assert result.ops[1].target("Z") == 0  # #1 restored after the call
+    ops = moves(source)
+    assert ops[0].axes == (("Z", 1.0), ("X1", 9.0))
+    assert ops[1].target("Z") == 0  # #1 restored after the call
 
 
 def test_sub_cannot_read_the_callers_locals():

@@ -119,6 +119,22 @@ class Curve:
         return identity(self.machine, self.material, self.section)
 
 
+def prior_material(curve: Curve, fallback):
+    """The material the curve's prior is built with: the curve's own data when it
+    has them (its trials are corrections to that prior), else ``fallback``."""
+    from .materials import material
+
+    data = curve.prior_data
+    if not data:
+        return fallback
+    return material(
+        curve.material,
+        data.get("yield_mpa"),
+        data["modulus_mpa"] / 1000 if "modulus_mpa" in data else None,
+        data.get("hardening_mpa"),
+    )
+
+
 def identity(machine: str, material: str, section: dict) -> tuple:
     dims = tuple(sorted((str(k).upper(), float(v)) for k, v in section.items() if str(k).lower() != "kind"))
     return (machine.lower(), material.upper(), str(section.get("kind", "")).upper(), dims)

@@ -62,3 +62,9 @@ def min_loaded_radius(depth: float, rolls: RollGeometry) -> float:
     by_travel = loaded_radius(rolls.travel, depth, rolls)
     by_upper_roll = rolls.upper_diameter / 2 + depth / 2
     return max(by_travel, by_upper_roll)
+
+
+def contact_distance(d: float, rolls: RollGeometry) -> float:
+    """Horizontal distance from the pinch to the side-roll centre at feed ``d``:
+    how far an end must reach past the pinch for that roll to push on it."""
+    return rolls.x0 - d * math.sin(rolls.alpha)

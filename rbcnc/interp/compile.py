@@ -26,6 +26,9 @@ class Compiled:
     diagnostics: list[Diagnostic] = field(default_factory=list)
     program: Program | None = None
     setup: SetupState | None = None
+    explanations: dict = field(default_factory=dict)  # op index -> cycles.Explanation
+    segments: list = field(default_factory=list)  # cycles.Segment
+    curve: object = None  # curves.CurveChoice, when a cycle needed one
 
     @property
     def errors(self) -> int:
@@ -55,7 +58,12 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
             interp = interpret(program, options, base_dir)
             result.ops = interp.ops
             result.setup = interp.setup
+            result.explanations = interp.explanations
+            result.segments = interp.segments
+            result.curve = interp.curve
             result.diagnostics.extend(interp.diagnostics)
+            if not any(d.is_error for d in interp.diagnostics) and _needs_machine(interp):
+                result.diagnostics.extend(_safety(interp))
     except Exception as exc:  # a bug: report it as data, never a traceback
         where = traceback.extract_tb(exc.__traceback__)[-1]
         result.diagnostics.append(
@@ -72,6 +80,33 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
             gc.enable()
     result.diagnostics.sort(key=lambda d: (d.line, d.column))
     return result
+
+
+def _needs_machine(interp) -> bool:
+    """Limits need the machine profile: load it only for programs that move."""
+    return bool(interp.ops) and any(op.axes for op in interp.ops)
+
+
+def _safety(interp) -> list[Diagnostic]:
+    """The machine's limits and interlocks over the whole canon (machine/safety.py)."""
+    from rbcnc.machine.profile import ProfileError
+    from rbcnc.machine.safety import check_ops
+
+    try:
+        profile = interp.setup.machine
+    except ProfileError as exc:
+        return [Diagnostic("E505", 1, 1, str(exc))]
+    found = []
+    seen = set()
+    for op, problem in check_ops(interp.ops, profile, interp.setup.stock_length):
+        key = (op.line, problem.code, problem.message)
+        if key in seen:
+            continue
+        seen.add(key)
+        found.append(Diagnostic(problem.code, op.line, op.column, problem.message, problem.hint))
+        if len(found) >= 50:
+            break
+    return found
 
 
 def compile_file(path: str, options: Options | None = None) -> Compiled:

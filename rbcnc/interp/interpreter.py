@@ -33,6 +33,7 @@ MAX_DIAGNOSTICS = 200
 class Options:
     block_delete: bool = False
     max_iterations: int = 100_000
+    curves_dir: str | None = None  # the curve store (else RBCNC_CURVES, else curves/ beside the program)
 
 
 @dataclass(slots=True)
@@ -75,6 +76,11 @@ class Interpreter:
         self._prep: dict[int, WordsPrep] = {}
         self._budget = 10 * self.options.max_iterations
         self._main_loops: dict = {}
+        self.curve = None  # the CurveChoice, chosen at the first cycle that needs a radius
+        self.explanations: dict = {}  # op index -> cycles.Explanation
+        self.segments: list = []  # cycles.Segment, in program order
+        self.pc = 0
+        self.current_block: Block | None = None
 
     # ------------------------------------------------------------------ diagnostics
     def call_chain(self) -> tuple[CallSite, ...]:
@@ -119,6 +125,8 @@ class Interpreter:
         pc = 0
         while pc < count:
             block = blocks[pc]
+            self.pc = pc
+            self.current_block = block
             template = block.template
             if template.delete and block_delete:
                 pc += 1

@@ -122,6 +122,7 @@ def apply(state: SetupState, statement: Setup, value, line: int) -> None:
         full = path if os.path.isabs(path) else os.path.join(state.base_dir, path)
         if not os.path.isfile(full):
             raise BlockError("E508", head.col, f"curve file {path!r} does not exist", f"looked for {full}")
+        _check_curve(state, full, path, head.col)
         state.curve_path = full
     elif keyword == "TOLERANCE":
         _, positional = _fields(statement, value, ())
@@ -132,3 +133,27 @@ def apply(state: SetupState, statement: Setup, value, line: int) -> None:
             raise BlockError("E412", positional[0].col, f"TOLERANCE must be positive, not {tolerance:g}")
         state.tolerance = tolerance
     state.lines[keyword] = line
+
+
+def _check_curve(state: SetupState, full: str, shown: str, col: int) -> None:
+    """A CURVE file must read, and belong to this machine, material and section when they are known."""
+    from rbcnc.forming.curve import identity
+    from rbcnc.forming.store import describe, read_curve
+
+    try:
+        curve = read_curve(full)
+    except FormingError as exc:
+        raise BlockError("E508", col, str(exc).replace(full, shown)) from None
+    if state.material is None or state.section is None:
+        return  # checked again at the first cycle, when all three are known
+    try:
+        machine = state.machine.name
+    except ProfileError:
+        return
+    if curve.key() != identity(machine, state.material.name, state.section.to_json()):
+        raise BlockError(
+            "E508",
+            col,
+            f"curve {shown} belongs to {describe(curve)}",
+            f"this program bends {state.material.name} {state.section.describe()} on {machine}",
+        )

@@ -73,12 +73,17 @@ CODES: dict[str, tuple[str, str]] = {
     "E506": (ERROR, "unknown material"),
     "E507": (ERROR, "bad section"),
     "E508": (ERROR, "curve file cannot be used"),
+    "E510": (ERROR, "radius out of reach"),
     "E511": (ERROR, "margin below the machine's minimum"),
+    "E512": (ERROR, "rolling past the end of the stock"),
+    "E513": (ERROR, "travel or rate limit"),
+    "E514": (ERROR, "interlock"),
     # E9xx: the tool itself
     "E900": (ERROR, "internal error"),
     # Wxxx: warnings
     "W101": (WARNING, "duplicate sequence number"),
-    "W501": (WARNING, "cycle not compiled yet"),
+    "W502": (WARNING, "no curve: compiled with the physical prior"),
+    "W503": (WARNING, "segments overlap"),
 }
 
 

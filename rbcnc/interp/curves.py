@@ -1,0 +1,58 @@
+"""Which R–d curve a program compiles with (spec §4 CURVE).
+
+The CURVE statement's file; else the store's curve for this machine, material
+and section (``--curves DIR``, ``RBCNC_CURVES``, or ``curves/`` beside the
+program); else the physical prior, with warning W502.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from rbcnc.forming.curve import Curve, Model, identity, prior_material
+from rbcnc.forming.materials import FormingError
+from rbcnc.forming.prior import Prior
+from rbcnc.forming.store import describe, find_in_store, read_curve
+
+from .errors import BlockError
+
+
+@dataclass(slots=True)
+class CurveChoice:
+    model: Model
+    path: str | None  # None: the physical prior alone
+    source: str  # "CURVE statement", "store", "prior"
+
+    def describe(self) -> str:
+        return self.path if self.path else "physical prior (no curve file)"
+
+
+def store_folder(base_dir: str, curves_dir: str | None) -> str:
+    return curves_dir or os.environ.get("RBCNC_CURVES") or os.path.join(base_dir, "curves")
+
+
+def choose(setup, curves_dir: str | None, col: int) -> CurveChoice:
+    machine = setup.machine
+    section = setup.section
+    material = setup.material
+    want = identity(machine.name, material.name, section.to_json())
+    path, source = setup.curve_path, "CURVE statement"
+    if path is None:
+        path, source = find_in_store(store_folder(setup.base_dir, curves_dir), machine.name, material.name, section.to_json()), "store"
+    if path is None:
+        curve = Curve(machine.name, material.name, section.to_json())
+        return CurveChoice(Model(curve, Prior(machine.rolls, section, material)), None, "prior")
+    try:
+        curve = read_curve(path)
+        if curve.key() != want:
+            raise BlockError(
+                "E508",
+                col,
+                f"curve {path} belongs to {describe(curve)}",
+                f"this program bends {material.name} {section.describe()} on {machine.name}",
+            )
+        prior = Prior(machine.rolls, section, prior_material(curve, material))
+        return CurveChoice(Model(curve, prior), path, source)
+    except FormingError as exc:
+        raise BlockError("E508", col, str(exc)) from None

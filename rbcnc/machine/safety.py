@@ -1,0 +1,123 @@
+"""Limits and interlocks, checked in one place.
+
+`rbcnc check` runs every compiled operation through :class:`Monitor` (checking
+is running, stopped before motion) and the executors — the simulated machine
+and the drive link — run the same monitor on each operation before they move.
+
+- travel: every target within the axis' limits of the machine profile;
+- rate: a G1 no faster than Z's maximum rate, and side rolls that follow Z no
+  faster than theirs;
+- interlocks: Z moves only when clamped (lower roll closed, U = 0, and P at
+  least the feeding minimum); the lower roll never opens while a side roll is
+  loaded;
+- the stock: Z (the material coordinate at the pinch) stays on the profile.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rbcnc import canon
+from rbcnc.canon import Op
+
+from .profile import MachineProfile
+
+EPS = 1e-9
+
+
+@dataclass(frozen=True, slots=True)
+class Problem:
+    code: str  # E512 stock, E513 travel/rate, E514 interlock
+    message: str
+    hint: str | None = None
+    axis: str | None = None
+
+
+class Monitor:
+    """Follows the canon from the machine's start state and says what is unsafe."""
+
+    def __init__(self, profile: MachineProfile, stock_length: float | None = None) -> None:
+        self.profile = profile
+        self.stock_length = stock_length
+        self.position = {"Z": 0.0, "X1": 0.0, "X2": 0.0, "U": profile.open_position, "P": 0.0}
+
+    def clamped(self) -> bool:
+        return self.position["U"] <= EPS and self.position["P"] >= self.profile.feeding_minimum - EPS
+
+    def problems(self, op: Op) -> list[Problem]:
+        """What is wrong with ``op`` from the current state (does not apply it)."""
+        found: list[Problem] = []
+        profile = self.profile
+        pos = self.position
+        for axis, target in op.axes:
+            limits = profile.axes[axis]
+            if not limits.min - EPS <= target <= limits.max + EPS:
+                unit = "kN" if axis == "P" else "mm"
+                found.append(
+                    Problem("E513", f"{axis}={target:g} is past its travel ({limits.min:g} … {limits.max:g} {unit})", None, axis)
+                )
+        moves_z = op.target("Z") is not None and abs(op.target("Z") - pos["Z"]) > EPS
+        if moves_z:
+            if not self.clamped():
+                found.append(
+                    Problem(
+                        "E514",
+                        f"Z moves while the profile is not clamped (U={pos['U']:g} mm, P={pos['P']:g} kN)",
+                        f"clamp first: M10 (or G70), at least {profile.feeding_minimum:g} kN with the lower roll closed",
+                        "Z",
+                    )
+                )
+            if self.stock_length is not None:
+                z = op.target("Z")
+                if not -EPS <= z <= self.stock_length + EPS:
+                    found.append(
+                        Problem("E512", f"Z{z:g} rolls past the end of the stock (0 … {self.stock_length:g} mm)", None, "Z")
+                    )
+        if op.kind == canon.FEED and op.feed is not None:
+            z_rate = profile.axes["Z"].rate * 60
+            if op.feed > z_rate + EPS:
+                found.append(Problem("E513", f"F{op.feed:g} is faster than Z's maximum of {z_rate:g} mm/min", None, "Z"))
+            distance = abs((op.target("Z") if op.target("Z") is not None else pos["Z"]) - pos["Z"])
+            if distance > EPS:
+                seconds = distance / (min(op.feed, z_rate) / 60)
+                for side in ("X1", "X2"):
+                    target = op.target(side)
+                    if target is None:
+                        continue
+                    rate = abs(target - pos[side]) / seconds
+                    if rate > profile.axes[side].rate + EPS:
+                        found.append(
+                            Problem(
+                                "E513",
+                                f"{side} would have to move at {rate:.3g} mm/s to follow Z; its maximum is {profile.axes[side].rate:g} mm/s",
+                                "lower F or spread the taper over more Z",
+                                side,
+                            )
+                        )
+        opening = op.target("U") is not None and op.target("U") > pos["U"] + EPS
+        if opening and op.kind != canon.HOME:
+            loaded = [s for s in ("X1", "X2") if max(pos[s], op.target(s) or 0.0) > EPS]
+            if loaded:
+                found.append(
+                    Problem(
+                        "E514",
+                        f"the lower roll opens while {' and '.join(loaded)} {'is' if len(loaded) == 1 else 'are'} loaded",
+                        "bring the side rolls to 0 first (G28 does)",
+                        "U",
+                    )
+                )
+        return found
+
+    def apply(self, op: Op) -> None:
+        for axis, value in op.axes:
+            self.position[axis] = value
+
+
+def check_ops(ops: list[Op], profile: MachineProfile, stock_length: float | None) -> list[tuple[Op, Problem]]:
+    monitor = Monitor(profile, stock_length)
+    found = []
+    for op in ops:
+        for problem in monitor.problems(op):
+            found.append((op, problem))
+        monitor.apply(op)
+    return found

@@ -1,0 +1,271 @@
+"""The simulated machine: executes the canon, and forms the part.
+
+Motion: each axis follows a trapezoidal velocity profile (its rate and
+acceleration from the profile); a G0 moves every axis at its own rate and
+lasts as long as the slowest; a G1 moves Z at the feed and the side rolls
+with it, linearly in Z.  Limits and interlocks are checked before every
+operation by the same monitor that `rbcnc check` runs (machine/safety.py); an
+operation that fails stops the machine.
+
+Forming (docs/forming.md, "process model"): the profile is a line of material
+points, 1 mm apart, Z being the point at the pinch.  A point crossing the
+pinch takes the loaded curvature of the side roll on the exit side if that
+roll is engaged: the profile reaches past the roll's contact on that side, or
+the roll was raised under a clamped end with at least the machine's minimum
+margin (the four-roll pre-bend).  A point keeps the largest curvature it was
+given.  When the part leaves the machine each point springs back
+(rbcnc.forming.springback, with the piece's own yield when there is scatter);
+the shape is the integral of the curvature, and each segment's radius is a
+least-squares circle through its points, as a 3D scanner would measure it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from rbcnc import canon
+from rbcnc.canon import Op
+from rbcnc.forming.geometry import contact_distance, loaded_radius
+from rbcnc.forming.materials import Material
+from rbcnc.forming.sections import Section
+from rbcnc.forming.springback import bend, elastic_limit_curvature
+
+from .profile import MachineProfile
+from .safety import Monitor, Problem
+
+STRAIGHT_CURVATURE = 1e-5  # 1/mm: flatter than R 100 m counts as straight
+POINT_SPACING = 1.0  # mm
+
+
+def trapezoid_time(distance: float, rate: float, accel: float) -> float:
+    """Time to travel ``distance`` from rest to rest at most ``rate``, ``accel``."""
+    distance = abs(distance)
+    if distance <= 0:
+        return 0.0
+    if distance >= rate * rate / accel:
+        return distance / rate + rate / accel
+    return 2 * math.sqrt(distance / accel)
+
+
+@dataclass(slots=True)
+class Workpiece:
+    """What the forming simulation needs to know about the piece."""
+
+    length: float
+    section: Section
+    material: Material  # as delivered (scatter already applied)
+
+
+@dataclass(slots=True)
+class FormedPart:
+    s: object  # numpy arrays: material coordinate from the leading end, mm
+    loaded_curvature: object
+    curvature: object  # finished, after springback
+    x: object
+    y: object
+
+    def straight_edges(self) -> tuple[float, float]:
+        import numpy as np
+
+        bent = np.nonzero(self.curvature > STRAIGHT_CURVATURE)[0]
+        if len(bent) == 0:
+            return float(self.s[-1]), float(self.s[-1])
+        return float(self.s[bent[0]]), float(self.s[-1] - self.s[bent[-1]])
+
+    def bow(self, start: float, end: float) -> float:
+        """Largest distance of the points of start … end from their chord, mm."""
+        import numpy as np
+
+        mask = (self.s >= start) & (self.s <= end)
+        x, y = self.x[mask], self.y[mask]
+        if len(x) < 3:
+            return 0.0
+        dx, dy = x[-1] - x[0], y[-1] - y[0]
+        chord = math.hypot(dx, dy)
+        if chord == 0:
+            return 0.0
+        return float(np.max(np.abs((x - x[0]) * dy - (y - y[0]) * dx)) / chord)
+
+    def radius_between(self, start: float, end: float, trim: float = 0.05) -> float:
+        """Least-squares circle fit (Kåsa) to the points of start … end, its ends trimmed."""
+        import numpy as np
+
+        span = end - start
+        lo, hi = start + trim * span, end - trim * span
+        mask = (self.s >= lo) & (self.s <= hi)
+        x, y = self.x[mask], self.y[mask]
+        if len(x) < 3 or self.bow(lo, hi) < 1e-6:
+            return math.inf
+        xm, ym = x.mean(), y.mean()
+        u, v = x - xm, y - ym
+        design = np.column_stack([u, v, np.ones_like(u)])
+        rhs = -(u * u + v * v)
+        (d, e, f), *_ = np.linalg.lstsq(design, rhs, rcond=None)
+        radius_sq = d * d / 4 + e * e / 4 - f
+        if radius_sq <= 0 or not math.isfinite(radius_sq):
+            return math.inf
+        radius = math.sqrt(radius_sq)
+        # a near-straight stretch: the fit is a radius far beyond the points' reach
+        return math.inf if radius > 1e7 else radius
+
+
+@dataclass(slots=True)
+class SimResult:
+    cycle_time: float = 0.0
+    durations: list[float] = field(default_factory=list)
+    completed: int = 0  # operations done
+    problem: Problem | None = None
+    failed_op: Op | None = None
+    part: FormedPart | None = None
+    messages: list[tuple[int, str]] = field(default_factory=list)
+    stops: list[tuple[int, bool]] = field(default_factory=list)  # (line, optional)
+
+
+def op_duration(op: Op, position: dict, profile: MachineProfile) -> float:
+    axes = profile.axes
+    if op.kind == canon.DWELL:
+        return op.seconds or 0.0
+    if op.kind == canon.FEED:
+        z_from = position["Z"]
+        z_to = op.target("Z")
+        distance = abs(z_to - z_from) if z_to is not None else 0.0
+        z_limits = axes["Z"]
+        rate = min((op.feed or z_limits.rate * 60) / 60, z_limits.rate)
+        seconds = trapezoid_time(distance, rate, z_limits.accel)
+        for side in ("X1", "X2"):
+            target = op.target(side)
+            if target is not None:
+                seconds = max(seconds, trapezoid_time(target - position[side], axes[side].rate, axes[side].accel))
+        return seconds
+    if op.kind == canon.HOME:  # side rolls first, then the lower roll and the clamp
+        rolls = max(trapezoid_time(position[s], axes[s].rate, axes[s].accel) for s in ("X1", "X2"))
+        rest = max(
+            trapezoid_time((op.target(a) or 0.0) - position[a], axes[a].rate, axes[a].accel) for a in ("U", "P")
+        )
+        return rolls + rest
+    return max(
+        (trapezoid_time(value - position[axis], axes[axis].rate, axes[axis].accel) for axis, value in op.axes),
+        default=0.0,
+    )
+
+
+class SimulatedMachine:
+    def __init__(self, profile: MachineProfile, workpiece: Workpiece | None = None) -> None:
+        self.profile = profile
+        self.workpiece = workpiece
+        self.monitor = Monitor(profile, workpiece.length if workpiece else None)
+        self._forming = _Forming(profile, workpiece) if workpiece is not None else None
+
+    @property
+    def position(self) -> dict:
+        return self.monitor.position
+
+    def run(self, ops: list[Op], progress=None) -> SimResult:
+        """Execute ``ops``; ``progress(index, op, elapsed_s)`` is told after each."""
+        result = SimResult()
+        for index, op in enumerate(ops):
+            problems = self.monitor.problems(op)
+            if problems:
+                result.problem, result.failed_op = problems[0], op
+                break
+            seconds = op_duration(op, self.position, self.profile)
+            if self._forming is not None:
+                self._forming.follow(op, self.position, self.monitor.clamped())
+            self.monitor.apply(op)
+            result.durations.append(seconds)
+            result.cycle_time += seconds
+            result.completed = index + 1
+            if op.kind == canon.MESSAGE:
+                result.messages.append((op.line, op.message or ""))
+            elif op.kind == canon.STOP:
+                result.stops.append((op.line, op.optional))
+            if progress is not None:
+                progress(index, op, result.cycle_time)
+            if op.kind == canon.END:
+                break
+        if self._forming is not None:
+            result.part = self._forming.part()
+        return result
+
+
+class _Forming:
+    """The material points of the profile and what the rolls did to them."""
+
+    def __init__(self, profile: MachineProfile, piece: Workpiece) -> None:
+        import numpy as np
+
+        self.np = np
+        self.profile = profile
+        self.piece = piece
+        self.rolls = profile.rolls
+        count = max(3, int(round(piece.length / POINT_SPACING)) + 1)
+        self.s = np.linspace(0.0, piece.length, count)
+        self.kappa = np.zeros(count)
+        self.prebend = {"X1": False, "X2": False}
+
+    def _overhang(self, side: str, z):
+        # the leading end E1 is on the X2 side: the profile to the right of the pinch is 0 … Z
+        return z if side == "X2" else self.piece.length - z
+
+    def follow(self, op: Op, position: dict, clamped: bool) -> None:
+        np = self.np
+        z_to = op.target("Z")
+        z_from = position["Z"]
+        for side in ("X1", "X2"):
+            target = op.target(side)
+            if target is None:
+                continue
+            if target <= 0:
+                self.prebend[side] = False
+            elif target > position[side] and (z_to is None or z_to == z_from):
+                overhang = self._overhang(side, z_from)
+                reach = contact_distance(target, self.rolls)
+                if clamped and self.profile.min_margin - 1e-6 <= overhang < reach:
+                    self.prebend[side] = True  # raised under a clamped end: the four-roll pre-bend
+        if z_to is None or z_to == z_from:
+            return
+        forward = z_to > z_from
+        side = "X2" if forward else "X1"
+        d_from = position[side]
+        d_to = op.target(side) if op.target(side) is not None else d_from
+        low, high = min(z_from, z_to), max(z_from, z_to)
+        mask = (self.s >= low) & (self.s <= high)
+        if not mask.any():
+            return
+        s = self.s[mask]
+        feed = d_from + (d_to - d_from) * (s - z_from) / (z_to - z_from)
+        overhang = self._overhang(side, s)
+        reach = self.rolls.x0 - feed * math.sin(self.rolls.alpha)
+        engaged = (feed > 0) & ((overhang >= reach) | self.prebend[side])
+        if not engaged.any():
+            return
+        a = self.rolls.alpha
+        c = self.piece.section.depth / 2 + self.rolls.side_diameter / 2
+        safe = np.where(feed > 0, feed, 1.0)
+        radius = (self.rolls.x0**2 - 2 * self.rolls.x0 * safe * math.sin(a) + safe * safe) / (2 * safe * math.cos(a)) - c
+        curvature = np.where(engaged, 1.0 / radius, 0.0)
+        current = self.kappa[mask]
+        self.kappa[mask] = np.maximum(current, curvature)
+        if (overhang >= reach).all():
+            self.prebend[side] = False
+
+    def part(self) -> FormedPart:
+        np = self.np
+        section, material = self.piece.section, self.piece.material
+        elastic = elastic_limit_curvature(section, material)
+        values, where = np.unique(self.kappa, return_inverse=True)
+        if len(values) <= 400:  # few distinct curvatures (the usual part): each exactly
+            finished = np.array([bend(section, material, k).finished_curvature if k > elastic else 0.0 for k in values])
+            springback = finished[where]
+        else:  # tapers: a fine table, linear between its points
+            top = max(float(values[-1]), 1 / loaded_radius(self.rolls.travel, section.depth, self.rolls)) * 1.01
+            grid = np.geomspace(elastic, max(top, elastic * 1.01), 600)
+            finished = np.array([bend(section, material, k).finished_curvature for k in grid])
+            springback = np.interp(self.kappa, grid, finished, left=0.0)
+        springback[self.kappa <= elastic] = 0.0
+        ds = np.diff(self.s)
+        theta = np.concatenate([[0.0], np.cumsum((springback[1:] + springback[:-1]) / 2 * ds)])
+        x = np.concatenate([[0.0], np.cumsum((np.cos(theta[1:]) + np.cos(theta[:-1])) / 2 * ds)])
+        y = np.concatenate([[0.0], np.cumsum((np.sin(theta[1:]) + np.sin(theta[:-1])) / 2 * ds)])
+        return FormedPart(self.s, self.kappa.copy(), springback, x, y)

@@ -1,0 +1,275 @@
+"""What `rbcnc run`, `dry-run`, `verify` and `record` do: compile, execute on
+the simulated machine, judge the formed part, and close the adaptive loop.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+from dataclasses import dataclass, field, replace
+
+from rbcnc.interp.compile import Compiled, compile_file
+from rbcnc.interp.interpreter import Options
+from rbcnc.machine.sim import SimResult, SimulatedMachine, Workpiece, op_duration
+
+STRAIGHT_SAGITTA = 1.0  # mm: an R0 segment is straight when it bows less than this
+
+
+@dataclass(slots=True)
+class SegmentResult:
+    line: int
+    kind: str
+    target_radius: float
+    radius: float | None  # None: straight (no measurable curvature)
+    error_pct: float | None
+    ok: bool
+    start: float
+    end: float
+    feed: float | None
+
+    def to_json(self) -> dict:
+        return {
+            "line": self.line,
+            "kind": self.kind,
+            "target_radius": self.target_radius,
+            "radius": self.radius,
+            "error_pct": self.error_pct,
+            "ok": self.ok,
+            "from_mm": self.start,
+            "to_mm": self.end,
+            "feed": self.feed,
+        }
+
+
+@dataclass(slots=True)
+class RunOutcome:
+    compiled: Compiled
+    sim: SimResult | None = None
+    segments: list[SegmentResult] = field(default_factory=list)
+    tolerance: float = 1.0
+    yield_factor: float = 1.0
+
+    @property
+    def ok(self) -> bool:
+        return self.sim is not None and self.sim.problem is None and all(s.ok for s in self.segments)
+
+    def straight_edges(self) -> tuple[float, float] | None:
+        if self.sim is None or self.sim.part is None:
+            return None
+        return self.sim.part.straight_edges()
+
+    def to_json(self, with_ok: bool = False) -> dict:
+        edges = self.straight_edges()
+        data = {
+            "cycle_time_s": self.sim.cycle_time if self.sim else None,
+            "segments": [s.to_json() for s in self.segments],
+            "straight_edges": {"leading": edges[0], "trailing": edges[1]} if edges else None,
+            "tolerance_pct": self.tolerance,
+        }
+        if self.sim is not None and self.sim.problem is not None:
+            data["stopped"] = {"line": self.sim.failed_op.line, "code": self.sim.problem.code, "message": self.sim.problem.message}
+        if with_ok:
+            data["ok"] = self.ok
+        return data
+
+
+def _workpiece(compiled: Compiled, scatter_pct: float | None, seed: int | None) -> tuple[Workpiece | None, float]:
+    setup = compiled.setup
+    if setup is None or setup.material is None or setup.section is None or setup.stock_length is None:
+        return None, 1.0
+    material = setup.material
+    factor = 1.0
+    if scatter_pct:
+        factor = 1.0 + scatter_pct / 100.0 * random.Random(seed).gauss(0.0, 1.0)
+        material = replace(material, yield_stress=material.yield_stress * factor)
+    return Workpiece(setup.stock_length, setup.section, material), factor
+
+
+def simulate(path: str, options: Options | None = None, scatter_pct: float | None = None, seed: int | None = None,
+             progress=None) -> RunOutcome:
+    """Compile; if it passes the checker, run on the simulated machine and measure the part."""
+    compiled = compile_file(path, options)
+    outcome = RunOutcome(compiled)
+    if compiled.errors or compiled.setup is None:
+        return outcome
+    outcome.tolerance = compiled.setup.tolerance
+    if not compiled.ops:
+        outcome.sim = SimResult()
+        return outcome
+    piece, outcome.yield_factor = _workpiece(compiled, scatter_pct, seed)
+    machine = SimulatedMachine(compiled.setup.machine, piece)
+    outcome.sim = machine.run(compiled.ops, progress)
+    part = outcome.sim.part
+    if part is not None and outcome.sim.problem is None:
+        for segment in compiled.segments:
+            outcome.segments.append(judge(segment, part, outcome.tolerance))
+    return outcome
+
+
+def judge(segment, part, tolerance: float) -> SegmentResult:
+    measured = part.radius_between(segment.start, segment.end)
+    if segment.target_radius == 0:
+        sagitta = part.bow(segment.start, segment.end)
+        return SegmentResult(segment.line, segment.kind, 0.0, None if math.isinf(measured) else measured, None,
+                             sagitta <= STRAIGHT_SAGITTA, segment.start, segment.end, segment.feed)
+    if math.isinf(measured):
+        return SegmentResult(segment.line, segment.kind, segment.target_radius, None, None, False, segment.start,
+                             segment.end, segment.feed)
+    error = 100.0 * (measured - segment.target_radius) / segment.target_radius
+    return SegmentResult(segment.line, segment.kind, segment.target_radius, measured, error, abs(error) <= tolerance,
+                         segment.start, segment.end, segment.feed)
+
+
+def timeline(path: str, options: Options | None = None) -> tuple[Compiled, list[tuple[float, float]]]:
+    """(start, duration) of every operation, from the machine's kinematics (no forming)."""
+    compiled = compile_file(path, options)
+    if compiled.errors or compiled.setup is None or not compiled.ops:
+        return compiled, []
+    from rbcnc.machine.safety import Monitor
+
+    monitor = Monitor(compiled.setup.machine, compiled.setup.stock_length)
+    rows = []
+    clock = 0.0
+    for op in compiled.ops:
+        seconds = op_duration(op, monitor.position, compiled.setup.machine)
+        rows.append((clock, seconds))
+        clock += seconds
+        monitor.apply(op)
+    return compiled, rows
+
+
+@dataclass(slots=True)
+class Recorded:
+    curve_path: str
+    created: bool
+    trials: list[tuple[int, float, float]]  # (line, feed, radius)
+
+
+def _curve_target(compiled: Compiled, options: Options | None) -> tuple[str, bool]:
+    """The curve file the program compiled with; a new store curve if it used the prior."""
+    from rbcnc.forming.curve import Curve
+    from rbcnc.forming.store import create_curve, store_name
+    from rbcnc.interp.curves import store_folder
+
+    choice = compiled.curve
+    if choice is not None and choice.path is not None:
+        return choice.path, False
+    setup = compiled.setup
+    folder = store_folder(setup.base_dir, options.curves_dir if options else None)
+    os.makedirs(folder, exist_ok=True)
+    section = setup.section.to_json()
+    path = os.path.join(folder, store_name(setup.machine.name, setup.material.name, section))
+    if not os.path.exists(path):
+        material = setup.material
+        prior = {"modulus_mpa": material.modulus, "yield_mpa": material.yield_stress, "hardening_mpa": material.hardening}
+        create_curve(path, Curve(setup.machine.name, material.name, section, "default", [], prior))
+        return path, True
+    return path, False
+
+
+def learn(outcome: RunOutcome, options: Options | None = None) -> Recorded | None:
+    """Record each rolled segment's measured radius with the feed that made it (the paper's Fig. 20)."""
+    from rbcnc.forming.curve import Trial
+    from rbcnc.forming.store import now_iso, record_trial
+
+    rolled = [s for s in outcome.segments if s.kind == "G72" and s.target_radius > 0 and s.radius and s.feed]
+    if not rolled:
+        return None
+    path, created = _curve_target(outcome.compiled, options)
+    program = os.path.basename(outcome.compiled.path)
+    done = []
+    for segment in rolled:
+        record_trial(path, Trial(segment.feed, segment.radius, now_iso(), program, f"simulated, line {segment.line}"))
+        done.append((segment.line, segment.feed, segment.radius))
+    return Recorded(path, created, done)
+
+
+class RecordError(ValueError):
+    """A measurement that cannot be recorded (the message says why)."""
+
+
+def record_measurement(path: str, radius: float, line: int | None = None, options: Options | None = None,
+                       note: str | None = None) -> Recorded:
+    """A radius measured on the real machine, for the G72 at ``line``: the feed
+    comes from compiling the program as it was run."""
+    from rbcnc.forming.curve import Trial
+    from rbcnc.forming.store import now_iso, record_trial
+
+    compiled = compile_file(path, options)
+    if compiled.errors:
+        raise RecordError(f"{path} does not pass the checker; fix it first (rbcnc check)")
+    rolled = [s for s in compiled.segments if s.kind == "G72" and s.target_radius > 0]
+    if line is not None:
+        rolled = [s for s in rolled if s.line == line]
+        if not rolled:
+            lines = ", ".join(str(s.line) for s in compiled.segments if s.kind == "G72" and s.target_radius > 0)
+            raise RecordError(f"no G72 with a radius at line {line} of {path}" + (f"; the G72 lines are {lines}" if lines else ""))
+    elif len(rolled) != 1:
+        lines = ", ".join(str(s.line) for s in rolled)
+        raise RecordError(f"{path} has {len(rolled)} G72 segments ({lines or 'none'}); say which with --line")
+    if not radius > 0 or not math.isfinite(radius):
+        raise RecordError(f"a measured radius must be positive, not {radius:g}")
+    segment = rolled[0]
+    target, created = _curve_target(compiled, options)
+    record_trial(target, Trial(segment.feed, radius, now_iso(), os.path.basename(path), note))
+    return Recorded(target, created, [(segment.line, segment.feed, radius)])
+
+
+def plot_part(outcome: RunOutcome, out: str) -> str:
+    """The formed part over the target contour, and the curvature along the length."""
+    import tempfile
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    part = outcome.sim.part
+    target_curvature = np.zeros_like(part.s)
+    for segment in outcome.compiled.segments:
+        if segment.target_radius > 0:
+            mask = (part.s >= segment.start) & (part.s <= segment.end)
+            target_curvature[mask] = 1.0 / segment.target_radius
+    ds = np.diff(part.s)
+    theta = np.concatenate([[0.0], np.cumsum((target_curvature[1:] + target_curvature[:-1]) / 2 * ds)])
+    tx = np.concatenate([[0.0], np.cumsum((np.cos(theta[1:]) + np.cos(theta[:-1])) / 2 * ds)])
+    ty = np.concatenate([[0.0], np.cumsum((np.sin(theta[1:]) + np.sin(theta[:-1])) / 2 * ds)])
+    fig, (ax_shape, ax_curv) = plt.subplots(2, 1, figsize=(10, 8))
+    ax_shape.plot(tx, ty, "--", color="grey", label="target contour")
+    ax_shape.plot(part.x, part.y, "-", color="C0", label="formed part (simulated)")
+    ax_shape.set_aspect("equal", adjustable="datalim")
+    ax_shape.set_xlabel("x (mm)")
+    ax_shape.set_ylabel("y (mm)")
+    verdict = "within" if outcome.ok else "NOT within"
+    ax_shape.set_title(f"{os.path.basename(outcome.compiled.path)}: {verdict} ±{outcome.tolerance:g} %")
+    ax_shape.legend()
+    ax_shape.grid(True, alpha=0.3)
+    ax_curv.plot(part.s, target_curvature * 1000, "--", color="grey", label="target")
+    ax_curv.plot(part.s, part.curvature * 1000, "-", color="C0", label="finished (after springback)")
+    ax_curv.plot(part.s, part.loaded_curvature * 1000, ":", color="C1", label="loaded")
+    for segment in outcome.segments:
+        label = "straight" if segment.target_radius == 0 else (
+            f"R{segment.radius:.1f} ({segment.error_pct:+.2f} %)" if segment.radius else "springs back")
+        ax_curv.annotate(label, ((segment.start + segment.end) / 2, 1000 / segment.target_radius if segment.target_radius else 0),
+                         textcoords="offset points", xytext=(0, 8), ha="center", fontsize=8)
+    ax_curv.set_xlabel("along the profile from the leading end (mm)")
+    ax_curv.set_ylabel("curvature (1/m)")
+    ax_curv.legend()
+    ax_curv.grid(True, alpha=0.3)
+    fig.tight_layout()
+    ext = os.path.splitext(out)[1].lower().lstrip(".")
+    if ext not in ("png", "svg"):
+        plt.close(fig)
+        raise ValueError(f"plot file must end in .png or .svg, not {out!r}")
+    handle = tempfile.NamedTemporaryFile(dir=os.path.dirname(os.path.abspath(out)), prefix=".~", suffix="." + ext, delete=False)
+    handle.close()
+    try:
+        fig.savefig(handle.name, format=ext, dpi=110)
+        os.replace(handle.name, out)
+    finally:
+        plt.close(fig)
+        if os.path.exists(handle.name):
+            os.unlink(handle.name)
+    return out
