@@ -1,0 +1,168 @@
+"""The simulated machine: kinematics, run-time interlocks, and the formed part."""
+
+import json
+import math
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+from rbcnc import canon
+from rbcnc.canon import Op
+from rbcnc.forming.geometry import contact_distance
+from rbcnc.interp.compile import compile_source
+from rbcnc.machine.profile import load_profile
+from rbcnc.machine.sim import SimulatedMachine, trapezoid_time
+from rbcnc.runs import simulate
+
+PROGRAMS = pathlib.Path(__file__).parent.parent / "programs"
+PROFILE = load_profile()
+HEAD = 'MATERIAL "6063-T5"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH=1300\nTOLERANCE 0.5\n'
+
+
+def test_trapezoid_and_triangle_profiles():
+    assert trapezoid_time(100, 100, 200) == pytest.approx(1.5)  # cruise: d/v + v/a
+    assert trapezoid_time(10, 100, 200) == pytest.approx(2 * math.sqrt(10 / 200))  # never reaches v
+    assert trapezoid_time(0, 1, 1) == 0
+
+
+def test_cycle_time_of_simple_moves():
+    result = compile_source("M10 P5\nG0 Z100\nG1 Z160 F600\nG4 P2\n")
+    machine = SimulatedMachine(PROFILE)
+    run = machine.run(result.ops)
+    clamp = max(trapezoid_time(20, 20, 100), trapezoid_time(5, 10, 50))  # U closes 20 mm, P to 5 kN
+    expected = clamp + trapezoid_time(100, 100, 200) + trapezoid_time(60, 10, 200) + 2.0
+    assert run.cycle_time == pytest.approx(expected)
+    assert run.problem is None and run.completed == len(result.ops)
+
+
+def test_the_machine_refuses_an_unsafe_operation_and_stops():
+    ops = [
+        Op(canon.FEED, 1, axes=(("Z", 50.0),), feed=1000.0),  # not clamped
+        Op(canon.RAPID, 2, axes=(("X1", 5.0),)),
+    ]
+    run = SimulatedMachine(PROFILE).run(ops)
+    assert run.completed == 0 and run.problem.code == "E514" and run.failed_op is ops[0]
+    travel = SimulatedMachine(PROFILE).run([Op(canon.RAPID, 3, axes=(("X2", 61.0),))])
+    assert travel.problem.code == "E513" and "X2" in travel.problem.message
+
+
+def test_z_frame_forms_to_its_radius_with_the_margins_as_straight_edges():
+    outcome = simulate(str(PROGRAMS / "z-frame.rbp"))
+    assert outcome.ok
+    assert [s.kind for s in outcome.segments] == ["G71 E1", "G72", "G71 E2"]
+    for segment in outcome.segments:
+        assert segment.radius == pytest.approx(1000, rel=1e-5)
+    assert outcome.straight_edges() == pytest.approx((60.0, 60.0), abs=1.0)  # the machine's minimum margin
+    assert 60 < outcome.sim.cycle_time < 200
+
+
+def test_without_a_pre_bend_the_starting_end_stays_straight_for_the_rolls_reach():
+    source = HEAD + "G70\nG0 Z10\nG72 R1000\nM11\nG28\n"
+    result = compile_source(source, "plain.rbp")
+    assert result.errors == 0, result.diagnostics
+    import tempfile
+
+    with tempfile.NamedTemporaryFile("w", suffix=".rbp", delete=False) as handle:
+        handle.write(source)
+    outcome = simulate(handle.name)
+    leading, trailing = outcome.straight_edges()
+    feed = outcome.segments[0].feed
+    reach = contact_distance(feed, PROFILE.rolls)
+    assert leading == pytest.approx(reach, abs=2)  # the end had to reach the side roll first
+    assert trailing == pytest.approx(60, abs=1)  # rolled toward: to the margin
+
+
+def test_scatter_moves_the_radius_reproducibly():
+    path = str(PROGRAMS / "z-frame.rbp")
+    a = simulate(path, scatter_pct=3, seed=7)
+    b = simulate(path, scatter_pct=3, seed=7)
+    c = simulate(path, scatter_pct=3, seed=8)
+    assert a.segments[1].radius == b.segments[1].radius != c.segments[1].radius
+    assert a.yield_factor != 1.0
+    # more yield: more springback, a larger radius
+    assert (a.segments[1].radius - 1000) * (a.yield_factor - 1) > 0
+
+
+@pytest.mark.parametrize("program", sorted(PROGRAMS.glob("*.rbp")), ids=lambda p: p.name)
+def test_every_example_program_verifies(program):
+    outcome = simulate(str(program))
+    assert outcome.compiled.errors == 0
+    assert outcome.ok, [s.to_json() for s in outcome.segments]
+
+
+def rbcnc(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "rbcnc.cli", *map(str, args)], capture_output=True, text=True,
+                          timeout=120, cwd=cwd)
+
+
+def test_run_json_and_dry_run_agree(tmp_path):
+    program = PROGRAMS / "z-frame.rbp"
+    run = rbcnc("run", "--json", "--curves", tmp_path, program)
+    assert run.returncode == 0, run.stderr
+    data = json.loads(run.stdout)
+    assert set(data) >= {"cycle_time_s", "segments", "straight_edges"}
+    assert set(data["segments"][0]) >= {"line", "target_radius", "radius", "error_pct"}
+    assert data["straight_edges"] == {"leading": pytest.approx(60, abs=1), "trailing": pytest.approx(60, abs=1)}
+    dry = json.loads(rbcnc("dry-run", "--json", "--curves", tmp_path, program).stdout)
+    assert dry["cycle_time_s"] == pytest.approx(data["cycle_time_s"])
+    assert len(dry["moves"]) == 20 and dry["moves"][1]["origin"].startswith("G70")
+    table = rbcnc("dry-run", "--curves", tmp_path, program)
+    assert "estimated cycle time" in table.stdout and table.returncode == 0
+
+
+def test_verify_fails_when_the_curve_is_wrong(tmp_path):
+    curve = tmp_path / "wrong.yaml"
+    curve.write_text(
+        "rbcnc-curve: 1\nmachine: jing2023\nmaterial: 6063-T5\nsection: {kind: Z, H: 40, B: 20, T: 2}\n"
+        "trials:\n  - {d: 20.2, R: 1000}\n"  # 5 % more feed than the machine needs
+    )
+    program = tmp_path / "p.rbp"
+    program.write_text(HEAD + 'CURVE "wrong.yaml"\nG70\nG71 E1 R1000\nG72 R1000 Q2\nG71 E2 R1000\nM11\nG28\n')
+    proc = rbcnc("verify", "--json", program)
+    assert proc.returncode == 1
+    data = json.loads(proc.stdout)
+    assert data["ok"] is False and all(s["error_pct"] < -0.5 for s in data["segments"])
+    plot = tmp_path / "part.png"
+    proc = rbcnc("verify", "--plot", plot, program)
+    assert proc.returncode == 1 and plot.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_program_that_fails_its_check_does_not_run(tmp_path):
+    program = tmp_path / "bad.rbp"
+    program.write_text(HEAD + "G70\nG72 R50\n")
+    proc = rbcnc("run", "--json", program)
+    assert proc.returncode == 1 and proc.stdout == "" and "E510" in proc.stderr
+
+
+def test_learning_loop_on_the_simulator(tmp_path):
+    program = tmp_path / "z.rbp"
+    program.write_text((PROGRAMS / "z-frame.rbp").read_text())
+    for seed in (1, 2, 3):
+        proc = rbcnc("run", "--learn", "--json", "--scatter", "1", "--seed", seed, program)
+        assert proc.returncode == 0, proc.stderr
+        learned = json.loads(proc.stdout)["learned"]
+        assert learned["created"] == (seed == 1)
+    curve = pathlib.Path(learned["curve"])
+    assert curve.parent == tmp_path / "curves"
+    shown = json.loads(rbcnc("curve", "show", "--json", curve).stdout)
+    assert len(shown["trials"]) == 3 and shown["fit"]["regime"] == "fit"
+    explain = rbcnc("compile", "--explain", program).stdout
+    assert "[fit]" in explain and str(curve) in explain
+    assert rbcnc("verify", program).returncode == 0
+
+
+def test_record_a_measurement_from_the_real_machine(tmp_path):
+    program = tmp_path / "three.rbp"
+    program.write_text((PROGRAMS / "three-radius-frame.rbp").read_text())
+    ambiguous = rbcnc("record", program, "--radius", "1510")
+    assert ambiguous.returncode == 1 and "--line" in ambiguous.stderr
+    wrong = rbcnc("record", program, "--radius", "1510", "--line", "3")
+    assert wrong.returncode == 1 and "the G72 lines are 13, 14, 15" in wrong.stderr
+    feed = [s for s in simulate(str(program)).compiled.segments if s.line == 14][0].feed  # as it was run
+    done = rbcnc("record", program, "--radius", "1510", "--line", "14", "--note", "tape")
+    assert done.returncode == 0, done.stderr
+    curve = next((tmp_path / "curves").glob("*.yaml"))
+    trial = json.loads(rbcnc("curve", "show", "--json", curve).stdout)["trials"][0]
+    assert trial["R"] == 1510 and trial["d"] == pytest.approx(feed, abs=1e-6) and trial["note"] == "tape"
