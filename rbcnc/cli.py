@@ -228,12 +228,18 @@ def sim_options(func):
 @click.argument("file", type=_file)
 @sim_options
 @click.option("--learn", is_flag=True, help="Record each rolled segment's measured radius into the program's curve.")
+@click.option("--link", "link_url", default=None, metavar="modbus://HOST:PORT[/UNIT]", help="Run on real drives instead.")
+@click.option("--journal", "journal_path", type=click.Path(dir_okay=False), default=None,
+              help="With --link: the journal (default: PROGRAM.journal.jsonl beside the program).")
 @run_options
-def run(file, as_json, scatter, seed, learn, block_delete, max_iterations, curves):
-    """Run a program on the simulated machine (checked first: a bad program never runs)."""
+def run(file, as_json, scatter, seed, learn, link_url, journal_path, block_delete, max_iterations, curves):
+    """Run a program on the simulated machine, or on drives with --link (checked first: a bad program never runs)."""
     from rbcnc import runs
 
     options = _options(block_delete, max_iterations, curves)
+    if link_url is not None:
+        _run_on_link(file, link_url, journal_path, options, as_json)
+        return
     outcome = _progress_run(file, options, scatter, seed, quiet=as_json)
     if _compile_failed(outcome):
         sys.exit(EXIT_ERRORS)
@@ -338,6 +344,94 @@ def record(file, radius, line_no, note, block_delete, max_iterations, curves):
     for line, feed, measured in done.trials:
         verb = "created and recorded into" if done.created else "recorded into"
         click.echo(f"line {line}: d {feed:.3f} mm -> R {measured:.2f} mm, {verb} {done.curve_path}")
+
+
+def _run_on_link(file, url, journal_path, options, as_json) -> None:
+    import os
+
+    from rbcnc import report
+    from rbcnc.interp.compile import compile_file
+    from rbcnc.machine.link.client import DriveLink, Journal, LinkError, parse_url
+
+    try:
+        endpoint = parse_url(url)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--link") from None
+    compiled = compile_file(file, options)
+    if compiled.diagnostics:
+        report.render_text([compiled], _console(stderr=True))
+    if compiled.errors:  # nothing is sent, no connection is opened
+        _fail(f"{file} does not pass the checker: nothing was sent to the drives")
+    if journal_path is None:
+        stem = os.path.splitext(os.path.abspath(file))[0]
+        journal_path = stem + ".journal.jsonl"
+    console = _console(stderr=True)
+    lines = _source_lines(file)
+    journal = Journal(journal_path)
+    link = DriveLink(compiled.setup.machine, endpoint, journal, interactive=sys.stdin.isatty() and not as_json,
+                     confirm=lambda: click.confirm("continue?", default=True),
+                     say=lambda text: console.print(_escape(text), soft_wrap=True))
+    started = __import__("time").monotonic()
+    try:
+        if as_json:
+            link.run(compiled.ops)
+        else:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            with Progress(TextColumn("[bold]{task.fields[block]}"), BarColumn(), TextColumn("{task.completed}/{task.total} ops"),
+                          TimeElapsedColumn(), console=console) as bar:
+                task = bar.add_task("link", total=len(compiled.ops), block="enabling the drives")
+
+                def progress(index, op):
+                    text = lines[op.line - 1].strip() if 0 < op.line <= len(lines) else ""
+                    bar.update(task, completed=index + 1, block=f"line {op.line}: {text[:40]}")
+
+                link.run(compiled.ops, progress)
+    except LinkError as exc:
+        where = ""
+        if exc.op is not None:
+            text = lines[exc.op.line - 1].strip() if 0 < exc.op.line <= len(lines) else ""
+            where = f" at block {exc.index + 1} (line {exc.op.line}: {text})"
+        axis = f", axis {exc.axis}" if exc.axis else ""
+        journal.close()
+        if as_json:
+            _print_json({"ok": False, "error": str(exc), "axis": exc.axis, "line": exc.op.line if exc.op else None,
+                         "journal": journal_path})
+        _fail(f"drive link stopped{where}{axis}: {exc}; quick stop sent; journal: {journal_path}")
+    journal.close()
+    elapsed = __import__("time").monotonic() - started
+    if as_json:
+        _print_json({"ok": True, "moves": len(compiled.ops), "wall_s": elapsed, "journal": journal_path})
+    else:
+        click.echo(f"done: {len(compiled.ops)} operations on {endpoint.host}:{endpoint.port} in {elapsed:.1f} s; journal {journal_path}")
+
+
+@main.command("drive-sim")
+@click.option("--host", default="127.0.0.1", show_default=True)
+@click.option("--port", type=click.IntRange(1, 65535), default=5020, show_default=True)
+@click.option("--speedup", type=click.FloatRange(min=0.001), default=1.0, show_default=True, help="Move K times faster than real time.")
+@click.option("--fault", "faults", multiple=True, metavar="AXIS:N[:CODE]", help="Fault AXIS during its Nth set-point (0: at power-up).")
+@click.option("--position-error", "offsets", multiple=True, metavar="AXIS:N:OFFSET", help="End AXIS's Nth set-point OFFSET off target.")
+@click.option("--machine", default="jing2023", show_default=True, help="Profile whose register map to serve.")
+def drive_sim(host, port, speedup, faults, offsets, machine):
+    """A simulated rack of CiA 402 drives, a Modbus TCP server (loopback by default)."""
+    from rbcnc.machine.link import drivesim
+    from rbcnc.machine.profile import ProfileError, load_profile
+
+    try:
+        profile = load_profile(machine)
+        fault_plans = [drivesim.parse_fault(f) for f in faults]
+        offset_plans = [drivesim.parse_offset(o) for o in offsets]
+    except (ProfileError, ValueError) as exc:
+        raise click.BadParameter(str(exc)) from None
+
+    def ready(rack):
+        click.echo(f"drive-sim listening on {host}:{port} (unit {rack.map.unit}), speedup {speedup:g}", err=True)
+
+    try:
+        drivesim.run_forever(profile, host, port, speedup, fault_plans, offset_plans, ready)
+    except OSError as exc:
+        _fail(f"cannot listen on {host}:{port}: {exc.strerror or exc}")
 
 
 def _fail(message: str, code: int = EXIT_ERRORS):

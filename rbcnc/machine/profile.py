@@ -37,6 +37,7 @@ class LinkMap:
     bases: dict
     offsets: dict
     scale: dict
+    windows: dict  # axis -> accepted position error, axis units
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,6 +56,10 @@ class MachineProfile:
 
     def limits(self, axis: str) -> AxisLimits:
         return self.axes[axis]
+
+    def position_window(self, axis: str) -> float:
+        """How far from its target the link accepts an axis' actual position."""
+        return self.link.windows.get(axis, self.rolls.accuracy)
 
 
 _LINK_OFFSETS = (
@@ -213,4 +218,8 @@ def _link(read: _Reader, doc: dict) -> LinkMap:
     bases = {a: int(read.number(bases_doc, a, "link.bases", low=0, high=65535)) for a in AXES}
     offsets = {k: int(read.number(offsets_doc, k, "link.offsets", low=0, high=65535)) for k in _LINK_OFFSETS}
     scale = {a: read.number(scale_doc, a, "link.scale", positive=True) for a in AXES}
-    return LinkMap(int(unit), order == "high_first", bases, offsets, scale)
+    windows_doc = doc.get("window", {})
+    if not isinstance(windows_doc, dict):
+        read.fail("link.window", "must be a mapping of axis to window")
+    windows = {a: read.number(windows_doc, a, "link.window", positive=True) for a in AXES if a in windows_doc}
+    return LinkMap(int(unit), order == "high_first", bases, offsets, scale, windows)

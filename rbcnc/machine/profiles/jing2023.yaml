@@ -49,6 +49,12 @@ link:
     acceleration: 8
     actual: 10
     error_code: 12
+  window:                      # accepted |actual - target| after a move, axis units
+    Z: 0.01                    #   the cylinders' accuracy (paper) for the length axes
+    X1: 0.01
+    X2: 0.01
+    U: 0.01
+    P: 0.05                    #   kN (rbcnc choice)
   scale:                       # register counts per axis unit (0.001 unit)
     Z: 1000
     X1: 1000

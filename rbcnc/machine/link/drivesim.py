@@ -1,0 +1,265 @@
+"""A simulated drive rack: a Modbus TCP server (pymodbus) with one CiA 402 drive
+per axis behind the machine profile's register map.
+
+Each drive runs the CiA 402 state machine (shutdown, switch on, enable
+operation, quick stop, fault and fault reset) and profile-position mode with
+the bit-4 / bit-12 set-point handshake, and moves its axis on a trapezoidal
+profile at the commanded velocity and acceleration, ``speedup`` times faster
+than real time.  Faults for tests and demonstrations: ``--fault X2:3`` faults
+X2 half-way through its third set-point (``X2:0`` from power-up);
+``--position-error X1:2:0.5`` makes X1's second set-point end 0.5 units off.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from dataclasses import dataclass, field
+
+from rbcnc.canon import AXES
+
+from ..profile import MachineProfile
+from . import cia402
+from .registers import RegisterMap
+
+DEFAULT_FAULT_CODE = 0x8611  # CiA 402: following error
+
+
+@dataclass(slots=True)
+class FaultPlan:
+    axis: str
+    set_point: int  # 0: faulted from power-up
+    code: int = DEFAULT_FAULT_CODE
+
+
+@dataclass(slots=True)
+class OffsetPlan:
+    axis: str
+    set_point: int
+    offset: float  # axis units
+
+
+def parse_fault(text: str) -> FaultPlan:
+    parts = text.split(":")
+    if len(parts) not in (2, 3) or parts[0].upper() not in AXES:
+        raise ValueError(f"--fault {text!r}: write AXIS:N or AXIS:N:CODE, e.g. X2:3 or X2:3:0x7500")
+    code = int(parts[2], 0) if len(parts) == 3 else DEFAULT_FAULT_CODE
+    return FaultPlan(parts[0].upper(), int(parts[1]), code)
+
+
+def parse_offset(text: str) -> OffsetPlan:
+    parts = text.split(":")
+    if len(parts) != 3 or parts[0].upper() not in AXES:
+        raise ValueError(f"--position-error {text!r}: write AXIS:N:OFFSET, e.g. X1:2:0.5")
+    return OffsetPlan(parts[0].upper(), int(parts[1]), float(parts[2]))
+
+
+@dataclass(slots=True)
+class Drive:
+    axis: str
+    position: float = 0.0  # axis units
+    state: int = cia402.SWITCH_ON_DISABLED
+    controlword: int = 0
+    mode: int = 0
+    ack: bool = False
+    reached: bool = True
+    error_code: int = 0
+    set_points: int = 0
+    move: tuple | None = None  # (t0, p0, p1, v, a, duration)
+    fault_at: float | None = None  # sim time at which the running move faults
+    plans: list = field(default_factory=list)
+
+    def statusword(self) -> int:
+        word = self.state
+        if self.reached:
+            word |= cia402.TARGET_REACHED
+        if self.ack:
+            word |= cia402.SET_POINT_ACK
+        return word
+
+
+def _trapezoid_position(p0: float, p1: float, v: float, a: float, t: float) -> float:
+    distance = abs(p1 - p0)
+    sign = 1.0 if p1 >= p0 else -1.0
+    if distance == 0:
+        return p1
+    if distance >= v * v / a:
+        t_acc = v / a
+        total = distance / v + t_acc
+        if t < t_acc:
+            s = 0.5 * a * t * t
+        elif t < total - t_acc:
+            s = 0.5 * a * t_acc * t_acc + v * (t - t_acc)
+        else:
+            rest = max(total - t, 0.0)
+            s = distance - 0.5 * a * rest * rest
+    else:
+        t_half = math.sqrt(distance / a)
+        if t < t_half:
+            s = 0.5 * a * t * t
+        else:
+            rest = max(2 * t_half - t, 0.0)
+            s = distance - 0.5 * a * rest * rest
+    return p0 + sign * min(s, distance)
+
+
+def _duration(distance: float, v: float, a: float) -> float:
+    distance = abs(distance)
+    if distance == 0:
+        return 0.0
+    if distance >= v * v / a:
+        return distance / v + v / a
+    return 2 * math.sqrt(distance / a)
+
+
+class DriveRack:
+    """The drives and their registers; ``access`` is pymodbus' device action."""
+
+    def __init__(self, profile: MachineProfile, speedup: float = 1.0, faults=(), offsets=()) -> None:
+        self.map = RegisterMap.of(profile)
+        self.profile = profile
+        self.speedup = speedup
+        self.started = time.monotonic()
+        self.drives = {axis: Drive(axis) for axis in AXES}
+        self.drives["U"].position = profile.open_position
+        for plan in faults:
+            self.drives[plan.axis].plans.append(plan)
+            if plan.set_point == 0:
+                drive = self.drives[plan.axis]
+                drive.state, drive.error_code = cia402.FAULT, plan.code
+        for plan in offsets:
+            self.drives[plan.axis].plans.append(plan)
+        top = max(self.map.block_span(a)[0] + self.map.block_span(a)[1] for a in AXES)
+        top = max(top, max(self.map.address(a, "acceleration") + 2 for a in AXES))
+        self.size = top + 1
+
+    def now(self) -> float:
+        return (time.monotonic() - self.started) * self.speedup
+
+    # --------------------------------------------------------------- motion
+    def _advance(self, drive: Drive, now: float) -> None:
+        if drive.move is None:
+            return
+        t0, p0, p1, v, a, duration = drive.move
+        if drive.fault_at is not None and now >= drive.fault_at:
+            drive.position = _trapezoid_position(p0, p1, v, a, drive.fault_at - t0)
+            drive.move, drive.fault_at = None, None
+            drive.state = cia402.FAULT
+            drive.reached = False
+            return
+        if now - t0 >= duration:
+            drive.position = p1
+            drive.move = None
+            drive.reached = True
+        else:
+            drive.position = _trapezoid_position(p0, p1, v, a, now - t0)
+
+    def _start(self, drive: Drive, regs: list[int], now: float) -> None:
+        m = self.map
+        axis = drive.axis
+        target = m.units(axis, m.from_words(regs[m.address(axis, "target") : m.address(axis, "target") + 2]))
+        velocity = m.units(axis, m.from_words(regs[m.address(axis, "velocity") : m.address(axis, "velocity") + 2], False))
+        accel = m.units(axis, m.from_words(regs[m.address(axis, "acceleration") : m.address(axis, "acceleration") + 2], False))
+        drive.set_points += 1
+        for plan in drive.plans:
+            if isinstance(plan, OffsetPlan) and plan.set_point == drive.set_points:
+                target += plan.offset
+        velocity = velocity if velocity > 0 else self.profile.axes[axis].rate
+        accel = accel if accel > 0 else self.profile.axes[axis].accel
+        duration = _duration(target - drive.position, velocity, accel)
+        drive.move = (now, drive.position, target, velocity, accel, duration)
+        drive.reached = duration == 0
+        if duration == 0:
+            drive.position, drive.move = target, None
+        drive.fault_at = None
+        for plan in drive.plans:
+            if isinstance(plan, FaultPlan) and plan.set_point == drive.set_points:
+                drive.fault_at = now + duration / 2
+                drive.error_code = plan.code
+                if duration == 0:
+                    drive.state, drive.reached = cia402.FAULT, False
+
+    def _controlword(self, drive: Drive, word: int, regs: list[int], now: float) -> None:
+        old = drive.controlword
+        drive.controlword = word
+        if word & 0x0080 and not old & 0x0080:  # fault reset: rising edge of bit 7
+            if drive.state == cia402.FAULT:
+                drive.state, drive.error_code, drive.reached = cia402.SWITCH_ON_DISABLED, 0, True
+            return
+        if drive.state == cia402.FAULT:
+            return
+        if word & 0x0082 == 0x0000:
+            drive.state, drive.move = cia402.SWITCH_ON_DISABLED, None
+        elif word & 0x0087 == 0x0002:  # quick stop
+            drive.move, drive.reached = None, False
+            drive.state = cia402.QUICK_STOP_ACTIVE if drive.state == cia402.OPERATION_ENABLED else cia402.SWITCH_ON_DISABLED
+        elif word & 0x0087 == 0x0006:
+            drive.state, drive.move = cia402.READY_TO_SWITCH_ON, None
+        elif word & 0x008F == 0x0007:
+            if drive.state in (cia402.READY_TO_SWITCH_ON, cia402.OPERATION_ENABLED):
+                drive.state = cia402.SWITCHED_ON
+        elif word & 0x008F == 0x000F:
+            if drive.state in (cia402.SWITCHED_ON, cia402.QUICK_STOP_ACTIVE, cia402.OPERATION_ENABLED):
+                drive.state = cia402.OPERATION_ENABLED
+        if drive.state == cia402.OPERATION_ENABLED and drive.mode == cia402.PROFILE_POSITION:
+            if word & 0x0010 and not old & 0x0010:
+                self._start(drive, regs, now)
+                drive.ack = True
+            elif not word & 0x0010:
+                drive.ack = False
+
+    def _publish(self, regs: list[int]) -> None:
+        m = self.map
+        for axis, drive in self.drives.items():
+            regs[m.address(axis, "statusword")] = drive.statusword()
+            regs[m.address(axis, "mode_display")] = drive.mode & 0xFFFF
+            actual = m.address(axis, "actual")
+            regs[actual : actual + 2] = m.to_words(m.counts(axis, drive.position))
+            regs[m.address(axis, "error_code")] = drive.error_code
+
+    async def access(self, function_code, start, address, count, regs, set_values):
+        # the device's registers start at address 0 (serve() lays them out so)
+        now = self.now()
+        for drive in self.drives.values():
+            self._advance(drive, now)
+        if set_values is not None and function_code in (6, 16):
+            image = list(regs)
+            image[address - start : address - start + len(set_values)] = list(set_values)
+            m = self.map
+            for axis, drive in self.drives.items():
+                mode_at = m.address(axis, "mode") - start
+                if address - start <= mode_at < address - start + len(set_values):
+                    value = image[mode_at]
+                    drive.mode = value - 0x10000 if value & 0x8000 else value
+                cw_at = m.address(axis, "controlword") - start
+                if address - start <= cw_at < address - start + len(set_values):
+                    self._controlword(drive, image[cw_at], image, now)
+        self._publish(regs)
+        return None
+
+
+async def serve(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None) -> None:
+    from pymodbus.server import ModbusTcpServer
+    from pymodbus.simulator import DataType, SimData, SimDevice
+
+    rack = DriveRack(profile, speedup, faults, offsets)
+    device = SimDevice(
+        rack.map.unit,
+        simdata=[SimData(0, count=rack.size, values=0, datatype=DataType.REGISTERS)],
+        action=rack.access,
+    )
+    server = ModbusTcpServer(device, address=(host, port))
+    if ready is not None:
+        ready(rack)
+    await server.serve_forever()
+
+
+def run_forever(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None) -> None:
+    import logging
+
+    logging.getLogger("pymodbus").setLevel(logging.ERROR)
+    try:
+        asyncio.run(serve(profile, host, port, speedup, faults, offsets, ready))
+    except KeyboardInterrupt:
+        pass

@@ -1,0 +1,65 @@
+"""The register map of one machine (from its profile, never from constants here)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rbcnc.canon import AXES
+
+from ..profile import MachineProfile
+
+MAX_READ = 125  # Modbus: registers per read request
+
+
+@dataclass(frozen=True, slots=True)
+class RegisterMap:
+    unit: int
+    high_word_first: bool
+    bases: dict
+    offsets: dict
+    scale: dict  # counts per axis unit
+
+    @classmethod
+    def of(cls, profile: MachineProfile, unit: int | None = None) -> RegisterMap:
+        link = profile.link
+        return cls(link.unit if unit is None else unit, link.high_word_first, dict(link.bases), dict(link.offsets), dict(link.scale))
+
+    def address(self, axis: str, name: str) -> int:
+        return self.bases[axis] + self.offsets[name]
+
+    def block_span(self, axis: str) -> tuple[int, int]:
+        """(first, count) of the registers the link reads for ``axis``."""
+        names = ("statusword", "mode_display", "actual", "error_code")
+        lows = [self.address(axis, n) for n in names]
+        highs = [self.address(axis, n) + (2 if n == "actual" else 1) for n in names]
+        return min(lows), max(highs) - min(lows)
+
+    def read_plan(self) -> list[tuple[int, int]]:
+        """Contiguous reads (each <= 125 registers) that cover every axis' status."""
+        spans = sorted(self.block_span(a) for a in AXES)
+        plan: list[list[int]] = []
+        for first, count in spans:
+            end = first + count
+            if plan and end - plan[-1][0] <= MAX_READ and first >= plan[-1][0]:
+                plan[-1][1] = max(plan[-1][1], end)
+            else:
+                plan.append([first, end])
+        return [(first, end - first) for first, end in plan]
+
+    def to_words(self, value: int, signed: bool = True) -> list[int]:
+        value &= 0xFFFFFFFF
+        high, low = value >> 16, value & 0xFFFF
+        return [high, low] if self.high_word_first else [low, high]
+
+    def from_words(self, words, signed: bool = True) -> int:
+        high, low = (words[0], words[1]) if self.high_word_first else (words[1], words[0])
+        value = (high << 16) | low
+        if signed and value & 0x80000000:
+            value -= 1 << 32
+        return value
+
+    def counts(self, axis: str, units: float) -> int:
+        return int(round(units * self.scale[axis]))
+
+    def units(self, axis: str, counts: int) -> float:
+        return counts / self.scale[axis]

@@ -1,0 +1,242 @@
+"""The drive link against a real Modbus TCP server on loopback: `rbcnc drive-sim`
+in a subprocess (pymodbus server, CiA 402 drives), never a mocked client."""
+
+import json
+import os
+import pathlib
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from rbcnc.interp.compile import compile_file
+from rbcnc.machine.link.registers import RegisterMap
+from rbcnc.machine.profile import load_profile
+
+PROGRAMS = pathlib.Path(__file__).parent.parent / "programs"
+PROFILE = load_profile()
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+class DriveSim:
+    def __init__(self, *args, speedup=200, machine=None):
+        self.port = free_port()
+        command = [sys.executable, "-m", "rbcnc.cli", "drive-sim", "--port", str(self.port), "--speedup", str(speedup), *args]
+        if machine:
+            command += ["--machine", str(machine)]
+        self.proc = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+        line = self.proc.stderr.readline()
+        assert "listening" in line, line
+        threading.Thread(target=self.proc.stderr.read, daemon=True).start()
+        self.url = f"modbus://127.0.0.1:{self.port}"
+
+    def registers(self, profile=PROFILE):
+        from pymodbus.client import ModbusTcpClient
+
+        regmap = RegisterMap.of(profile)
+        client = ModbusTcpClient("127.0.0.1", port=self.port, timeout=1)
+        assert client.connect()
+        try:
+            found = {}
+            for axis in ("Z", "X1", "X2", "U", "P"):
+                base = regmap.bases[axis]
+                words = client.read_holding_registers(base, count=13, device_id=regmap.unit).registers
+                found[axis] = {"statusword": words[1], "actual": regmap.units(axis, regmap.from_words(words[10:12])),
+                               "error": words[12]}
+            return found
+        finally:
+            client.close()
+
+    def stop(self):
+        if self.proc.poll() is None:
+            os.kill(self.proc.pid, signal.SIGCONT)
+            self.proc.kill()
+        self.proc.wait(10)
+
+
+@pytest.fixture
+def drives(request):
+    made = []
+
+    def start(*args, **kwargs):
+        sim = DriveSim(*args, **kwargs)
+        made.append(sim)
+        return sim
+
+    yield start
+    for sim in made:
+        sim.stop()
+
+
+def run_link(program, url, tmp_path, *extra, timeout=60):
+    journal = tmp_path / "journal.jsonl"
+    started = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-m", "rbcnc.cli", "run", str(program), "--link", url, "--journal", str(journal), "--json", *extra],
+        capture_output=True, text=True, timeout=timeout,
+    )
+    events = [json.loads(line) for line in journal.read_text().splitlines()] if journal.exists() else []
+    return proc, events, time.monotonic() - started
+
+
+def z_frame(tmp_path) -> pathlib.Path:
+    program = tmp_path / "z.rbp"
+    program.write_text((PROGRAMS / "z-frame.rbp").read_text())
+    return program
+
+
+def test_clean_run_reaches_every_target_in_order(drives, tmp_path):
+    sim = drives()
+    program = z_frame(tmp_path)
+    ops = compile_file(str(program)).ops
+    proc, events, _ = run_link(program, sim.url, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["ok"] is True
+    done = [e for e in events if e["event"] == "done"]
+    assert [e["index"] for e in done] == list(range(len(ops)))
+    assert [e["axes"] for e in done] == [dict(op.axes) for op in ops]
+    assert events[0]["event"] == "start" and events[-1]["event"] == "end"
+    final = {}
+    for op in ops:
+        final.update(dict(op.axes))
+    state = sim.registers()
+    for axis, target in final.items():
+        assert state[axis]["actual"] == pytest.approx(target, abs=0.0011)
+        assert state[axis]["statusword"] & 0x006F == 0x0027  # still operation enabled
+
+
+def test_fault_mid_move_stops_everything(drives, tmp_path):
+    sim = drives("--fault", "X2:2:0x7500", speedup=100)
+    proc, events, elapsed = run_link(z_frame(tmp_path), sim.url, tmp_path)
+    assert proc.returncode == 1
+    assert "X2" in proc.stderr and "0x7500" in proc.stderr and "line 13" in proc.stderr  # its 2nd set-point: X2 down after the G71 E1
+    stopped = events[-1]
+    assert stopped["event"] == "stopped" and stopped["axis"] == "X2"
+    assert set(stopped["quick_stop"]) == {"Z", "X1", "X2", "U", "P"}
+    # nothing after the fault: no completed move from the failed one on
+    assert all(e["index"] < stopped["index"] for e in events if e["event"] == "done")
+    state = sim.registers()
+    assert state["X2"]["statusword"] & 0x004F == 0x0008 and state["X2"]["error"] == 0x7500
+    for axis in ("Z", "X1", "U", "P"):
+        assert state[axis]["statusword"] & 0x006F == 0x0007  # quick stop active
+    assert elapsed < 30
+
+
+def test_fault_at_enable_sends_no_set_point(drives, tmp_path):
+    sim = drives("--fault", "X1:0")
+    proc, events, _ = run_link(z_frame(tmp_path), sim.url, tmp_path)
+    assert proc.returncode == 1
+    assert "drive X1 is in fault (error code 0x8611)" in proc.stderr
+    assert not [e for e in events if e["event"] == "done"]
+    state = sim.registers()
+    assert state["Z"]["actual"] == 0 and state["Z"]["statusword"] & 0x006F == 0x0040  # never enabled
+
+
+def test_position_outside_the_window_stops(drives, tmp_path):
+    sim = drives("--position-error", "X2:1:0.5")
+    proc, events, _ = run_link(z_frame(tmp_path), sim.url, tmp_path)
+    assert proc.returncode == 1
+    assert "X2 stopped at" in proc.stderr and "window" in proc.stderr
+    assert events[-1]["event"] == "stopped" and events[-1]["axis"] == "X2"
+
+
+def _kill_during_run(drives, tmp_path, sig):
+    sim = drives(speedup=5)  # slow: the run is still going when the signal comes
+    program = z_frame(tmp_path)
+    journal = tmp_path / "journal.jsonl"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rbcnc.cli", "run", str(program), "--link", sim.url, "--journal", str(journal), "--json"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:  # wait for the first moves to complete
+        if journal.exists() and journal.read_text().count('"done"') >= 3:
+            break
+        time.sleep(0.05)
+    os.kill(sim.proc.pid, sig)
+    started = time.monotonic()
+    out, err = proc.communicate(timeout=60)
+    events = [json.loads(line) for line in journal.read_text().splitlines()]
+    return proc.returncode, err, events, time.monotonic() - started
+
+
+def test_connection_dropping_stops_within_seconds(drives, tmp_path):
+    code, err, events, elapsed = _kill_during_run(drives, tmp_path, signal.SIGKILL)
+    assert code == 1 and "no answer" in err and elapsed < 10
+    assert events[-1]["event"] == "stopped"
+    done = [e["index"] for e in events if e["event"] == "done"]
+    assert done == list(range(len(done))) and len(done) >= 3  # says exactly which moves completed
+
+
+def test_drive_that_stops_answering_stops_within_seconds(drives, tmp_path):
+    code, err, events, elapsed = _kill_during_run(drives, tmp_path, signal.SIGSTOP)
+    assert code == 1 and "no answer" in err and elapsed < 10
+    assert events[-1]["event"] == "stopped"
+
+
+def test_a_program_that_fails_its_check_opens_no_connection(tmp_path):
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(5)
+    listener.settimeout(0.2)
+    port = listener.getsockname()[1]
+    program = tmp_path / "bad.rbp"
+    program.write_text("M10\nG0 X1=75\n")
+    proc, events, _ = run_link(program, f"modbus://127.0.0.1:{port}", tmp_path)
+    assert proc.returncode == 1 and "E513" in proc.stderr and "nothing was sent" in proc.stderr
+    with pytest.raises(socket.timeout):
+        listener.accept()
+    listener.close()
+    assert events == []
+
+
+def test_the_link_refuses_a_set_point_outside_travel(drives, tmp_path):
+    from rbcnc import canon
+    from rbcnc.canon import Op
+    from rbcnc.machine.link.client import DriveLink, LinkError, parse_url
+
+    sim = drives()
+    link = DriveLink(PROFILE, parse_url(sim.url))
+    ops = [Op(canon.CLAMP, 1, axes=(("U", 0.0), ("P", 5.0))), Op(canon.RAPID, 2, axes=(("X1", 75.0),))]
+    with pytest.raises(LinkError, match="refused: X1=75") as caught:
+        link.run(ops)
+    assert caught.value.axis == "X1"
+    assert sim.registers()["X1"]["actual"] == 0  # never sent
+    link2 = DriveLink(PROFILE, parse_url(sim.url))
+    with pytest.raises(LinkError, match="refused: X2=-3"):
+        link2._move(Op(canon.RAPID, 3), (("X2", -3.0),), {"Z": 0, "X1": 0, "X2": 0, "U": 0, "P": 5}, 0)
+
+
+def test_another_register_map_from_the_profile(drives, tmp_path):
+    import yaml
+
+    doc = yaml.safe_load(open(PROFILE.source))
+    doc["name"] = "remapped"
+    doc["link"]["bases"] = {"Z": 1000, "X1": 1100, "X2": 1200, "U": 1300, "P": 1400}
+    doc["link"]["word_order"] = "low_first"
+    doc["link"]["unit"] = 7
+    machine = tmp_path / "remapped.yaml"
+    machine.write_text(yaml.safe_dump(doc))
+    sim = drives(machine=machine)
+    program = tmp_path / "p.rbp"
+    program.write_text(f'MACHINE "{machine}"\nM10 P4\nG0 X1=12.5\nG1 Z-30 X1=10 F1200\nG0 X1=0\nM11\n')
+    proc, events, _ = run_link(program, sim.url + "/7", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    state = sim.registers(load_profile(str(machine)))
+    assert state["Z"]["actual"] == pytest.approx(-30) and state["P"]["actual"] == 0
+    assert [e["axes"] for e in events if e["event"] == "done"][2] == {"Z": -30.0, "X1": 10.0}
+
+
+def test_bad_link_url_is_a_usage_error(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "rbcnc.cli", "run", str(PROGRAMS / "z-frame.rbp"), "--link", "http://x"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "modbus://HOST:PORT" in proc.stderr
