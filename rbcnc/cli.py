@@ -130,41 +130,35 @@ def compile_command(file, fmt, explain, block_delete, max_iterations, curves):
     click.echo("".join(line + "\n" for line in lines), nl=False)
 
 
-def _compile_failed(outcome) -> bool:
+def _compile_failed(compiled) -> bool:
     """Print a compile's diagnostics (stderr); True when it has errors (nothing runs)."""
     from rbcnc import report
 
-    compiled = outcome.compiled
     if compiled.diagnostics:
         report.render_text([compiled], _console(stderr=True))
     return bool(compiled.errors)
 
 
-def _progress_run(path, options, scatter, seed, quiet):
+def _progress_run(compiled, scatter, seed, quiet):
+    """Run on the simulated machine, with a progress bar (block and source line) unless quiet."""
     from rbcnc import runs
 
-    if quiet:
-        return runs.simulate(path, options, scatter, seed)
+    if quiet or compiled.errors:
+        return runs.execute(compiled, scatter, seed)
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    lines = _source_lines(path)
-    console = _console(stderr=True)
+    lines = _source_lines(compiled.path)
     with Progress(
         TextColumn("[bold]{task.fields[block]}"), BarColumn(), TextColumn("{task.completed}/{task.total} ops"),
-        TextColumn("{task.fields[clock]}"), TimeElapsedColumn(), console=console, transient=False,
+        TextColumn("{task.fields[clock]}"), TimeElapsedColumn(), console=_console(stderr=True), transient=False,
     ) as bar:
-        task = bar.add_task("run", total=None, block="compiling", clock="")
+        task = bar.add_task("run", total=len(compiled.ops), block="starting", clock="")
 
         def progress(index, op, clock):
-            if bar.tasks[task].total is None:
-                bar.update(task, total=None)
             text = lines[op.line - 1].strip() if 0 < op.line <= len(lines) else ""
             bar.update(task, completed=index + 1, block=f"line {op.line}: {text[:40]}", clock=f"machine {clock:6.1f} s")
 
-        outcome = runs.simulate(path, options, scatter, seed, progress)
-        if outcome.sim is not None:
-            bar.update(task, total=outcome.sim.completed, completed=outcome.sim.completed)
-    return outcome
+        return runs.execute(compiled, scatter, seed, progress)
 
 
 def _source_lines(path) -> list[str]:
@@ -235,14 +229,16 @@ def sim_options(func):
 def run(file, as_json, scatter, seed, learn, link_url, journal_path, block_delete, max_iterations, curves):
     """Run a program on the simulated machine, or on drives with --link (checked first: a bad program never runs)."""
     from rbcnc import runs
+    from rbcnc.interp.compile import compile_file
 
     options = _options(block_delete, max_iterations, curves)
     if link_url is not None:
         _run_on_link(file, link_url, journal_path, options, as_json)
         return
-    outcome = _progress_run(file, options, scatter, seed, quiet=as_json)
-    if _compile_failed(outcome):
+    compiled = compile_file(file, options)
+    if _compile_failed(compiled):
         sys.exit(EXIT_ERRORS)
+    outcome = _progress_run(compiled, scatter, seed, quiet=as_json)
     recorded = runs.learn(outcome, options) if learn and outcome.sim and outcome.sim.problem is None else None
     if as_json:
         data = outcome.to_json()
@@ -271,10 +267,12 @@ def run(file, as_json, scatter, seed, learn, link_url, journal_path, block_delet
 def verify(file, as_json, scatter, seed, plot_file, block_delete, max_iterations, curves):
     """Compile, simulate and judge every segment against TOLERANCE (exit 0 when all are within)."""
     from rbcnc import runs
+    from rbcnc.interp.compile import compile_file
 
-    outcome = runs.simulate(file, _options(block_delete, max_iterations, curves), scatter, seed)
-    if _compile_failed(outcome):
+    compiled = compile_file(file, _options(block_delete, max_iterations, curves))
+    if _compile_failed(compiled):
         sys.exit(EXIT_ERRORS)
+    outcome = runs.execute(compiled, scatter, seed)
     if plot_file and outcome.sim is not None and outcome.sim.part is not None:
         try:
             runs.plot_part(outcome, plot_file)
@@ -349,7 +347,6 @@ def record(file, radius, line_no, note, block_delete, max_iterations, curves):
 def _run_on_link(file, url, journal_path, options, as_json) -> None:
     import os
 
-    from rbcnc import report
     from rbcnc.interp.compile import compile_file
     from rbcnc.machine.link.client import DriveLink, Journal, LinkError, parse_url
 
@@ -358,9 +355,7 @@ def _run_on_link(file, url, journal_path, options, as_json) -> None:
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--link") from None
     compiled = compile_file(file, options)
-    if compiled.diagnostics:
-        report.render_text([compiled], _console(stderr=True))
-    if compiled.errors:  # nothing is sent, no connection is opened
+    if _compile_failed(compiled):  # nothing is sent, no connection is opened
         _fail(f"{file} does not pass the checker: nothing was sent to the drives")
     if journal_path is None:
         stem = os.path.splitext(os.path.abspath(file))[0]

@@ -89,7 +89,11 @@ def _workpiece(compiled: Compiled, scatter_pct: float | None, seed: int | None) 
 def simulate(path: str, options: Options | None = None, scatter_pct: float | None = None, seed: int | None = None,
              progress=None) -> RunOutcome:
     """Compile; if it passes the checker, run on the simulated machine and measure the part."""
-    compiled = compile_file(path, options)
+    return execute(compile_file(path, options), scatter_pct, seed, progress)
+
+
+def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | None = None, progress=None) -> RunOutcome:
+    """Run a compiled program on the simulated machine (nothing runs if it has errors)."""
     outcome = RunOutcome(compiled)
     if compiled.errors or compiled.setup is None:
         return outcome
