@@ -10,7 +10,7 @@ LinuxCNC's ``rs274 -g``; golden tests live on it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from typing import NamedTuple
 
 AXES = ("Z", "X1", "X2", "U", "P")
 
@@ -28,8 +28,10 @@ MESSAGE = "message"  # (MSG, …)
 KINDS = (RAPID, FEED, DWELL, CLAMP, UNCLAMP, HOME, STOP, END, MESSAGE)
 
 
-@dataclass(frozen=True, slots=True)
-class Op:
+class Op(NamedTuple):
+    """One canonical operation (immutable; a NamedTuple because a program makes
+    one per block and tuples are built three times faster than frozen dataclasses)."""
+
     kind: str
     line: int
     axes: tuple[tuple[str, float], ...] = ()  # absolute targets, in AXES order
@@ -40,8 +42,8 @@ class Op:
     seq: int | None = None  # the block's N number
     origin: str | None = None  # what made it: "G0", "G70", "G72 pass 2/3", …
     # where in the source: the block (for the column, mapped only when asked)
-    block: object = field(default=None, compare=False, repr=False)
-    block_col: int = field(default=1, compare=False, repr=False)
+    block: object = None
+    block_col: int = 1
 
     @property
     def column(self) -> int:

@@ -383,8 +383,7 @@ class Interpreter:
 
     def _clamp(self, block: Block, clamp: tuple[int, int], words: dict) -> None:
         code, col = clamp
-        machine = self.setup.machine
-        self.moved = True
+        machine = self.setup.machine  # clamping is not motion: setup statements may still follow
         if code == 10:
             force = machine.default_clamp_force
             if "P" in words:

@@ -205,6 +205,8 @@ def _problem(exc, text: str) -> SyntaxProblem:
         if char == "(":
             return SyntaxProblem("E111", col, "comment is not closed", "close it with ')' on this line")
         if char == '"':
+            if re.match(r'"(?:[^"\\\n]|\\.)*"', text[col - 1 :]):
+                return SyntaxProblem("E110", col, "a string may escape only \\\" and \\\\", "write other characters as they are")
             return SyntaxProblem("E113", col, "string is not closed", "close it with '\"' on this line")
         return SyntaxProblem("E110", col, f"unexpected '{{token}}'; expected {_expected(exc.allowed or ())}")
     if isinstance(exc, UnexpectedToken):

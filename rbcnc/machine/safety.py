@@ -40,63 +40,44 @@ class Monitor:
         self.profile = profile
         self.stock_length = stock_length
         self.position = {"Z": 0.0, "X1": 0.0, "X2": 0.0, "U": profile.open_position, "P": 0.0}
+        self._bounds = {axis: (lim.min - EPS, lim.max + EPS) for axis, lim in profile.axes.items()}
+        self._z_rate = profile.axes["Z"].rate * 60  # mm/min
+        self._feeding = profile.feeding_minimum - EPS
 
     def clamped(self) -> bool:
-        return self.position["U"] <= EPS and self.position["P"] >= self.profile.feeding_minimum - EPS
+        return self.position["U"] <= EPS and self.position["P"] >= self._feeding
 
     def problems(self, op: Op) -> list[Problem]:
         """What is wrong with ``op`` from the current state (does not apply it)."""
         found: list[Problem] = []
-        profile = self.profile
         pos = self.position
+        bounds = self._bounds
+        targets = {}
         for axis, target in op.axes:
-            limits = profile.axes[axis]
-            if not limits.min - EPS <= target <= limits.max + EPS:
+            targets[axis] = target
+            low, high = bounds[axis]
+            if target < low or target > high:
+                limits = self.profile.axes[axis]
                 unit = "kN" if axis == "P" else "mm"
-                found.append(
-                    Problem("E513", f"{axis}={target:g} is past its travel ({limits.min:g} … {limits.max:g} {unit})", None, axis)
-                )
-        moves_z = op.target("Z") is not None and abs(op.target("Z") - pos["Z"]) > EPS
-        if moves_z:
-            if not self.clamped():
+                found.append(Problem("E513", f"{axis}={target:g} is past its travel ({limits.min:g} … {limits.max:g} {unit})", None, axis))
+        z = targets.get("Z")
+        if z is not None and abs(z - pos["Z"]) > EPS:
+            if not (pos["U"] <= EPS and pos["P"] >= self._feeding):
                 found.append(
                     Problem(
                         "E514",
                         f"Z moves while the profile is not clamped (U={pos['U']:g} mm, P={pos['P']:g} kN)",
-                        f"clamp first: M10 (or G70), at least {profile.feeding_minimum:g} kN with the lower roll closed",
+                        f"clamp first: M10 (or G70), at least {self.profile.feeding_minimum:g} kN with the lower roll closed",
                         "Z",
                     )
                 )
-            if self.stock_length is not None:
-                z = op.target("Z")
-                if not -EPS <= z <= self.stock_length + EPS:
-                    found.append(
-                        Problem("E512", f"Z{z:g} rolls past the end of the stock (0 … {self.stock_length:g} mm)", None, "Z")
-                    )
+            if self.stock_length is not None and not -EPS <= z <= self.stock_length + EPS:
+                found.append(Problem("E512", f"Z{z:g} rolls past the end of the stock (0 … {self.stock_length:g} mm)", None, "Z"))
         if op.kind == canon.FEED and op.feed is not None:
-            z_rate = profile.axes["Z"].rate * 60
-            if op.feed > z_rate + EPS:
-                found.append(Problem("E513", f"F{op.feed:g} is faster than Z's maximum of {z_rate:g} mm/min", None, "Z"))
-            distance = abs((op.target("Z") if op.target("Z") is not None else pos["Z"]) - pos["Z"])
-            if distance > EPS:
-                seconds = distance / (min(op.feed, z_rate) / 60)
-                for side in ("X1", "X2"):
-                    target = op.target(side)
-                    if target is None:
-                        continue
-                    rate = abs(target - pos[side]) / seconds
-                    if rate > profile.axes[side].rate + EPS:
-                        found.append(
-                            Problem(
-                                "E513",
-                                f"{side} would have to move at {rate:.3g} mm/s to follow Z; its maximum is {profile.axes[side].rate:g} mm/s",
-                                "lower F or spread the taper over more Z",
-                                side,
-                            )
-                        )
-        opening = op.target("U") is not None and op.target("U") > pos["U"] + EPS
-        if opening and op.kind != canon.HOME:
-            loaded = [s for s in ("X1", "X2") if max(pos[s], op.target(s) or 0.0) > EPS]
+            self._feed_rates(op, targets, found)
+        u = targets.get("U")
+        if u is not None and u > pos["U"] + EPS and op.kind != canon.HOME:
+            loaded = [s for s in ("X1", "X2") if max(pos[s], targets.get(s, 0.0)) > EPS]
             if loaded:
                 found.append(
                     Problem(
@@ -108,9 +89,35 @@ class Monitor:
                 )
         return found
 
+    def _feed_rates(self, op: Op, targets: dict, found: list) -> None:
+        pos = self.position
+        z_rate = self._z_rate
+        if op.feed > z_rate + EPS:
+            found.append(Problem("E513", f"F{op.feed:g} is faster than Z's maximum of {z_rate:g} mm/min", None, "Z"))
+        distance = abs(targets.get("Z", pos["Z"]) - pos["Z"])
+        if distance <= EPS:
+            return
+        seconds = distance / (min(op.feed, z_rate) / 60)
+        for side in ("X1", "X2"):
+            target = targets.get(side)
+            if target is None:
+                continue
+            rate = abs(target - pos[side]) / seconds
+            limit = self.profile.axes[side].rate
+            if rate > limit + EPS:
+                found.append(
+                    Problem(
+                        "E513",
+                        f"{side} would have to move at {rate:.3g} mm/s to follow Z; its maximum is {limit:g} mm/s",
+                        "lower F or spread the taper over more Z",
+                        side,
+                    )
+                )
+
     def apply(self, op: Op) -> None:
+        position = self.position
         for axis, value in op.axes:
-            self.position[axis] = value
+            position[axis] = value
 
 
 def check_ops(ops: list[Op], profile: MachineProfile, stock_length: float | None) -> list[tuple[Op, Problem]]:

@@ -234,7 +234,8 @@ class DriveLink:
                 continue
             # trapezoid of duration `seconds`: v² − a·T·v + a·d = 0, smaller root
             velocity = (accel * seconds - math.sqrt(accel * accel * seconds * seconds - 4 * accel * distance)) / 2
-            out[axis] = (min(max(velocity, 1e-6), rate), accel)
+            floor = 1.0 / self.map.scale[axis]  # never a velocity that rounds to 0 counts/s
+            out[axis] = (min(max(velocity, floor), rate), accel)
         return out
 
     def _move(self, op: Op, targets: tuple, position: dict, index: int) -> dict[str, AxisStatus]:
