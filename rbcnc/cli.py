@@ -446,12 +446,13 @@ def _forming_errors(func):
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
+        from rbcnc.figures import PlotError
         from rbcnc.forming.materials import FormingError
         from rbcnc.machine.profile import ProfileError
 
         try:
             return func(*args, **kwargs)
-        except (FormingError, ProfileError) as exc:
+        except (FormingError, ProfileError, PlotError) as exc:
             _fail(str(exc))
         except OSError as exc:
             _fail(f"{exc.filename or ''}: {exc.strerror or exc}".strip(": "))

@@ -7,7 +7,6 @@ The glue between a curve file (forming), the machine profile it names
 from __future__ import annotations
 
 import math
-import os
 
 from rbcnc.forming.curve import Curve, Model, Trial, fit_powerlaw, prior_material
 from rbcnc.forming.materials import FormingError, Material, material
@@ -126,13 +125,12 @@ def physical(machine: str, material_name: str, section_text: str, feed: float | 
 
 def plot(path: str, out: str) -> str:
     """The R–d curve with its trials and fit, and the residuals (the paper's Figs. 17, 18)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
 
+    from rbcnc import figures
 
+    figures.image_format(out)  # before any work
+    plt = figures.pyplot()
     curve = read_curve(path)
     model = model_for(curve)
     low, high = model.prior.reachable()
@@ -162,19 +160,4 @@ def plot(path: str, out: str) -> str:
     ax_res.set_title("residuals")
     ax_res.grid(True, alpha=0.3)
     fig.tight_layout()
-    folder = os.path.dirname(os.path.abspath(out))
-    ext = os.path.splitext(out)[1].lower().lstrip(".")
-    if ext not in ("png", "svg"):
-        raise FormingError(f"plot file must end in .png or .svg, not {out!r}")
-    import tempfile
-
-    handle = tempfile.NamedTemporaryFile(dir=folder, prefix=".~", suffix="." + ext, delete=False)
-    handle.close()
-    try:
-        fig.savefig(handle.name, format=ext, dpi=120)
-        os.replace(handle.name, out)
-    finally:
-        plt.close(fig)
-        if os.path.exists(handle.name):
-            os.unlink(handle.name)
-    return out
+    return figures.save(fig, out, dpi=120)

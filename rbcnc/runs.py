@@ -222,14 +222,12 @@ def record_measurement(path: str, radius: float, line: int | None = None, option
 
 def plot_part(outcome: RunOutcome, out: str) -> str:
     """The formed part over the target contour, and the curvature along the length."""
-    import tempfile
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
 
+    from rbcnc import figures
+
+    figures.image_format(out)
+    plt = figures.pyplot()
     part = outcome.sim.part
     target_curvature = np.zeros_like(part.s)
     for segment in outcome.compiled.segments:
@@ -263,17 +261,4 @@ def plot_part(outcome: RunOutcome, out: str) -> str:
     ax_curv.legend()
     ax_curv.grid(True, alpha=0.3)
     fig.tight_layout()
-    ext = os.path.splitext(out)[1].lower().lstrip(".")
-    if ext not in ("png", "svg"):
-        plt.close(fig)
-        raise ValueError(f"plot file must end in .png or .svg, not {out!r}")
-    handle = tempfile.NamedTemporaryFile(dir=os.path.dirname(os.path.abspath(out)), prefix=".~", suffix="." + ext, delete=False)
-    handle.close()
-    try:
-        fig.savefig(handle.name, format=ext, dpi=110)
-        os.replace(handle.name, out)
-    finally:
-        plt.close(fig)
-        if os.path.exists(handle.name):
-            os.unlink(handle.name)
-    return out
+    return figures.save(fig, out)
