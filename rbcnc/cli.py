@@ -408,7 +408,8 @@ def _run_on_link(file, url, journal_path, options, as_json) -> None:
 @click.option("--fault", "faults", multiple=True, metavar="AXIS:N[:CODE]", help="Fault AXIS during its Nth set-point (0: at power-up).")
 @click.option("--position-error", "offsets", multiple=True, metavar="AXIS:N:OFFSET", help="End AXIS's Nth set-point OFFSET off target.")
 @click.option("--machine", default="jing2023", show_default=True, help="Profile whose register map to serve.")
-def drive_sim(host, port, speedup, faults, offsets, machine):
+@click.option("--strict-reads", is_flag=True, help="Refuse reads of registers that are not readable CiA 402 objects.")
+def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads):
     """A simulated rack of CiA 402 drives, a Modbus TCP server (loopback by default)."""
     from rbcnc.machine.link import drivesim
     from rbcnc.machine.profile import ProfileError, load_profile
@@ -424,7 +425,7 @@ def drive_sim(host, port, speedup, faults, offsets, machine):
         click.echo(f"drive-sim listening on {host}:{port} (unit {rack.map.unit}), speedup {speedup:g}", err=True)
 
     try:
-        drivesim.run_forever(profile, host, port, speedup, fault_plans, offset_plans, ready)
+        drivesim.run_forever(profile, host, port, speedup, fault_plans, offset_plans, ready, strict_reads)
     except OSError as exc:
         _fail(f"cannot listen on {host}:{port}: {exc.strerror or exc}")
 

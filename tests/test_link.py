@@ -48,10 +48,14 @@ class DriveSim:
         try:
             found = {}
             for axis in ("Z", "X1", "X2", "U", "P"):
-                base = regmap.bases[axis]
-                words = client.read_holding_registers(base, count=13, device_id=regmap.unit).registers
-                found[axis] = {"statusword": words[1], "actual": regmap.units(axis, regmap.from_words(words[10:12])),
-                               "error": words[12]}
+                first, count = regmap.block_span(axis)
+                words = client.read_holding_registers(first, count=count, device_id=regmap.unit).registers
+
+                def at(name, words=words, first=first, axis=axis):
+                    return words[regmap.address(axis, name) - first :]
+
+                found[axis] = {"statusword": at("statusword")[0], "actual": regmap.units(axis, regmap.from_words(at("actual")[:2])),
+                               "error": at("error_code")[0]}
             return found
         finally:
             client.close()
@@ -240,3 +244,10 @@ def test_bad_link_url_is_a_usage_error(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "rbcnc.cli", "run", str(PROGRAMS / "z-frame.rbp"), "--link", "http://x"],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "modbus://HOST:PORT" in proc.stderr
+
+
+def test_a_server_that_refuses_wide_reads_gets_finer_ones(drives, tmp_path):
+    sim = drives("--strict-reads")
+    proc, events, _ = run_link(z_frame(tmp_path), sim.url, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert [e for e in events if e["event"] == "done"][-1]["kind"] == "end"

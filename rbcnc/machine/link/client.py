@@ -48,6 +48,10 @@ class LinkError(Exception):
         self.index = index
 
 
+class RefusedRequest(LinkError):
+    """The server answered with a Modbus exception (it is there, but said no)."""
+
+
 @dataclass(frozen=True, slots=True)
 class Endpoint:
     host: str
@@ -110,7 +114,7 @@ class Bus:
             self.alive = False
             raise LinkError(f"{what}: no answer ({type(exc).__name__}: {exc})", axis) from None
         if response is None or response.isError():
-            raise LinkError(f"{what}: the drive answered with an error ({response})", axis)
+            raise RefusedRequest(f"{what}: the drive answered with an error ({response})", axis)
         return response
 
     def read(self, first: int, count: int, axis: str | None = None) -> list[int]:
@@ -136,7 +140,8 @@ class DriveLink:
         self.map = RegisterMap.of(profile, endpoint.unit)
         self.bus = Bus(endpoint, self.map)
         self.journal = journal
-        self.plan = self.map.read_plan()
+        self.plans = self.map.read_plans()
+        self.plan_level = 0
         self.interactive = interactive
         self.confirm = confirm
         self.say = say or (lambda text: None)
@@ -144,12 +149,24 @@ class DriveLink:
         self.motion_time = 0.0  # wall time spent waiting for motion to finish
 
     # ------------------------------------------------------------------ status
+    def _image(self) -> dict[int, int]:
+        """The status registers of every axis; a server that refuses a read plan
+        gets the next, finer one (and an axis that still refuses is named)."""
+        while True:
+            image: dict[int, int] = {}
+            try:
+                for first, count, axis in self.plans[self.plan_level]:
+                    for offset, value in enumerate(self.bus.read(first, count, axis)):
+                        image[first + offset] = value
+                return image
+            except RefusedRequest:
+                if self.plan_level == len(self.plans) - 1:
+                    raise
+                self.plan_level += 1
+
     def status(self) -> dict[str, AxisStatus]:
         m = self.map
-        image: dict[int, int] = {}
-        for first, count in self.plan:
-            for offset, value in enumerate(self.bus.read(first, count)):
-                image[first + offset] = value
+        image = self._image()
         found = {}
         for axis in AXES:
             actual_at = m.address(axis, "actual")

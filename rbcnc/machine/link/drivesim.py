@@ -116,8 +116,13 @@ def _duration(distance: float, v: float, a: float) -> float:
 class DriveRack:
     """The drives and their registers; ``access`` is pymodbus' device action."""
 
-    def __init__(self, profile: MachineProfile, speedup: float = 1.0, faults=(), offsets=()) -> None:
+    def __init__(self, profile: MachineProfile, speedup: float = 1.0, faults=(), offsets=(), strict: bool = False) -> None:
         self.map = RegisterMap.of(profile)
+        self.strict = strict  # refuse reads of anything but the readable CiA 402 objects
+        self.readable = set()
+        for axis in AXES:
+            for name, count in (("statusword", 1), ("mode_display", 1), ("actual", 2), ("error_code", 1)):
+                self.readable.update(range(self.map.address(axis, name), self.map.address(axis, name) + count))
         self.profile = profile
         self.speedup = speedup
         self.started = time.monotonic()
@@ -220,6 +225,10 @@ class DriveRack:
 
     async def access(self, function_code, start, address, count, regs, set_values):
         # the device's registers start at address 0 (serve() lays them out so)
+        if self.strict and set_values is None and not set(range(address, address + count)) <= self.readable:
+            from pymodbus.constants import ExcCodes
+
+            return ExcCodes.ILLEGAL_ADDRESS
         now = self.now()
         for drive in self.drives.values():
             self._advance(drive, now)
@@ -239,11 +248,12 @@ class DriveRack:
         return None
 
 
-async def serve(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None) -> None:
+async def serve(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None,
+                strict: bool = False) -> None:
     from pymodbus.server import ModbusTcpServer
     from pymodbus.simulator import DataType, SimData, SimDevice
 
-    rack = DriveRack(profile, speedup, faults, offsets)
+    rack = DriveRack(profile, speedup, faults, offsets, strict)
     device = SimDevice(
         rack.map.unit,
         simdata=[SimData(0, count=rack.size, values=0, datatype=DataType.REGISTERS)],
@@ -255,11 +265,12 @@ async def serve(profile: MachineProfile, host: str, port: int, speedup: float, f
     await server.serve_forever()
 
 
-def run_forever(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None) -> None:
+def run_forever(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None,
+                strict: bool = False) -> None:
     import logging
 
     logging.getLogger("pymodbus").setLevel(logging.ERROR)
     try:
-        asyncio.run(serve(profile, host, port, speedup, faults, offsets, ready))
+        asyncio.run(serve(profile, host, port, speedup, faults, offsets, ready, strict))
     except KeyboardInterrupt:
         pass

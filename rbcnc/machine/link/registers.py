@@ -34,6 +34,17 @@ class RegisterMap:
         highs = [self.address(axis, n) + (2 if n == "actual" else 1) for n in names]
         return min(lows), max(highs) - min(lows)
 
+    def read_plans(self) -> list[list[tuple[int, int, str | None]]]:
+        """Ways to read every axis' status, most economical first: spans over
+        several axes; one span per axis; one read per CiA 402 object (for a
+        server that refuses registers it does not define as readable)."""
+        per_axis = [(*self.block_span(a), a) for a in AXES]
+        per_object = []
+        for axis in AXES:
+            for name, count in (("statusword", 1), ("mode_display", 1), ("actual", 2), ("error_code", 1)):
+                per_object.append((self.address(axis, name), count, axis))
+        return [[(first, count, None) for first, count in self.read_plan()], per_axis, per_object]
+
     def read_plan(self) -> list[tuple[int, int]]:
         """Contiguous reads (each <= 125 registers) that cover every axis' status."""
         spans = sorted(self.block_span(a) for a in AXES)
