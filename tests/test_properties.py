@@ -10,7 +10,8 @@ from rbcnc.interp.interpreter import Options
 
 from .golden import BAD, OK
 
-CORPUS = [pathlib.Path(p).read_bytes() for p in OK + BAD]
+PROGRAMS = sorted((pathlib.Path(__file__).parent.parent / "programs").glob("*.rbp"))
+CORPUS = [pathlib.Path(p).read_bytes() for p in OK + BAD + PROGRAMS]
 
 
 @st.composite
