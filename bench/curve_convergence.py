@@ -28,9 +28,19 @@ from rbcnc.machine.profile import load_profile  # noqa: E402
 from tests.plant import Plant  # noqa: E402
 
 
-def run(model: str, seed: int, trials: int, prior: Prior) -> list[float]:
+VARIANTS = {
+    "stronger yield (170 MPa)": {"yield_nominal": 170.0},
+    "softer machine (5 kN/mm)": {"stiffness": 5000.0},
+    "more pinch concentration": {"moment_falloff": 0.03},
+    "harder hardening (n 0.2)": {"swift_n": 0.2},
+}
+
+
+def run(model: str, seed: int, trials: int, prior: Prior, variant: dict | None = None) -> list[float]:
     rng = random.Random(seed)
     plant = Plant(seed)
+    for name, value in (variant or {}).items():
+        setattr(plant, name, value)
     curve = Curve("jing2023", "6063-T5", {"kind": "Z", "H": 40, "B": 20, "T": 2}, model=model)
     errors = []
     for _ in range(trials):
@@ -46,6 +56,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--sequences", type=int, default=8)
     parser.add_argument("--trials", type=int, default=12)
+    parser.add_argument("--no-variants", action="store_true", help="skip the plant variants")
     args = parser.parse_args()
     prior = Prior(load_profile().rolls, section("Z", {"H": 40, "B": 20, "T": 2}), material("6063-T5"))
     started = time.perf_counter()
@@ -62,6 +73,15 @@ def main() -> None:
         print(f"{k + 1:>5} {table['powerlaw'][k]:>11.3f} {table['default'][k]:>10.3f}")
     for model in ("powerlaw", "default"):
         print(f"{model:>9}: mean from trial 4 on {table[model + '_late']:.3f} %, worst {table[model + '_worst']:.3f} %")
+    if not args.no_variants:
+        print("robustness: the same loop on plant variants (6 sequences each), mean from trial 4 on")
+        print(f"{'variant':<28} {'powerlaw %':>11} {'default %':>10}")
+        for name, variant in VARIANTS.items():
+            means = []
+            for model in ("powerlaw", "default"):
+                late = [e for seed in range(6) for e in run(model, seed, args.trials, prior, variant)[3:]]
+                means.append(sum(late) / len(late))
+            print(f"{name:<28} {means[0]:>11.3f} {means[1]:>10.3f}")
     print(f"({time.perf_counter() - started:.1f} s)")
 
 

@@ -31,7 +31,7 @@ MODELS = ("default", "powerlaw")
 PRIOR, ONE_TRIAL, FIT = "prior", "one-trial", "fit"
 
 BANDWIDTH = 0.7  # kernel width, in ln R (a factor of 2 in radius)
-SLOPE_RIDGE = 0.05  # penalty on the correction's slope (per unit ln R)
+SLOPE_RIDGE = 0.01  # penalty on the correction's slope (per unit ln R)
 
 
 @dataclass(frozen=True, slots=True)
