@@ -239,7 +239,14 @@ def run(file, as_json, scatter, seed, learn, link_url, journal_path, block_delet
     if _compile_failed(compiled):
         sys.exit(EXIT_ERRORS)
     outcome = _progress_run(compiled, scatter, seed, quiet=as_json)
-    recorded = runs.learn(outcome, options) if learn and outcome.sim and outcome.sim.problem is None else None
+    recorded = None
+    if learn and outcome.sim and outcome.sim.problem is None:
+        from rbcnc.forming.materials import FormingError
+
+        try:
+            recorded = runs.learn(outcome, options)
+        except (OSError, FormingError) as exc:
+            _fail(f"the run is done but its radii could not be recorded: {exc}")
     if as_json:
         data = outcome.to_json()
         if learn:
@@ -339,6 +346,8 @@ def record(file, radius, line_no, note, block_delete, max_iterations, curves):
         done = runs.record_measurement(file, radius, line_no, _options(block_delete, max_iterations, curves), note)
     except (runs.RecordError, FormingError) as exc:
         _fail(str(exc))
+    except OSError as exc:
+        _fail(f"cannot record: {exc.filename or ''} {exc.strerror or exc}")
     for line, feed, measured in done.trials:
         verb = "created and recorded into" if done.created else "recorded into"
         click.echo(f"line {line}: d {feed:.3f} mm -> R {measured:.2f} mm, {verb} {done.curve_path}")
@@ -362,7 +371,10 @@ def _run_on_link(file, url, journal_path, options, as_json) -> None:
         journal_path = stem + ".journal.jsonl"
     console = _console(stderr=True)
     lines = _source_lines(file)
-    journal = Journal(journal_path)
+    try:
+        journal = Journal(journal_path)
+    except OSError as exc:
+        _fail(f"cannot write the journal {journal_path}: {exc.strerror or exc}; nothing was sent to the drives")
     link = DriveLink(compiled.setup.machine, endpoint, journal, interactive=sys.stdin.isatty() and not as_json,
                      confirm=lambda: click.confirm("continue?", default=True),
                      say=lambda text: console.print(_escape(text), soft_wrap=True))
@@ -388,11 +400,14 @@ def _run_on_link(file, url, journal_path, options, as_json) -> None:
             text = lines[exc.op.line - 1].strip() if 0 < exc.op.line <= len(lines) else ""
             where = f" at block {exc.index + 1} (line {exc.op.line}: {text})"
         axis = f", axis {exc.axis}" if exc.axis else ""
+        stopped = f"quick stop sent to {' '.join(exc.quick_stopped)}" if exc.quick_stopped else "no quick stop could be sent"
+        if exc.index is None:  # it stopped while enabling: no set-point went out
+            stopped = "no set-point was sent" + (f"; quick stop sent to {' '.join(exc.quick_stopped)}" if exc.quick_stopped else "")
         journal.close()
         if as_json:
             _print_json({"ok": False, "error": str(exc), "axis": exc.axis, "line": exc.op.line if exc.op else None,
                          "journal": journal_path})
-        _fail(f"drive link stopped{where}{axis}: {exc}; quick stop sent; journal: {journal_path}")
+        _fail(f"drive link stopped{where}{axis}: {exc}; {stopped}; journal: {journal_path}")
     journal.close()
     elapsed = __import__("time").monotonic() - started
     if as_json:
@@ -426,8 +441,8 @@ def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads):
 
     try:
         drivesim.run_forever(profile, host, port, speedup, fault_plans, offset_plans, ready, strict_reads)
-    except OSError as exc:
-        _fail(f"cannot listen on {host}:{port}: {exc.strerror or exc}")
+    except (OSError, RuntimeError) as exc:  # pymodbus says RuntimeError when the port is taken
+        _fail(f"cannot listen on {host}:{port}: {getattr(exc, 'strerror', None) or exc}")
 
 
 def _fail(message: str, code: int = EXIT_ERRORS):

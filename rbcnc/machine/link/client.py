@@ -45,7 +45,8 @@ class LinkError(Exception):
         super().__init__(message)
         self.axis = axis
         self.op = op
-        self.index = index
+        self.index = index  # the operation it stopped at; None: before any was started
+        self.quick_stopped: list[str] = []
 
 
 class RefusedRequest(LinkError):
@@ -92,7 +93,11 @@ class Bus:
     """Register reads and writes, every failure a LinkError."""
 
     def __init__(self, endpoint: Endpoint, regmap: RegisterMap, timeout: float = 0.5) -> None:
+        import logging
+
         from pymodbus.client import ModbusTcpClient
+
+        logging.getLogger("pymodbus").setLevel(logging.CRITICAL)  # the link reports failures itself
 
         self.map = regmap
         self.client = ModbusTcpClient(endpoint.host, port=endpoint.port, timeout=timeout, retries=0, reconnect_delay=0)
@@ -332,7 +337,12 @@ class DriveLink:
     def run(self, ops: list[Op], progress=None) -> None:
         """Enable the drives and execute ``ops``; LinkError on any failure (after the quick stop)."""
         monitor = Monitor(self.profile)
-        status = self.enable()
+        try:
+            status = self.enable()
+        except LinkError as exc:
+            exc.quick_stopped = self.quick_stop() if self.bus.alive else []
+            self.bus.close()
+            raise
         monitor.position.update({axis: status[axis].actual for axis in AXES})
         if self.journal:
             self.journal.write(event="start", moves=len(ops), endpoint=f"{self.bus.endpoint.host}:{self.bus.endpoint.port}")
@@ -353,7 +363,7 @@ class DriveLink:
                     break
         except LinkError as exc:
             stopped = self.quick_stop()
-            exc.op, exc.index = op, index
+            exc.op, exc.index, exc.quick_stopped = op, max(index, 0), stopped
             if self.journal:
                 self.journal.write(event="stopped", index=index, line=op.line if op else None, axis=exc.axis,
                                    reason=str(exc), quick_stop=stopped)
