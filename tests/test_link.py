@@ -251,3 +251,19 @@ def test_a_server_that_refuses_wide_reads_gets_finer_ones(drives, tmp_path):
     proc, events, _ = run_link(z_frame(tmp_path), sim.url, tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert [e for e in events if e["event"] == "done"][-1]["kind"] == "end"
+
+
+def test_no_traceback_for_link_and_server_trouble(drives, tmp_path):
+    program = z_frame(tmp_path)
+    cli = [sys.executable, "-m", "rbcnc.cli"]
+    journal = subprocess.run(cli + ["run", str(program), "--link", "modbus://127.0.0.1:1", "--journal", str(tmp_path / "no" / "j")],
+                             capture_output=True, text=True, timeout=60)
+    assert journal.returncode == 1 and "cannot write the journal" in journal.stderr
+    refused = subprocess.run(cli + ["run", str(program), "--link", f"modbus://127.0.0.1:{free_port()}"],
+                             capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 1 and "cannot connect" in refused.stderr and "no set-point was sent" in refused.stderr
+    sim = drives()
+    taken = subprocess.run(cli + ["drive-sim", "--port", str(sim.port)], capture_output=True, text=True, timeout=60)
+    assert taken.returncode == 1 and "cannot listen" in taken.stderr
+    for proc in (journal, refused, taken):
+        assert "Traceback" not in proc.stderr and "internal error" not in proc.stderr
