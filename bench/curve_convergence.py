@@ -27,7 +27,6 @@ from rbcnc.forming.sections import section  # noqa: E402
 from rbcnc.machine.profile import load_profile  # noqa: E402
 from tests.plant import Plant  # noqa: E402
 
-
 VARIANTS = {
     "stronger yield (170 MPa)": {"yield_nominal": 170.0},
     "softer machine (5 kN/mm)": {"stiffness": 5000.0},

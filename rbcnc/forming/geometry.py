@@ -32,6 +32,11 @@ def loaded_radius(d: float, depth: float, rolls: RollGeometry) -> float:
     """Loaded neutral radius for side-roll feed ``d`` (mm) and section depth ``depth``."""
     if d <= 0:
         return math.inf
+    return contact_radius(d, depth, rolls)
+
+
+def contact_radius(d, depth: float, rolls: RollGeometry):
+    """forming.md's formula for d > 0; ``d`` may be a number or a numpy array."""
     a = rolls.alpha
     c = depth / 2 + rolls.side_diameter / 2
     x0 = rolls.x0

@@ -429,42 +429,31 @@ def _token_text(line: str, col: int) -> str:
 def decode(data: bytes | str) -> tuple[str, Diagnostic | None]:
     """Bytes -> text, or the diagnostic that says where the file is not text."""
     if isinstance(data, str):
-        text = data
-    else:
-        if data.startswith(b"\xef\xbb\xbf"):
-            data = data[3:]
-        nul = data.find(b"\0")
-        if nul >= 0:  # binary, whatever else it is
-            before = data[:nul]
-            return "", Diagnostic(
-                "E102",
-                before.count(b"\n") + 1,
-                nul - (before.rfind(b"\n") + 1) + 1,
-                "the file holds NUL bytes: is it a binary file?",
-                "check the file name",
-            )
-        try:
-            text = data.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            before = data[: exc.start]
-            line = before.count(b"\n") + 1
-            column = len(before[before.rfind(b"\n") + 1 :].decode("utf-8", "replace")) + 1
-            return "", Diagnostic(
-                "E101",
-                line,
-                column,
-                f"byte 0x{data[exc.start]:02x} is not UTF-8 text",
-                "save the program as UTF-8",
-            )
-    nul = text.find("\0")
-    if nul >= 0:
-        before = text[:nul]
-        line = before.count("\n") + 1
-        column = nul - (before.rfind("\n") + 1) + 1
+        problem = _nul(data, "\0", "\n")
+        return ("", problem) if problem else (data, None)
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    problem = _nul(data, b"\0", b"\n")  # binary, whatever else it is
+    if problem:
+        return "", problem
+    try:
+        return data.decode("utf-8"), None
+    except UnicodeDecodeError as exc:
+        before = data[: exc.start]
+        line = before.count(b"\n") + 1
+        column = len(before[before.rfind(b"\n") + 1 :].decode("utf-8", "replace")) + 1
         return "", Diagnostic(
-            "E102", line, column, "the file holds NUL bytes: is it a binary file?", "check the file name"
+            "E101", line, column, f"byte 0x{data[exc.start]:02x} is not UTF-8 text", "save the program as UTF-8"
         )
-    return text, None
+
+
+def _nul(data, nul, newline) -> Diagnostic | None:
+    at = data.find(nul)
+    if at < 0:
+        return None
+    before = data[:at]
+    line, column = before.count(newline) + 1, at - (before.rfind(newline) + 1) + 1
+    return Diagnostic("E102", line, column, "the file holds NUL bytes: is it a binary file?", "check the file name")
 
 
 _default_parser: Parser | None = None

@@ -62,7 +62,7 @@ class Monitor:
                 found.append(Problem("E513", f"{axis}={target:g} is past its travel ({limits.min:g} … {limits.max:g} {unit})", None, axis))
         z = targets.get("Z")
         if z is not None and abs(z - pos["Z"]) > EPS:
-            if not (pos["U"] <= EPS and pos["P"] >= self._feeding):
+            if not self.clamped():
                 found.append(
                     Problem(
                         "E514",

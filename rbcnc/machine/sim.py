@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 from rbcnc import canon
 from rbcnc.canon import Op
-from rbcnc.forming.geometry import contact_distance, loaded_radius
+from rbcnc.forming.geometry import contact_distance, contact_radius, loaded_radius
 from rbcnc.forming.materials import Material
 from rbcnc.forming.sections import Section
 from rbcnc.forming.springback import bend, elastic_limit_curvature
@@ -236,14 +236,11 @@ class _Forming:
         s = self.s[mask]
         feed = d_from + (d_to - d_from) * (s - z_from) / (z_to - z_from)
         overhang = self._overhang(side, s)
-        reach = self.rolls.x0 - feed * math.sin(self.rolls.alpha)
+        reach = contact_distance(feed, self.rolls)
         engaged = (feed > 0) & ((overhang >= reach) | self.prebend[side])
         if not engaged.any():
             return
-        a = self.rolls.alpha
-        c = self.piece.section.depth / 2 + self.rolls.side_diameter / 2
-        safe = np.where(feed > 0, feed, 1.0)
-        radius = (self.rolls.x0**2 - 2 * self.rolls.x0 * safe * math.sin(a) + safe * safe) / (2 * safe * math.cos(a)) - c
+        radius = contact_radius(np.where(feed > 0, feed, 1.0), self.piece.section.depth, self.rolls)
         curvature = np.where(engaged, 1.0 / radius, 0.0)
         current = self.kappa[mask]
         self.kappa[mask] = np.maximum(current, curvature)
