@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from rbcnc.forming.curve import Curve, Model, Trial, fit_powerlaw, prior_material
+from rbcnc.forming.curve import Curve, Model, Trial, fit_powerlaw, material_data, prior_material
 from rbcnc.forming.materials import FormingError, Material, material
 from rbcnc.forming.prior import Prior
 from rbcnc.forming.sections import Section, parse_section, section
@@ -47,7 +47,7 @@ def new_curve(out: str, machine: str, material_name: str, section_text: str, mod
         sec.to_json(),
         model,
         [],
-        {"modulus_mpa": mat.modulus, "yield_mpa": mat.yield_stress, "hardening_mpa": mat.hardening},
+        material_data(mat),
     )
     create_curve(out, curve)
     return curve

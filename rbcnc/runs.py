@@ -152,7 +152,7 @@ class Recorded:
 
 def _curve_target(compiled: Compiled, options: Options | None) -> tuple[str, bool]:
     """The curve file the program compiled with; a new store curve if it used the prior."""
-    from rbcnc.forming.curve import Curve, prior_data
+    from rbcnc.forming.curve import Curve, material_data
     from rbcnc.forming.store import create_curve, store_name
     from rbcnc.interp.curves import store_folder
 
@@ -166,7 +166,7 @@ def _curve_target(compiled: Compiled, options: Options | None) -> tuple[str, boo
     path = os.path.join(folder, store_name(setup.machine.name, setup.material.name, section))
     if not os.path.exists(path):
         material = setup.material
-        create_curve(path, Curve(setup.machine.name, material.name, section, "default", [], prior_data(material)))
+        create_curve(path, Curve(setup.machine.name, material.name, section, "default", [], material_data(material)))
         return path, True
     return path, False
 

@@ -119,6 +119,11 @@ class Curve:
         return identity(self.machine, self.material, self.section)
 
 
+def material_data(material) -> dict:
+    """The material data a curve file keeps (``prior:``) so that it alone reproduces its prior."""
+    return {"modulus_mpa": material.modulus, "yield_mpa": material.yield_stress, "hardening_mpa": material.hardening}
+
+
 def prior_material(curve: Curve, fallback):
     """The material the curve's prior is built with: the curve's own data when it
     has them (its trials are corrections to that prior), else ``fallback``."""

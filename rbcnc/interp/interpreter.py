@@ -237,10 +237,7 @@ class Interpreter:
         """The common block: modal codes, feed and one move of Z X1 X2 U."""
         modal = self.modal
         if gcodes:
-            if "units" in gcodes:
-                modal.scale = INCH if gcodes["units"][0] == 20 else 1.0
-            if "distance" in gcodes:
-                modal.incremental = gcodes["distance"][0] == 91
+            self._units_and_distance(gcodes)
         motion = gcodes.get("motion")
         code = None
         if "Z" in words or "X1" in words or "X2" in words or "U" in words:
@@ -252,6 +249,21 @@ class Interpreter:
                 )
             if code == 1 and "U" in words:
                 raise BlockError("E405", words["U"][1], "U is not used by G1", "move U with G0")
+        self._feed_and_motion(words, motion)
+        if code is not None:
+            self._motion(block, code, motion[1] if motion else 0, words)
+
+    def _units_and_distance(self, gcodes: dict) -> None:
+        """G20/G21 and G90/G91 come first: every word of their block is in the new mode."""
+        modal = self.modal
+        if "units" in gcodes:
+            modal.scale = INCH if gcodes["units"][0] == 20 else 1.0
+        if "distance" in gcodes:
+            modal.incremental = gcodes["distance"][0] == 91
+
+    def _feed_and_motion(self, words: dict, motion) -> None:
+        """The modal feed (F) and motion mode (G0/G1) the block leaves in force."""
+        modal = self.modal
         if "F" in words:
             feed, col = words["F"]
             if not feed > 0:
@@ -261,17 +273,10 @@ class Interpreter:
             modal.feed = feed * modal.scale
         if motion is not None:
             modal.motion = motion[0]
-        if code is not None:
-            self._motion(block, code, motion[1] if motion else 0, words)
 
     def _execute(self, block: Block, gcodes: dict, mcodes: dict, words: dict) -> None:
         modal = self.modal
-        # units and distance first: every word of the block is in the new units
-        if "units" in gcodes:
-            modal.scale = INCH if gcodes["units"][0] == 20 else 1.0
-        if "distance" in gcodes:
-            modal.incremental = gcodes["distance"][0] == 91
-        scale = modal.scale
+        self._units_and_distance(gcodes)
         nonmodal = gcodes.get("non-modal")
         motion = gcodes.get("motion")
         cycle = gcodes.get("cycle")
@@ -341,16 +346,7 @@ class Interpreter:
                 if axis in words:
                     raise BlockError("E405", words[axis][1], f"{axis} is not used by G1", f"move {axis} with G0")
 
-        # feed
-        if "F" in words:
-            feed, col = words["F"]
-            if not feed > 0:
-                raise BlockError(
-                    "E410", col, f"F{feed:g} is not a feed rate", "a feed rate is positive, mm/min (in/min under G20)"
-                )
-            modal.feed = feed * scale
-        if motion is not None:
-            modal.motion = motion[0]
+        self._feed_and_motion(words, motion)
 
         # execute, in LinuxCNC's order: clamp, dwell, home, motion, cycle, stop
         if clamp is not None:
