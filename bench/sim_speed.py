@@ -25,6 +25,8 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--runs", type=int, default=5)
     args = parser.parse_args()
+    import numpy  # noqa: F401  (start-up, which the figure excludes: the simulator imports it lazily)
+
     from rbcnc.interp.compile import compile_file
     from rbcnc.machine.sim import SimulatedMachine, Workpiece
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from xml.etree import ElementTree
 
 from rbcnc.interp.compile import Compiled
 from rbcnc.lang.diagnostics import Diagnostic
@@ -79,6 +78,8 @@ def _describe(diag: Diagnostic) -> str:
 
 
 def render_junit(results: list[Compiled], strict: bool = False) -> str:
+    from xml.etree import ElementTree
+
     errors, _ = summary(results)
     suites = ElementTree.Element("testsuites")
     suite = ElementTree.SubElement(suites, "testsuite", name="rbcnc check", tests=str(len(results)))

@@ -29,7 +29,7 @@ def library() -> dict[str, Material]:
     import yaml
 
     text = resources.files("rbcnc.forming").joinpath("materials.yaml").read_text("utf-8")
-    doc = yaml.safe_load(text)
+    doc = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     found = {}
     for name, row in doc["materials"].items():
         name = str(name)

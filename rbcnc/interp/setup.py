@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
-from rbcnc.forming.materials import FormingError, Material, material
-from rbcnc.forming.sections import Section, section
 from rbcnc.lang.ast import Field, Name, Setup, Str
-from rbcnc.machine.profile import MachineProfile, ProfileError, load_profile
+
+if TYPE_CHECKING:  # imported where used: a program without setup statements never needs them
+    from rbcnc.forming.materials import Material
+    from rbcnc.forming.sections import Section
+    from rbcnc.machine.profile import MachineProfile
 
 from .errors import BlockError
 
@@ -37,6 +40,8 @@ class SetupState:
     def machine(self) -> MachineProfile:
         """The machine profile, loaded on first use (plain programs never need it)."""
         if self._machine is None:
+            from rbcnc.machine.profile import load_profile
+
             self._machine = load_profile(self.machine_name, self.base_dir)
         return self._machine
 
@@ -64,6 +69,10 @@ def _fields(statement: Setup, value, allowed: tuple[str, ...]) -> tuple[dict[str
 
 def apply(state: SetupState, statement: Setup, value, line: int) -> None:
     """Read one setup statement into ``state``; ``value`` evaluates an expression."""
+    from rbcnc.forming.materials import FormingError, material
+    from rbcnc.forming.sections import section
+    from rbcnc.machine.profile import ProfileError, load_profile
+
     keyword = statement.keyword
     head = statement.head
 
@@ -138,7 +147,9 @@ def apply(state: SetupState, statement: Setup, value, line: int) -> None:
 def _check_curve(state: SetupState, full: str, shown: str, col: int) -> None:
     """A CURVE file must read, and belong to this machine, material and section when they are known."""
     from rbcnc.forming.curve import identity
+    from rbcnc.forming.materials import FormingError
     from rbcnc.forming.store import describe, read_curve
+    from rbcnc.machine.profile import ProfileError
 
     try:
         curve = read_curve(full)

@@ -6,7 +6,9 @@ every line of that shape; a :class:`Block` is one line: its template, its
 numbers and its line number.  Numbers in a template are :class:`Hole` nodes
 indexing ``Block.numbers``; numbers that are part of the shape (``X1=``,
 ``#1=``) are :class:`Const`.  Columns in a template are columns of the shape;
-``Block.column`` maps them back to the source line.
+``Block.column`` maps them back to the source line.  Nodes are few (one set
+per shape) and carry no __slots__, which keeps `import` fast; blocks are many
+and do.
 """
 
 from __future__ import annotations
@@ -14,13 +16,13 @@ from __future__ import annotations
 from dataclasses import dataclass, fields, is_dataclass, replace
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Const:
     value: float
     col: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Hole:
     """A number lifted out of the line: ``Block.numbers[index]``."""
 
@@ -28,7 +30,7 @@ class Hole:
     col: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class NumParam:
     """``#n``; ``index`` is an expression (``#[#1+1]``, ``##2`` are allowed)."""
 
@@ -36,7 +38,7 @@ class NumParam:
     col: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class NamedParam:
     """``#<name>``; ``name`` is normalised (blanks removed, lower case)."""
 
@@ -48,14 +50,14 @@ class NamedParam:
         return self.name.startswith("_")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Unary:
     op: str  # "-" or "+"
     operand: Expr
     col: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Binary:
     op: str  # "+", "-", "*", "/", "MOD", "**", "EQ" … "XOR"
     left: Expr
@@ -63,7 +65,7 @@ class Binary:
     col: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Call:
     """``FUNC[x]``, or ``ATAN[y]/[x]`` with two arguments."""
 
@@ -75,7 +77,7 @@ class Call:
 Expr = Const | Hole | NumParam | NamedParam | Unary | Binary | Call
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Word:
     """``G1``, ``Z[#1*2]``, or an extended address ``X1=12.5`` (letter "X1")."""
 
@@ -84,31 +86,31 @@ class Word:
     col: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Words:
     words: tuple[Word, ...]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Assign:
     target: NumParam | NamedParam
     value: Expr
     col: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Str:
     text: str
     col: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Name:
     text: str  # upper case
     col: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Field:
     """A named field of a setup statement: ``H=40``, ``YIELD=[#1]``."""
 
@@ -117,7 +119,7 @@ class Field:
     col: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Setup:
     keyword: str  # MACHINE, MATERIAL, SECTION, STOCK, CURVE, TOLERANCE
     head: Str | Name | None
@@ -125,7 +127,7 @@ class Setup:
     col: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class OWord:
     """``O<label> keyword values…``; ``keyword`` is None for ``O1001`` alone."""
 
@@ -136,7 +138,7 @@ class OWord:
     keyword_col: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Message:
     """An operator message ``(MSG, text)``."""
 
@@ -147,7 +149,7 @@ class Message:
 Body = Words | Assign | Setup | OWord | None
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Template:
     """The parse of one line shape."""
 

@@ -100,18 +100,72 @@ def load_profile(name: str = "jing2023", base_dir: str | None = None) -> Machine
 
 @lru_cache(maxsize=16)
 def _load(path: str) -> MachineProfile:
+    cached = _cache_file(path)
+    doc = _read_cache(cached)
+    if doc is None:
+        doc = _read_yaml(path)
+        _write_cache(cached, doc)
+    return build_profile(doc, path)
+
+
+def _read_yaml(path: str):
     import yaml
 
     try:
         with open(path, encoding="utf-8") as handle:
-            doc = yaml.safe_load(handle)
+            return yaml.load(handle, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except (OSError, UnicodeDecodeError) as exc:
         raise ProfileError(f"{path}: cannot be read: {exc}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f":{mark.line + 1}:{mark.column + 1}" if mark else ""
         raise ProfileError(f"{path}{where}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
-    return build_profile(doc, path)
+
+
+# A profile is read at every `rbcnc check` that moves anything; importing yaml
+# costs more than the rest of a small check.  The parsed document is kept as
+# JSON in the temporary folder, keyed by the file's path, size and mtime, and
+# the YAML is read again whenever any of them changes.
+def _cache_file(path: str) -> str | None:
+    import hashlib
+    import tempfile
+
+    try:
+        stat = os.stat(path)
+    except OSError:
+        return None
+    key = f"{os.path.abspath(path)}|{stat.st_size}|{stat.st_mtime_ns}".encode()
+    return os.path.join(tempfile.gettempdir(), f".rbcnc-profile-{hashlib.sha256(key).hexdigest()[:32]}.json")
+
+
+def _read_cache(cached: str | None):
+    if cached is None:
+        return None
+    import json
+
+    try:
+        with open(cached, encoding="utf-8") as handle:
+            return json.load(handle)
+    except (OSError, ValueError):
+        return None
+
+
+def _write_cache(cached: str | None, doc) -> None:
+    if cached is None or not isinstance(doc, dict):
+        return
+    import json
+    import tempfile
+
+    try:
+        handle = tempfile.NamedTemporaryFile("w", dir=os.path.dirname(cached), prefix=".rbcnc-", suffix=".tmp", delete=False)
+        with handle:
+            json.dump(doc, handle)
+        os.replace(handle.name, cached)
+    except (OSError, TypeError, ValueError):
+        try:
+            os.unlink(handle.name)
+        except (OSError, UnboundLocalError):
+            pass
 
 
 class _Reader:
