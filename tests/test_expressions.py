@@ -106,3 +106,24 @@ def test_sub_cannot_read_the_callers_locals():
     source = "O<s> sub\n  G0 Z#<x>\nO<s> endsub\n#<x> = 1\nO<s> call\n"
     codes = [d.code for d in compile_source(source).diagnostics]
     assert codes == ["E304"]
+
+
+def test_every_loop_kind_counts_its_body_runs_against_the_limit():
+    from rbcnc.interp.interpreter import Options
+
+    loops = {
+        "while": "#1 = 0\nO1 while [#1 LT {n}]\n#1 = [#1 + 1]\nO1 endwhile\n",
+        "do": "#1 = 0\nO1 do\n#1 = [#1 + 1]\nO1 while [#1 LT {n}]\n",
+        "repeat": "O1 repeat [{n}]\n#1 = [#1 + 1]\nO1 endrepeat\n",
+    }
+    for kind, text in loops.items():
+        ok = compile_source(text.format(n=10), options=Options(max_iterations=10))
+        over = compile_source(text.format(n=11), options=Options(max_iterations=10))
+        assert ok.errors == 0, kind
+        assert [d.code for d in over.diagnostics] == ["E308"], kind
+
+
+def test_recursion_to_depth_64_and_no_deeper():
+    text = "O<r> sub\n#1 = [#1 - 1]\nO2 if [#1 GT 0]\nO<r> call [#1]\nO2 endif\nO<r> endsub\nO<r> call [{n}]\n"
+    assert compile_source(text.format(n=64)).errors == 0
+    assert [d.code for d in compile_source(text.format(n=65)).diagnostics] == ["E307"]

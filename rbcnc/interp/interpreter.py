@@ -518,7 +518,7 @@ class Interpreter:
             self._iterate(link[1], word.col, label)
             return link[1]
         if keyword == "do":
-            self._loops().pop(pc, None)
+            self._loops()[pc] = 1  # the body runs once before its while is tested: that is iteration 1
             return pc + 1
         if keyword == "repeat":
             count = self._value(word.args[0], block)
