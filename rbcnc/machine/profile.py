@@ -38,6 +38,7 @@ class LinkMap:
     offsets: dict
     scale: dict
     windows: dict  # axis -> accepted position error, axis units
+    block_size: int = 32  # holding registers per axis block
 
 
 @dataclass(frozen=True, slots=True)
@@ -276,4 +277,5 @@ def _link(read: _Reader, doc: dict) -> LinkMap:
     if not isinstance(windows_doc, dict):
         read.fail("link.window", "must be a mapping of axis to window")
     windows = {a: read.number(windows_doc, a, "link.window", positive=True) for a in AXES if a in windows_doc}
-    return LinkMap(int(unit), order == "high_first", bases, offsets, scale, windows)
+    block_size = int(read.number(doc, "block_size", "link", low=1, high=65535)) if "block_size" in doc else 32
+    return LinkMap(int(unit), order == "high_first", bases, offsets, scale, windows, block_size)

@@ -5,7 +5,8 @@ Each drive runs the CiA 402 state machine (shutdown, switch on, enable
 operation, quick stop, fault and fault reset) and profile-position mode with
 the bit-4 / bit-12 set-point handshake, and moves its axis on a trapezoidal
 profile at the commanded velocity and acceleration, ``speedup`` times faster
-than real time.  Faults for tests and demonstrations: ``--fault X2:3`` faults
+than real time; a target past the axis' travel stops at the limit with
+statusword bit 11 (internal limit) set.  Faults for tests and demonstrations: ``--fault X2:3`` faults
 X2 half-way through its third set-point (``X2:0`` from power-up);
 ``--position-error X1:2:0.5`` makes X1's second set-point end 0.5 units off.
 """
@@ -69,9 +70,12 @@ class Drive:
     move: tuple | None = None  # (t0, p0, p1, v, a, duration)
     fault_at: float | None = None  # sim time at which the running move faults
     plans: list = field(default_factory=list)
+    limited: bool = False  # the last target lay past the axis' software limits
 
     def statusword(self) -> int:
         word = self.state
+        if self.limited:
+            word |= cia402.INTERNAL_LIMIT
         if self.reached:
             word |= cia402.TARGET_REACHED
         if self.ack:
@@ -135,9 +139,10 @@ class DriveRack:
                 drive.state, drive.error_code = cia402.FAULT, plan.code
         for plan in offsets:
             self.drives[plan.axis].plans.append(plan)
-        top = max(self.map.block_span(a)[0] + self.map.block_span(a)[1] for a in AXES)
-        top = max(top, max(self.map.address(a, "acceleration") + 2 for a in AXES))
-        self.size = top + 1
+        # every axis' whole block is served (a client may read all 32 registers of a block)
+        top = max(self.map.bases[a] + profile.link.block_size for a in AXES)
+        top = max(top, max(self.map.address(a, name) + 2 for a in AXES for name in self.map.offsets))
+        self.size = top
 
     def now(self) -> float:
         return (time.monotonic() - self.started) * self.speedup
@@ -170,6 +175,9 @@ class DriveRack:
         for plan in drive.plans:
             if isinstance(plan, OffsetPlan) and plan.set_point == drive.set_points:
                 target += plan.offset
+        limits = self.profile.axes[axis]  # software position limits, as a drive has them
+        drive.limited = not limits.min <= target <= limits.max
+        target = min(max(target, limits.min), limits.max)
         velocity = velocity if velocity > 0 else self.profile.axes[axis].rate
         accel = accel if accel > 0 else self.profile.axes[axis].accel
         duration = _duration(target - drive.position, velocity, accel)
