@@ -42,12 +42,8 @@ class NumParam:
 class NamedParam:
     """``#<name>``; ``name`` is normalised (blanks removed, lower case)."""
 
-    name: str
+    name: str  # a leading "_" makes it global (spec §5)
     col: int
-
-    @property
-    def is_global(self) -> bool:
-        return self.name.startswith("_")
 
 
 @dataclass(frozen=True)
