@@ -3,7 +3,9 @@
 The program is 70 % plain motion words, 20 % words with expressions and 10 %
 parameter assignments, and it passes every check (limits and interlocks too).  Printed, in one process and on the same text:
 
-- rbcnc: the full check (parse by shape + interpret into the canon), lines/s;
+- rbcnc: the full check (parse by shape + interpret into the canon), lines/s,
+  also with a comment of its own on every motion line (comments are not part
+  of a line's shape, so they do not defeat the shape cache);
 - lark: the plain LALR parse of every line with the same grammar (no shape
   cache, no semantics), lines/s;
 - gcodeparser (regex only, no semantics; `pip install gcodeparser`), lines/s.
@@ -74,6 +76,16 @@ def main() -> None:
     results = {}
     best, median = best_of(args.runs, rbcnc_check)
     results["rbcnc check (full semantics)"] = (best, median)
+    commented = "\n".join(f"{line} (step {i})" if line.startswith("G1") else line for i, line in enumerate(lines)) + "\n"
+
+    def rbcnc_check_commented():
+        import rbcnc.lang.parser as parsing
+
+        parsing._default_parser = Parser()
+        result = compile_source(commented, "bench.rbp")
+        assert result.errors == 0, result.diagnostics[:3]
+
+    results["… the same, a distinct comment on every G1"] = best_of(args.runs, rbcnc_check_commented)
 
     from importlib import resources
 

@@ -32,9 +32,6 @@ def same(line: str, parser: Parser) -> None:
     if isinstance(want, tuple) and isinstance(got, tuple):
         assert want[0] == got[0]  # both errors (their wording may use the line's own numbers)
         return
-    # messages are read from comments by the shaper, not the grammar
-    if isinstance(got, Template):
-        got = Template(got.body, got.delete, got.seq, got.seq_col, ())
     assert want == got, line
 
 
@@ -67,7 +64,18 @@ def test_one_template_per_shape():
 def test_shape_keeps_digits_that_are_not_numbers():
     shape = shape_of('#<r2> = [#1 * 2] (MSG, part 3) MATERIAL "6063-T5"')
     assert shape.numbers == ("1", "2")
-    assert "<r2>" in shape.text and "part 3" in shape.text and '"6063-T5"' in shape.text
+    assert "<r2>" in shape.text and '"6063-T5"' in shape.text
+    assert "()" in shape.text and shape.messages == (("part 3", 18),)  # comments are the line's, not the shape's
+
+
+def test_lines_that_differ_only_in_comments_share_a_template():
+    parser = Parser()
+    a = parser.block(1, "G1 Z10 (first pass) F100 ; note 1")
+    b = parser.block(2, "G1 Z20 (MSG, second pass, longer) F200 ; another note")
+    assert a.template is b.template
+    assert b.messages[0].text == "second pass, longer"
+    assert b.column(b.messages[0].col) == 8
+    assert b.column(b.template.body.words[2].col) == 35  # F, after the longer comment
     assert shape_of("X1=5 #2=3").numbers == ("5", "3")
 
 

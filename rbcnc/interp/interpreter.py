@@ -131,8 +131,8 @@ class Interpreter:
             if template.delete and block_delete:
                 pc += 1
                 continue
-            if template.messages:
-                for message in template.messages:
+            if block.messages:
+                for message in block.messages:
                     self.ops.append(
                         Op(canon.MESSAGE, block.line, message=message.text, block=block, block_col=message.col)
                     )

@@ -153,7 +153,6 @@ class Template:
     delete: bool = False
     seq: Expr | None = None
     seq_col: int = 0
-    messages: tuple[Message, ...] = ()
 
 
 @dataclass(slots=True)
@@ -164,6 +163,7 @@ class Block:
     template: Template
     numbers: tuple[float, ...]
     source: str = ""  # the source line, to map columns back (only on demand)
+    messages: tuple[Message, ...] = ()  # operator messages (MSG, …) of this line
 
     @property
     def offsets(self) -> tuple[tuple[int, int], ...]:

@@ -292,11 +292,7 @@ class Parser:
         return found
 
     def _parse(self, shape: Shape) -> Template | SyntaxProblem:
-        found = parse_shape(shape.text, shaped=not shape.exact)
-        if isinstance(found, Template) and shape.messages:
-            messages = tuple(Message(t, c) for t, c in shape.messages)
-            found = Template(found.body, found.delete, found.seq, found.seq_col, messages)
-        return found
+        return parse_shape(shape.text, shaped=not shape.exact)
 
     def block(self, line_no: int, line: str) -> Block | Diagnostic:
         """One line -> a Block, or the Diagnostic that says why it is not one."""
@@ -313,7 +309,8 @@ class Parser:
             if "{token}" in message:
                 message = message.replace("{token}", _token_text(line, block.column(found.col)))
             return Diagnostic(found.code, line_no, block.column(found.col), message, found.hint)
-        return Block(line_no, found, tuple(map(float, shape.numbers)), line)
+        messages = tuple(Message(text, col) for text, col in shape.messages) if shape.messages else ()
+        return Block(line_no, found, tuple(map(float, shape.numbers)), line, messages)
 
     def parse(self, data: bytes | str, path: str = "<string>") -> Program:
         text, problem = decode(data)
@@ -363,7 +360,7 @@ class Parser:
                     errors += 1
                 else:
                     template = found.template
-                    if template.body is not None or template.messages:
+                    if template.body is not None or found.messages:
                         first_code = False
                     if template.seq is not None:
                         self._sequence(found, seen_seq, add)
@@ -413,7 +410,7 @@ class Parser:
                 label = body.label
                 value = block.numbers[label.index] if isinstance(label, Hole) else label.value
                 program.name = f"O{int(value)}" if value == int(value) else None
-                block.template = Template(None, messages=block.template.messages)
+                block.template = Template(None)
             return
 
 

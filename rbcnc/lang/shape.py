@@ -1,7 +1,8 @@
 """Line shapes: a line with its numbers lifted out.
 
 ``G1 Z650 X1=12.5 F2400`` has the shape ``G$ Z$ X1=$ F$`` and the numbers
-(650, 12.5, 2400).  The grammar parses each distinct shape once; every line of
+(650, 12.5, 2400); a comment stands in the shape as ``()`` (its text, and an
+operator message in it, belong to the line).  The grammar parses each distinct shape once; every line of
 that shape reuses the parse.  Numbers are lifted only where the grammar reads
 them as number tokens: not inside comments, strings or ``<names>``, and not
 before ``=`` (``X1=``, ``#1=`` keep their digits).  A line holding a ``$`` of
@@ -80,11 +81,19 @@ def _shape_guarded(line: str) -> Shape:
         shape_len += start - pos
         guarded, number = match.group(1), match.group(2)
         if number is None:
-            pieces.append(guarded)
             message = _MSG.match(guarded)
             if message:
                 messages.append((message.group(1).strip(), shape_len + 1))
-            shape_len += len(guarded)
+            # a closed comment stands in the shape as an empty one, so that lines
+            # that differ only in their comments share one parse
+            empty = "()" if guarded[0] == "(" and guarded.endswith(")") else ";" if guarded[0] == ";" else None
+            if empty is not None and len(guarded) > len(empty):
+                pieces.append(empty)
+                offsets.append((shape_len + len(empty), len(guarded) - len(empty)))
+                shape_len += len(empty)
+            else:
+                pieces.append(guarded)
+                shape_len += len(guarded)
         else:
             pieces.append(HOLE)
             numbers.append(number)
