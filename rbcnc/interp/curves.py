@@ -23,6 +23,13 @@ class CurveChoice:
     model: Model
     path: str | None  # None: the physical prior alone
     source: str  # "CURVE statement", "store", "prior"
+    _reach: tuple[float, float] | None = None
+
+    def reachable(self) -> tuple[float, float]:
+        """The prior's reachable finished radii, worked out once per compile."""
+        if self._reach is None:
+            self._reach = self.model.prior.reachable()
+        return self._reach
 
     def describe(self) -> str:
         return self.path if self.path else "physical prior (no curve file)"

@@ -167,7 +167,7 @@ def _feed_for(interp, radius: float, rcol: int, what: str) -> tuple[float, Expla
     choice = _model(interp, rcol)
     model = choice.model
     try:
-        low, high = model.prior.reachable()
+        low, high = choice.reachable()
     except FormingError as exc:
         raise BlockError("E510", rcol, str(exc)) from None
     if not low <= radius <= high:
@@ -219,7 +219,7 @@ def _prebend(interp, block, col: int, end: int, radius: float, rcol: int, margin
         raise BlockError("E512", col, f"G71 E{end}: the stock ({length:g} mm) is shorter than the pre-bend needs ({margin + span:g} mm)")
     what = f"G71 E{end} R{radius:g}"
     feed, explanation = _feed_for(interp, radius, rcol, what)
-    roll, other = ("X2", "X1") if end == 1 else ("X1", "X2")
+    roll = "X2" if end == 1 else "X1"
     start = margin if end == 1 else length - margin
     finish = start + span if end == 1 else start - span
     rate = _feed_rate(interp)
