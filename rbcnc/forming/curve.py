@@ -220,9 +220,9 @@ class Model:
         prior_feed = self.prior.feed_for(radius)
         if regime == PRIOR:
             return Prediction(prior_feed, regime, model, n, {"prior_feed": prior_feed})
-        if regime == ONE_TRIAL:
-            trial = self.trials[0]
-            scale = trial.d / self.prior.feed_for(trial.R)
+        if regime == ONE_TRIAL:  # the prior scaled through the trial (its correction, worked out once)
+            points = self.corrections()
+            scale = math.exp(points[0][1]) if points else 1.0
             return Prediction(prior_feed * scale, regime, model, n, {"prior_feed": prior_feed, "scale": scale})
         r = self.correction(radius)
         return Prediction(
