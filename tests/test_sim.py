@@ -166,3 +166,16 @@ def test_record_a_measurement_from_the_real_machine(tmp_path):
     curve = next((tmp_path / "curves").glob("*.yaml"))
     trial = json.loads(rbcnc("curve", "show", "--json", curve).stdout)["trials"][0]
     assert trial["R"] == 1510 and trial["d"] == pytest.approx(feed, abs=1e-6) and trial["note"] == "tape"
+
+
+def test_inch_programs_bend_the_same_part(tmp_path):
+    metric = tmp_path / "mm.rbp"
+    metric.write_text(HEAD + "G70\nG71 E1 R1016\nG72 R1016 Q2\nG71 E2 R1016\nM11\nG28\n")
+    inch = tmp_path / "in.rbp"
+    inch.write_text(
+        'G20\nMATERIAL "6063-T5"\nSECTION Z H=[40/25.4] B=[20/25.4] T=[2/25.4]\nSTOCK LENGTH=[1300/25.4]\n'
+        "TOLERANCE 0.5\nG70\nG71 E1 R40\nG72 R40 Q2\nG71 E2 R40\nM11\nG28\n"
+    )
+    a, b = simulate(str(metric)), simulate(str(inch))
+    assert a.ok and b.ok
+    assert [s.radius for s in a.segments] == pytest.approx([s.radius for s in b.segments], rel=1e-9)

@@ -181,7 +181,7 @@ class Interpreter:
                 f"{keyword} comes after the first motion",
                 "put setup statements before any motion or cycle",
             )
-        setup_statements.apply(self.setup, body, lambda node: self._value(node, block), block.line)
+        setup_statements.apply(self.setup, body, lambda node: self._value(node, block), block.line, self.modal.scale)
 
     def _emit(self, block: Block, kind: str, col: int, **fields) -> None:
         seq = block.template.seq

@@ -67,8 +67,12 @@ def _fields(statement: Setup, value, allowed: tuple[str, ...]) -> tuple[dict[str
     return fields, positional
 
 
-def apply(state: SetupState, statement: Setup, value, line: int) -> None:
-    """Read one setup statement into ``state``; ``value`` evaluates an expression."""
+def apply(state: SetupState, statement: Setup, value, line: int, scale: float = 1.0) -> None:
+    """Read one setup statement into ``state``; ``value`` evaluates an expression.
+
+    ``scale`` is the unit in force (25.4 under G20): section dimensions and the
+    stock length are length words like any other.
+    """
     from rbcnc.forming.materials import FormingError, material
     from rbcnc.forming.sections import section
     from rbcnc.machine.profile import ProfileError, load_profile
@@ -113,7 +117,7 @@ def apply(state: SetupState, statement: Setup, value, line: int) -> None:
         fields, positional = _fields(statement, value, ("H", "B", "T", "D"))
         no_positional(positional)
         try:
-            state.section = section(head.text, fields)
+            state.section = section(head.text, {k: v * scale for k, v in fields.items()})
         except FormingError as exc:
             raise BlockError("E507", head.col, str(exc)) from None
     elif keyword == "STOCK":
@@ -123,7 +127,7 @@ def apply(state: SetupState, statement: Setup, value, line: int) -> None:
             raise BlockError("E503", statement.col, "STOCK needs LENGTH=", "for example STOCK LENGTH=1300")
         if not fields["LENGTH"] > 0:
             raise BlockError("E412", statement.items[0].col, f"LENGTH= must be positive, not {fields['LENGTH']:g}")
-        state.stock_length = fields["LENGTH"]
+        state.stock_length = fields["LENGTH"] * scale
     elif keyword == "CURVE":
         path = need_string('"curves/z40.yaml"')
         _, positional = _fields(statement, value, ())
