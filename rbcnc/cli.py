@@ -6,6 +6,7 @@ Exit codes: 0 ok; 1 the program has errors (or warnings under --strict);
 
 from __future__ import annotations
 
+import contextlib
 import sys
 
 import click
@@ -145,20 +146,32 @@ def _progress_run(compiled, scatter, seed, quiet):
 
     if quiet or compiled.errors:
         return runs.execute(compiled, scatter, seed)
+    with _block_progress(compiled, "starting") as update:
+        return runs.execute(compiled, scatter, seed, lambda index, op, clock: update(index, op, f"machine {clock:6.1f} s"))
+
+
+@contextlib.contextmanager
+def _block_progress(compiled, first: str):
+    """A rich progress bar over the program's operations that names each one's block and source line;
+    yields ``update(index, op, note="")``."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     lines = _source_lines(compiled.path)
     with Progress(
         TextColumn("[bold]{task.fields[block]}"), BarColumn(), TextColumn("{task.completed}/{task.total} ops"),
-        TextColumn("{task.fields[clock]}"), TimeElapsedColumn(), console=_console(stderr=True), transient=False,
+        TextColumn("{task.fields[note]}"), TimeElapsedColumn(), console=_console(stderr=True), transient=False,
     ) as bar:
-        task = bar.add_task("run", total=len(compiled.ops), block="starting", clock="")
+        task = bar.add_task("run", total=len(compiled.ops), block=first, note="")
 
-        def progress(index, op, clock):
-            text = lines[op.line - 1].strip() if 0 < op.line <= len(lines) else ""
-            bar.update(task, completed=index + 1, block=f"line {op.line}: {text[:40]}", clock=f"machine {clock:6.1f} s")
+        def update(index, op, note: str = "") -> None:
+            text = _source_text(lines, op.line)
+            bar.update(task, completed=index + 1, block=f"line {op.line}: {text[:40]}", note=note)
 
-        return runs.execute(compiled, scatter, seed, progress)
+        yield update
+
+
+def _source_text(lines: list[str], line: int) -> str:
+    return lines[line - 1].strip() if 0 < line <= len(lines) else ""
 
 
 def _source_lines(path) -> list[str]:
@@ -355,6 +368,7 @@ def record(file, radius, line_no, note, block_delete, max_iterations, curves):
 
 def _run_on_link(file, url, journal_path, options, as_json) -> None:
     import os
+    import time
 
     from rbcnc.interp.compile import compile_file
     from rbcnc.machine.link.client import DriveLink, Journal, LinkError, parse_url
@@ -378,26 +392,17 @@ def _run_on_link(file, url, journal_path, options, as_json) -> None:
     link = DriveLink(compiled.setup.machine, endpoint, journal, interactive=sys.stdin.isatty() and not as_json,
                      confirm=lambda: click.confirm("continue?", default=True),
                      say=lambda text: console.print(_escape(text), soft_wrap=True))
-    started = __import__("time").monotonic()
+    started = time.monotonic()
     try:
         if as_json:
             link.run(compiled.ops)
         else:
-            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-            with Progress(TextColumn("[bold]{task.fields[block]}"), BarColumn(), TextColumn("{task.completed}/{task.total} ops"),
-                          TimeElapsedColumn(), console=console) as bar:
-                task = bar.add_task("link", total=len(compiled.ops), block="enabling the drives")
-
-                def progress(index, op):
-                    text = lines[op.line - 1].strip() if 0 < op.line <= len(lines) else ""
-                    bar.update(task, completed=index + 1, block=f"line {op.line}: {text[:40]}")
-
-                link.run(compiled.ops, progress)
+            with _block_progress(compiled, "enabling the drives") as update:
+                link.run(compiled.ops, update)
     except LinkError as exc:
         where = ""
         if exc.op is not None:
-            text = lines[exc.op.line - 1].strip() if 0 < exc.op.line <= len(lines) else ""
+            text = _source_text(lines, exc.op.line)
             where = f" at block {exc.index + 1} (line {exc.op.line}: {text})"
         axis = f", axis {exc.axis}" if exc.axis else ""
         stopped = f"quick stop sent to {' '.join(exc.quick_stopped)}" if exc.quick_stopped else "no quick stop could be sent"
@@ -409,7 +414,7 @@ def _run_on_link(file, url, journal_path, options, as_json) -> None:
                          "journal": journal_path})
         _fail(f"drive link stopped{where}{axis}: {exc}; {stopped}; journal: {journal_path}")
     journal.close()
-    elapsed = __import__("time").monotonic() - started
+    elapsed = time.monotonic() - started
     if as_json:
         _print_json({"ok": True, "moves": len(compiled.ops), "wall_s": elapsed, "journal": journal_path})
     else:

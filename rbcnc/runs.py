@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, replace
 
 from rbcnc.interp.compile import Compiled, compile_file
 from rbcnc.interp.interpreter import Options
-from rbcnc.machine.sim import SimResult, SimulatedMachine, Workpiece, op_duration
+from rbcnc.machine.sim import SimResult, SimulatedMachine, Workpiece
 
 STRAIGHT_SAGITTA = 1.0  # mm: an R0 segment is straight when it bows less than this
 
@@ -126,21 +126,15 @@ def judge(segment, part, tolerance: float) -> SegmentResult:
 
 
 def timeline(path: str, options: Options | None = None) -> tuple[Compiled, list[tuple[float, float]]]:
-    """(start, duration) of every operation, from the machine's kinematics (no forming)."""
+    """(start, duration) of every operation: the simulated machine's kinematics, without forming."""
     compiled = compile_file(path, options)
     if compiled.errors or compiled.setup is None or not compiled.ops:
         return compiled, []
-    from rbcnc.machine.safety import Monitor
-
-    monitor = Monitor(compiled.setup.machine, compiled.setup.stock_length)
-    rows = []
-    clock = 0.0
-    for op in compiled.ops:
-        seconds = op_duration(op, monitor.position, compiled.setup.machine)
-        rows.append((clock, seconds))
-        clock += seconds
-        monitor.apply(op)
-    return compiled, rows
+    durations = SimulatedMachine(compiled.setup.machine).run(compiled.ops).durations
+    starts = [0.0]
+    for seconds in durations[:-1]:
+        starts.append(starts[-1] + seconds)
+    return compiled, list(zip(starts, durations))
 
 
 @dataclass(slots=True)
