@@ -5,9 +5,15 @@ runs a 200-move program over the link in this process, and prints
 (wall time − motion time) / moves, where the motion time is the planned
 duration of every move divided by K.  Target: <= 5 ms per move.  Each move is
 set-points, the bit-4 edge, the acknowledge, target reached with every drive's
-statusword watched, the window check, and a journal line flushed and fsynced.
+statusword (and the controlword and target read back) watched, the window
+check, and two journal lines (sent, done) flushed and fsynced.
 
-Run: python bench/link_overhead.py [--speedup K] [--moves N]
+Then the stop latency: `rbcnc run --link` of the Z-frame in a subprocess
+against a drive-sim at speedup 5 with `--log`; SIGINT in the middle of a Z
+feed, and the time from the signal to the last quick stop the drive-sim logged
+(its own clock), over several runs.  Target: <= 100 ms.
+
+Run: python bench/link_overhead.py [--speedup K] [--moves N] [--stops N]
 """
 
 from __future__ import annotations
@@ -30,9 +36,10 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--speedup", type=float, default=1000.0)
     parser.add_argument("--moves", type=int, default=200)
+    parser.add_argument("--stops", type=int, default=5)
     args = parser.parse_args()
     from rbcnc.interp.compile import compile_source
-    from rbcnc.machine.link.client import DriveLink, Journal, parse_url
+    from rbcnc.machine.link.client import DriveLink, StartPlan, parse_url
     from rbcnc.machine.safety import Monitor
     from rbcnc.machine.sim import op_duration
 
@@ -58,12 +65,11 @@ def main() -> None:
         assert "listening" in sim.stderr.readline()
         threading.Thread(target=sim.stderr.read, daemon=True).start()
         folder = tempfile.mkdtemp()
-        journal = Journal(os.path.join(folder, "bench.journal.jsonl"))
-        link = DriveLink(compiled.setup.machine, parse_url(f"modbus://127.0.0.1:{port}"), journal)
+        link = DriveLink(compiled.setup.machine, parse_url(f"modbus://127.0.0.1:{port}"))
         started = time.perf_counter()
-        link.run(ops)
+        link.run(ops, StartPlan(journal_path=os.path.join(folder, "bench.journal.jsonl"),
+                                header={"rbcnc_journal": 1}))
         wall = time.perf_counter() - started
-        journal.close()
     finally:
         sim.kill()
         sim.wait()
@@ -71,7 +77,46 @@ def main() -> None:
     overhead = (wall - motion) / len(ops)
     print(f"drive link, {len(ops)} moves on loopback against drive-sim --speedup {args.speedup:g}")
     print(f"  wall {wall:.3f} s, motion (planned / speedup) {motion:.3f} s, set-points {link.set_points_sent}")
-    print(f"  overhead per move {overhead * 1000:.2f} ms  (target <= 5 ms; includes enabling the drives)")
+    print(f"  overhead per move {overhead * 1000:.2f} ms  (target <= 5 ms; includes the start checks and enabling)")
+    latencies = [stop_latency() for _ in range(args.stops)]
+    print(f"stop latency, SIGINT mid-feed -> last quick stop in the drive-sim's log, {len(latencies)} runs")
+    print(f"  median {sorted(latencies)[len(latencies) // 2] * 1000:.1f} ms, worst {max(latencies) * 1000:.1f} ms  (target <= 100 ms)")
+
+
+def stop_latency() -> float:
+    import json
+    import signal
+
+    folder = pathlib.Path(tempfile.mkdtemp())
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    log = folder / "sim.log"
+    sim = subprocess.Popen([sys.executable, "-m", "rbcnc.cli", "drive-sim", "--port", str(port), "--speedup", "5",
+                            "--log", str(log)], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    try:
+        assert "listening" in sim.stderr.readline()
+        journal = folder / "j.jsonl"
+        run = subprocess.Popen([sys.executable, "-m", "rbcnc.cli", "run", str(ROOT / "programs" / "z-frame.rbp"), "--link",
+                                f"modbus://127.0.0.1:{port}", "--journal", str(journal), "--json"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            lines = journal.read_text().splitlines() if journal.exists() else []
+            if lines and '"sent"' in lines[-1] and '"feed"' in lines[-1]:
+                break
+            time.sleep(0.005)
+        time.sleep(0.05)
+        signalled = time.time()
+        run.send_signal(signal.SIGINT)
+        run.wait(30)
+        stops = [json.loads(line)["t"] for line in log.read_text().splitlines()
+                 if '"quick stop"' in line and json.loads(line)["t"] >= signalled]
+        assert len(stops) == 5, stops
+        return max(stops) - signalled
+    finally:
+        sim.kill()
+        sim.wait()
 
 
 if __name__ == "__main__":

@@ -151,7 +151,7 @@ def _progress_run(compiled, scatter, seed, quiet):
 
 
 @contextlib.contextmanager
-def _block_progress(compiled, first: str):
+def _block_progress(compiled, first: str, done: int = 0):
     """A rich progress bar over the program's operations that names each one's block and source line;
     yields ``update(index, op, note="")``."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -161,7 +161,7 @@ def _block_progress(compiled, first: str):
         TextColumn("[bold]{task.fields[block]}"), BarColumn(), TextColumn("{task.completed}/{task.total} ops"),
         TextColumn("{task.fields[note]}"), TimeElapsedColumn(), console=_console(stderr=True), transient=False,
     ) as bar:
-        task = bar.add_task("run", total=len(compiled.ops), block=first, note="")
+        task = bar.add_task("run", total=len(compiled.ops), completed=done, block=first, note="")
 
         def update(index, op, note: str = "") -> None:
             text = _source_text(lines, op.line)
@@ -237,17 +237,26 @@ def sim_options(func):
 @click.option("--learn", is_flag=True, help="Record each rolled segment's measured radius into the program's curve.")
 @click.option("--link", "link_url", default=None, metavar="modbus://HOST:PORT[/UNIT]", help="Run on real drives instead.")
 @click.option("--journal", "journal_path", type=click.Path(dir_okay=False), default=None,
-              help="With --link: the journal (default: PROGRAM.journal.jsonl beside the program).")
+              help="With --link: the journal (default: PROGRAM.journal.jsonl beside the program; an earlier one is kept as .1, .2, …).")
+@click.option("--resume", "resume", type=click.Path(dir_okay=False, exists=True), default=None, metavar="JOURNAL",
+              help="With --link: finish a stopped part from the first operation JOURNAL does not mark done.")
+@click.option("--from-block", "from_block", type=click.IntRange(min=0), default=None, metavar="N",
+              help="With --link: start at operation N (the journal's numbering) from the program's state there.")
+@click.option("--reset-faults", is_flag=True, help="With --link: reset drive faults before enabling (logged in the journal).")
+@click.option("--verbose", is_flag=True, help="With --link: show the Modbus driver's own text on a failure.")
 @run_options
-def run(file, as_json, scatter, seed, learn, link_url, journal_path, block_delete, max_iterations, curves):
+def run(file, as_json, scatter, seed, learn, link_url, journal_path, resume, from_block, reset_faults, verbose,
+        block_delete, max_iterations, curves):
     """Run a program on the simulated machine, or on drives with --link (checked first: a bad program never runs)."""
     from rbcnc import runs
     from rbcnc.interp.compile import compile_file
 
     options = _options(block_delete, max_iterations, curves)
     if link_url is not None:
-        _run_on_link(file, link_url, journal_path, options, as_json)
+        _run_on_link(file, link_url, journal_path, options, as_json, resume, from_block, reset_faults, verbose)
         return
+    if resume or from_block is not None or reset_faults or journal_path:
+        raise click.UsageError("--resume, --from-block, --reset-faults and --journal go with --link")
     compiled = compile_file(file, options)
     if _compile_failed(compiled):
         sys.exit(EXIT_ERRORS)
@@ -366,59 +375,155 @@ def record(file, radius, line_no, note, block_delete, max_iterations, curves):
         click.echo(f"line {line}: d {feed:.3f} mm -> R {measured:.2f} mm, {verb} {done.curve_path}")
 
 
-def _run_on_link(file, url, journal_path, options, as_json) -> None:
-    import os
-    import time
-
-    from rbcnc.interp.compile import compile_file
-    from rbcnc.machine.link.client import DriveLink, Journal, LinkError, parse_url
+def _run_on_link(file, url, journal_path, options, as_json, resume=None, from_block=None, reset_faults=False,
+                 verbose=False) -> None:
+    from rbcnc import linked
+    from rbcnc.machine.link.client import parse_url
 
     try:
         endpoint = parse_url(url)
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--link") from None
-    compiled = compile_file(file, options)
-    if _compile_failed(compiled):  # nothing is sent, no connection is opened
-        _fail(f"{file} does not pass the checker: nothing was sent to the drives")
-    if journal_path is None:
-        stem = os.path.splitext(os.path.abspath(file))[0]
-        journal_path = stem + ".journal.jsonl"
-    console = _console(stderr=True)
-    lines = _source_lines(file)
+    if resume is not None and (journal_path is not None or from_block is not None):
+        raise click.UsageError("--resume goes on with its own journal: give neither --journal nor --from-block with it")
     try:
-        journal = Journal(journal_path)
-    except OSError as exc:
-        _fail(f"cannot write the journal {journal_path}: {exc.strerror or exc}; nothing was sent to the drives")
-    link = DriveLink(compiled.setup.machine, endpoint, journal, interactive=sys.stdin.isatty() and not as_json,
+        prepared = linked.prepare(file, url, options, journal_path, resume, from_block, reset_faults)
+    except linked.SetupError as exc:
+        if exc.compiled is not None:
+            _compile_failed(exc.compiled)
+        _fail(str(exc))
+    _drive(prepared.compiled, prepared.plan, endpoint, url, file, prepared.journal_path, as_json, verbose)
+
+
+def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbose) -> None:
+    """Run on the drives and report; every stop is reported after the link has stopped the machine."""
+    import time
+
+    from rbcnc import linked
+    from rbcnc.machine.link.client import DriveLink, LinkError
+
+    console = _console(stderr=True)
+    lines = _source_lines(program) if program else []
+    link = DriveLink(compiled.setup.machine, endpoint, interactive=sys.stdin.isatty() and not as_json,
                      confirm=lambda: click.confirm("continue?", default=True),
                      say=lambda text: console.print(_escape(text), soft_wrap=True))
     started = time.monotonic()
     try:
         if as_json:
-            link.run(compiled.ops)
+            link.run(compiled.ops, plan)
         else:
-            with _block_progress(compiled, "enabling the drives") as update:
-                link.run(compiled.ops, update)
+            with _block_progress(compiled, "checking the drives", plan.first) as update:
+                link.run(compiled.ops, plan, update)
     except LinkError as exc:
-        where = ""
-        if exc.op is not None:
-            text = _source_text(lines, exc.op.line)
-            where = f" at block {exc.index + 1} (line {exc.op.line}: {text})"
-        axis = f", axis {exc.axis}" if exc.axis else ""
-        stopped = f"quick stop sent to {' '.join(exc.quick_stopped)}" if exc.quick_stopped else "no quick stop could be sent"
-        if exc.index is None:  # it stopped while enabling: no set-point went out
-            stopped = "no set-point was sent" + (f"; quick stop sent to {' '.join(exc.quick_stopped)}" if exc.quick_stopped else "")
-        journal.close()
-        if as_json:
-            _print_json({"ok": False, "error": str(exc), "axis": exc.axis, "line": exc.op.line if exc.op else None,
-                         "journal": journal_path})
-        _fail(f"drive link stopped{where}{axis}: {exc}; {stopped}; journal: {journal_path}")
-    journal.close()
+        written = journal_path if link.journal is not None else None
+        _report_stop(exc, compiled, lines, url, program, written, as_json, verbose, linked.stop_advice(
+            exc, program, url, written))
     elapsed = time.monotonic() - started
     if as_json:
-        _print_json({"ok": True, "moves": len(compiled.ops), "wall_s": elapsed, "journal": journal_path})
+        _print_json({"ok": True, "moves": len(compiled.ops), "first": plan.first, "wall_s": elapsed, "journal": journal_path})
     else:
-        click.echo(f"done: {len(compiled.ops)} operations on {endpoint.host}:{endpoint.port} in {elapsed:.1f} s; journal {journal_path}")
+        click.echo(f"done: operations {plan.first} … {len(compiled.ops) - 1} on {endpoint} in {elapsed:.1f} s"
+                   + (f"; journal {journal_path}" if journal_path else ""))
+
+
+def _report_stop(exc, compiled, lines, url, program, journal_path, as_json, verbose, advice) -> None:
+    import signal
+
+    op = exc.op
+    where = ""
+    if op is not None:
+        block = f"N{op.seq}, " if op.seq is not None else ""
+        where = f" at operation {exc.index} ({block}line {op.line}: {_source_text(lines, op.line)[:60]})"
+    axis = f", axis {exc.axis}" if exc.axis and f"drive {exc.axis}" not in str(exc) else ""
+    if not exc.sent and not exc.quick_stopped:
+        stopped = "no set-point was sent"
+    elif exc.quick_stopped:
+        stopped = f"quick stop sent to {' '.join(exc.quick_stopped)}"
+        missing = [a for a in ("Z", "X1", "X2", "U", "P") if a not in exc.quick_stopped]
+        if missing:
+            stopped += f"; NOT reached: {' '.join(missing)} (use the machine's emergency stop)"
+    else:
+        stopped = "no quick stop could be sent: the drives cannot be reached (use the machine's emergency stop)"
+    code = EXIT_INTERNAL if exc.bug else {signal.SIGINT: 130, signal.SIGTERM: 143}.get(exc.signal, EXIT_ERRORS)
+    try:
+        if as_json:
+            _print_json({"ok": False, "error": str(exc), "axis": exc.axis, "index": exc.index,
+                         "line": op.line if op else None, "quick_stopped": exc.quick_stopped, "journal": journal_path,
+                         "next": advice, "signal": exc.signal})
+        text = f"drive link stopped{where}{axis}: {exc}\n  {stopped}" if exc.sent or exc.quick_stopped or where else \
+            f"drive link: {exc}" + ("" if "nothing was sent" in str(exc) else "\n  nothing was sent to the drives")
+        if journal_path:
+            text += f"\n  journal: {journal_path}"
+        if advice:
+            text += f"\n  next: {advice}"
+        if verbose and exc.detail:
+            text += f"\n  driver: {exc.detail}"
+        _fail(text, code)
+    except OSError:  # the output is gone too (a closed pipe): the machine is stopped, the exit code says it
+        sys.exit(code)
+
+
+@main.command()
+@click.option("--link", "link_url", required=True, metavar="modbus://HOST:PORT[/UNIT]", help="The drive rack.")
+@click.option("--machine", default="jing2023", show_default=True, help="Machine profile name or YAML path.")
+@click.option("--journal", "journal_path", type=click.Path(dir_okay=False), default=None,
+              help="Journal of the homing run (default: none).")
+@click.option("--reset-faults", is_flag=True, help="Reset drive faults first (CiA 402 fault reset), logged in the journal.")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout.")
+@click.option("--verbose", is_flag=True, help="Show the Modbus driver's own text on a failure.")
+def home(link_url, machine, journal_path, reset_faults, as_json, verbose):
+    """Bring the machine to the start state (G28: side rolls to 0, lower roll open, no clamp force; Z stays).
+
+    \b
+    Example:
+      rbcnc home --link modbus://127.0.0.1:5020
+    """
+    from rbcnc import linked
+    from rbcnc.machine.link import journal as journals
+    from rbcnc.machine.link.client import StartPlan, parse_url
+
+    try:
+        endpoint = parse_url(link_url)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--link") from None
+    try:
+        compiled = linked.prepare_home(machine)
+        if journal_path:
+            journals.prepare(journal_path)
+    except (linked.SetupError, journals.JournalError) as exc:
+        _fail(str(exc))
+    plan = StartPlan(reset_faults=reset_faults, journal_path=journal_path, what="homing",
+                     header={"rbcnc_journal": journals.FORMAT, "program": "<home>", "machine": machine})
+    _drive(compiled, plan, endpoint, link_url, None, journal_path, as_json, verbose)
+
+
+@main.group()
+def journal() -> None:
+    """Run journals of the drive link: what was sent and what the drives reached."""
+
+
+@journal.command("show")
+@click.argument("path", type=_file)
+@click.option("--json", "as_json", is_flag=True, help="The events as JSON (with a note of a cut last line).")
+def journal_show(path, as_json):
+    """Print a journal; a cut last line (a run that died mid-write) is noted, not an error.
+
+    \b
+    Example:
+      rbcnc journal show programs/z-frame.journal.jsonl
+    """
+    from rbcnc import report
+    from rbcnc.machine.link import journal as journals
+
+    try:
+        record = journals.read(path)
+    except journals.JournalError as exc:
+        _fail(str(exc))
+    if as_json:
+        _print_json({"path": path, "events": record.events, "cut_line": record.cut_line, "bad_lines": record.bad_lines,
+                     "next_index": record.next_index(), "ended": record.ended()})
+        return
+    report.render_journal(record, _console())
 
 
 @main.command("drive-sim")
@@ -429,7 +534,10 @@ def _run_on_link(file, url, journal_path, options, as_json) -> None:
 @click.option("--position-error", "offsets", multiple=True, metavar="AXIS:N:OFFSET", help="End AXIS's Nth set-point OFFSET off target.")
 @click.option("--machine", default="jing2023", show_default=True, help="Profile whose register map to serve.")
 @click.option("--strict-reads", is_flag=True, help="Refuse reads of registers that are not readable CiA 402 objects.")
-def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads):
+@click.option("--position", "positions", multiple=True, metavar="AXIS=VALUE", help="Start AXIS at VALUE (mm; kN for P).")
+@click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
+              help="Append one JSON line per write request (time, client connection, registers set) to this file.")
+def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads, positions, log_path):
     """A simulated rack of CiA 402 drives, a Modbus TCP server (loopback by default)."""
     from rbcnc.machine.link import drivesim
     from rbcnc.machine.profile import ProfileError, load_profile
@@ -438,6 +546,11 @@ def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads):
         profile = load_profile(machine)
         fault_plans = [drivesim.parse_fault(f) for f in faults]
         offset_plans = [drivesim.parse_offset(o) for o in offsets]
+        start = dict(drivesim.parse_position(p) for p in positions)
+        for axis, value in start.items():
+            limits = profile.axes[axis]
+            if not limits.min <= value <= limits.max:
+                raise ValueError(f"--position {axis}={value:g} is outside its travel {limits.min:g} … {limits.max:g}")
     except (ProfileError, ValueError) as exc:
         raise click.BadParameter(str(exc)) from None
 
@@ -445,7 +558,7 @@ def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads):
         click.echo(f"drive-sim listening on {host}:{port} (unit {rack.map.unit}), speedup {speedup:g}", err=True)
 
     try:
-        drivesim.run_forever(profile, host, port, speedup, fault_plans, offset_plans, ready, strict_reads)
+        drivesim.run_forever(profile, host, port, speedup, fault_plans, offset_plans, ready, strict_reads, start, log_path)
     except (OSError, RuntimeError) as exc:  # pymodbus says RuntimeError when the port is taken
         _fail(f"cannot listen on {host}:{port}: {getattr(exc, 'strerror', None) or exc}")
 

@@ -123,3 +123,45 @@ def render_github(results: list[Compiled]) -> str:
                 f"title={_gh_property(diag.code)}::{_gh_data(message)}"
             )
     return "\n".join(lines)
+
+
+def render_journal(record, console) -> None:
+    """A run journal for people: one row per event, and what it says about the part."""
+    import datetime
+
+    from rich.markup import escape
+    from rich.table import Table
+
+    start = record.start
+    console.print(f"[bold]{escape(record.path)}[/bold]: {escape(str(start.get('program')))} "
+                  f"(sha256 {str(start.get('sha256'))[:12]}…), {start.get('moves')} operations", soft_wrap=True)
+    table = Table(show_edge=False)
+    for column in ("time", "event", "op", "line", "what"):
+        table.add_column(column, justify="right" if column in ("op", "line") else "left")
+    for event in record.events:
+        kind = event.get("event", "?")
+        when = event.get("t")
+        stamp = datetime.datetime.fromtimestamp(when).strftime("%H:%M:%S.%f")[:-3] if isinstance(when, (int, float)) else ""
+        if kind in ("sent", "done"):
+            what = " ".join(f"{axis}={value:.3f}" for axis, value in (event.get("axes") or {}).items()) or event.get("kind", "")
+        elif kind == "stopped":
+            what = f"{event.get('reason')}; quick stop: {' '.join(event.get('quick_stop') or []) or 'none'}"
+        elif kind == "fault_reset":
+            what = f"{event.get('axis')}: {event.get('error')}"
+        elif kind in ("start", "resume"):
+            what = f"from operation {event.get('first', 0)} on {event.get('endpoint')}"
+        else:
+            what = ""
+        index = event.get("index")
+        table.add_row(stamp, kind, "" if index is None else str(index), str(event.get("line") or ""), escape(str(what)))
+    console.print(table)
+    if record.cut_line:
+        console.print(f"[yellow]line {record.cut_line} is cut short[/yellow] (the run ended while writing it); "
+                      "it is left out above", soft_wrap=True)
+    if record.bad_lines:
+        console.print(f"[yellow]lines {', '.join(map(str, record.bad_lines))} are not journal records[/yellow]", soft_wrap=True)
+    if record.ended():
+        console.print("the run ended normally", soft_wrap=True)
+    else:
+        console.print(f"not finished: operations before {record.next_index()} are done; a resume starts at "
+                      f"operation {record.next_index()}", soft_wrap=True)

@@ -3,82 +3,18 @@ in a subprocess (pymodbus server, CiA 402 drives), never a mocked client."""
 
 import json
 import os
-import pathlib
 import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
 
 from rbcnc.interp.compile import compile_file
-from rbcnc.machine.link.registers import RegisterMap
 from rbcnc.machine.profile import load_profile
 
-PROGRAMS = pathlib.Path(__file__).parent.parent / "programs"
-PROFILE = load_profile()
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-class DriveSim:
-    def __init__(self, *args, speedup=200, machine=None):
-        self.port = free_port()
-        command = [sys.executable, "-m", "rbcnc.cli", "drive-sim", "--port", str(self.port), "--speedup", str(speedup), *args]
-        if machine:
-            command += ["--machine", str(machine)]
-        self.proc = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
-        line = self.proc.stderr.readline()
-        assert "listening" in line, line
-        threading.Thread(target=self.proc.stderr.read, daemon=True).start()
-        self.url = f"modbus://127.0.0.1:{self.port}"
-
-    def registers(self, profile=PROFILE):
-        from pymodbus.client import ModbusTcpClient
-
-        regmap = RegisterMap.of(profile)
-        client = ModbusTcpClient("127.0.0.1", port=self.port, timeout=1)
-        assert client.connect()
-        try:
-            found = {}
-            for axis in ("Z", "X1", "X2", "U", "P"):
-                first, count = regmap.block_span(axis)
-                words = client.read_holding_registers(first, count=count, device_id=regmap.unit).registers
-
-                def at(name, words=words, first=first, axis=axis):
-                    return words[regmap.address(axis, name) - first :]
-
-                found[axis] = {"statusword": at("statusword")[0], "actual": regmap.units(axis, regmap.from_words(at("actual")[:2])),
-                               "error": at("error_code")[0]}
-            return found
-        finally:
-            client.close()
-
-    def stop(self):
-        if self.proc.poll() is None:
-            os.kill(self.proc.pid, signal.SIGCONT)
-            self.proc.kill()
-        self.proc.wait(10)
-
-
-@pytest.fixture
-def drives(request):
-    made = []
-
-    def start(*args, **kwargs):
-        sim = DriveSim(*args, **kwargs)
-        made.append(sim)
-        return sim
-
-    yield start
-    for sim in made:
-        sim.stop()
+from .linkkit import PROFILE, PROGRAMS, free_port, z_frame
 
 
 def run_link(program, url, tmp_path, *extra, timeout=60):
@@ -90,12 +26,6 @@ def run_link(program, url, tmp_path, *extra, timeout=60):
     )
     events = [json.loads(line) for line in journal.read_text().splitlines()] if journal.exists() else []
     return proc, events, time.monotonic() - started
-
-
-def z_frame(tmp_path) -> pathlib.Path:
-    program = tmp_path / "z.rbp"
-    program.write_text((PROGRAMS / "z-frame.rbp").read_text())
-    return program
 
 
 def test_clean_run_reaches_every_target_in_order(drives, tmp_path):
@@ -139,7 +69,7 @@ def test_fault_at_enable_sends_no_set_point(drives, tmp_path):
     sim = drives("--fault", "X1:0")
     proc, events, _ = run_link(z_frame(tmp_path), sim.url, tmp_path)
     assert proc.returncode == 1
-    assert "drive X1 is in fault (error code 0x8611)" in proc.stderr
+    assert "X1: in fault: following error (0x8611)" in proc.stderr and "--reset-faults" in proc.stderr
     assert not [e for e in events if e["event"] == "done"]
     state = sim.registers()
     assert state["Z"]["actual"] == 0 and state["Z"]["statusword"] & 0x006F == 0x0040  # never enabled
@@ -211,12 +141,13 @@ def test_the_link_refuses_a_set_point_outside_travel(drives, tmp_path):
     sim = drives()
     link = DriveLink(PROFILE, parse_url(sim.url))
     ops = [Op(canon.CLAMP, 1, axes=(("U", 0.0), ("P", 5.0))), Op(canon.RAPID, 2, axes=(("X1", 75.0),))]
-    with pytest.raises(LinkError, match="refused: X1=75") as caught:
-        link.run(ops)
-    assert caught.value.axis == "X1"
+    with pytest.raises(LinkError, match="nothing was sent: .*X1=75 is past its travel") as caught:
+        link.run(ops)  # the rest of the program is checked again from the positions read, before any write
+    assert caught.value.axis == "X1" and not caught.value.sent
     assert sim.registers()["X1"]["actual"] == 0  # never sent
     link2 = DriveLink(PROFILE, parse_url(sim.url))
-    with pytest.raises(LinkError, match="refused: X2=-3"):
+    link2.bus.connect()
+    with pytest.raises(LinkError, match="refused: X2=-3"):  # and the set-point writer checks travel on its own
         link2._move(Op(canon.RAPID, 3), (("X2", -3.0),), {"Z": 0, "X1": 0, "X2": 0, "U": 0, "P": 5}, 0)
 
 
@@ -261,9 +192,9 @@ def test_no_traceback_for_link_and_server_trouble(drives, tmp_path):
     assert journal.returncode == 1 and "cannot write the journal" in journal.stderr
     refused = subprocess.run(cli + ["run", str(program), "--link", f"modbus://127.0.0.1:{free_port()}"],
                              capture_output=True, text=True, timeout=60)
-    assert refused.returncode == 1 and "cannot connect" in refused.stderr and "no set-point was sent" in refused.stderr
+    assert refused.returncode == 1 and "cannot connect" in refused.stderr and "nothing was sent" in refused.stderr
     sim = drives()
     taken = subprocess.run(cli + ["drive-sim", "--port", str(sim.port)], capture_output=True, text=True, timeout=60)
-    assert taken.returncode == 1 and "cannot listen" in taken.stderr
+    assert taken.returncode == 1 and "cannot listen" in taken.stderr and "listening" not in taken.stderr
     for proc in (journal, refused, taken):
         assert "Traceback" not in proc.stderr and "internal error" not in proc.stderr

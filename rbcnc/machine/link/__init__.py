@@ -1,4 +1,4 @@
-"""The drive link: CiA 402 drives over Modbus TCP (shared/spec/drive-link.md).
+"""The drive link: CiA 402 drives over Modbus TCP (docs/drive-link.md).
 
 ``cia402`` holds the device profile's words and states, ``registers`` the
 register map and word encoding taken from the machine profile, ``client`` the

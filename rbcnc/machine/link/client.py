@@ -1,27 +1,34 @@
-"""Streaming the canon to CiA 402 drives over Modbus TCP (drive-link.md).
+"""Streaming the canon to CiA 402 drives over Modbus TCP.
 
-Before motion every drive is brought to *operation enabled*; a drive in fault
-or one that does not answer stops the start, named.  Each operation's axes get
-their set-points (target, velocity, acceleration) first and their bit-4 edges
-together, with velocities scaled so that they arrive together; the link waits
-for every set-point acknowledge, then for target reached within a deadline
-derived from the planned duration, watching every drive's statusword
-throughout, and checks each position against the axis' window.  Any fault,
-lost connection, silent drive, missed deadline or position error: quick stop
-to every axis still reachable, no further set-point, and a LinkError naming
-the block, its line and the axis.  Every completed operation is journalled,
-flushed and fsynced, as it happens.  No set-point outside an axis' travel is
-ever written, whatever the canon says.
+Before motion the link reads every drive twice: a drive in fault, moving,
+driven by another master (its controlword or target changing, or a set-point
+pending) or standing away from the state the program was checked against
+refuses the start with nothing written.  Then every drive is brought to
+*operation enabled*.  Each operation's axes get their set-points (target,
+velocity, acceleration) first and their bit-4 edges together, with velocities
+scaled so that they arrive together; the link waits for every set-point
+acknowledge, then for target reached within a deadline derived from the
+planned duration.  Every poll reads every drive's status *and* the controlword
+and target last written, so a fault, a drive leaving operation enabled or a
+write by anyone else stops the run.
+
+Every way a run ends goes through :meth:`DriveLink._stop`, the one stop path:
+quick stop to every drive it can reach (its own short timeout; one fresh
+connection when the old one is what failed, or was cut mid-request), then the
+``stopped`` journal line, then the report (a :class:`LinkError`).  SIGINT,
+SIGTERM and SIGHUP lead there too (a second signal does not skip it), and so
+does the end of the process while a run is under way.  The journal is written
+ahead of each set-point (``sent``) and after it is reached (``done``).
 """
 
 from __future__ import annotations
 
-import json
+import atexit
 import math
-import os
-import re
+import signal
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from rbcnc import canon
 from rbcnc.canon import AXES, Op
@@ -30,103 +37,29 @@ from ..profile import MachineProfile
 from ..safety import Monitor
 from ..sim import op_duration
 from . import cia402
+from .bus import Bus, Endpoint, LinkError, RefusedRequest, StartRefused, parse_url
+from .journal import Journal, JournalError
 from .registers import RegisterMap
+
+__all__ = ["DriveLink", "Endpoint", "LinkError", "RefusedRequest", "StartPlan", "StartRefused", "parse_url"]
 
 POLL_S = 0.0005
 STEP_TIMEOUT_S = 2.0  # for each state change and each acknowledge
 DEADLINE_FACTOR = 2.0  # target reached within this x the planned duration …
 DEADLINE_SLACK_S = 1.0  # … plus this
+MASTER_GAP_S = 0.05  # between the two reads that look for another master at the start
+STOP_TIMEOUT_S = 0.1  # per request on the stop path
+SIGNALS = {signal.SIGINT: "interrupted (Ctrl-C, SIGINT)", signal.SIGTERM: "terminated (SIGTERM)"}
+if hasattr(signal, "SIGHUP"):
+    SIGNALS[signal.SIGHUP] = "the terminal hung up (SIGHUP)"
 
 
-class LinkError(Exception):
-    """The link stopped (or never started); ``str`` is the operator's message."""
+class Interrupted(BaseException):
+    """A signal ended the run (a BaseException: no ``except Exception`` in a driver swallows it)."""
 
-    def __init__(self, message: str, axis: str | None = None, op: Op | None = None, index: int | None = None):
-        super().__init__(message)
-        self.axis = axis
-        self.op = op
-        self.index = index  # the operation it stopped at; None: before any was started
-        self.quick_stopped: list[str] = []
-
-
-class RefusedRequest(LinkError):
-    """The server answered with a Modbus exception (it is there, but said no)."""
-
-
-@dataclass(frozen=True, slots=True)
-class Endpoint:
-    host: str
-    port: int
-    unit: int | None
-
-
-def parse_url(url: str) -> Endpoint:
-    match = re.fullmatch(r"modbus://(\[[^\]]+\]|[^:/\[\]]+)(?::(\d+))?(?:/(\d+))?/?", url.strip())
-    if not match:
-        raise ValueError(f"{url!r} is not modbus://HOST:PORT[/UNIT]")
-    host = match.group(1).strip("[]")
-    port = int(match.group(2) or 502)
-    unit = int(match.group(3)) if match.group(3) else None
-    if not 0 < port < 65536 or (unit is not None and not 0 <= unit <= 255):
-        raise ValueError(f"{url!r}: port 1 … 65535, unit 0 … 255")
-    return Endpoint(host, port, unit)
-
-
-class Journal:
-    """One JSON line per event, flushed and fsynced as it is written."""
-
-    def __init__(self, path: str) -> None:
-        self.path = path
-        self.handle = open(path, "w", encoding="utf-8")
-
-    def write(self, **record) -> None:
-        record.setdefault("t", round(time.time(), 6))
-        self.handle.write(json.dumps(record, sort_keys=False) + "\n")
-        self.handle.flush()
-        os.fsync(self.handle.fileno())
-
-    def close(self) -> None:
-        self.handle.close()
-
-
-class Bus:
-    """Register reads and writes, every failure a LinkError."""
-
-    def __init__(self, endpoint: Endpoint, regmap: RegisterMap, timeout: float = 0.5) -> None:
-        import logging
-
-        from pymodbus.client import ModbusTcpClient
-
-        logging.getLogger("pymodbus").setLevel(logging.CRITICAL)  # the link reports failures itself
-
-        self.map = regmap
-        self.client = ModbusTcpClient(endpoint.host, port=endpoint.port, timeout=timeout, retries=0, reconnect_delay=0)
-        self.endpoint = endpoint
-        self.alive = True
-
-    def connect(self) -> None:
-        if not self.client.connect():
-            self.alive = False
-            raise LinkError(f"cannot connect to {self.endpoint.host}:{self.endpoint.port}: is the drive rack on?")
-
-    def close(self) -> None:
-        self.client.close()
-
-    def _call(self, what: str, axis: str | None, func, *args, **kwargs):
-        try:
-            response = func(*args, device_id=self.map.unit, **kwargs)
-        except Exception as exc:  # pymodbus raises ConnectionException, ModbusIOException, …
-            self.alive = False
-            raise LinkError(f"{what}: no answer ({type(exc).__name__}: {exc})", axis) from None
-        if response is None or response.isError():
-            raise RefusedRequest(f"{what}: the drive answered with an error ({response})", axis)
-        return response
-
-    def read(self, first: int, count: int, axis: str | None = None) -> list[int]:
-        return self._call(f"reading registers {first}…{first + count - 1}", axis, self.client.read_holding_registers, first, count=count).registers
-
-    def write(self, address: int, values: list[int], axis: str | None = None) -> None:
-        self._call(f"writing register {address}", axis, self.client.write_registers, address, [v & 0xFFFF for v in values])
+    def __init__(self, signum: int) -> None:
+        super().__init__(SIGNALS.get(signum, f"signal {signum}"))
+        self.signum = signum
 
 
 @dataclass(slots=True)
@@ -134,33 +67,73 @@ class AxisStatus:
     statusword: int
     actual: float
     error_code: int
+    controlword: int | None = None  # as read back (None: the server does not let it be read)
+    target: int | None = None  # counts, as read back
+
+
+@dataclass(slots=True)
+class StartPlan:
+    """Where a run starts and the state the drives must be found in.
+
+    ``expected``: axis -> position the checked program starts from (within the
+    axis' window); ``on_the_way``: axis -> (start, target) of an interrupted
+    operation, where anything between is accepted.  Axes in neither are taken
+    as found (Z on a fresh run: the upper roll stands wherever the profile was
+    loaded)."""
+
+    first: int = 0
+    expected: dict = field(default_factory=dict)
+    on_the_way: dict = field(default_factory=dict)
+    reset_faults: bool = False
+    journal_path: str | None = None
+    append: bool = False  # go on with an existing journal (resume) instead of creating one
+    header: dict = field(default_factory=dict)  # start (or resume) line fields
+    what: str = "the program"  # for messages: "the program", "operation 7 (resume)", …
+    next_step: str | None = None  # what an operator does when the start is refused for the position
 
 
 class DriveLink:
     """Runs the canon on the drives."""
 
-    def __init__(self, profile: MachineProfile, endpoint: Endpoint, journal: Journal | None = None,
-                 interactive: bool = False, confirm=None, say=None) -> None:
+    def __init__(self, profile: MachineProfile, endpoint: Endpoint, interactive: bool = False, confirm=None,
+                 say=None, handle_signals: bool = True) -> None:
         self.profile = profile
         self.map = RegisterMap.of(profile, endpoint.unit)
         self.bus = Bus(endpoint, self.map)
-        self.journal = journal
+        self.journal: Journal | None = None
         self.plans = self.map.read_plans()
         self.plan_level = 0
         self.interactive = interactive
         self.confirm = confirm
         self.say = say or (lambda text: None)
+        self.handle_signals = handle_signals
         self.set_points_sent = 0
         self.motion_time = 0.0  # wall time spent waiting for motion to finish
+        self.written_cw: dict[str, int | None] = {}
+        self.written_target: dict[str, int | None] = {}
+        self.wrote = False  # anything written to the drives yet
+        self.enabled = False
+        self.running = False
+        self.stopping = False
+        self.stop_reason: str | None = None
+        self.quick_stopped: list[str] = []
+        self.signals_seen: list[int] = []
+        self.index: int | None = None
+        self.op: Op | None = None
+        self.start_status: dict[str, AxisStatus] = {}
 
     # ------------------------------------------------------------------ status
+    @property
+    def watches_writes(self) -> bool:
+        return self.plans[self.plan_level][1]
+
     def _image(self) -> dict[int, int]:
-        """The status registers of every axis; a server that refuses a read plan
-        gets the next, finer one (and an axis that still refuses is named)."""
+        """The registers of every axis the current read plan covers; a server
+        that refuses a plan gets the next, finer one."""
         while True:
             image: dict[int, int] = {}
             try:
-                for first, count, axis in self.plans[self.plan_level]:
+                for first, count, axis in self.plans[self.plan_level][0]:
                     for offset, value in enumerate(self.bus.read(first, count, axis)):
                         image[first + offset] = value
                 return image
@@ -175,45 +148,144 @@ class DriveLink:
         found = {}
         for axis in AXES:
             actual_at = m.address(axis, "actual")
+            target_at = m.address(axis, "target")
             found[axis] = AxisStatus(
                 image[m.address(axis, "statusword")],
                 m.units(axis, m.from_words([image[actual_at], image[actual_at + 1]])),
                 image[m.address(axis, "error_code")],
+                image.get(m.address(axis, "controlword")),
+                m.from_words([image[target_at], image[target_at + 1]]) if target_at in image else None,
             )
         return found
 
-    def _check_faults(self, status: dict[str, AxisStatus]) -> None:
+    def _watch(self, status: dict[str, AxisStatus]) -> None:
+        """What every poll checks: faults; once enabled, every drive still
+        enabled; and nobody else's writes."""
         for axis, axis_status in status.items():
             if cia402.is_fault(axis_status.statusword):
-                raise LinkError(f"drive {axis} is in fault (error code 0x{axis_status.error_code:04X})", axis)
+                raise LinkError(f"drive {axis} faulted: {cia402.describe_error(axis_status.error_code)}", axis)
+        if self.enabled:
+            for axis, axis_status in status.items():
+                if axis_status.statusword & cia402.STATE_MASK != cia402.OPERATION_ENABLED:
+                    raise LinkError(f"drive {axis} left operation enabled (now {cia402.state_name(axis_status.statusword)}): "
+                                    "its own stop input, or another master", axis)
+        if self.watches_writes:
+            for axis, axis_status in status.items():
+                if self.written_cw.get(axis) is not None and axis_status.controlword != self.written_cw[axis]:
+                    raise LinkError(f"another master wrote to drive {axis}: its controlword reads 0x{axis_status.controlword:04X}, "
+                                    f"this link last wrote 0x{self.written_cw[axis]:04X}", axis)
+                if self.written_target.get(axis) is not None and axis_status.target != self.written_target[axis]:
+                    raise LinkError(f"another master wrote to drive {axis}: its target reads "
+                                    f"{self.map.units(axis, axis_status.target):.3f}, this link last wrote "
+                                    f"{self.map.units(axis, self.written_target[axis]):.3f}", axis)
 
-    def _wait(self, what: str, test, timeout: float, axis: str | None = None) -> dict[str, AxisStatus]:
+    def _wait(self, what: str, test, timeout: float, axis: str | None = None, watch=True) -> dict[str, AxisStatus]:
         deadline = time.monotonic() + timeout
         while True:
             status = self.status()
-            self._check_faults(status)
+            if watch:
+                self._watch(status)
             if test(status):
                 return status
             if time.monotonic() > deadline:
                 raise LinkError(f"{what}: not within {timeout:.2f} s", axis)
             time.sleep(POLL_S)
 
-    # ------------------------------------------------------------------ enable
-    def enable(self) -> dict[str, AxisStatus]:
-        self.bus.connect()
-        m = self.map
-        try:
-            status = self.status()
-        except LinkError as exc:
-            raise LinkError(f"the drives do not answer at {self.bus.endpoint.host}:{self.bus.endpoint.port}: {exc}") from None
-        self._check_faults(status)
+    def _write_cw(self, axis: str, word: int) -> None:
+        self.wrote = True
+        self.bus.write(self.map.address(axis, "controlword"), [word], axis)
+        self.written_cw[axis] = word
+
+    # ------------------------------------------------------------------ start
+    def _read_start(self, plan: StartPlan) -> tuple[dict[str, AxisStatus], list[str]]:
+        """Read the drives twice; refuse (nothing written) on another master,
+        motion or a start state away from the plan's.  The faulted axes to reset."""
+        first = self.status()
+        time.sleep(MASTER_GAP_S)
+        second = self.status()
+        problems, faulted = [], []
         for axis in AXES:
+            a, b = first[axis], second[axis]
+            window = self.profile.position_window(axis)
+            unit = "kN" if axis == "P" else "mm"
+            enabled = b.statusword & cia402.STATE_MASK == cia402.OPERATION_ENABLED
+            if enabled and (a.controlword != b.controlword or a.target != b.target):
+                problems.append(f"{axis}: its controlword or target changed between two reads "
+                                f"{MASTER_GAP_S * 1000:.0f} ms apart: another master is driving it")
+            elif enabled and ((b.controlword or 0) & 0x0010 or b.statusword & cia402.SET_POINT_ACK):
+                problems.append(f"{axis}: a set-point is pending: another master is driving it")
+            if abs(a.actual - b.actual) > 1.5 / self.map.scale[axis]:
+                problems.append(f"{axis}: moving ({a.actual:.3f} -> {b.actual:.3f} {unit} in {MASTER_GAP_S * 1000:.0f} ms)")
+            if cia402.is_fault(b.statusword):
+                if plan.reset_faults:
+                    faulted.append(axis)
+                else:
+                    problems.append(f"{axis}: in fault: {cia402.describe_error(b.error_code)}")
+            if axis in plan.on_the_way:
+                start, target = plan.on_the_way[axis]
+                low, high = min(start, target) - window, max(start, target) + window
+                if not low - 1e-9 <= b.actual <= high + 1e-9:
+                    problems.append(f"{axis}: stands at {b.actual:.3f} {unit}; the interrupted operation runs from "
+                                    f"{start:.3f} to {target:.3f} (window ±{window:g})")
+            elif axis in plan.expected and abs(b.actual - plan.expected[axis]) > window + 1e-9:
+                problems.append(f"{axis}: stands at {b.actual:.3f} {unit}; {plan.what} starts from "
+                                f"{plan.expected[axis]:.3f} (window ±{window:g})")
+        if problems:
+            needs_reset = any(": in fault:" in p for p in problems)
+            error = StartRefused("refused to start, nothing was sent:\n  " + "\n  ".join(problems))
+            steps = []
+            if needs_reset:
+                steps.append("clear the cause of the fault, then add --reset-faults")
+            if any("stands at" in p for p in problems) and plan.next_step:
+                steps.append(plan.next_step)
+            if any("another master" in p or "moving" in p for p in problems):
+                steps.append("make sure no other controller is driving the machine, and wait until it stands still")
+            error.next_step = "; ".join(steps) or None
+            raise error
+        for axis in AXES:
+            self.written_cw[axis] = second[axis].controlword
+            self.written_target[axis] = second[axis].target
+        return second, faulted
+
+    def _recheck(self, ops: list[Op], plan: StartPlan, position: dict, clamp_state: dict | None) -> None:
+        """The rest of the program, checked again from the positions read."""
+        monitor = Monitor(self.profile)
+        monitor.position.update(position)
+        for index in range(plan.first, len(ops)):
+            problems = monitor.problems(ops[index])
+            if problems:
+                error = StartRefused(f"refused to start, nothing was sent: from the positions read, operation {index} "
+                                     f"(line {ops[index].line}) would be unsafe: {problems[0].message}", problems[0].axis)
+                error.next_step = plan.next_step
+                raise error
+            monitor.apply(ops[index])
+
+    def _reset_faults(self, faulted: list[str]) -> None:
+        for axis in faulted:
+            self._write_cw(axis, cia402.DISABLE_VOLTAGE)
+            self._write_cw(axis, cia402.FAULT_RESET)
+            if self.journal:
+                self.journal.write(event="fault_reset", axis=axis, error_code=self.start_status[axis].error_code,
+                                   error=cia402.describe_error(self.start_status[axis].error_code))
+        if faulted:
+            self._wait("resetting the faults", lambda s: not any(cia402.is_fault(s[a].statusword) for a in faulted),
+                       STEP_TIMEOUT_S, faulted[0], watch=False)
+
+    def enable(self) -> dict[str, AxisStatus]:
+        """Mode profile position, then shutdown → switch on → enable operation on every drive."""
+        m = self.map
+        status = self.status()
+        self._watch(status)
+        for axis in AXES:
+            self.wrote = True
             self.bus.write(m.address(axis, "mode"), [cia402.PROFILE_POSITION], axis)
         for word, state in ((cia402.SHUTDOWN, cia402.READY_TO_SWITCH_ON), (cia402.SWITCH_ON, cia402.SWITCHED_ON),
                             (cia402.ENABLE_OPERATION, cia402.OPERATION_ENABLED)):
             for axis in AXES:
                 if status[axis].statusword & cia402.STATE_MASK != cia402.OPERATION_ENABLED:
-                    self.bus.write(m.address(axis, "controlword"), [word], axis)
+                    self._write_cw(axis, word)
+                elif self.written_cw.get(axis) != cia402.ENABLE_OPERATION:
+                    self._write_cw(axis, cia402.ENABLE_OPERATION)  # enabled, but bit 4 state unknown: make it ours
             status = self._wait(
                 f"bringing the drives to {cia402.state_name(state)}",
                 lambda s, state=state: all(
@@ -223,20 +295,61 @@ class DriveLink:
         for axis in AXES:
             if status[axis].statusword & cia402.STATE_MASK != cia402.OPERATION_ENABLED:
                 raise LinkError(f"drive {axis} did not reach operation enabled ({cia402.state_name(status[axis].statusword)})", axis)
+        self.enabled = True
         return status
 
-    def quick_stop(self) -> list[str]:
-        """Quick stop to every axis still reachable; the axes it reached."""
-        reached = []
-        if not self.bus.alive:
-            return reached
+    # ------------------------------------------------------------------ the stop path
+    def _quick_stop_all(self) -> list[str]:
+        """Quick stop to every axis it can reach, on its own short timeout; a
+        fresh connection when the old one failed or was cut mid-request."""
+        reached: list[str] = []
+        fresh = False
+        if not self.bus.alive or self.bus.busy:
+            fresh = self.bus.reconnect(STOP_TIMEOUT_S)
+            if not fresh:
+                return reached
+        self.bus.set_timeout(STOP_TIMEOUT_S)
         for axis in AXES:
-            try:
-                self.bus.write(self.map.address(axis, "controlword"), [cia402.QUICK_STOP], axis)
-                reached.append(axis)
-            except LinkError:
-                break  # the connection is gone: the others cannot be reached either
+            for attempt in (1, 2):
+                try:
+                    self.bus.write(self.map.address(axis, "controlword"), [cia402.QUICK_STOP], axis)
+                    reached.append(axis)
+                    break
+                except RefusedRequest:
+                    break  # the rack answered: this drive refused, go on with the others
+                except LinkError:
+                    if attempt == 2 or fresh or not self.bus.reconnect(STOP_TIMEOUT_S):
+                        return reached  # the connection is gone: the others cannot be reached either
+                    fresh = True
         return reached
+
+    def _stop(self, reason: str, axis: str | None = None, signum: int | None = None) -> list[str]:
+        """The one stop path: quick stop first, the journal second (the report is the caller's)."""
+        self.stopping = True
+        if self.stop_reason is not None:
+            return self.quick_stopped
+        self.stop_reason = reason
+        self.quick_stopped = self._quick_stop_all() if self.wrote else []
+        if self.journal is not None:
+            try:
+                self.journal.write(event="stopped", index=self.index, line=self.op.line if self.op else None,
+                                   axis=axis, reason=reason, quick_stop=self.quick_stopped,
+                                   **({"signal": signum} if signum is not None else {}))
+            except JournalError:
+                pass  # the journal is what failed: the report says so
+        return self.quick_stopped
+
+    def _on_signal(self, signum, frame) -> None:
+        self.signals_seen.append(signum)
+        if self.stopping or not self.running:
+            return  # already on the stop path: a second Ctrl-C does not skip it
+        self.stopping = True
+        raise Interrupted(signum)
+
+    def _at_exit(self) -> None:
+        if self.running and self.stop_reason is None:
+            self._stop("the process ended while the run was under way")
+            self.bus.close()
 
     # ------------------------------------------------------------------ moves
     def _velocities(self, op: Op, position: dict, seconds: float) -> dict[str, tuple[float, float]]:
@@ -264,7 +377,7 @@ class DriveLink:
         m = self.map
         for axis, target in targets:
             limits = self.profile.axes[axis]
-            if not limits.min - 1e-9 <= target <= limits.max + 1e-9:
+            if not (math.isfinite(target) and limits.min - 1e-9 <= target <= limits.max + 1e-9):
                 raise LinkError(f"refused: {axis}={target:g} is outside its travel {limits.min:g} … {limits.max:g}", axis)
         stage = Op(op.kind, op.line, axes=targets, feed=op.feed)
         seconds = op_duration(stage, position, self.profile)
@@ -273,9 +386,12 @@ class DriveLink:
             return self.status()
         for axis, (velocity, accel) in moves.items():
             target = dict(targets)[axis]
-            words = (m.to_words(m.counts(axis, target)) + m.to_words(m.counts(axis, velocity), False)
+            counts = m.counts(axis, target)
+            words = (m.to_words(counts) + m.to_words(m.counts(axis, velocity), False)
                      + m.to_words(m.counts(axis, accel), False))
             first = m.address(axis, "target")
+            self.wrote = True
+            self.written_target[axis] = counts  # before the write: a cut write must not look foreign
             if m.address(axis, "velocity") == first + 2 and m.address(axis, "acceleration") == first + 4:
                 self.bus.write(first, words, axis)
             else:
@@ -283,16 +399,16 @@ class DriveLink:
                 self.bus.write(m.address(axis, "velocity"), words[2:4], axis)
                 self.bus.write(m.address(axis, "acceleration"), words[4:6], axis)
         for axis in moves:  # the bit-4 edges together
-            self.bus.write(m.address(axis, "controlword"), [cia402.NEW_SET_POINT], axis)
+            self._write_cw(axis, cia402.NEW_SET_POINT)
             self.set_points_sent += 1
         self._wait("waiting for the set-point acknowledge",
                    lambda s: all(s[a].statusword & cia402.SET_POINT_ACK for a in moves), STEP_TIMEOUT_S)
         for axis in moves:
-            self.bus.write(m.address(axis, "controlword"), [cia402.ENABLE_OPERATION], axis)
+            self._write_cw(axis, cia402.ENABLE_OPERATION)
         started = time.monotonic()
         deadline = seconds * DEADLINE_FACTOR + DEADLINE_SLACK_S
         status = self._wait(
-            f"waiting for target reached (planned {seconds:.2f} s)",
+            f"target not reached within {deadline:.1f} s (planned {seconds:.2f} s)",
             lambda s: all(s[a].statusword & cia402.TARGET_REACHED and not s[a].statusword & cia402.SET_POINT_ACK
                           for a in moves),
             deadline,
@@ -320,7 +436,7 @@ class DriveLink:
         elif op.kind == canon.DWELL:
             end = time.monotonic() + (op.seconds or 0.0)
             while time.monotonic() < end:
-                self._check_faults(self.status())
+                self._watch(self.status())
                 time.sleep(min(0.05, max(0.0, end - time.monotonic())))
         elif op.kind == canon.STOP:
             if op.optional:
@@ -334,41 +450,96 @@ class DriveLink:
         elif op.kind == canon.MESSAGE:
             self.say(f"message (line {op.line}): {op.message}")
 
-    def run(self, ops: list[Op], progress=None) -> None:
-        """Enable the drives and execute ``ops``; LinkError on any failure (after the quick stop)."""
-        monitor = Monitor(self.profile)
+    # ------------------------------------------------------------------ the run
+    def run(self, ops: list[Op], plan: StartPlan | None = None, progress=None) -> None:
+        """Check the drives, enable them and execute ``ops`` from ``plan.first``.
+        Every way out that is not the program's end goes through the stop path
+        and raises LinkError (``signal`` set when a signal ended it)."""
+        plan = plan or StartPlan()
+        previous = {}
+        in_main = threading.current_thread() is threading.main_thread()
+        if self.handle_signals and in_main:
+            for signum in SIGNALS:
+                previous[signum] = signal.signal(signum, self._on_signal)
+        atexit.register(self._at_exit)
+        self.running = True
         try:
-            status = self.enable()
-        except LinkError as exc:
-            exc.quick_stopped = self.quick_stop() if self.bus.alive else []
-            self.bus.close()
-            raise
-        monitor.position.update({axis: status[axis].actual for axis in AXES})
-        if self.journal:
-            self.journal.write(event="start", moves=len(ops), endpoint=f"{self.bus.endpoint.host}:{self.bus.endpoint.port}")
-        index = -1
-        op = None
-        try:
-            for index, op in enumerate(ops):
-                problems = monitor.problems(op)
-                if problems:
-                    raise LinkError(f"refused: {problems[0].message}", problems[0].axis)
-                self._execute(op, monitor.position, index)
-                monitor.apply(op)
-                if self.journal:
-                    self.journal.write(event="done", index=index, line=op.line, kind=op.kind, axes=dict(op.axes))
-                if progress is not None:
-                    progress(index, op)
-                if op.kind == canon.END:
-                    break
-        except LinkError as exc:
-            stopped = self.quick_stop()
-            exc.op, exc.index, exc.quick_stopped = op, max(index, 0), stopped
-            if self.journal:
-                self.journal.write(event="stopped", index=index, line=op.line if op else None, axis=exc.axis,
-                                   reason=str(exc), quick_stop=stopped)
-            raise
+            self._run(ops, plan, progress)
+        except BaseException as exc:  # noqa: BLE001 - every way out stops the machine first
+            self.stopping = True
+            raise self._failed(exc) from None
         finally:
+            self.running = False
             self.bus.close()
+            if self.journal is not None:
+                self.journal.close()
+            atexit.unregister(self._at_exit)
+            for signum, handler in previous.items():
+                signal.signal(signum, handler)
+
+    def _failed(self, exc: BaseException) -> LinkError:
+        """Through the stop path, then the error to report."""
+        signum = exc.signum if isinstance(exc, Interrupted) else None
+        if isinstance(exc, LinkError):
+            error = exc
+        elif isinstance(exc, JournalError):
+            error = LinkError(f"{exc}; the machine was stopped first") if self.wrote else StartRefused(f"{exc}; nothing was sent")
+        elif isinstance(exc, Interrupted):
+            error = LinkError(str(exc))
+        elif isinstance(exc, OSError):  # the output (a closed pipe) or the terminal
+            error = LinkError(f"the run's output could not be written ({exc.strerror or exc})")
+        elif isinstance(exc, KeyboardInterrupt):
+            error, signum = LinkError(SIGNALS[signal.SIGINT]), signal.SIGINT
+        else:
+            error = LinkError(f"internal error: {type(exc).__name__}: {exc} (this is a bug; please report it)")
+            error.bug = True
+        if isinstance(error, StartRefused) and not self.wrote:
+            error.sent = False
+            error.index = None
+            return error
+        reason = str(error)
+        error.quick_stopped = self._stop(reason, error.axis, signum)
+        error.signal = signum
+        error.sent = self.set_points_sent > 0
+        error.index = self.index
+        error.op = self.op
+        return error
+
+    def _run(self, ops: list[Op], plan: StartPlan, progress) -> None:
+        try:
+            self.bus.connect()
+            status, faulted = self._read_start(plan)
+        except StartRefused:
+            raise
+        except LinkError as exc:
+            refused = StartRefused(f"{exc}; nothing was sent", exc.axis, exc.detail)
+            raise refused from None
+        self.start_status = status
+        position = {axis: status[axis].actual for axis in AXES}
+        self._recheck(ops, plan, position, None)
+        if plan.journal_path is not None:
+            self.journal = Journal.append_to(plan.journal_path) if plan.append else Journal.create(plan.journal_path)
+            self.journal.write(event="resume" if plan.append else "start", moves=len(ops), first=plan.first,
+                               endpoint=str(self.bus.endpoint), positions=position, **plan.header)
+        self._reset_faults(faulted)
+        self.enable()
+        monitor = Monitor(self.profile)
+        monitor.position.update(position)
+        for index in range(plan.first, len(ops)):
+            op = ops[index]
+            self.index, self.op = index, op
+            problems = monitor.problems(op)
+            if problems:
+                raise LinkError(f"refused: {problems[0].message}", problems[0].axis)
+            if op.axes and self.journal:
+                self.journal.write(event="sent", index=index, line=op.line, kind=op.kind, axes=dict(op.axes))
+            self._execute(op, monitor.position, index)
+            monitor.apply(op)
+            if self.journal:
+                self.journal.write(event="done", index=index, line=op.line, kind=op.kind, axes=dict(op.axes))
+            if progress is not None:
+                progress(index, op)
+            if op.kind == canon.END:
+                break
         if self.journal:
-            self.journal.write(event="end", moves=index + 1)
+            self.journal.write(event="end", moves=len(ops))

@@ -8,12 +8,18 @@ profile at the commanded velocity and acceleration, ``speedup`` times faster
 than real time; a target past the axis' travel stops at the limit with
 statusword bit 11 (internal limit) set.  Faults for tests and demonstrations: ``--fault X2:3`` faults
 X2 half-way through its third set-point (``X2:0`` from power-up);
-``--position-error X1:2:0.5`` makes X1's second set-point end 0.5 units off.
+``--position-error X1:2:0.5`` makes X1's second set-point end 0.5 units off;
+``--position X1=10`` starts X1 elsewhere.  A drive keeps its position through
+quick stop, fault and fault reset, as a drive with an absolute encoder does.
+``--log FILE`` writes one JSON line per write request (wall-clock time, the
+client connection it came from, and each register it set, decoded), so a test
+can measure how soon a stop reached the drives.
 """
 
 from __future__ import annotations
 
 import asyncio
+import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -120,18 +126,23 @@ def _duration(distance: float, v: float, a: float) -> float:
 class DriveRack:
     """The drives and their registers; ``access`` is pymodbus' device action."""
 
-    def __init__(self, profile: MachineProfile, speedup: float = 1.0, faults=(), offsets=(), strict: bool = False) -> None:
+    def __init__(self, profile: MachineProfile, speedup: float = 1.0, faults=(), offsets=(), strict: bool = False,
+                 positions=None, log=None) -> None:
         self.map = RegisterMap.of(profile)
         self.strict = strict  # refuse reads of anything but the readable CiA 402 objects
         self.readable = set()
-        for axis in AXES:
-            for name, count in (("statusword", 1), ("mode_display", 1), ("actual", 2), ("error_code", 1)):
+        for axis in AXES:  # the read-only objects and the read-write ones the link reads back
+            for name, count in RegisterMap.STATUS + RegisterMap.WRITTEN:
                 self.readable.update(range(self.map.address(axis, name), self.map.address(axis, name) + count))
         self.profile = profile
         self.speedup = speedup
         self.started = time.monotonic()
         self.drives = {axis: Drive(axis) for axis in AXES}
         self.drives["U"].position = profile.open_position
+        for axis, value in (positions or {}).items():
+            self.drives[axis].position = value
+        self.log = log  # a text file, or None
+        self.peer = "?"  # the connection the request being served came from
         for plan in faults:
             self.drives[plan.axis].plans.append(plan)
             if plan.set_point == 0:
@@ -222,6 +233,20 @@ class DriveRack:
             elif not word & 0x0010:
                 drive.ack = False
 
+    def _log_write(self, address: int, values: list[int]) -> None:
+        names = {self.map.address(a, n): (a, n) for a in AXES for n in self.map.offsets}
+        wrote = []
+        for offset, value in enumerate(values):
+            if address + offset in names:
+                axis, name = names[address + offset]
+                entry = {"axis": axis, "object": name, "value": value}
+                if name == "controlword":
+                    entry["means"] = cia402.command_name(value)
+                wrote.append(entry)
+        record = {"t": round(time.time(), 6), "peer": self.peer, "address": address, "count": len(values), "set": wrote}
+        self.log.write(json.dumps(record) + "\n")
+        self.log.flush()
+
     def _publish(self, regs: list[int]) -> None:
         m = self.map
         for axis, drive in self.drives.items():
@@ -241,6 +266,8 @@ class DriveRack:
         for drive in self.drives.values():
             self._advance(drive, now)
         if set_values is not None and function_code in (6, 16):
+            if self.log is not None:
+                self._log_write(address - start, list(set_values))
             image = list(regs)
             image[address - start : address - start + len(set_values)] = list(set_values)
             m = self.map
@@ -256,29 +283,69 @@ class DriveRack:
         return None
 
 
-async def serve(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None,
-                strict: bool = False) -> None:
+def _server_class():
+    """pymodbus' TCP server, with each request's connection made known to the rack (for --log)."""
     from pymodbus.server import ModbusTcpServer
+    from pymodbus.server.requesthandler import ServerRequestHandler
+
+    class Handler(ServerRequestHandler):
+        async def handle_request(self):
+            rack = self.server.rack
+            transport = getattr(self, "transport", None)
+            peer = transport.get_extra_info("peername") if transport is not None else None
+            rack.peer = f"{peer[0]}:{peer[1]}" if peer else "?"
+            await super().handle_request()
+
+    class Server(ModbusTcpServer):
+        rack = None
+
+        def callback_new_connection(self):
+            return Handler(self, self.trace_packet, self.trace_pdu, self.trace_connect)
+
+    return Server
+
+
+async def serve(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None,
+                strict: bool = False, positions=None, log=None) -> None:
     from pymodbus.simulator import DataType, SimData, SimDevice
 
-    rack = DriveRack(profile, speedup, faults, offsets, strict)
+    rack = DriveRack(profile, speedup, faults, offsets, strict, positions, log)
     device = SimDevice(
         rack.map.unit,
         simdata=[SimData(0, count=rack.size, values=0, datatype=DataType.REGISTERS)],
         action=rack.access,
     )
-    server = ModbusTcpServer(device, address=(host, port))
+    server = _server_class()(device, address=(host, port))
+    server.rack = rack
+    await server.serve_forever(background=True)  # returns once bound; raises when the port is taken
     if ready is not None:
         ready(rack)
-    await server.serve_forever()
+    await server.serving
 
 
 def run_forever(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None,
-                strict: bool = False) -> None:
+                strict: bool = False, positions=None, log_path: str | None = None) -> None:
     import logging
 
-    logging.getLogger("pymodbus").setLevel(logging.ERROR)
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+    log = open(log_path, "a", encoding="utf-8") if log_path else None
     try:
-        asyncio.run(serve(profile, host, port, speedup, faults, offsets, ready, strict))
+        asyncio.run(serve(profile, host, port, speedup, faults, offsets, ready, strict, positions, log))
     except KeyboardInterrupt:
         pass
+    finally:
+        if log is not None:
+            log.close()
+
+
+def parse_position(text: str) -> tuple[str, float]:
+    axis, _, value = text.partition("=")
+    try:
+        if axis.upper() not in AXES:
+            raise ValueError
+        number = float(value)
+        if not math.isfinite(number):
+            raise ValueError
+    except ValueError:
+        raise ValueError(f"--position {text!r}: write AXIS=VALUE, e.g. X1=10") from None
+    return axis.upper(), number

@@ -27,26 +27,38 @@ class RegisterMap:
     def address(self, axis: str, name: str) -> int:
         return self.bases[axis] + self.offsets[name]
 
-    def block_span(self, axis: str) -> tuple[int, int]:
+    # What the link reads of every axis in every poll: the status, and what was
+    # last written to the controlword and target (so another master shows).
+    STATUS = (("statusword", 1), ("mode_display", 1), ("actual", 2), ("error_code", 1))
+    WRITTEN = (("controlword", 1), ("target", 2))
+
+    def block_span(self, axis: str, written: bool = True) -> tuple[int, int]:
         """(first, count) of the registers the link reads for ``axis``."""
-        names = ("statusword", "mode_display", "actual", "error_code")
-        lows = [self.address(axis, n) for n in names]
-        highs = [self.address(axis, n) + (2 if n == "actual" else 1) for n in names]
+        objects = self.STATUS + (self.WRITTEN if written else ())
+        lows = [self.address(axis, n) for n, _ in objects]
+        highs = [self.address(axis, n) + count for n, count in objects]
         return min(lows), max(highs) - min(lows)
 
-    def read_plans(self) -> list[list[tuple[int, int, str | None]]]:
-        """Ways to read every axis' status, most economical first: spans over
-        several axes; one span per axis; one read per CiA 402 object (for a
-        server that refuses registers it does not define as readable)."""
-        per_axis = [(*self.block_span(a), a) for a in AXES]
-        per_object = []
-        for axis in AXES:
-            for name, count in (("statusword", 1), ("mode_display", 1), ("actual", 2), ("error_code", 1)):
-                per_object.append((self.address(axis, name), count, axis))
-        return [[(first, count, None) for first, count in self.read_plan()], per_axis, per_object]
+    def read_plans(self) -> list[tuple[list[tuple[int, int, str | None]], bool]]:
+        """Ways to read every axis' status, most economical first, each with
+        whether it reads back the written objects: spans over several axes; one
+        span per axis; one read per CiA 402 object (for a server that refuses
+        registers it does not define as readable); last, the status objects
+        alone (a server that refuses reads of written objects: then another
+        master cannot be seen)."""
+        plans = []
+        for written in (True, False):
+            objects = self.STATUS + (self.WRITTEN if written else ())
+            per_axis = [(*self.block_span(a, written), a) for a in AXES]
+            per_object = [(self.address(a, name), count, a) for a in AXES for name, count in objects]
+            if written:
+                plans.append(([(first, count, None) for first, count in self.read_plan()], True))
+                plans.append((per_axis, True))
+            plans.append((per_object, written))
+        return plans
 
     def read_plan(self) -> list[tuple[int, int]]:
-        """Contiguous reads (each <= 125 registers) that cover every axis' status."""
+        """Contiguous reads (each <= 125 registers) that cover every axis' status and written objects."""
         spans = sorted(self.block_span(a) for a in AXES)
         plan: list[list[int]] = []
         for first, count in spans:

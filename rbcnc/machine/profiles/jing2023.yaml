@@ -33,7 +33,7 @@ bending:
   min_margin: 60.0             # mm: shortest straight edge a pre-bend can leave (rbcnc choice:
                                #   the end must still reach past the side roll's contact point)
 
-# Drive link register map (shared/spec/drive-link.md defaults).
+# Drive link register map (the default map of docs/drive-link.md).
 link:
   unit: 1
   word_order: high_first       # 32-bit values: high word first

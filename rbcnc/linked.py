@@ -1,0 +1,155 @@
+"""What `rbcnc run --link`, `--resume`, `--from-block` and `rbcnc home` do:
+compile and check, work out where the run starts and the state the drives must
+be found in, and hand both to the drive link.
+
+A fresh run starts from the state the checker assumed (side rolls at 0, lower
+roll open, no clamp force; Z, the upper roll, as found).  A resume starts at
+the first operation its journal does not mark done, from the positions the
+last done operation left (or on the way of the interrupted one); the journal
+must be this program's (SHA-256 of its content) and the program must still
+compile to the same canon.  ``--from-block N`` starts at operation N (the
+journal's numbering) from the program's state there.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+from dataclasses import dataclass
+
+from rbcnc.canon import AXES
+from rbcnc.interp.compile import Compiled, compile_file, compile_source
+from rbcnc.interp.interpreter import Options
+from rbcnc.machine.link import journal as journals
+from rbcnc.machine.link.client import StartPlan
+from rbcnc.machine.safety import Monitor
+
+
+class SetupError(ValueError):
+    """A linked run that cannot start (nothing was connected or sent); ``str`` says why and what to do."""
+
+    def __init__(self, message: str, compiled: Compiled | None = None) -> None:
+        super().__init__(message)
+        self.compiled = compiled
+
+
+@dataclass(slots=True)
+class Prepared:
+    compiled: Compiled
+    plan: StartPlan
+    journal_path: str | None
+
+
+def default_journal(program: str) -> str:
+    return os.path.splitext(os.path.abspath(program))[0] + ".journal.jsonl"
+
+
+def _state_before(compiled: Compiled, first: int) -> dict:
+    """Every axis' position once operations 0 … first-1 are done."""
+    monitor = Monitor(compiled.setup.machine)
+    for op in compiled.ops[:first]:
+        monitor.apply(op)
+    return dict(monitor.position)
+
+
+def command(program: str, url: str, *extra: str) -> str:
+    return shlex.join(["rbcnc", "run", program, "--link", url, *extra])
+
+
+def prepare(program: str, url: str, options: Options | None = None, journal_path: str | None = None,
+            resume: str | None = None, from_block: int | None = None, reset_faults: bool = False) -> Prepared:
+    """Compile, check and plan the start; SetupError when it cannot start."""
+    compiled = compile_file(program, options)
+    if compiled.errors:
+        raise SetupError(f"{program} does not pass the checker: nothing was sent to the drives", compiled)
+    if not compiled.ops or compiled.setup is None:
+        raise SetupError(f"{program} has no operations: nothing to send")
+    try:
+        program_hash = journals.sha256_file(program)
+    except OSError as exc:
+        raise SetupError(f"cannot read {program}: {exc.strerror or exc}") from None
+    canon_hash = journals.canon_digest(compiled.ops)
+    header = {"program": os.path.abspath(program), "sha256": program_hash, "canon_sha256": canon_hash}
+    ops = compiled.ops
+    if resume is not None:
+        plan = _resume_plan(compiled, program, url, resume, program_hash, canon_hash, header)
+        plan.reset_faults = reset_faults
+        return Prepared(compiled, plan, resume)
+    journal_path = journal_path or default_journal(program)
+    try:
+        journals.prepare(journal_path)
+    except journals.JournalError as exc:
+        raise SetupError(f"{exc}; nothing was sent to the drives") from None
+    if os.path.abspath(journal_path) == os.path.abspath(program):
+        raise SetupError("the journal cannot be the program itself; nothing was sent to the drives")
+    folder = os.path.dirname(os.path.abspath(journal_path))
+    if not os.path.isdir(folder) or not os.access(folder, os.W_OK | os.X_OK):
+        raise SetupError(f"cannot write the journal {journal_path}: its folder does not exist or is not writable; "
+                         "nothing was sent to the drives")
+    header = {"rbcnc_journal": journals.FORMAT, **header}
+    if from_block is not None:
+        if not 0 <= from_block < len(ops):
+            raise SetupError(f"--from-block {from_block}: the program has operations 0 … {len(ops) - 1} "
+                             "(rbcnc dry-run lists them)")
+        state = _state_before(compiled, from_block)
+        plan = StartPlan(first=from_block, expected=state, reset_faults=reset_faults, journal_path=journal_path,
+                         header={**header, "from_block": from_block},
+                         what=f"operation {from_block} (line {ops[from_block].line})",
+                         next_step=f"bring the axes to the state at operation {from_block}, or start where the "
+                                   "machine stands")
+        return Prepared(compiled, plan, journal_path)
+    state = _state_before(compiled, 0)
+    expected = {axis: state[axis] for axis in AXES if axis != "Z"}
+    plan = StartPlan(first=0, expected=expected, reset_faults=reset_faults, journal_path=journal_path, header=header,
+                     what="the program",
+                     next_step=f"bring the machine to its start state with: rbcnc home --link {shlex.quote(url)}"
+                               " (or finish a stopped part with --resume JOURNAL)")
+    return Prepared(compiled, plan, journal_path)
+
+
+def _resume_plan(compiled: Compiled, program: str, url: str, path: str, program_hash: str, canon_hash: str,
+                 header: dict) -> StartPlan:
+    try:
+        record = journals.read(path)
+    except journals.JournalError as exc:
+        raise SetupError(f"{exc}; nothing was sent to the drives") from None
+    start = record.start
+    if start.get("sha256") != program_hash:
+        raise SetupError(f"{path} is the journal of another program (or {program} has changed since it was "
+                         f"written): resuming would finish another part; nothing was sent")
+    if start.get("canon_sha256") != canon_hash:
+        raise SetupError(f"{program} now compiles to other moves than when {path} was started (a curve, profile "
+                         "or option changed?); resume with what it compiled to then, or start a new part; nothing was sent")
+    ops = compiled.ops
+    first = record.next_index()
+    if record.ended() or first >= len(ops):
+        raise SetupError(f"{path} says the part was finished: nothing to resume")
+    state = _state_before(compiled, first)
+    on_the_way = {}
+    if record.sent_without_done(first) is not None:
+        on_the_way = {axis: (state[axis], target) for axis, target in ops[first].axes}
+    expected = {axis: value for axis, value in state.items() if axis not in on_the_way}
+    return StartPlan(first=first, expected=expected, on_the_way=on_the_way, journal_path=path, append=True,
+                     header={**header, "cut_line": record.cut_line} if record.cut_line else header,
+                     what=f"operation {first} (line {ops[first].line}, where the journal stops)",
+                     next_step=f"the machine was moved since the stop; bring the axes back, or start from a block "
+                               f"you choose with: {command(program, url, '--from-block', 'N')}")
+
+
+def prepare_home(machine: str, options: Options | None = None) -> Compiled:
+    """G28 as a program (side rolls to 0, then the lower roll open and no clamp force; Z stays)."""
+    text = f'MACHINE "{machine}"\nG28\nM30\n'
+    compiled = compile_source(text.encode(), os.path.join(os.getcwd(), "<home>"), options)
+    if compiled.errors:
+        raise SetupError("; ".join(d.message for d in compiled.diagnostics if d.is_error))
+    return compiled
+
+
+def stop_advice(error, program: str | None, url: str, journal_path: str | None) -> str | None:
+    """The operator's next step after a stop."""
+    if getattr(error, "next_step", None):
+        return error.next_step
+    if program is None or journal_path is None or not error.sent and error.index is None:
+        return None
+    faulted = "fault" in str(error)
+    return "finish the part with: " + command(program, url, "--resume", journal_path, *(["--reset-faults"] if faulted else []))

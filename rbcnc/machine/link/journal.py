@@ -1,0 +1,217 @@
+"""The run journal: what was sent to the drives and what they reached, as it happens.
+
+A journal is data that must survive the run it describes: it is created
+exclusively (``O_EXCL``), an existing journal is rotated to ``.1``, ``.2`` …
+(never overwritten), and a path that holds anything else is refused before
+anything is written or connected.  One JSON object per line, each written with
+one ``write`` and fsynced before the link goes on: ``start`` (the program, the
+SHA-256 of its content and of its canon), ``sent`` before a set-point goes out,
+``done`` once it is reached, ``fault_reset``, ``resume``, ``stopped`` (why, and
+the axes quick-stopped) and ``end``.  A write that fails raises
+:class:`JournalError`; the link stops the machine before it reports it.
+"""
+
+from __future__ import annotations
+
+import errno
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass, field
+
+FORMAT = 1  # the journal format version, in every start line
+MAX_BYTES = 64 * 1024 * 1024  # a journal larger than this is not a journal rbcnc wrote
+
+
+class JournalError(Exception):
+    """A journal that cannot be created, written or read; ``str`` says why in plain words."""
+
+
+def sha256_file(path: str) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def canon_digest(ops) -> str:
+    """SHA-256 of the canon's trace: a resume is refused when the program now compiles to other moves."""
+    from rbcnc.canon import format_op
+
+    digest = hashlib.sha256()
+    for op in ops:
+        digest.update(format_op(op).encode())
+        digest.update(b"\n")
+    return digest.hexdigest()
+
+
+def _plain(exc: OSError) -> str:
+    if exc.errno == errno.ENOSPC:
+        return "the disk is full"
+    if exc.errno == errno.EDQUOT:
+        return "the disk quota is used up"
+    if exc.errno == errno.EIO:
+        return "an input/output error (failing disk?)"
+    return exc.strerror or str(exc)
+
+
+def is_journal(path: str) -> bool:
+    """True when the file's first line is an rbcnc journal's start line."""
+    try:
+        with open(path, "rb") as handle:
+            first = handle.readline(64 * 1024)
+        record = json.loads(first)
+    except (OSError, ValueError):
+        return False
+    return isinstance(record, dict) and record.get("event") == "start" and record.get("rbcnc_journal") == FORMAT
+
+
+def prepare(path: str) -> None:
+    """Refuse a path that exists and is not a journal (nothing is written)."""
+    if os.path.lexists(path) and not (os.path.isfile(path) and not os.path.islink(path) and is_journal(path)):
+        raise JournalError(f"{path} exists and is not an rbcnc journal; it is left as it is "
+                           "(name another file with --journal)")
+
+
+def rotate(path: str) -> str | None:
+    """Move an existing journal to the first free ``PATH.N``; the new name (None: nothing to move)."""
+    if not os.path.lexists(path):
+        return None
+    prepare(path)
+    for number in range(1, 10_000):
+        target = f"{path}.{number}"
+        if not os.path.lexists(target):
+            try:
+                os.link(path, target)  # fails if target appeared meanwhile: never overwrites
+            except FileExistsError:
+                continue
+            except OSError as exc:
+                raise JournalError(f"cannot keep the previous journal {path} as {target}: {_plain(exc)}") from None
+            os.unlink(path)
+            return target
+    raise JournalError(f"{path}: 9999 earlier journals beside it; move some away")
+
+
+class Journal:
+    """An open journal; every :meth:`write` is on disk when it returns."""
+
+    def __init__(self, path: str, fd: int) -> None:
+        self.path = path
+        self.fd = fd
+        self.lines = 0
+
+    @classmethod
+    def create(cls, path: str) -> Journal:
+        """A new journal at ``path`` (an earlier one is rotated first)."""
+        rotate(path)
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0), 0o644)
+        except OSError as exc:
+            raise JournalError(f"cannot create the journal {path}: {_plain(exc)}") from None
+        return cls(path, fd)
+
+    @classmethod
+    def append_to(cls, path: str) -> Journal:
+        """Reopen an existing journal to go on with it (a cut last line is ended first)."""
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0))
+        except OSError as exc:
+            raise JournalError(f"cannot reopen the journal {path}: {_plain(exc)}") from None
+        journal = cls(path, fd)
+        size = os.fstat(fd).st_size
+        if size and os.pread(fd, 1, size - 1) != b"\n":
+            journal._put(b"\n")
+        return journal
+
+    def _put(self, data: bytes) -> None:
+        try:
+            view = memoryview(data)
+            while view:
+                written = os.write(self.fd, view)
+                view = view[written:]
+            os.fsync(self.fd)
+        except OSError as exc:
+            raise JournalError(f"the journal {self.path} could not be written: {_plain(exc)}") from None
+
+    def write(self, **record) -> None:
+        record.setdefault("t", round(time.time(), 6))
+        self._put((json.dumps(record) + "\n").encode())
+        self.lines += 1
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            try:
+                os.close(self.fd)
+            except OSError:
+                pass
+            self.fd = -1
+
+
+@dataclass(slots=True)
+class JournalRecord:
+    """A journal as read back: its events, and whether its last line was cut."""
+
+    path: str
+    events: list = field(default_factory=list)
+    cut_line: int | None = None  # 1-based number of a last line that is not whole JSON
+    bad_lines: list = field(default_factory=list)  # other lines that are not JSON (not written by rbcnc)
+
+    @property
+    def start(self) -> dict | None:
+        return self.events[0] if self.events and self.events[0].get("event") == "start" else None
+
+    def done_indices(self) -> list[int]:
+        return [e["index"] for e in self.events if e.get("event") == "done" and isinstance(e.get("index"), int)]
+
+    def next_index(self) -> int:
+        """The first operation the journal does not mark done (after the last start or resume)."""
+        done = self.done_indices()
+        return max(done) + 1 if done else 0
+
+    def sent_without_done(self, index: int) -> dict | None:
+        for event in reversed(self.events):
+            if event.get("event") == "sent" and event.get("index") == index:
+                return event
+        return None
+
+    def ended(self) -> bool:
+        return any(e.get("event") == "end" for e in self.events)
+
+    def last_stop(self) -> dict | None:
+        for event in reversed(self.events):
+            if event.get("event") == "stopped":
+                return event
+        return None
+
+
+def read(path: str) -> JournalRecord:
+    """Read a journal back; a cut last line is noted, not an error."""
+    try:
+        if os.path.getsize(path) > MAX_BYTES:
+            raise JournalError(f"{path} is larger than {MAX_BYTES >> 20} MB: not a journal rbcnc wrote")
+        with open(path, "rb") as handle:
+            data = handle.read()
+    except OSError as exc:
+        raise JournalError(f"cannot read the journal {path}: {_plain(exc)}") from None
+    found = JournalRecord(path)
+    lines = data.split(b"\n")
+    last = len(lines) - (1 if lines and lines[-1] == b"" else 0)
+    for number, raw in enumerate(lines[:last], 1):
+        if not raw.strip():
+            continue
+        try:
+            event = json.loads(raw)
+            if not isinstance(event, dict):
+                raise ValueError
+        except ValueError:
+            if number == last:
+                found.cut_line = number
+            else:
+                found.bad_lines.append(number)
+            continue
+        found.events.append(event)
+    if found.start is None or found.start.get("rbcnc_journal") != FORMAT:
+        raise JournalError(f"{path} is not an rbcnc journal (its first line is not a journal start)")
+    return found

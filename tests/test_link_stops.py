@@ -1,0 +1,292 @@
+"""Every way a linked run ends leaves the drives stopped, and a stopped part can be
+finished: against the real drive-sim (a pymodbus server) in a subprocess, never a
+mocked client.  Stop latencies are read from the drive-sim's own log of writes."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from rbcnc.interp.compile import compile_file
+from rbcnc.machine.link import journal as journals
+
+from .linkkit import PROFILE, free_port, z_frame
+
+CLI = [sys.executable, "-m", "rbcnc.cli"]
+
+
+def events_of(path) -> list[dict]:
+    return journals.read(str(path)).events
+
+
+def start_run(program, url, journal, *extra):
+    return subprocess.Popen(CLI + ["run", str(program), "--link", url, "--journal", str(journal), "--json", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_done(journal, count, timeout=30):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if journal.exists() and journal.read_text().count('"event": "done"') >= count:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"fewer than {count} operations done in {timeout} s")
+
+
+def wait_for_sent_feed(journal, timeout=30):
+    """Until a long Z feed (the first G72 pass) has been sent and not yet reached."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if journal.exists():
+            lines = [json.loads(x) for x in journal.read_text().splitlines() if x.strip()]
+            if lines and lines[-1]["event"] == "sent" and lines[-1]["kind"] == "feed":
+                return lines[-1]
+        time.sleep(0.005)
+    raise AssertionError("no feed was sent")
+
+
+def quick_stops(sim, after=0.0):
+    return {entry["set"][0]["axis"]: entry["t"] for entry in sim.writes()
+            if entry["t"] >= after and entry["set"] and entry["set"][0].get("means") == "quick stop"}
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_mid_move_quick_stops_every_drive_at_once(drives, tmp_path, sig, code):
+    sim = drives(speedup=5, log=tmp_path / "sim.log")
+    journal = tmp_path / "j.jsonl"
+    proc = start_run(z_frame(tmp_path), sim.url, journal)
+    wait_for_sent_feed(journal)
+    time.sleep(0.05)  # well into the move
+    signalled = time.time()
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == code, err
+    stops = quick_stops(sim, signalled)
+    assert set(stops) == {"Z", "X1", "X2", "U", "P"}
+    assert max(stops.values()) - signalled < 0.2, stops  # by the drive-sim's clock
+    stopped = events_of(journal)[-1]
+    assert stopped["event"] == "stopped" and stopped["signal"] == sig and set(stopped["quick_stop"]) == set(stops)
+    assert json.loads(out)["ok"] is False and "--resume" in json.loads(out)["next"]
+    z1 = sim.registers()["Z"]["actual"]
+    time.sleep(0.3)
+    state = sim.registers()
+    assert state["Z"]["actual"] == z1  # Z stands: the drive did not go on to its target
+    assert all(state[a]["statusword"] & 0x006F == 0x0007 for a in ("Z", "X1", "X2", "U", "P"))  # quick stop active
+
+
+def test_a_second_ctrl_c_does_not_skip_the_stop(drives, tmp_path):
+    sim = drives(speedup=5, log=tmp_path / "sim.log")
+    journal = tmp_path / "j.jsonl"
+    proc = start_run(z_frame(tmp_path), sim.url, journal)
+    wait_for_sent_feed(journal)
+    signalled = time.time()
+    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=30)
+    assert proc.returncode == 130
+    assert set(quick_stops(sim, signalled)) == {"Z", "X1", "X2", "U", "P"}
+    assert events_of(journal)[-1]["event"] == "stopped"
+
+
+def _small_tmpfs(path):
+    if os.geteuid() != 0:
+        pytest.skip("a full filesystem needs a small tmpfs, which needs root")
+    path.mkdir()
+    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=8k", "tmpfs", str(path)], capture_output=True)
+    if made.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {made.stderr.decode().strip()}")
+
+
+def test_a_full_disk_under_the_journal_stops_the_machine_first(drives, tmp_path):
+    full = tmp_path / "full"
+    _small_tmpfs(full)
+    try:
+        with open(full / "filler", "wb") as handle:  # leave room for a few lines only
+            handle.write(b"x" * 4096)  # one of the two pages
+        sim = drives(speedup=20, log=tmp_path / "sim.log")
+        journal = full / "j.jsonl"
+        proc = start_run(z_frame(tmp_path), sim.url, journal)
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 1, err
+        assert "disk is full" in err and "machine was stopped first" in err
+        assert "Traceback" not in err and "internal error" not in err
+        assert set(quick_stops(sim)) == {"Z", "X1", "X2", "U", "P"}
+        record = journals.read(str(journal))  # whatever was written reads back; a cut last line is noted
+        assert record.start is not None and not record.ended()
+        state = sim.registers()
+        assert all(state[a]["statusword"] & 0x006F == 0x0007 for a in ("Z", "X1", "X2", "U", "P"))
+    finally:
+        subprocess.run(["umount", str(full)], check=False)
+
+
+def test_a_journal_naming_the_program_is_refused_and_the_program_kept(tmp_path):
+    program = z_frame(tmp_path)
+    before = program.read_bytes()
+    proc = subprocess.run(CLI + ["run", str(program), "--link", f"modbus://127.0.0.1:{free_port()}", "--journal", str(program)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1 and "not an rbcnc journal" in proc.stderr
+    assert program.read_bytes() == before
+
+
+def test_a_failed_connect_keeps_the_previous_journal(drives, tmp_path):
+    sim = drives()
+    program = z_frame(tmp_path)
+    journal = tmp_path / "j.jsonl"
+    first = start_run(program, sim.url, journal)
+    first.communicate(timeout=60)
+    assert first.returncode == 0
+    before = journal.read_bytes()
+    proc = subprocess.run(CLI + ["run", str(program), "--link", f"modbus://127.0.0.1:{free_port()}", "--journal", str(journal)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1 and "cannot connect" in proc.stderr
+    assert journal.read_bytes() == before and not (tmp_path / "j.jsonl.1").exists()
+
+
+def test_an_earlier_journal_is_rotated_never_overwritten(drives, tmp_path):
+    sim = drives()
+    program = z_frame(tmp_path)
+    journal = tmp_path / "j.jsonl"
+    for _ in range(2):
+        proc = start_run(program, sim.url, journal)
+        proc.communicate(timeout=60)
+        assert proc.returncode == 0
+    assert events_of(journal)[-1]["event"] == "end"
+    assert events_of(tmp_path / "j.jsonl.1")[-1]["event"] == "end"
+    assert events_of(journal)[0]["sha256"] == journals.sha256_file(str(program))
+
+
+def test_a_second_master_is_refused_and_the_first_run_goes_on(drives, tmp_path):
+    sim = drives(speedup=5, log=tmp_path / "sim.log")
+    program = z_frame(tmp_path)
+    first = start_run(program, sim.url, tmp_path / "first.jsonl")
+    wait_for_done(tmp_path / "first.jsonl", 4)
+    second = subprocess.run(CLI + ["run", str(program), "--link", sim.url, "--journal", str(tmp_path / "second.jsonl")],
+                            capture_output=True, text=True, timeout=60)
+    assert second.returncode == 1
+    assert "another master" in second.stderr or "moving" in second.stderr
+    assert "nothing was sent" in second.stderr
+    out, err = first.communicate(timeout=120)
+    assert first.returncode == 0, err  # the first master never saw a foreign write
+    peers = {entry["peer"] for entry in sim.writes()}
+    assert len(peers) == 1  # the second master wrote nothing at all
+    assert not (tmp_path / "second.jsonl").exists()
+
+
+def test_a_foreign_write_to_an_idle_axis_stops_the_run_within_a_second(drives, tmp_path):
+    from pymodbus.client import ModbusTcpClient
+
+    sim = drives(speedup=5, log=tmp_path / "sim.log")
+    journal = tmp_path / "j.jsonl"
+    proc = start_run(z_frame(tmp_path), sim.url, journal)
+    wait_for_sent_feed(journal)  # Z is feeding; X2 is idle
+    intruder = ModbusTcpClient("127.0.0.1", port=sim.port, timeout=1)
+    assert intruder.connect()
+    x2_target = PROFILE.link.bases["X2"] + PROFILE.link.offsets["target"]
+    written = time.time()
+    intruder.write_registers(x2_target, [0, 30000], device_id=1)  # 30 mm, no set-point edge
+    intruder.close()
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 1
+    result = json.loads(out)
+    assert result["axis"] == "X2" and "another master" in result["error"]
+    stops = quick_stops(sim, written)
+    assert set(stops) == {"Z", "X1", "X2", "U", "P"} and max(stops.values()) - written < 1.0
+
+
+def test_a_start_state_away_from_the_programs_is_refused_then_home_fixes_it(drives, tmp_path):
+    sim = drives("--position", "X1=10", "--position", "X2=50", "--position", "Z=123", log=tmp_path / "sim.log")
+    program = z_frame(tmp_path)
+    journal = tmp_path / "j.jsonl"
+    proc = subprocess.run(CLI + ["run", str(program), "--link", sim.url, "--journal", str(journal)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1
+    assert "X1: stands at 10.000 mm; the program starts from 0.000" in proc.stderr
+    assert "X2: stands at 50.000 mm" in proc.stderr and "rbcnc home --link" in proc.stderr
+    assert sim.writes() == [] and not journal.exists()  # nothing written, no journal
+    homed = subprocess.run(CLI + ["home", "--link", sim.url], capture_output=True, text=True, timeout=60)
+    assert homed.returncode == 0, homed.stderr
+    state = sim.registers()
+    assert state["X1"]["actual"] == 0 and state["X2"]["actual"] == 0 and state["U"]["actual"] == PROFILE.open_position
+    assert state["Z"]["actual"] == 123  # Z is left where it stands
+    rerun = start_run(program, sim.url, journal)
+    out, err = rerun.communicate(timeout=60)
+    assert rerun.returncode == 0, err
+
+
+def test_resume_after_a_fault_needs_reset_faults_and_finishes_the_part(drives, tmp_path):
+    sim = drives("--fault", "X2:2", speedup=50, log=tmp_path / "sim.log")
+    program = z_frame(tmp_path)
+    ops = compile_file(str(program)).ops
+    journal = tmp_path / "j.jsonl"
+    proc = start_run(program, sim.url, journal)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1 and "following error (0x8611)" in err
+    stopped = events_of(journal)[-1]
+    assert stopped["event"] == "stopped" and stopped["axis"] == "X2"
+    assert "--resume" in err and "--reset-faults" in err
+    resume = CLI + ["run", str(program), "--link", sim.url, "--resume", str(journal)]
+    refused = subprocess.run(resume, capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 1 and "X2: in fault: following error (0x8611)" in refused.stderr
+    assert "--reset-faults" in refused.stderr
+    done = subprocess.run(resume + ["--reset-faults", "--json"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    events = events_of(journal)
+    kinds = [e["event"] for e in events]
+    assert kinds.count("start") == 1 and "resume" in kinds and "fault_reset" in kinds and kinds[-1] == "end"
+    resumed_at = next(e for e in events if e["event"] == "resume")["first"]
+    assert resumed_at == stopped["index"]  # the interrupted operation is sent again
+    assert sorted({e["index"] for e in events if e["event"] == "done"}) == list(range(len(ops)))
+    final = {}
+    for op in ops:
+        final.update(dict(op.axes))
+    state = sim.registers()
+    for axis, target in final.items():
+        assert state[axis]["actual"] == pytest.approx(target, abs=0.0011)
+
+
+def test_resume_with_another_programs_journal_is_refused(drives, tmp_path):
+    sim = drives("--fault", "X2:2", speedup=50)
+    program = z_frame(tmp_path)
+    journal = tmp_path / "j.jsonl"
+    start_run(program, sim.url, journal).communicate(timeout=60)
+    other = tmp_path / "other.rbp"
+    other.write_text(program.read_text().replace("R1000", "R1100", 1))
+    proc = subprocess.run(CLI + ["run", str(other), "--link", sim.url, "--resume", str(journal), "--reset-faults"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1 and "journal of another program" in proc.stderr
+
+
+def test_from_block_checks_the_state_at_that_block(drives, tmp_path):
+    sim = drives()
+    program = z_frame(tmp_path)
+    proc = subprocess.run(CLI + ["run", str(program), "--link", sim.url, "--from-block", "7"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1 and "operation 7" in proc.stderr and "nothing was sent" in proc.stderr
+
+
+def test_journal_show_tolerates_a_cut_last_line(tmp_path):
+    journal = tmp_path / "j.jsonl"
+    start = {"event": "start", "rbcnc_journal": 1, "program": "p.rbp", "sha256": "ab", "moves": 3}
+    done = {"event": "done", "index": 0, "line": 2, "kind": "clamp", "axes": {"U": 0.0, "P": 8.0}}
+    journal.write_text(json.dumps(start) + "\n" + json.dumps(done) + "\n" + '{"event": "sent", "ind')
+    shown = subprocess.run(CLI + ["journal", "show", str(journal)], capture_output=True, text=True, timeout=60)
+    assert shown.returncode == 0 and "line 3 is cut short" in shown.stdout and "starts at operation 1" in shown.stdout
+    as_json = json.loads(subprocess.run(CLI + ["journal", "show", str(journal), "--json"], capture_output=True,
+                                        text=True, timeout=60).stdout)
+    assert as_json["cut_line"] == 3 and as_json["next_index"] == 1 and len(as_json["events"]) == 2
+    not_journal = tmp_path / "x.txt"
+    not_journal.write_text("hello\n")
+    refused = subprocess.run(CLI + ["journal", "show", str(not_journal)], capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 1 and "not an rbcnc journal" in refused.stderr and "hello" not in refused.stderr
+
+
+def test_error_codes_are_translated():
+    from rbcnc.machine.link.cia402 import describe_error
+
+    assert describe_error(0x8611) == "following error (0x8611)"
+    assert describe_error(0x2310) == "over-current (0x2310)"
+    assert describe_error(0x4321) == "error 0x4321 (temperature class)"
