@@ -19,7 +19,10 @@ _file = click.Path(exists=True, dir_okay=False, readable=True)
 def _options(block_delete: bool, max_iterations: int, curves: str | None = None):
     from rbcnc.interp.interpreter import Options
 
-    return Options(block_delete=block_delete, max_iterations=max_iterations, curves_dir=curves)
+    context = click.get_current_context(silent=True)
+    params = context.params if context is not None else {}
+    return Options(block_delete=block_delete, max_iterations=max_iterations, curves_dir=curves,
+                   max_work=params.get("max_work") or Options.max_work, allow_paths=tuple(params.get("allow_paths") or ()))
 
 
 def _console(stderr: bool = False):
@@ -51,6 +54,10 @@ _run_options = [
         default=None,
         help="Curve store folder (default: $RBCNC_CURVES, else curves/ beside the program).",
     ),
+    click.option("--max-work", "max_work", type=click.IntRange(min=1), default=5_000_000, show_default=True,
+                 help="Most work one run may do: expression nodes, blocks and operations, all told."),
+    click.option("--allow-path", "allow_paths", multiple=True, type=click.Path(file_okay=False),
+                 help="A folder outside the program's project that MACHINE and CURVE may name files in (repeatable)."),
 ]
 
 
@@ -73,7 +80,7 @@ def main() -> None:
 )
 @click.option("--strict", is_flag=True, help="Fail on warnings too.")
 @run_options
-def check(files, fmt, strict, block_delete, max_iterations, curves):
+def check(files, fmt, strict, block_delete, max_iterations, curves, max_work=None, allow_paths=()):
     """Check part programs: the same run as compiling, stopped before motion."""
     from rbcnc import report
     from rbcnc.interp.compile import compile_file
@@ -98,7 +105,7 @@ def check(files, fmt, strict, block_delete, max_iterations, curves):
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 @click.option("--explain", is_flag=True, help="Say, for each move made from a radius, which curve, regime and fit gave its feed.")
 @run_options
-def compile_command(file, fmt, explain, block_delete, max_iterations, curves):
+def compile_command(file, fmt, explain, block_delete, max_iterations, curves, max_work=None, allow_paths=()):
     """Compile a program to the canon: one operation per line (text) or JSON."""
     import json
 
@@ -246,7 +253,7 @@ def sim_options(func):
 @click.option("--verbose", is_flag=True, help="With --link: show the Modbus driver's own text on a failure.")
 @run_options
 def run(file, as_json, scatter, seed, learn, link_url, journal_path, resume, from_block, reset_faults, verbose,
-        block_delete, max_iterations, curves):
+        block_delete, max_iterations, curves, max_work=None, allow_paths=()):
     """Run a program on the simulated machine, or on drives with --link (checked first: a bad program never runs)."""
     from rbcnc import runs
     from rbcnc.interp.compile import compile_file
@@ -293,7 +300,7 @@ def run(file, as_json, scatter, seed, learn, link_url, journal_path, resume, fro
 @sim_options
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False), default=None, help="FILE.png or FILE.svg: the part over its target.")
 @run_options
-def verify(file, as_json, scatter, seed, plot_file, block_delete, max_iterations, curves):
+def verify(file, as_json, scatter, seed, plot_file, block_delete, max_iterations, curves, max_work=None, allow_paths=()):
     """Compile, simulate and judge every segment against TOLERANCE (exit 0 when all are within)."""
     from rbcnc import runs
     from rbcnc.interp.compile import compile_file
@@ -320,7 +327,7 @@ def verify(file, as_json, scatter, seed, plot_file, block_delete, max_iterations
 @click.argument("file", type=_file)
 @click.option("--json", "as_json", is_flag=True)
 @run_options
-def dry_run(file, as_json, block_delete, max_iterations, curves):
+def dry_run(file, as_json, block_delete, max_iterations, curves, max_work=None, allow_paths=()):
     """The axis moves as a timeline (no forming), with the estimated cycle time."""
     from rbcnc import report, runs
 
@@ -359,7 +366,7 @@ def dry_run(file, as_json, block_delete, max_iterations, curves):
 @click.option("--line", "line_no", type=int, default=None, help="Line of the G72 it was measured on.")
 @click.option("--note", default=None)
 @run_options
-def record(file, radius, line_no, note, block_delete, max_iterations, curves):
+def record(file, radius, line_no, note, block_delete, max_iterations, curves, max_work=None, allow_paths=()):
     """Record a radius measured on the real machine for the G72 at --line."""
     from rbcnc import runs
     from rbcnc.forming.materials import FormingError

@@ -34,6 +34,8 @@ class Options:
     block_delete: bool = False
     max_iterations: int = 100_000
     curves_dir: str | None = None  # the curve store (else RBCNC_CURVES, else curves/ beside the program)
+    max_work: int = 5_000_000  # expression nodes + blocks + operations a run may spend, all told
+    allow_paths: tuple = ()  # more folders a program may name files in (--allow-path)
 
 
 @dataclass(slots=True)
@@ -55,6 +57,18 @@ class Modal:
     feed: float | None = None  # mm/min
 
 
+def node_count(node) -> int:
+    """Expression nodes in a block's AST (its share of the work budget)."""
+    if node is None or isinstance(node, (str, int, float, bool)):
+        return 0
+    if isinstance(node, (tuple, list)):
+        return sum(node_count(item) for item in node)
+    fields = getattr(node, "__dataclass_fields__", None)
+    if fields is None:
+        return 0
+    return 1 + sum(node_count(getattr(node, name)) for name in fields)
+
+
 class _Stop(Exception):
     """Program end (M2/M30) or a fatal error: the run is over."""
 
@@ -69,7 +83,10 @@ class Interpreter:
         self.params = Parameters()
         self.evaluator = Evaluator(self.params)
         self.modal = Modal()
-        self.setup = setup_statements.SetupState(base_dir)
+        self.setup = setup_statements.SetupState(base_dir, allow=tuple(self.options.allow_paths))
+        self._work = self.options.max_work
+        self._ops_counted = 0
+        self._weights: dict[int, int] = {}  # id(template) -> its expression nodes + 1
         self.position: dict[str, float] = {"Z": 0.0, "X1": 0.0, "X2": 0.0, "P": 0.0}
         self.moved = False
         self.frames: list[Frame] = []
@@ -122,6 +139,8 @@ class Interpreter:
         count = len(blocks)
         block_delete = self.options.block_delete
         words_block = self._words
+        weights = self._weights
+        ops = self.ops
         pc = 0
         while pc < count:
             block = blocks[pc]
@@ -131,6 +150,14 @@ class Interpreter:
             if template.delete and block_delete:
                 pc += 1
                 continue
+            weight = weights.get(id(template))
+            if weight is None:
+                weight = weights[id(template)] = 1 + node_count(template.body)
+            emitted = len(ops)  # the operations made since the last block are spent too (a cycle makes many)
+            self._work -= weight + emitted - self._ops_counted
+            self._ops_counted = emitted
+            if self._work < 0:
+                self._out_of_work(block)
             if block.messages:
                 for message in block.messages:
                     self.ops.append(
@@ -358,6 +385,10 @@ class Interpreter:
                 seconds, col = words["P"]
                 if seconds < 0:
                     raise BlockError("E412", col, f"G4 P{seconds:g}: a dwell cannot be negative")
+                longest = self.setup.machine.max_dwell
+                if seconds > longest:
+                    raise BlockError("E412", col, f"G4 P{seconds:g}: longer than the machine's longest dwell of {longest:g} s",
+                                     "split it, or raise max_dwell in the machine profile")
                 self._emit(block, canon.DWELL, nonmodal[1], seconds=seconds, origin="G4")
             else:
                 machine = self.setup.machine
@@ -437,6 +468,25 @@ class Interpreter:
 
         self.moved = True
         check_cycle(self, block, cycle, words)
+
+    def _out_of_work(self, block: Block) -> None:
+        """The work budget is spent: an error at the innermost loop (or call) that spent it."""
+        loops = self._loops()
+        active = [pc for pc in loops if pc <= self.pc]
+        where, col = block, getattr(block.template.body, "col", 1)
+        what = "the program"
+        if active:
+            where = self.program.blocks[max(active)]
+            col, what = where.template.body.col, f"the loop at line {where.line}"
+        elif self.frames:
+            frame = self.frames[-1]
+            what, col = f"the call at line {frame.call_line}", frame.call_col
+            where = next((b for b in self.program.blocks if b.line == frame.call_line), block)
+        error = BlockError("E310", col, f"{what} spent the run's work budget ({self.options.max_work} expression "
+                           "nodes, blocks and operations in all)", "raise --max-work if this is intended",
+                           fatal=True, block=where)
+        self.report(where, error)
+        raise _Stop
 
     # ------------------------------------------------------------------ O-words
     def _spend(self, col: int) -> None:

@@ -35,6 +35,7 @@ class SetupState:
     stock_length: float | None = None
     curve_path: str | None = None
     tolerance: float = DEFAULT_TOLERANCE
+    allow: tuple = ()  # more folders a program may name files in (--allow-path, RBCNC_PATH)
 
     @property
     def machine(self) -> MachineProfile:
@@ -47,6 +48,11 @@ class SetupState:
 
     def missing_for_cycles(self) -> list[str]:
         return [k for k in ("MATERIAL", "SECTION", "STOCK") if k not in self.lines]
+
+
+def is_path(name: str) -> bool:
+    """A MACHINE value that names a file rather than a built-in profile."""
+    return name.endswith((".yaml", ".yml")) or os.sep in name or "/" in name
 
 
 def _fields(statement: Setup, value, allowed: tuple[str, ...]) -> tuple[dict[str, float], list]:
@@ -94,8 +100,14 @@ def apply(state: SetupState, statement: Setup, value, line: int, scale: float = 
         name = need_string('"jing2023"')
         _, positional = _fields(statement, value, ())
         no_positional(positional)
+        from .paths import PathRefused, resolve
+
         try:
+            if is_path(name):
+                name = resolve(name, state.base_dir, state.allow)
             profile = load_profile(name, state.base_dir)
+        except PathRefused as exc:
+            raise BlockError("E505", head.col, str(exc), "move the profile into the project, or allow its folder") from None
         except ProfileError as exc:
             raise BlockError(
                 "E505", head.col, str(exc), "give a built-in profile name or the path of a profile YAML file"
@@ -132,9 +144,15 @@ def apply(state: SetupState, statement: Setup, value, line: int, scale: float = 
         path = need_string('"curves/z40.yaml"')
         _, positional = _fields(statement, value, ())
         no_positional(positional)
-        full = path if os.path.isabs(path) else os.path.join(state.base_dir, path)
+        from .paths import PathRefused, resolve
+
+        shown_full = path if os.path.isabs(path) else os.path.join(state.base_dir, path)
+        try:
+            full = resolve(path, state.base_dir, state.allow)
+        except PathRefused as exc:
+            raise BlockError("E508", head.col, str(exc), "move the curve into the project, or allow its folder") from None
         if not os.path.isfile(full):
-            raise BlockError("E508", head.col, f"curve file {path!r} does not exist", f"looked for {full}")
+            raise BlockError("E508", head.col, f"curve file {path!r} does not exist", f"looked for {shown_full}")
         _check_curve(state, full, path, head.col)
         state.curve_path = full
     elif keyword == "TOLERANCE":

@@ -136,17 +136,16 @@ class _Builder:
         return Binary(op.value.upper(), c[0], c[2], op.column)
 
 
+_INF = float("inf")
+
+
 @lru_cache(maxsize=2)
 def _parser(shaped: bool):
-    """The LALR parser; ``shaped`` lets NUMBER also match a hole."""
-    from lark import Lark
+    """The LALR parser (from the tables shipped in the package); ``shaped`` lets NUMBER also match a hole."""
+    from . import tables
 
-    grammar = resources.files("rbcnc.lang").joinpath("grammar.lark").read_text("utf-8")
-    if shaped:
-        grammar = grammar.replace("NUMBER: /[0-9]+\\.?[0-9]*|\\.[0-9]+/", "NUMBER: /[0-9]+\\.?[0-9]*|\\.[0-9]+|\\$/")
     builder = _Builder()
-    parser = Lark(grammar, parser="lalr", lexer="contextual", transformer=builder, cache=True)
-    return parser, builder
+    return tables.load(shaped, builder), builder
 
 
 @dataclass(slots=True)
@@ -300,8 +299,15 @@ class Parser:
         if fast is not None:
             found = self.cache.get(fast[0])
             if found.__class__ is Template:
-                return Block(line_no, found, tuple(map(float, fast[1])), line)
+                numbers = tuple(map(float, fast[1]))
+                if _INF not in numbers:
+                    return Block(line_no, found, numbers, line)
         shape = shape_of(line)
+        numbers = tuple(map(float, shape.numbers))
+        if _INF in numbers:  # a literal beyond a double's range
+            where = Block(line_no, Template(None), numbers, line).column(shape.offsets[numbers.index(_INF)][0])
+            return Diagnostic("E306", line_no, where, "this number is too large to represent (beyond about 1.8e308)",
+                              "check the number: it has too many digits")
         found = self.template(shape)
         if isinstance(found, SyntaxProblem):
             block = Block(line_no, Template(None), tuple(map(float, shape.numbers)), line)

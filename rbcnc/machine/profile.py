@@ -54,6 +54,7 @@ class MachineProfile:
     default_bending_feed: float
     min_margin: float
     link: LinkMap
+    max_dwell: float = 600.0  # s: the longest G4 a program may ask for
 
     def limits(self, axis: str) -> AxisLimits:
         return self.axes[axis]
@@ -83,7 +84,7 @@ def builtin_names() -> list[str]:
 
 def resolve(name: str, base_dir: str | None = None) -> str:
     """The file of a profile given by built-in name or by path."""
-    if name.endswith((".yaml", ".yml")) or os.sep in name or "/" in name:
+    if name.endswith((".yaml", ".yml")) or os.sep in name or "/" in name:  # interp.setup.is_path
         path = name if os.path.isabs(name) or base_dir is None else os.path.join(base_dir, name)
         if not os.path.isfile(path):
             raise ProfileError(f"machine profile file {path!r} does not exist")
@@ -99,74 +100,97 @@ def load_profile(name: str = "jing2023", base_dir: str | None = None) -> Machine
     return _load(resolve(name, base_dir))
 
 
+MAX_PROFILE_BYTES = 1024 * 1024
+
+
 @lru_cache(maxsize=16)
 def _load(path: str) -> MachineProfile:
-    cached = _cache_file(path)
-    doc = _read_cache(cached)
-    if doc is None:
-        doc = _read_yaml(path)
-        _write_cache(cached, doc)
-    return build_profile(doc, path)
-
-
-def _read_yaml(path: str):
-    import yaml
-
-    try:
-        with open(path, encoding="utf-8") as handle:
-            return yaml.load(handle, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ProfileError(f"{path}: cannot be read: {exc}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f":{mark.line + 1}:{mark.column + 1}" if mark else ""
-        raise ProfileError(f"{path}{where}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
-
-
-# A profile is read at every `rbcnc check` that moves anything; importing yaml
-# costs more than the rest of a small check.  The parsed document is kept as
-# JSON in the temporary folder, keyed by the file's path, size and mtime, and
-# the YAML is read again whenever any of them changes.
-def _cache_file(path: str) -> str | None:
+    """Read, bound and validate a profile.  Start-up: importing yaml costs more
+    than the rest of a small check, so the validated document is kept as JSON
+    in the user's private cache (rbcnc/usercache.py), keyed by the SHA-256 of
+    the file's bytes; it is validated again when read back."""
     import hashlib
-    import tempfile
-
-    try:
-        stat = os.stat(path)
-    except OSError:
-        return None
-    key = f"{os.path.abspath(path)}|{stat.st_size}|{stat.st_mtime_ns}".encode()
-    return os.path.join(tempfile.gettempdir(), f".rbcnc-profile-{hashlib.sha256(key).hexdigest()[:32]}.json")
-
-
-def _read_cache(cached: str | None):
-    if cached is None:
-        return None
     import json
 
-    try:
-        with open(cached, encoding="utf-8") as handle:
-            return json.load(handle)
-    except (OSError, ValueError):
-        return None
+    from rbcnc import usercache
 
-
-def _write_cache(cached: str | None, doc) -> None:
-    if cached is None or not isinstance(doc, dict):
-        return
-    import json
-    import tempfile
-
-    try:
-        handle = tempfile.NamedTemporaryFile("w", dir=os.path.dirname(cached), prefix=".rbcnc-", suffix=".tmp", delete=False)
-        with handle:
-            json.dump(doc, handle)
-        os.replace(handle.name, cached)
-    except (OSError, TypeError, ValueError):
+    data = _read_bytes(path)
+    key = f"profile-{hashlib.sha256(data).hexdigest()}.json"
+    cached = usercache.read(key)
+    if cached is not None:
         try:
-            os.unlink(handle.name)
-        except (OSError, UnboundLocalError):
-            pass
+            return build_profile(json.loads(cached), path)
+        except (ValueError, ProfileError):
+            pass  # not what was written: read the YAML
+    doc = _parse_yaml(data, path)
+    profile = build_profile(doc, path)
+    try:
+        usercache.write(key, json.dumps(doc).encode())
+    except (TypeError, ValueError):
+        pass  # not JSON-able (a date, say): no cache
+    return profile
+
+
+def _read_bytes(path: str) -> bytes:
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read(MAX_PROFILE_BYTES + 1)
+    except OSError as exc:
+        raise ProfileError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    if len(data) > MAX_PROFILE_BYTES:
+        raise ProfileError(f"{path}: larger than {MAX_PROFILE_BYTES} bytes: not a machine profile")
+    return data
+
+
+def _parse_yaml(data: bytes, path: str):
+    from rbcnc.safeyaml import YamlError, load
+
+    try:
+        return load(data, path, MAX_PROFILE_BYTES)
+    except YamlError as exc:
+        raise ProfileError(str(exc)) from None
+
+
+def _kind(value) -> str:
+    """A value's type, never its content (a file that fails validation may hold secrets)."""
+    return {str: "text", bool: "true/false", type(None): "empty", list: "a list", dict: "a mapping"}.get(
+        type(value), type(value).__name__)
+
+
+_KEYS = {
+    "": ("rbcnc-machine", "name", "description", "rolls", "position_accuracy", "axes", "clamp", "bending", "link",
+         "max_dwell"),
+    "rolls": ("upper_diameter", "lower_diameter", "side_diameter", "side_inclination_deg", "side_x0"),
+    "axes": AXES,
+    "clamp": ("default_force", "feeding_minimum", "open_position"),
+    "bending": ("default_feed", "min_margin"),
+    "link": ("unit", "word_order", "block_size", "bases", "offsets", "window", "scale"),
+    "link.bases": AXES,
+    "link.offsets": _LINK_OFFSETS,
+    "link.window": AXES,
+    "link.scale": AXES,
+}
+_AXIS_KEYS = ("min", "max", "rate", "accel")
+
+
+def _check_keys(read, doc: dict) -> None:
+    from rbcnc.safeyaml import unknown_keys
+
+    for where, known in _KEYS.items():
+        table = doc
+        for part in where.split(".") if where else ():
+            table = table.get(part) if isinstance(table, dict) else None
+        if isinstance(table, dict):
+            problem = unknown_keys(table, known, where)
+            if problem:
+                raise ProfileError(f"{read.path}: {problem}")
+    axes = doc.get("axes")
+    for axis in AXES:
+        table = axes.get(axis) if isinstance(axes, dict) else None
+        if isinstance(table, dict):
+            problem = unknown_keys(table, _AXIS_KEYS, f"axes.{axis}")
+            if problem:
+                raise ProfileError(f"{read.path}: {problem}")
 
 
 class _Reader:
@@ -187,20 +211,21 @@ class _Reader:
         return node
 
     def number(self, table: dict, key: str, where: str, low=None, high=None, positive=False) -> float:
+        field_name = f"{where}.{key}" if where else key
         if key not in table:
-            self.fail(f"{where}.{key}", "is missing")
+            self.fail(field_name, "is missing")
         value = table[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.fail(f"{where}.{key}", f"must be a number, not {value!r}")
+            self.fail(field_name, f"must be a number, not {_kind(value)}")
         value = float(value)
         if value != value or value in (float("inf"), float("-inf")):
-            self.fail(f"{where}.{key}", "must be finite")
+            self.fail(field_name, "must be finite")
         if positive and value <= 0:
-            self.fail(f"{where}.{key}", f"must be > 0, not {value:g}")
+            self.fail(field_name, f"must be > 0, not {value:g}")
         if low is not None and value < low:
-            self.fail(f"{where}.{key}", f"must be >= {low:g}, not {value:g}")
+            self.fail(field_name, f"must be >= {low:g}, not {value:g}")
         if high is not None and value > high:
-            self.fail(f"{where}.{key}", f"must be <= {high:g}, not {value:g}")
+            self.fail(field_name, f"must be <= {high:g}, not {value:g}")
         return value
 
 
@@ -211,9 +236,10 @@ def build_profile(doc, path: str) -> MachineProfile:
         raise ProfileError(f"{path}: a machine profile must be a YAML mapping")
     if doc.get("rbcnc-machine") != 1:
         read.fail("rbcnc-machine", "must be 1 (the profile format version)")
+    _check_keys(read, doc)
     name = doc.get("name")
-    if not isinstance(name, str) or not name:
-        read.fail("name", "must be a non-empty string")
+    if not isinstance(name, str) or not name or len(name) > 64 or not name.replace("-", "").replace("_", "").replace(".", "").isalnum():
+        read.fail("name", "must be a short name (letters, digits, - _ .)")
     rolls = read.table(doc, "rolls")
     axes_doc = read.table(doc, "axes")
     axes = {}
@@ -259,6 +285,7 @@ def build_profile(doc, path: str) -> MachineProfile:
         default_bending_feed=read.number(bending, "default_feed", "bending", positive=True),
         min_margin=read.number(bending, "min_margin", "bending", low=0),
         link=_link(read, link_doc),
+        max_dwell=read.number(doc, "max_dwell", "", positive=True) if "max_dwell" in doc else 600.0,
     )
 
 
@@ -274,7 +301,7 @@ def _link(read: _Reader, doc: dict) -> LinkMap:
     offsets = {k: int(read.number(offsets_doc, k, "link.offsets", low=0, high=65535)) for k in _LINK_OFFSETS}
     scale = {a: read.number(scale_doc, a, "link.scale", positive=True) for a in AXES}
     windows_doc = doc.get("window", {})
-    if not isinstance(windows_doc, dict):
+    if not isinstance(windows_doc, dict):  # noqa: SIM102
         read.fail("link.window", "must be a mapping of axis to window")
     windows = {a: read.number(windows_doc, a, "link.window", positive=True) for a in AXES if a in windows_doc}
     block_size = int(read.number(doc, "block_size", "link", low=1, high=65535)) if "block_size" in doc else 32

@@ -56,7 +56,7 @@ class Monitor:
         for axis, target in op.axes:
             targets[axis] = target
             low, high = bounds[axis]
-            if target < low or target > high:
+            if not low <= target <= high:  # NaN fails this too
                 limits = self.profile.axes[axis]
                 unit = "kN" if axis == "P" else "mm"
                 found.append(Problem("E513", f"{axis}={target:g} is past its travel ({limits.min:g} … {limits.max:g} {unit})", None, axis))

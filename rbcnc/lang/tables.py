@@ -1,0 +1,83 @@
+"""The LALR tables of the grammar, built into the package as JSON.
+
+lark can cache a built parser, but its cache is a pickle (code, when loaded)
+in a folder others may write.  rbcnc ships the tables instead:
+``grammar-plain.json`` and ``grammar-shaped.json`` beside ``grammar.lark``,
+each holding the SHA-256 of the grammar text it was built from.  JSON holds
+data only; a table whose hash does not match the grammar is not used (the
+parser is built from the grammar instead, and nothing is written anywhere).
+``python -m rbcnc.lang.tables`` rebuilds them; a test checks that the shipped
+tables are the grammar's.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from importlib import resources
+
+SHAPED_NUMBER = ("NUMBER: /[0-9]+\\.?[0-9]*|\\.[0-9]+/", "NUMBER: /[0-9]+\\.?[0-9]*|\\.[0-9]+|\\$/")
+OPTIONS = {"parser": "lalr", "lexer": "contextual"}
+
+
+def grammar_text(shaped: bool) -> str:
+    """The grammar; ``shaped`` lets NUMBER also match a hole (``$``)."""
+    grammar = resources.files("rbcnc.lang").joinpath("grammar.lark").read_text("utf-8")
+    return grammar.replace(*SHAPED_NUMBER) if shaped else grammar
+
+
+def table_name(shaped: bool) -> str:
+    return f"grammar-{'shaped' if shaped else 'plain'}.json"
+
+
+def digest(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def build(shaped: bool, transformer=None):
+    from lark import Lark
+
+    return Lark(grammar_text(shaped), transformer=transformer, **OPTIONS)
+
+
+def serialize(parser, grammar: str) -> str:
+    from lark.grammar import Rule
+    from lark.lexer import TerminalDef
+
+    data, memo = parser.memo_serialize([TerminalDef, Rule])
+    return json.dumps({"grammar_sha256": digest(grammar), "lark": __import__("lark").__version__,
+                       "data": data, "memo": memo}, sort_keys=True, separators=(",", ":"))
+
+
+def _int_keys(pairs) -> dict:
+    """JSON keeps object keys as strings; lark's tables key states and memo entries by int."""
+    return {int(key) if key.isdigit() else key: value for key, value in pairs}
+
+
+def load(shaped: bool, transformer=None):
+    """The parser from the shipped tables, or built from the grammar when they do not match it."""
+    from lark import Lark
+
+    grammar = grammar_text(shaped)
+    try:
+        document = json.loads(resources.files("rbcnc.lang").joinpath(table_name(shaped)).read_bytes(),
+                              object_pairs_hook=_int_keys)
+        if document.get("grammar_sha256") != digest(grammar) or document.get("lark") != __import__("lark").__version__:
+            raise ValueError("the tables are not this grammar's")
+        parser = Lark.__new__(Lark)
+        return parser._load({"data": document["data"], "memo": document["memo"]}, transformer=transformer)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return build(shaped, transformer)
+
+
+def main() -> None:
+    folder = resources.files("rbcnc.lang")
+    for shaped in (False, True):
+        text = serialize(build(shaped), grammar_text(shaped))
+        with open(str(folder.joinpath(table_name(shaped))), "w", encoding="utf-8") as handle:
+            handle.write(text + "\n")
+        print(f"wrote {table_name(shaped)} ({len(text)} bytes)")
+
+
+if __name__ == "__main__":
+    main()
