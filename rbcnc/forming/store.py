@@ -22,6 +22,9 @@ from .materials import FormingError
 
 FORMAT = 1
 LOCK_TIMEOUT = 60.0  # s
+MAX_CURVE_BYTES = 16 * 1024 * 1024
+KEYS = ("rbcnc-curve", "machine", "material", "section", "model", "prior", "n_trials", "trials_sha256", "trials", "fit")
+TRIAL_KEYS = ("d", "R", "at", "program", "note")
 
 
 class CurveFileError(FormingError):
@@ -40,22 +43,34 @@ def _number(value, where: str, path: str, positive: bool = True) -> float:
     return float(value)
 
 
-def parse_curve(text: str, path: str = "<curve>") -> Curve:
-    import yaml
+def trials_digest(trials) -> str:
+    """SHA-256 of the trials as recorded: a file cut short or edited shows."""
+    import hashlib
+    import json
+
+    rows = [[float(round(t.d, 6)), float(round(t.R, 6)), t.at, t.program, t.note] for t in trials]  # as the file holds them
+    return hashlib.sha256(json.dumps(rows, separators=(",", ":")).encode()).hexdigest()
+
+
+def parse_curve(text: str, path: str = "<curve>", max_feed: float | None = None) -> Curve:
+    """A curve file's document, validated (``max_feed``: the machine's side-roll travel, when known)."""
+    from rbcnc.safeyaml import YamlError, load, unknown_keys
 
     try:
-        doc = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f":{mark.line + 1}:{mark.column + 1}" if mark else ""
-        raise CurveFileError(f"{path}{where}: not valid YAML ({getattr(exc, 'problem', None) or exc}); is the file truncated?") from None
+        doc = load(text, path, MAX_CURVE_BYTES)
+    except YamlError as exc:
+        raise CurveFileError(f"{exc}; is the file truncated?" if "not valid YAML" in str(exc) else str(exc)) from None
     if not isinstance(doc, dict):
         raise CurveFileError(f"{path}: a curve file is a YAML mapping (is it empty or truncated?)")
     if doc.get("rbcnc-curve") != FORMAT:
         raise CurveFileError(f"{path}: field 'rbcnc-curve' must be {FORMAT} (the curve format version)")
+    problem = unknown_keys(doc, KEYS, "")
+    if problem:
+        raise CurveFileError(f"{path}: {problem}")
     for key in ("machine", "material"):
-        if not isinstance(doc.get(key), (str, int)) or not str(doc.get(key)).strip():
-            raise CurveFileError(f"{path}: field '{key}' is missing")
+        value = doc.get(key)
+        if not isinstance(value, (str, int)) or not str(value).strip() or len(str(value)) > 64:
+            raise CurveFileError(f"{path}: field '{key}' is missing or not a short name")
     section = doc.get("section")
     if not isinstance(section, dict) or "kind" not in section:
         raise CurveFileError(f"{path}: field 'section' must be a mapping with 'kind' and dimensions")
@@ -73,6 +88,12 @@ def parse_curve(text: str, path: str = "<curve>") -> Curve:
     for index, row in enumerate(rows, 1):
         if not isinstance(row, dict) or "d" not in row or "R" not in row:
             raise CurveFileError(f"{path}: trial {index} needs d and R")
+        problem = unknown_keys(row, TRIAL_KEYS, f"trials[{index}]")
+        if problem:
+            raise CurveFileError(f"{path}: {problem}")
+        if max_feed is not None and _number(row["d"], f"trial {index} d", path) > max_feed + 1e-9:
+            raise CurveFileError(f"{path}: trial {index} d={row['d']:g} is past the machine's side-roll travel "
+                                 f"({max_feed:g} mm): not a bend this machine made")
         at = row.get("at")
         if isinstance(at, (_dt.datetime, _dt.date)):
             at = at.strftime("%Y-%m-%dT%H:%M:%SZ") if isinstance(at, _dt.datetime) else at.isoformat()
@@ -91,7 +112,20 @@ def parse_curve(text: str, path: str = "<curve>") -> Curve:
         if not isinstance(prior, dict):
             raise CurveFileError(f"{path}: field 'prior' must be a mapping")
         prior_data = {k: _number(prior[k], f"prior.{k}", path, positive=k != "hardening_mpa") for k in ("modulus_mpa", "yield_mpa", "hardening_mpa") if k in prior}
+    if "n_trials" in doc or "trials_sha256" in doc:
+        count = doc.get("n_trials")
+        if count != len(trials):
+            raise CurveFileError(f"{path}: the file says it holds {_plain_count(count)} trials but {len(trials)} were read: "
+                                 "it was cut short or edited; restore it from a copy (nothing was changed)")
+        if doc.get("trials_sha256") != trials_digest(trials):
+            raise CurveFileError(f"{path}: the trials do not match their checksum (trials_sha256): the file was cut "
+                                 "short or edited by hand; restore it, or delete the n_trials and trials_sha256 lines "
+                                 "to accept the edit")
     return Curve(str(doc["machine"]), str(doc["material"]), dims, model, trials, prior_data)
+
+
+def _plain_count(value) -> str:
+    return str(value) if isinstance(value, int) and not isinstance(value, bool) else "a number of"
 
 
 def _flow(value: dict) -> str:
@@ -111,6 +145,8 @@ def render_curve(curve: Curve) -> str:
     lines.append(f"model: {curve.model}")
     if curve.prior_data:
         lines.append(f"prior: {_flow(curve.prior_data)}")
+    lines.append(f"n_trials: {len(curve.trials)}")
+    lines.append(f"trials_sha256: {trials_digest(curve.trials)}")
     if curve.trials:
         lines.append("trials:")
         lines.extend(f"  - {_flow(t.to_yaml())}" for t in curve.trials)
@@ -122,27 +158,46 @@ def render_curve(curve: Curve) -> str:
     return "\n".join(lines) + "\n"
 
 
-def read_curve(path: str) -> Curve:
+def read_curve(path: str, max_feed: float | None = None) -> Curve:
     try:
-        with open(path, encoding="utf-8") as handle:
-            text = handle.read()
+        with open(path, "rb") as handle:
+            data = handle.read(MAX_CURVE_BYTES + 1)
     except FileNotFoundError:
         raise CurveFileError(f"curve file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CurveFileError(f"{path}: cannot be read: {exc}") from None
-    return parse_curve(text, path)
+    except OSError as exc:
+        raise CurveFileError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    return parse_curve(data, path, max_feed)
 
 
 def write_atomic(path: str, text: str) -> None:
-    """Replace ``path`` with ``text``: all of it or, if anything fails, none of it."""
-    folder = os.path.dirname(os.path.abspath(path))
+    """Replace ``path`` with ``text``: all of it or, if anything fails, none of it.
+
+    A symlink is written through (the temporary file is made beside its
+    target, which is replaced); the file keeps its mode, and its owner and
+    group where this user may set them."""
+    target = os.path.realpath(path)
+    folder = os.path.dirname(target)
+    try:
+        before = os.stat(target)
+    except FileNotFoundError:
+        before = None
     handle = tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=folder, prefix=".~", suffix=".tmp", delete=False)
     try:
         with handle:
             handle.write(text)
             handle.flush()
+            if before is not None:
+                os.fchmod(handle.fileno(), before.st_mode & 0o7777)
+                try:
+                    os.fchown(handle.fileno(), before.st_uid, before.st_gid)
+                except OSError:
+                    pass  # not ours to give away: the mode is kept, the owner becomes this user
+            else:
+                umask = os.umask(0)
+                os.umask(umask)
+                os.fchmod(handle.fileno(), 0o666 & ~umask)
             os.fsync(handle.fileno())
-        os.replace(handle.name, path)
+        os.replace(handle.name, target)
     except BaseException:
         try:
             os.unlink(handle.name)
@@ -162,7 +217,7 @@ def write_atomic(path: str, text: str) -> None:
 def _lock(path: str):
     from filelock import FileLock
 
-    return FileLock(os.path.abspath(path) + ".lock", timeout=LOCK_TIMEOUT)
+    return FileLock(os.path.realpath(path) + ".lock", timeout=LOCK_TIMEOUT)  # the target's, through a symlink
 
 
 def create_curve(path: str, curve: Curve, overwrite: bool = False) -> None:

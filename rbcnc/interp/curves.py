@@ -51,7 +51,7 @@ def choose(setup, curves_dir: str | None, col: int) -> CurveChoice:
         curve = Curve(machine.name, material.name, section.to_json())
         return CurveChoice(Model(curve, Prior(machine.rolls, section, material)), None, "prior")
     try:
-        curve = read_curve(path)
+        curve = read_curve(path, machine.rolls.travel)
         if curve.key() != want:
             raise BlockError(
                 "E508",

@@ -174,7 +174,11 @@ def _check_curve(state: SetupState, full: str, shown: str, col: int) -> None:
     from rbcnc.machine.profile import ProfileError
 
     try:
-        curve = read_curve(full)
+        try:
+            travel = state.machine.rolls.travel
+        except ProfileError:
+            travel = None
+        curve = read_curve(full, travel)
     except FormingError as exc:
         raise BlockError("E508", col, str(exc).replace(full, shown)) from None
     if state.material is None or state.section is None:
