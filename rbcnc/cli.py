@@ -347,7 +347,7 @@ def dry_run(file, as_json, block_delete, max_iterations, curves, max_work=None, 
     table = Table(title=f"{file}: dry run", title_justify="left")
     for column in ("#", "start s", "dur s", "line", "op", "targets", "F", "what"):
         table.add_column(column, justify="right" if column in ("#", "start s", "dur s", "line", "F") else "left")
-    for index, (op, (start, duration)) in enumerate(zip(compiled.ops, rows), 1):
+    for index, (op, (start, duration)) in enumerate(zip(compiled.ops, rows)):  # 0-based: the journal's numbering
         targets = " ".join(f"{axis}={value:.3f}" for axis, value in op.axes)
         if op.kind == "dwell":
             targets = f"{op.seconds:g} s"
