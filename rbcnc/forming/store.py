@@ -38,7 +38,7 @@ def now_iso() -> str:
 def _number(value, where: str, path: str, positive: bool = True) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         kind = "text" if isinstance(value, str) else type(value).__name__  # never the content itself
-        raise CurveFileError(f"{path}: {where} must be a finite number, not {kind if not isinstance(value, float) else value}")
+        raise CurveFileError(f"{path}: {where} must be a number (finite), not {kind if not isinstance(value, float) else value}")
     if positive and not value > 0:
         raise CurveFileError(f"{path}: {where} must be positive, not {value:g}")
     return float(value)
