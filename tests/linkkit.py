@@ -77,3 +77,11 @@ def z_frame(tmp_path) -> pathlib.Path:
     return program
 
 
+
+
+def final_targets(ops) -> dict:
+    """Where every axis stands once all of ``ops`` are done."""
+    final = {}
+    for op in ops:
+        final.update(dict(op.axes))
+    return final

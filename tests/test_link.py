@@ -14,7 +14,7 @@ import pytest
 from rbcnc.interp.compile import compile_file
 from rbcnc.machine.profile import load_profile
 
-from .linkkit import PROFILE, PROGRAMS, free_port, z_frame
+from .linkkit import PROFILE, PROGRAMS, final_targets, free_port, z_frame
 
 
 def run_link(program, url, tmp_path, *extra, timeout=60):
@@ -39,11 +39,8 @@ def test_clean_run_reaches_every_target_in_order(drives, tmp_path):
     assert [e["index"] for e in done] == list(range(len(ops)))
     assert [e["axes"] for e in done] == [dict(op.axes) for op in ops]
     assert events[0]["event"] == "start" and events[-1]["event"] == "end"
-    final = {}
-    for op in ops:
-        final.update(dict(op.axes))
     state = sim.registers()
-    for axis, target in final.items():
+    for axis, target in final_targets(ops).items():
         assert state[axis]["actual"] == pytest.approx(target, abs=0.0011)
         assert state[axis]["statusword"] & 0x006F == 0x0027  # still operation enabled
 

@@ -14,7 +14,7 @@ import pytest
 from rbcnc.interp.compile import compile_file
 from rbcnc.machine.link import journal as journals
 
-from .linkkit import PROFILE, free_port, z_frame
+from .linkkit import PROFILE, final_targets, free_port, z_frame
 
 CLI = [sys.executable, "-m", "rbcnc.cli"]
 
@@ -240,11 +240,8 @@ def test_resume_after_a_fault_needs_reset_faults_and_finishes_the_part(drives, t
     resumed_at = next(e for e in events if e["event"] == "resume")["first"]
     assert resumed_at == stopped["index"]  # the interrupted operation is sent again
     assert sorted({e["index"] for e in events if e["event"] == "done"}) == list(range(len(ops)))
-    final = {}
-    for op in ops:
-        final.update(dict(op.axes))
     state = sim.registers()
-    for axis, target in final.items():
+    for axis, target in final_targets(ops).items():
         assert state[axis]["actual"] == pytest.approx(target, abs=0.0011)
 
 
