@@ -16,13 +16,11 @@ EXIT_OK, EXIT_ERRORS, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 _file = click.Path(exists=True, dir_okay=False, readable=True)
 
 
-def _options(block_delete: bool, max_iterations: int, curves: str | None = None):
+def _options(block_delete: bool, max_iterations: int, curves: str | None, max_work: int, allow_paths):
     from rbcnc.interp.interpreter import Options
 
-    context = click.get_current_context(silent=True)
-    params = context.params if context is not None else {}
     return Options(block_delete=block_delete, max_iterations=max_iterations, curves_dir=curves,
-                   max_work=params.get("max_work") or Options.max_work, allow_paths=tuple(params.get("allow_paths") or ()))
+                   max_work=max_work, allow_paths=tuple(allow_paths))
 
 
 def _console(stderr: bool = False):
@@ -80,12 +78,12 @@ def main() -> None:
 )
 @click.option("--strict", is_flag=True, help="Fail on warnings too.")
 @run_options
-def check(files, fmt, strict, block_delete, max_iterations, curves, max_work=None, allow_paths=()):
+def check(files, fmt, strict, block_delete, max_iterations, curves, max_work, allow_paths):
     """Check part programs: the same run as compiling, stopped before motion."""
     from rbcnc import report
     from rbcnc.interp.compile import compile_file
 
-    options = _options(block_delete, max_iterations, curves)
+    options = _options(block_delete, max_iterations, curves, max_work, allow_paths)
     results = [compile_file(path, options) for path in files]
     if fmt == "text":
         report.render_text(results, _console())
@@ -105,7 +103,7 @@ def check(files, fmt, strict, block_delete, max_iterations, curves, max_work=Non
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 @click.option("--explain", is_flag=True, help="Say, for each move made from a radius, which curve, regime and fit gave its feed.")
 @run_options
-def compile_command(file, fmt, explain, block_delete, max_iterations, curves, max_work=None, allow_paths=()):
+def compile_command(file, fmt, explain, block_delete, max_iterations, curves, max_work, allow_paths):
     """Compile a program to the canon: one operation per line (text) or JSON."""
     import json
 
@@ -113,7 +111,7 @@ def compile_command(file, fmt, explain, block_delete, max_iterations, curves, ma
     from rbcnc.canon import format_op
     from rbcnc.interp.compile import compile_file
 
-    result = compile_file(file, _options(block_delete, max_iterations, curves))
+    result = compile_file(file, _options(block_delete, max_iterations, curves, max_work, allow_paths))
     if result.diagnostics:
         report.render_text([result], _console(stderr=True))
     if result.errors:
@@ -253,12 +251,12 @@ def sim_options(func):
 @click.option("--verbose", is_flag=True, help="With --link: show the Modbus driver's own text on a failure.")
 @run_options
 def run(file, as_json, scatter, seed, learn, link_url, journal_path, resume, from_block, reset_faults, verbose,
-        block_delete, max_iterations, curves, max_work=None, allow_paths=()):
+        block_delete, max_iterations, curves, max_work, allow_paths):
     """Run a program on the simulated machine, or on drives with --link (checked first: a bad program never runs)."""
     from rbcnc import runs
     from rbcnc.interp.compile import compile_file
 
-    options = _options(block_delete, max_iterations, curves)
+    options = _options(block_delete, max_iterations, curves, max_work, allow_paths)
     if link_url is not None:
         _run_on_link(file, link_url, journal_path, options, as_json, resume, from_block, reset_faults, verbose)
         return
@@ -300,12 +298,12 @@ def run(file, as_json, scatter, seed, learn, link_url, journal_path, resume, fro
 @sim_options
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False), default=None, help="FILE.png or FILE.svg: the part over its target.")
 @run_options
-def verify(file, as_json, scatter, seed, plot_file, block_delete, max_iterations, curves, max_work=None, allow_paths=()):
+def verify(file, as_json, scatter, seed, plot_file, block_delete, max_iterations, curves, max_work, allow_paths):
     """Compile, simulate and judge every segment against TOLERANCE (exit 0 when all are within)."""
     from rbcnc import runs
     from rbcnc.interp.compile import compile_file
 
-    compiled = compile_file(file, _options(block_delete, max_iterations, curves))
+    compiled = compile_file(file, _options(block_delete, max_iterations, curves, max_work, allow_paths))
     if _compile_failed(compiled):
         sys.exit(EXIT_ERRORS)
     outcome = runs.execute(compiled, scatter, seed)
@@ -327,11 +325,11 @@ def verify(file, as_json, scatter, seed, plot_file, block_delete, max_iterations
 @click.argument("file", type=_file)
 @click.option("--json", "as_json", is_flag=True)
 @run_options
-def dry_run(file, as_json, block_delete, max_iterations, curves, max_work=None, allow_paths=()):
+def dry_run(file, as_json, block_delete, max_iterations, curves, max_work, allow_paths):
     """The axis moves as a timeline (no forming), with the estimated cycle time."""
     from rbcnc import report, runs
 
-    compiled, rows = runs.timeline(file, _options(block_delete, max_iterations, curves))
+    compiled, rows = runs.timeline(file, _options(block_delete, max_iterations, curves, max_work, allow_paths))
     if compiled.diagnostics:
         report.render_text([compiled], _console(stderr=True))
     if compiled.errors:
@@ -366,13 +364,13 @@ def dry_run(file, as_json, block_delete, max_iterations, curves, max_work=None, 
 @click.option("--line", "line_no", type=int, default=None, help="Line of the G72 it was measured on.")
 @click.option("--note", default=None)
 @run_options
-def record(file, radius, line_no, note, block_delete, max_iterations, curves, max_work=None, allow_paths=()):
+def record(file, radius, line_no, note, block_delete, max_iterations, curves, max_work, allow_paths):
     """Record a radius measured on the real machine for the G72 at --line."""
     from rbcnc import runs
     from rbcnc.forming.materials import FormingError
 
     try:
-        done = runs.record_measurement(file, radius, line_no, _options(block_delete, max_iterations, curves), note)
+        done = runs.record_measurement(file, radius, line_no, _options(block_delete, max_iterations, curves, max_work, allow_paths), note)
     except (runs.RecordError, FormingError) as exc:
         _fail(str(exc))
     except OSError as exc:

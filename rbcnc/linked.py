@@ -80,8 +80,6 @@ def prepare(program: str, url: str, options: Options | None = None, journal_path
         journals.prepare(journal_path)
     except journals.JournalError as exc:
         raise SetupError(f"{exc}; nothing was sent to the drives") from None
-    if os.path.abspath(journal_path) == os.path.abspath(program):
-        raise SetupError("the journal cannot be the program itself; nothing was sent to the drives")
     folder = os.path.dirname(os.path.abspath(journal_path))
     if not os.path.isdir(folder) or not os.access(folder, os.W_OK | os.X_OK):
         raise SetupError(f"cannot write the journal {journal_path}: its folder does not exist or is not writable; "

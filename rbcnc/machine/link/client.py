@@ -204,6 +204,7 @@ class DriveLink:
         time.sleep(MASTER_GAP_S)
         second = self.status()
         problems, faulted = [], []
+        refused_for = set()  # "fault", "position", "master": what the next step is about
         for axis in AXES:
             a, b = first[axis], second[axis]
             window = self.profile.position_window(axis)
@@ -212,33 +213,38 @@ class DriveLink:
             if enabled and (a.controlword != b.controlword or a.target != b.target):
                 problems.append(f"{axis}: its controlword or target changed between two reads "
                                 f"{MASTER_GAP_S * 1000:.0f} ms apart: another master is driving it")
+                refused_for.add("master")
             elif enabled and ((b.controlword or 0) & 0x0010 or b.statusword & cia402.SET_POINT_ACK):
                 problems.append(f"{axis}: a set-point is pending: another master is driving it")
+                refused_for.add("master")
             if abs(a.actual - b.actual) > 1.5 / self.map.scale[axis]:
                 problems.append(f"{axis}: moving ({a.actual:.3f} -> {b.actual:.3f} {unit} in {MASTER_GAP_S * 1000:.0f} ms)")
+                refused_for.add("master")
             if cia402.is_fault(b.statusword):
                 if plan.reset_faults:
                     faulted.append(axis)
                 else:
                     problems.append(f"{axis}: in fault: {cia402.describe_error(b.error_code)}")
+                    refused_for.add("fault")
             if axis in plan.on_the_way:
                 start, target = plan.on_the_way[axis]
                 low, high = min(start, target) - window, max(start, target) + window
                 if not low - 1e-9 <= b.actual <= high + 1e-9:
                     problems.append(f"{axis}: stands at {b.actual:.3f} {unit}; the interrupted operation runs from "
                                     f"{start:.3f} to {target:.3f} (window ±{window:g})")
+                    refused_for.add("position")
             elif axis in plan.expected and abs(b.actual - plan.expected[axis]) > window + 1e-9:
                 problems.append(f"{axis}: stands at {b.actual:.3f} {unit}; {plan.what} starts from "
                                 f"{plan.expected[axis]:.3f} (window ±{window:g})")
+                refused_for.add("position")
         if problems:
-            needs_reset = any(": in fault:" in p for p in problems)
             error = StartRefused("refused to start, nothing was sent:\n  " + "\n  ".join(problems))
             steps = []
-            if needs_reset:
+            if "fault" in refused_for:
                 steps.append("clear the cause of the fault, then add --reset-faults")
-            if any("stands at" in p for p in problems) and plan.next_step:
+            if "position" in refused_for and plan.next_step:
                 steps.append(plan.next_step)
-            if any("another master" in p or "moving" in p for p in problems):
+            if "master" in refused_for:
                 steps.append("make sure no other controller is driving the machine, and wait until it stands still")
             error.next_step = "; ".join(steps) or None
             raise error
@@ -247,7 +253,7 @@ class DriveLink:
             self.written_target[axis] = second[axis].target
         return second, faulted
 
-    def _recheck(self, ops: list[Op], plan: StartPlan, position: dict, clamp_state: dict | None) -> None:
+    def _recheck(self, ops: list[Op], plan: StartPlan, position: dict) -> None:
         """The rest of the program, checked again from the positions read."""
         monitor = Monitor(self.profile)
         monitor.position.update(position)
@@ -516,7 +522,7 @@ class DriveLink:
             raise refused from None
         self.start_status = status
         position = {axis: status[axis].actual for axis in AXES}
-        self._recheck(ops, plan, position, None)
+        self._recheck(ops, plan, position)
         if plan.journal_path is not None:
             self.journal = Journal.append_to(plan.journal_path) if plan.append else Journal.create(plan.journal_path)
             self.journal.write(event="resume" if plan.append else "start", moves=len(ops), first=plan.first,

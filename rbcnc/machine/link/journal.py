@@ -179,12 +179,6 @@ class JournalRecord:
     def ended(self) -> bool:
         return any(e.get("event") == "end" for e in self.events)
 
-    def last_stop(self) -> dict | None:
-        for event in reversed(self.events):
-            if event.get("event") == "stopped":
-                return event
-        return None
-
 
 def read(path: str) -> JournalRecord:
     """Read a journal back; a cut last line is noted, not an error."""
