@@ -8,13 +8,16 @@ at the pinch, measured from the leading end E1 (G70 puts LENGTH/2 there).
 - G71 E1|E2: both side rolls down; the upper roll brings the end to its margin
   position (the end Q past the pinch); the side roll on that end rises to the
   feed for R; the upper roll drives the end out through the bending zone,
-  x0 + OVERLAP mm, so that rolling takes over where the pre-bend stops; the
-  roll goes down.
+  x0 + the profile's ``bending.prebend_overlap`` mm, so that rolling takes
+  over where the pre-bend stops; the roll goes down.
 - G72: Q passes over L mm from the current position, alternating direction
   (the first forward), pass k at the feed for a finished curvature of k/Q of
   the target (the last at R exactly), the exit-side roll up and the other
   down; both down after the last pass, and Z at the far end of the span.
   R0 feeds L mm straight.
+
+Each planner works on a :class:`~rbcnc.interp.draft.Draft` only: a cycle
+that fails any check leaves nothing behind.
 """
 
 from __future__ import annotations
@@ -23,11 +26,9 @@ from dataclasses import dataclass
 
 from rbcnc import canon
 from rbcnc.forming.materials import FormingError
-from rbcnc.lang.ast import Const, Hole, Words
 
+from .draft import Draft, Span
 from .errors import BlockError
-
-OVERLAP = 20.0  # mm that a pre-bend drives past the roll's reach
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,25 +58,6 @@ class Explanation:
         return {"radius": self.radius, "feed": self.feed, "curve": self.curve, "regime": self.regime, "fit": self.fit, "what": self.what}
 
 
-def _add_segment(interp, block, col: int, segment: Segment) -> None:
-    """Keep the segment; warn when it re-bends stock an earlier segment formed."""
-    for earlier in interp.segments:
-        overlap = min(earlier.end, segment.end) - max(earlier.start, segment.start)
-        if overlap > 1.0 and earlier.target_radius != segment.target_radius:
-            shown = "straight" if earlier.target_radius == 0 else f"R{earlier.target_radius:g}"
-            interp.report(
-                block,
-                BlockError(
-                    "W503",
-                    col,
-                    f"{segment.kind} re-bends {overlap:.0f} mm that {earlier.kind} at line {earlier.line} formed {shown}",
-                    "give the earlier G72 an L that stops where this one starts",
-                ),
-            )
-            break
-    interp.segments.append(segment)
-
-
 def _positive(words: dict, letter: str, code: int, what: str, scale: float = 1.0) -> float | None:
     if letter not in words:
         return None
@@ -85,10 +67,9 @@ def _positive(words: dict, letter: str, code: int, what: str, scale: float = 1.0
     return value * scale
 
 
-def check_cycle(interp, block, cycle: tuple[int, int], words: dict) -> None:
-    """Check a cycle block's words and setup, then compile it."""
-    code, col = cycle
-    setup = interp.setup
+def plan_cycle(draft: Draft, code: int, col: int, words: dict) -> None:
+    """Check a cycle block's words and setup, then plan its moves into ``draft``."""
+    setup = draft.setup
     missing = setup.missing_for_cycles()
     if missing:
         raise BlockError(
@@ -96,11 +77,13 @@ def check_cycle(interp, block, cycle: tuple[int, int], words: dict) -> None:
             col,
             f"G{code} needs {', '.join(missing)} before it",
             "for example: MATERIAL \"6063-T5\" / SECTION Z H=40 B=20 T=2 / STOCK LENGTH=1300",
+            causes=tuple(missing),
         )
-    scale = interp.modal.scale
+    scale = draft.modal.scale
+    draft.moved = True
     if code == 70:
         force = _positive(words, "P", code, "the clamp force")
-        _centre(interp, block, col, force)
+        _centre(draft, col, force)
         return
     if code == 71:
         if "E" not in words:
@@ -112,16 +95,16 @@ def check_cycle(interp, block, cycle: tuple[int, int], words: dict) -> None:
             raise BlockError("E411", col, "G71 needs R, the finished radius of the end")
         radius = _positive(words, "R", code, "the radius", scale)
         margin = _positive(words, "Q", code, "the straight edge", scale)
-        minimum = setup.machine.min_margin
+        minimum = draft.machine.min_margin
         if margin is not None and margin < minimum:
             raise BlockError(
                 "E511",
                 words["Q"][1],
-                f"G71 Q{words['Q'][0]:g}: the straight edge must be at least {minimum:g} mm on {setup.machine.name}",
+                f"G71 Q{words['Q'][0]:g}: the straight edge must be at least {minimum:g} mm on {draft.machine.name}",
                 f"use Q{minimum:g} or more, or leave Q out for the minimum",
             )
         _positive(words, "F", code, "the feed rate")
-        _prebend(interp, block, col, int(end), radius, words["R"][1], minimum if margin is None else margin)
+        _prebend(draft, col, int(end), radius, words["R"][1], minimum if margin is None else margin)
         return
     if "R" not in words:
         raise BlockError("E411", col, "G72 needs R, the finished radius (R0 for straight)")
@@ -133,39 +116,19 @@ def check_cycle(interp, block, cycle: tuple[int, int], words: dict) -> None:
         passes_value, qcol = words["Q"]
         if passes_value != int(passes_value) or passes_value < 1:
             raise BlockError("E412", qcol, f"G72 Q{passes_value:g}: the number of passes is a whole number >= 1")
+        most = draft.machine.max_passes
+        if passes_value > most:
+            raise BlockError("E412", qcol, f"G72 Q{passes_value:g}: more passes than {draft.machine.name} allows ({most})",
+                             "use fewer passes, or raise bending.max_passes in the machine profile")
         passes = int(passes_value)
     length = _positive(words, "L", code, "the length", scale)
     _positive(words, "F", code, "the feed rate")
-    _roll(interp, block, col, radius * scale, rcol, passes, length)
+    _roll(draft, col, radius * scale, rcol, passes, length)
 
 
 # ---------------------------------------------------------------------- helpers
-def _feed_rate(interp) -> float:
-    return interp.modal.feed if interp.modal.feed is not None else interp.setup.machine.default_bending_feed
-
-
-def _model(interp, col: int):
-    if interp.curve is None:
-        from .curves import choose
-
-        interp.curve = choose(interp.setup, interp.options.curves_dir, col)
-        if interp.curve.path is None:
-            setup = interp.setup
-            interp.report(
-                interp.current_block,
-                BlockError(
-                    "W502",
-                    col,
-                    f"no R–d curve for {setup.material.name} {setup.section.describe()} on {setup.machine.name}: compiled with the physical prior",
-                    "start one with `rbcnc curve new` and record bends (run --learn) to make the radii exact",
-                ),
-            )
-    return interp.curve
-
-
-def _feed_for(interp, radius: float, rcol: int, what: str) -> tuple[float, Explanation]:
-    choice = _model(interp, rcol)
-    model = choice.model
+def _feed_for(draft: Draft, radius: float, rcol: int, what: str) -> tuple[float, Explanation]:
+    choice = draft.model(rcol)
     try:
         low, high = choice.reachable()
     except FormingError as exc:
@@ -174,91 +137,85 @@ def _feed_for(interp, radius: float, rcol: int, what: str) -> tuple[float, Expla
         raise BlockError(
             "E510",
             rcol,
-            f"R{radius:g} is out of reach: {interp.setup.machine.name} bends this section to R{low:.1f} … R{high:.6g}",
+            f"R{radius:g} is out of reach: {draft.machine.name} bends this section to R{low:.1f} … R{high:.6g}",
             "below, the side rolls run out of travel (or the upper roll is too big); above, the part springs back straight",
         )
     try:
-        prediction = model.feed_for(radius)
+        prediction = choice.model.feed_for(radius)
     except FormingError as exc:
         raise BlockError("E510", rcol, str(exc)) from None
     feed = prediction.value
-    travel = interp.setup.machine.rolls.travel
+    travel = draft.machine.rolls.travel
     if not 0 < feed <= travel:
         raise BlockError("E510", rcol, f"R{radius:g} needs a side-roll feed of {feed:.3f} mm, outside 0 … {travel:g} mm")
-    fit = prediction.describe()
-    return feed, Explanation(radius, feed, choice.describe(), prediction.regime, fit, what)
+    return feed, Explanation(radius, feed, choice.describe(), prediction.regime, prediction.describe(), what)
 
 
-def _move(interp, block, col, kind, targets: dict, feed=None, origin=None, explain: Explanation | None = None) -> None:
-    current = interp.position
-    changed = {axis: value for axis, value in targets.items() if current.get(axis) != value}
-    if not changed and kind == canon.RAPID:
-        return
-    interp._emit(block, kind, col, axes=canon.ordered(changed or targets), feed=feed, origin=origin)
-    if explain is not None:
-        interp.explanations[len(interp.ops) - 1] = explain
+def _rolls_down(draft: Draft, col: int, origin: str) -> None:
+    draft.move(col, canon.RAPID, {"X1": 0.0, "X2": 0.0}, origin=origin)
 
 
-def _rolls_down(interp, block, col, origin) -> None:
-    _move(interp, block, col, canon.RAPID, {"X1": 0.0, "X2": 0.0}, origin=origin)
+def _centre(draft: Draft, col: int, force: float | None) -> None:
+    force = draft.machine.default_clamp_force if force is None else force
+    _rolls_down(draft, col, "G70: side rolls down")
+    draft.emit(canon.CLAMP, col, axes=canon.ordered({"U": 0.0, "P": force}), origin="G70: clamp")
+    draft.move(col, canon.RAPID, {"Z": draft.setup.stock_length / 2}, origin="G70: centre at the pinch")
 
 
-def _centre(interp, block, col: int, force: float | None) -> None:
-    machine = interp.setup.machine
-    force = machine.default_clamp_force if force is None else force
-    _rolls_down(interp, block, col, "G70: side rolls down")
-    interp._emit(block, canon.CLAMP, col, axes=canon.ordered({"U": 0.0, "P": force}), origin="G70: clamp")
-    _move(interp, block, col, canon.RAPID, {"Z": interp.setup.stock_length / 2}, origin="G70: centre at the pinch")
+def prebend_span(draft: Draft) -> float:
+    """How far a pre-bend drives the end: to the side roll's reach and past it."""
+    return draft.machine.rolls.x0 + draft.machine.prebend_overlap
 
 
-def _prebend(interp, block, col: int, end: int, radius: float, rcol: int, margin: float) -> None:
-    setup = interp.setup
-    length = setup.stock_length
-    span = setup.machine.rolls.x0 + OVERLAP
+def _prebend(draft: Draft, col: int, end: int, radius: float, rcol: int, margin: float) -> None:
+    length = draft.setup.stock_length
+    span = prebend_span(draft)
     if margin + span > length:
         raise BlockError("E512", col, f"G71 E{end}: the stock ({length:g} mm) is shorter than the pre-bend needs ({margin + span:g} mm)")
     what = f"G71 E{end} R{radius:g}"
-    feed, explanation = _feed_for(interp, radius, rcol, what)
+    feed, explanation = _feed_for(draft, radius, rcol, what)
     roll = "X2" if end == 1 else "X1"
     start = margin if end == 1 else length - margin
     finish = start + span if end == 1 else start - span
-    rate = _feed_rate(interp)
-    _rolls_down(interp, block, col, f"{what}: side rolls down")
-    _move(interp, block, col, canon.RAPID, {"Z": start}, origin=f"{what}: end to its margin position")
-    _move(interp, block, col, canon.RAPID, {roll: feed}, origin=f"{what}: {roll} up to the feed for R", explain=explanation)
-    _move(interp, block, col, canon.FEED, {"Z": finish}, feed=rate, origin=f"{what}: drive the end through", explain=explanation)
-    _move(interp, block, col, canon.RAPID, {roll: 0.0}, origin=f"{what}: {roll} down")
+    rate = draft.feed_rate()
+    _rolls_down(draft, col, f"{what}: side rolls down")
+    draft.move(col, canon.RAPID, {"Z": start}, origin=f"{what}: end to its margin position")
+    draft.move(col, canon.RAPID, {roll: feed}, origin=f"{what}: {roll} up to the feed for R", explain=explanation)
+    draft.move(col, canon.FEED, {"Z": finish}, feed=rate, origin=f"{what}: drive the end through", explain=explanation)
+    draft.move(col, canon.RAPID, {roll: 0.0}, origin=f"{what}: {roll} down")
     low, high = sorted((start, finish))
-    _add_segment(interp, block, col, Segment(block.line, block.column(col), f"G71 E{end}", radius, low, high, feed, 1))
+    block = draft.block
+    if end == 2:
+        _meet_open_span(draft, col, low, margin)
+    draft.add_segment(col, Segment(block.line, block.column(col), f"G71 E{end}", radius, low, high, feed, 1))
 
 
-def following_end2(interp) -> float | None:
-    """The margin of a G71 E2 later in the program (its Q, else the minimum), if there is one."""
-    blocks = interp.program.blocks
-    for later in blocks[interp.pc + 1 :]:
-        body = later.template.body
-        if not isinstance(body, Words):
-            continue
-        values = {}
-        for word in body.words:
-            node = word.value
-            if isinstance(node, Hole):
-                values.setdefault(word.letter, []).append(later.numbers[node.index])
-            elif isinstance(node, Const):
-                values.setdefault(word.letter, []).append(node.value)
-        if 71.0 in values.get("G", ()) and values.get("E") == [2.0]:
-            q = values.get("Q")
-            return q[0] * interp.modal.scale if q else interp.setup.machine.min_margin
-    return None
+def _meet_open_span(draft: Draft, col: int, low: float, margin: float) -> None:
+    """A G72 that rolled to its default end assumed where this G71 E2 starts: say so when it did not."""
+    span = draft.open_span
+    draft.span = None  # this pre-bend closes it
+    if span is None or abs(span.finish - low) <= 0.5:
+        return
+    assumed = "no G71 E2" if span.assumed_margin is None else f"a straight edge of {span.assumed_margin:g} mm"
+    what = "leaves" if span.finish < low else "overlaps"
+    gap = abs(low - span.finish)
+    draft.warn(BlockError(
+        "W504", col,
+        f"the G72 at line {span.line} rolled to Z{span.finish:g} assuming {assumed}; this G71 E2 (Q{margin:g}) "
+        f"starts at Z{low:g}: it {what} {gap:.1f} mm" + (" unbent" if what == "leaves" else ""),
+        "give that G72 an L, so that its span does not depend on what follows",
+    ))
 
 
-def _roll(interp, block, col: int, radius: float, rcol: int, passes: int, length: float | None) -> None:
-    setup = interp.setup
-    stock = setup.stock_length
-    start = interp.position["Z"]
+def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length: float | None) -> None:
+    machine = draft.machine
+    stock = draft.setup.stock_length
+    start = draft.at("Z")
+    default_span = length is None
+    assumed = None
     if length is None:
-        margin = following_end2(interp)
-        stop = stock - setup.machine.min_margin if margin is None else stock - margin - (setup.machine.rolls.x0 + OVERLAP)
+        assumed, _ = draft.following_end2()
+        stop = stock - machine.min_margin if assumed is None else stock - assumed - prebend_span(draft)
         length = stop - start
         if length <= 0:
             raise BlockError("E512", col, f"G72 from Z{start:g}: nothing left to roll before the end of the stock", "give L, or position the profile first")
@@ -268,12 +225,14 @@ def _roll(interp, block, col: int, radius: float, rcol: int, passes: int, length
             "E512", col, f"G72 would roll past the end of the stock: Z{start:g} … Z{finish:g} of 0 … {stock:g}",
             "shorten L or start nearer the leading end",
         )
-    rate = _feed_rate(interp)
+    rate = draft.feed_rate()
     what = f"G72 R{radius:g}"
-    _rolls_down(interp, block, col, f"{what}: side rolls down")
+    block = draft.block
+    draft.span = Span(block.line, finish, assumed) if default_span else None
+    _rolls_down(draft, col, f"{what}: side rolls down")
     if radius == 0:
-        _move(interp, block, col, canon.FEED, {"Z": finish}, feed=rate, origin="G72 R0: straight")
-        _add_segment(interp, block, col, Segment(block.line, block.column(col), "G72", 0.0, start, finish, None, 1))
+        draft.move(col, canon.FEED, {"Z": finish}, feed=rate, origin="G72 R0: straight")
+        draft.add_segment(col, Segment(block.line, block.column(col), "G72", 0.0, start, finish, None, 1))
         return
     feed = None
     for k in range(1, passes + 1):
@@ -281,18 +240,17 @@ def _roll(interp, block, col: int, radius: float, rcol: int, passes: int, length
         pass_radius = radius / share
         label = f"{what} pass {k}/{passes}"
         try:
-            feed, explanation = _feed_for(interp, pass_radius, rcol, label)
+            feed, explanation = _feed_for(draft, pass_radius, rcol, label)
         except BlockError:
             if k == passes:
                 raise
             continue  # a first pass so light that it would spring back straight is skipped
         forward = k % 2 == 1
         roll, other = ("X2", "X1") if forward else ("X1", "X2")
-        _move(interp, block, col, canon.RAPID, {other: 0.0, roll: feed}, origin=f"{label}: {roll} up", explain=explanation)
+        draft.move(col, canon.RAPID, {other: 0.0, roll: feed}, origin=f"{label}: {roll} up", explain=explanation)
         target = finish if forward else start
-        _move(interp, block, col, canon.FEED, {"Z": target}, feed=rate, origin=f"{label}", explain=explanation)
-    _rolls_down(interp, block, col, f"{what}: side rolls down")
-    if interp.position["Z"] != finish:
-        _move(interp, block, col, canon.RAPID, {"Z": finish}, origin=f"{what}: to the end of its span")
-    _add_segment(interp, block, col, Segment(block.line, block.column(col), "G72", radius, start, finish, feed, passes))
-
+        draft.move(col, canon.FEED, {"Z": target}, feed=rate, origin=f"{label}", explain=explanation)
+    _rolls_down(draft, col, f"{what}: side rolls down")
+    if draft.at("Z") != finish:
+        draft.move(col, canon.RAPID, {"Z": finish}, origin=f"{what}: to the end of its span")
+    draft.add_segment(col, Segment(block.line, block.column(col), "G72", radius, start, finish, feed, passes))

@@ -1,24 +1,32 @@
 """Execution of a parsed program into the canon.
 
-Like LinuxCNC's interpreter: one block at a time, a bad block is thrown away
-whole (grbl), O-word control flow follows the table that
-``rbcnc.interp.structure`` built, and every problem is a diagnostic.  Checking
-is this same run: ``rbcnc check`` stops before the canon reaches a machine.
+Like LinuxCNC's interpreter: one block at a time, O-word control flow follows
+the table that ``rbcnc.interp.structure`` built, and every problem is a
+diagnostic.  Each block is planned, then committed (grbl's
+``gc_execute_line``): planning assigns every word to its code (the table in
+``codes.py``), runs every check and builds a :class:`~.draft.Draft` without
+changing anything; only ``_commit`` changes the modal state, the position and
+the canon.  A rejected block therefore leaves the state exactly as it was, and
+the run goes on from there, so independent errors are all found.  Checking is
+this same run: ``rbcnc check`` stops before the canon reaches a machine.
 """
 
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from rbcnc import canon
 from rbcnc.canon import Op
 from rbcnc.lang.ast import Assign, Block, Hole, NamedParam, OWord, Setup, Words
 from rbcnc.lang.diagnostics import CallSite, Diagnostic
 from rbcnc.lang.parser import Program
+from rbcnc.lang.suggest import did_you_mean
 
 from . import setup as setup_statements
-from .codes import AXIS_WORDS, CYCLE_WORDS, G_GROUPS, INCH, LENGTH_AXES, M_GROUPS
+from .codes import AXIS_WORDS, G_CODES, INCH, LENGTH_AXES, M_CODES, TABLE, Code, owners
+from .cycles import plan_cycle
+from .draft import Draft, Modal, Span, sequence_number
 from .errors import BlockError
 from .expressions import Evaluator, numbered_index
 from .params import Parameters
@@ -26,7 +34,7 @@ from .structure import analyse, show
 from .words import WordsPrep, prepare
 
 MAX_CALL_DEPTH = 64
-MAX_DIAGNOSTICS = 200
+MAX_DIAGNOSTICS = 10_000  # kept per run (text output prints the first 200 per file)
 
 
 @dataclass(slots=True)
@@ -45,16 +53,6 @@ class Frame:
     call_line: int
     call_col: int
     loops: dict = field(default_factory=dict)  # loop pc -> iterations (or repeats left)
-
-
-@dataclass(slots=True)
-class Modal:
-    """The modal state (spec §7); lengths are held in mm."""
-
-    scale: float = 1.0  # G21 mm; G20 inch -> 25.4
-    incremental: bool = False  # G91
-    motion: int | None = None  # 0 or 1
-    feed: float | None = None  # mm/min
 
 
 def node_count(node) -> int:
@@ -89,6 +87,9 @@ class Interpreter:
         self._weights: dict[int, int] = {}  # id(template) -> its expression nodes + 1
         self.position: dict[str, float] = {"Z": 0.0, "X1": 0.0, "X2": 0.0, "P": 0.0}
         self.moved = False
+        self.rejected: dict[str, int] = {}  # what a rejected block would have given -> its line
+        self._would: tuple[str, ...] = ()  # what the block being run would give (setup keyword, motion, feed)
+        self.open_span: Span | None = None  # the last G72 that rolled to its default end
         self.frames: list[Frame] = []
         self._prep: dict[int, WordsPrep] = {}
         self._budget = 10 * self.options.max_iterations
@@ -105,7 +106,17 @@ class Interpreter:
 
     def report(self, block: Block, error: BlockError) -> None:
         block = error.block or block
-        diag = Diagnostic(error.code, block.line, block.column(error.col), error.message, error.hint, self.call_chain())
+        message, hint = error.message, error.hint
+        if error.causes and all(cause in self.rejected for cause in error.causes):
+            # a follow-on of an earlier rejected block: said once, at its first place
+            key = ("follow-on", error.code, error.causes)
+            if key in self._seen:
+                return
+            self._seen.add(key)
+            because = ", ".join(f"{_cause(cause)} at line {self.rejected[cause]}" for cause in error.causes)
+            message = f"{message}: {because} was rejected"
+            hint = f"fix line {self.rejected[error.causes[0]]} first; this follows from it"
+        diag = Diagnostic(error.code, block.line, block.column(error.col), message, hint, self.call_chain())
         key = diag.key()
         if key in self._seen:
             return
@@ -176,7 +187,10 @@ class Interpreter:
                 elif cls is Setup:
                     self._setup(block, body)
             except BlockError as error:
+                for cause in self._would:
+                    self.rejected.setdefault(cause, block.line)
                 self.report(block, error)
+            self._would = ()
             pc += 1
 
     # ------------------------------------------------------------------ blocks
@@ -193,7 +207,9 @@ class Interpreter:
             self.params.numbered[index] = value
 
     def _setup(self, block: Block, body: Setup) -> None:
+        """Plan the statement on a copy of the setup; commit by putting the copy in place."""
         keyword = body.keyword
+        self._would = (keyword,)
         if keyword in self.setup.lines:
             raise BlockError(
                 "E501",
@@ -208,18 +224,10 @@ class Interpreter:
                 f"{keyword} comes after the first motion",
                 "put setup statements before any motion or cycle",
             )
-        setup_statements.apply(self.setup, body, lambda node: self._value(node, block), block.line, self.modal.scale)
-
-    def _emit(self, block: Block, kind: str, col: int, **fields) -> None:
-        seq = block.template.seq
-        number = None
-        if seq is not None:
-            value = block.numbers[seq.index] if isinstance(seq, Hole) else seq.value
-            number = int(value)
-        op = Op(kind, block.line, seq=number, block=block, block_col=col, **fields)
-        self.ops.append(op)
-        for axis, value in op.axes:
-            self.position[axis] = value
+        planned = replace(self.setup, lines=dict(self.setup.lines))
+        setup_statements.apply(planned, body, lambda node: self._value(node, block), block.line, self.modal.scale)
+        self.setup = planned
+        self.rejected.pop(keyword, None)
 
     def _words(self, block: Block, body: Words) -> None:
         prep = self._prep.get(id(body))
@@ -229,245 +237,259 @@ class Interpreter:
             raise prep.error
         numbers = block.numbers
         value = self.evaluator.value
-        gcodes: dict[str, tuple[int, int]] = {}
-        mcodes: dict[str, tuple[int, int]] = {}
-        for table, words, letter, groups in ((G_GROUPS, prep.g, "G", gcodes), (M_GROUPS, prep.m, "M", mcodes)):
+        codes: dict[str, tuple[Code, int]] = {}
+        for table, words, letter in ((G_CODES, prep.g, "G"), (M_CODES, prep.m, "M")):
             for node, col in words:
                 number = numbers[node.index] if node.__class__ is Hole else value(node, numbers)
-                code = int(number)
-                group = table.get(code) if code == number else None
-                if group is None:
-                    raise BlockError(
-                        "E403",
-                        col,
-                        f"{letter}{number:g} is not a code of .rbp",
-                        "see the code table in docs/language.md",
-                    )
-                if group in groups:
-                    other = groups[group][0]
+                code = table.get(int(number)) if number.is_integer() else None
+                if code is None:
+                    raise _unknown_code(letter, number, col)
+                group = code.group
+                if group in codes:
+                    other = codes[group][0]
                     raise BlockError(
                         "E404",
                         col,
-                        f"{letter}{other} and {letter}{code} are both in the {group} group",
+                        f"{other.name} and {code.name} are both in the {group} group",
                         "one code per modal group in a block",
                     )
-                groups[group] = (code, col)
-        words: dict[str, tuple[float, int]] = {}
+                codes[group] = (code, col)
+        words_in: dict[str, tuple[float, int]] = {}
         for letter, node, col in prep.other:
-            words[letter] = (numbers[node.index] if node.__class__ is Hole else value(node, numbers), col)
-        if prep.simple and not mcodes and "cycle" not in gcodes and "non-modal" not in gcodes:
-            self._execute_motion(block, gcodes, words)
+            words_in[letter] = (numbers[node.index] if node.__class__ is Hole else value(node, numbers), col)
+        self._would = ("motion",) * ("motion" in codes) + ("feed",) * ("F" in words_in)
+        if prep.simple and not prep.m and "cycle" not in codes and "non-modal" not in codes:
+            self._motion_block(block, codes, words_in)
         else:
-            self._execute(block, gcodes, mcodes, words)
+            self._commit(block, self._plan(block, codes, words_in))
 
-    def _execute_motion(self, block: Block, gcodes: dict, words: dict) -> None:
-        """The common block: modal codes, feed and one move of Z X1 X2 U."""
+    # ------------------------------------------------------------------ the common block, planned and committed inline
+    def _motion_block(self, block: Block, codes: dict, words: dict) -> None:
+        """Modal codes, feed and one move of Z X1 X2 U: every check first, then the changes."""
         modal = self.modal
-        if gcodes:
-            self._units_and_distance(gcodes)
-        motion = gcodes.get("motion")
+        units = codes.get("units")
+        distance = codes.get("distance")
+        motion = codes.get("motion")
+        scale = modal.scale if units is None else (INCH if units[0].number == 20 else 1.0)
+        incremental = modal.incremental if distance is None else distance[0].number == 91
+        feed = modal.feed
+        if "F" in words:
+            feed = _feed_word(words["F"], scale)
         code = None
         if "Z" in words or "X1" in words or "X2" in words or "U" in words:
-            code = motion[0] if motion is not None else modal.motion
+            code = motion[0].number if motion is not None else modal.motion
             if code is None:
-                first = next(a for a in LENGTH_AXES if a in words)
-                raise BlockError(
-                    "E407", words[first][1], f"{first} with no motion mode in force", "give G0 or G1 in this block"
-                )
-            if code == 1 and "U" in words:
-                raise BlockError("E405", words["U"][1], "U is not used by G1", "move U with G0")
-        self._feed_and_motion(words, motion)
-        if code is not None:
-            self._motion(block, code, motion[1] if motion else 0, words)
-
-    def _units_and_distance(self, gcodes: dict) -> None:
-        """G20/G21 and G90/G91 come first: every word of their block is in the new mode."""
-        modal = self.modal
-        if "units" in gcodes:
-            modal.scale = INCH if gcodes["units"][0] == 20 else 1.0
-        if "distance" in gcodes:
-            modal.incremental = gcodes["distance"][0] == 91
-
-    def _feed_and_motion(self, words: dict, motion) -> None:
-        """The modal feed (F) and motion mode (G0/G1) the block leaves in force."""
-        modal = self.modal
-        if "F" in words:
-            feed, col = words["F"]
-            if not feed > 0:
-                raise BlockError(
-                    "E410", col, f"F{feed:g} is not a feed rate", "a feed rate is positive, mm/min (in/min under G20)"
-                )
-            modal.feed = feed * modal.scale
+                raise _no_motion(words)
+            if code == 1:
+                if "U" in words:
+                    raise BlockError("E405", words["U"][1], "U is not used by G1", "move U with G0")
+                col = motion[1] if motion else 0
+                _g1_ready(words, feed, col)
+        # commit
+        modal.scale, modal.incremental, modal.feed = scale, incremental, feed
         if motion is not None:
-            modal.motion = motion[0]
+            modal.motion = motion[0].number
+            self.rejected.pop("motion", None)
+        if "F" in words:
+            self.rejected.pop("feed", None)
+        if code is not None:
+            axes = _targets(words, scale, incremental, self.position, self.setup)
+            col = motion[1] if motion else 0
+            if code == 0:
+                self._emit(block, canon.RAPID, col or words[axes[0][0]][1], axes=axes, origin="G0")
+            else:
+                self._emit(block, canon.FEED, col or words["Z"][1], axes=axes, feed=feed, origin="G1")
+            self.moved = True
 
-    def _execute(self, block: Block, gcodes: dict, mcodes: dict, words: dict) -> None:
+    def _emit(self, block: Block, kind: str, col: int, **fields) -> None:
+        op = Op(kind, block.line, seq=sequence_number(block), block=block, block_col=col, **fields)
+        self.ops.append(op)
+        position = self.position
+        for axis, value in op.axes:
+            position[axis] = value
+
+    # ------------------------------------------------------------------ plan, then commit
+    def _plan(self, block: Block, codes: dict, words: dict) -> Draft:
+        """Assign every word to its code, run every check and plan the block's effects; change nothing."""
         modal = self.modal
-        self._units_and_distance(gcodes)
-        nonmodal = gcodes.get("non-modal")
-        motion = gcodes.get("motion")
-        cycle = gcodes.get("cycle")
-        clamp = mcodes.get("clamp")
+        units = codes.get("units")
+        distance = codes.get("distance")
+        motion = codes.get("motion")
+        cycle = codes.get("cycle")
+        nonmodal = codes.get("non-modal")
         if cycle is not None and motion is not None:
             raise BlockError(
-                "E404",
-                cycle[1],
-                f"G{motion[0]} and G{cycle[0]} both move the machine",
+                "E404", cycle[1], f"{motion[0].name} and {cycle[0].name} both move the machine",
                 "put the cycle in a block of its own",
             )
-
-        # which code uses each word
-        owner_p = [
-            c
-            for c in (
-                ("G4", nonmodal) if nonmodal and nonmodal[0] == 4 else None,
-                ("M10", clamp) if clamp and clamp[0] == 10 else None,
-                ("G70", cycle) if cycle and cycle[0] == 70 else None,
-                ("G0", motion) if motion and motion[0] == 0 else None,
-            )
-            if c is not None
-        ]
-        if "P" in words and len(owner_p) > 1:
-            raise BlockError(
-                "E406", words["P"][1], f"P is claimed by both {owner_p[0][0]} and {owner_p[1][0]}", "split the block"
-            )
-        axis_owner = None  # motion code for the axis words
-        has_axes = any(a in words for a in LENGTH_AXES) or ("P" in words and not owner_p)
-        if has_axes:
-            if motion is not None:
-                axis_owner = motion[0]
-            else:
-                first = next(a for a in AXIS_WORDS if a in words and (a != "P" or not owner_p))
-                col = words[first][1]
-                if cycle is not None:
-                    raise BlockError(
-                        "E405", col, f"{first} is not used by G{cycle[0]}", "cycles move the axes themselves"
-                    )
-                if nonmodal is not None and nonmodal[0] == 28:
-                    raise BlockError(
-                        "E405", col, f"{first} is not used by G28", "G28 homes the side rolls, lower roll and clamp"
-                    )
-                if modal.motion is None:
-                    raise BlockError(
-                        "E407", col, f"{first} with no motion mode in force", "give G0 or G1 in this block"
-                    )
-                axis_owner = modal.motion
-        if owner_p and owner_p[0][0] == "G0":
-            owner_p = []  # P is an axis word of this G0
-        cycle_code = cycle[0] if cycle is not None else None
+        present = [code for code, _ in codes.values()]
+        axis_code: Code | None = motion[0] if motion is not None else None  # the motion code of the axis words
+        has_axes = False
         for letter, (_, col) in words.items():
-            if letter == "F" or letter in LENGTH_AXES:
+            if letter == "F":
                 continue
-            if letter == "P":
-                if owner_p or axis_owner == 0:
-                    continue
-                if axis_owner == 1:
-                    raise BlockError("E405", col, "P is not used by G1", "set the clamp force with M10 P… or G0 P…")
-                raise BlockError("E405", col, "P is not used by any code in this block")
-            if cycle_code is None or letter not in CYCLE_WORDS[cycle_code]:
-                used_by = " or ".join(f"G{c}" for c, ws in CYCLE_WORDS.items() if letter in ws)
-                where = f"G{cycle_code}" if cycle_code is not None else "any code in this block"
-                raise BlockError("E405", col, f"{letter} is not used by {where}", f"{letter} belongs to {used_by}")
-        if axis_owner == 1:
-            for axis in ("U", "P"):
-                if axis in words:
-                    raise BlockError("E405", words[axis][1], f"{axis} is not used by G1", f"move {axis} with G0")
+            claims = [code for code in present if letter in code.words]
+            if len(claims) > 1:
+                raise BlockError(
+                    "E406", col, f"{letter} is claimed by both {claims[0].name} and {claims[1].name}", "split the block"
+                )
+            if claims:
+                has_axes = has_axes or claims[0].group == "motion"
+                continue
+            if letter in AXIS_WORDS:
+                if cycle is not None:
+                    raise BlockError("E405", col, f"{letter} is not used by {cycle[0].name}",
+                                     "cycles move the axes themselves")
+                if nonmodal is not None and nonmodal[0].number == 28:
+                    raise BlockError("E405", col, f"{letter} is not used by G28",
+                                     "G28 homes the side rolls, lower roll and clamp")
+                if motion is not None:  # G1 with U or P
+                    raise BlockError("E405", col, f"{letter} is not used by {motion[0].name}", _axis_hint(letter))
+                if modal.motion is None:
+                    raise BlockError("E407", col, f"{letter} with no motion mode in force",
+                                     "give G0 or G1 in this block", causes=("motion",))
+                axis_code = G_CODES[modal.motion]
+                if letter not in axis_code.words:
+                    raise BlockError("E405", col, f"{letter} is not used by {axis_code.name} (in force)",
+                                     _axis_hint(letter))
+                has_axes = True
+                continue
+            used_by = " or ".join(code.name for code in owners(letter))
+            where = cycle[0].name if cycle is not None else "any code in this block"
+            raise BlockError("E405", col, f"{letter} is not used by {where}", f"{letter} belongs to {used_by}")
 
-        self._feed_and_motion(words, motion)
+        scale = modal.scale if units is None else (INCH if units[0].number == 20 else 1.0)
+        incremental = modal.incremental if distance is None else distance[0].number == 91
+        feed = _feed_word(words["F"], scale) if "F" in words else modal.feed
+        planned = Modal(scale, incremental, motion[0].number if motion is not None else modal.motion, feed)
+        draft = Draft(block, self.setup, planned, self.position, self.segments, self.curve, self._choose_curve,
+                      self._following_end2, self.open_span)
+        steps = [item for item in codes.values() if item[0].group != "motion"]
+        if has_axes and axis_code is not None:
+            steps.append((axis_code, motion[1] if motion is not None else 0))
+        steps.sort(key=lambda item: item[0].order)  # the execution order within a block (codes.ORDER)
+        for code, col in steps:
+            group = code.group
+            if group == "motion":
+                self._plan_motion(draft, code.number, col, words)
+            elif group == "clamp":
+                self._plan_clamp(draft, code.number, col, words)
+            elif group == "non-modal":
+                self._plan_nonmodal(draft, code.number, col, words)
+            elif group == "cycle":
+                plan_cycle(draft, code.number, col, words)
+            elif group == "stop":
+                if code.number in (0, 1):
+                    draft.emit(canon.STOP, col, optional=code.number == 1, origin=code.name)
+                else:
+                    draft.emit(canon.END, col, origin=code.name)
+                    draft.end = True
+        return draft
 
-        # execute, in LinuxCNC's order: clamp, dwell, home, motion, cycle, stop
-        if clamp is not None:
-            self._clamp(block, clamp, words)
-        if nonmodal is not None:
-            if nonmodal[0] == 4:
-                if "P" not in words:
-                    raise BlockError("E411", nonmodal[1], "G4 needs P, the dwell in seconds")
-                seconds, col = words["P"]
-                if seconds < 0:
-                    raise BlockError("E412", col, f"G4 P{seconds:g}: a dwell cannot be negative")
-                longest = self.setup.machine.max_dwell
-                if seconds > longest:
-                    raise BlockError("E412", col, f"G4 P{seconds:g}: longer than the machine's longest dwell of {longest:g} s",
-                                     "split it, or raise max_dwell in the machine profile")
-                self._emit(block, canon.DWELL, nonmodal[1], seconds=seconds, origin="G4")
-            else:
-                machine = self.setup.machine
-                self.moved = True
-                targets = {"X1": 0.0, "X2": 0.0, "U": machine.open_position, "P": 0.0}
-                self._emit(block, canon.HOME, nonmodal[1], axes=canon.ordered(targets), origin="G28")
-        if axis_owner is not None:
-            self._motion(block, axis_owner, motion[1] if motion else 0, words)
-        if cycle is not None:
-            self._cycle(block, cycle, words)
-        stop = mcodes.get("stop")
-        if stop is not None:
-            code, col = stop
-            if code in (0, 1):
-                self._emit(block, canon.STOP, col, optional=code == 1, origin=f"M{code}")
-            else:
-                self._emit(block, canon.END, col, origin=f"M{code}")
-                raise _Stop
-
-    def _clamp(self, block: Block, clamp: tuple[int, int], words: dict) -> None:
-        code, col = clamp
-        machine = self.setup.machine  # clamping is not motion: setup statements may still follow
-        if code == 10:
+    def _plan_clamp(self, draft: Draft, number: int, col: int, words: dict) -> None:
+        machine = draft.machine  # clamping is not motion: setup statements may still follow
+        if number == 10:
             force = machine.default_clamp_force
             if "P" in words:
                 force, pcol = words["P"]
                 if not force > 0:
                     raise BlockError("E412", pcol, f"M10 P{force:g}: a clamp force is positive, kN")
-            self._emit(block, canon.CLAMP, col, axes=canon.ordered({"U": 0.0, "P": force}), origin="M10")
+            draft.emit(canon.CLAMP, col, axes=canon.ordered({"U": 0.0, "P": force}), origin="M10")
         else:
-            targets = {"U": machine.open_position, "P": 0.0}
-            self._emit(block, canon.UNCLAMP, col, axes=canon.ordered(targets), origin="M11")
+            draft.emit(canon.UNCLAMP, col, axes=canon.ordered({"U": machine.open_position, "P": 0.0}), origin="M11")
 
-    def _motion(self, block: Block, code: int, col: int, words: dict) -> None:
-        modal = self.modal
-        if code == 1:
-            if "Z" not in words:
-                raise BlockError(
-                    "E408",
-                    col or next(iter(words.values()))[1],
-                    "G1 needs Z",
-                    "a G1 feeds the profile: give its Z target",
-                )
-            if modal.feed is None:
-                raise BlockError(
-                    "E409",
-                    col or words["Z"][1],
-                    "G1 with no feed rate in force",
-                    "give F (mm/min) in this block or before it",
-                )
-        scale = modal.scale
-        if modal.incremental:
-            axes = tuple(
-                (axis, words[axis][0] * (scale if axis != "P" else 1.0) + self._current(axis))
-                for axis in AXIS_WORDS
-                if axis in words
-            )
-        elif scale == 1.0:
-            axes = tuple((axis, words[axis][0]) for axis in AXIS_WORDS if axis in words)
+    def _plan_nonmodal(self, draft: Draft, number: int, col: int, words: dict) -> None:
+        if number == 4:
+            if "P" not in words:
+                raise BlockError("E411", col, "G4 needs P, the dwell in seconds")
+            seconds, pcol = words["P"]
+            if seconds < 0:
+                raise BlockError("E412", pcol, f"G4 P{seconds:g}: a dwell cannot be negative")
+            longest = draft.machine.max_dwell
+            if seconds > longest:
+                raise BlockError("E412", pcol, f"G4 P{seconds:g}: longer than the machine's longest dwell of {longest:g} s",
+                                 "split it, or raise max_dwell in the machine profile")
+            draft.emit(canon.DWELL, col, seconds=seconds, origin="G4")
+            return
+        machine = draft.machine
+        draft.moved = True
+        targets = home_targets(machine)
+        draft.emit(canon.HOME, col, axes=canon.ordered(targets), origin="G28")
+
+    def _plan_motion(self, draft: Draft, number: int, col: int, words: dict) -> None:
+        modal = draft.modal
+        if number == 1:
+            _g1_ready(words, modal.feed, col)
+        axes = _targets(words, modal.scale, modal.incremental, draft.position, draft.setup)
+        draft.moved = True
+        if number == 0:
+            draft.emit(canon.RAPID, col or words[axes[0][0]][1], axes=axes, origin="G0")
         else:
-            axes = tuple(
-                (axis, words[axis][0] * (scale if axis != "P" else 1.0)) for axis in AXIS_WORDS if axis in words
-            )
-        self.moved = True
-        if code == 0:
-            self._emit(block, canon.RAPID, col or words[axes[0][0]][1], axes=axes, origin="G0")
-        else:
-            self._emit(block, canon.FEED, col or words["Z"][1], axes=axes, feed=modal.feed, origin="G1")
+            draft.emit(canon.FEED, col or words["Z"][1], axes=axes, feed=modal.feed, origin="G1")
 
-    def _current(self, axis: str) -> float:
-        if axis not in self.position:  # U starts open: that is the machine's to say
-            self.position[axis] = self.setup.machine.open_position
-        return self.position[axis]
+    def _commit(self, block: Block, draft: Draft) -> None:
+        """Apply a plan: the only place a block's effects reach the interpreter's state."""
+        before = self.modal
+        self.modal = draft.modal
+        if draft.modal.motion != before.motion or "motion" in self._would:
+            self.rejected.pop("motion", None)
+        if "feed" in self._would:
+            self.rejected.pop("feed", None)
+        if draft.ops:
+            base = len(self.ops)
+            self.ops.extend(draft.ops)
+            self.position = draft.position
+            for index, explanation in draft.explanations.items():
+                self.explanations[base + index] = explanation
+        if draft.segments:
+            self.segments.extend(draft.segments)
+        if draft.curve is not None:
+            self.curve = draft.curve
+        if draft.moved:
+            self.moved = True
+        if draft.span is not False:
+            self.open_span = draft.span
+        for warning in draft.warnings:
+            self.report(block, warning)
+        if draft.end:
+            raise _Stop
 
-    def _cycle(self, block: Block, cycle: tuple[int, int], words: dict) -> None:
-        from .cycles import check_cycle
+    def _choose_curve(self, col: int):
+        """The curve for the cycles (its W502 goes with the block that first needs it)."""
+        from .curves import choose
 
-        self.moved = True
-        check_cycle(self, block, cycle, words)
+        return choose(self.setup, self.options.curves_dir, col)
+
+    def _following_end2(self) -> tuple[float | None, int | None]:
+        """The straight edge of the next G71 E2 in the program text, its words evaluated
+        with the parameters as they stand now (a value that cannot be evaluated yet
+        is passed over; the G71 E2 itself says so when it is reached: W504)."""
+        blocks = self.program.blocks
+        value = self.evaluator.value
+        machine = self.setup.machine
+        for later in blocks[self.pc + 1 :]:
+            body = later.template.body
+            if body.__class__ is not Words:
+                continue
+            prep = self._prep.get(id(body))
+            if prep is None:
+                prep = self._prep[id(body)] = prepare(body)
+            if not prep.g or prep.error is not None:
+                continue
+            letters = {letter: node for letter, node, _ in prep.other}
+            if "E" not in letters:
+                continue
+            try:
+                if not any(value(node, later.numbers) == 71.0 for node, _ in prep.g):
+                    continue
+                if value(letters["E"], later.numbers) != 2.0:
+                    continue
+                if "Q" not in letters:
+                    return machine.min_margin, later.line
+                return value(letters["Q"], later.numbers) * self.modal.scale, later.line
+            except BlockError:
+                continue
+        return None, None
 
     def _out_of_work(self, block: Block) -> None:
         """The work budget is spent: an error at the innermost loop (or call) that spent it."""
@@ -650,6 +672,66 @@ class Interpreter:
         frame = self.frames.pop()
         self.params.leave()
         return frame.return_pc
+
+
+# ---------------------------------------------------------------------- checks shared by both paths
+def _cause(cause: str) -> str:
+    return {"motion": "the G0/G1", "feed": "the F"}.get(cause, cause)
+
+
+def _unknown_code(letter: str, number: float, col: int) -> BlockError:
+    shown = f"{letter}{number:g}"
+    known = [code.name for code in TABLE if code.letter == letter]
+    hint = did_you_mean(shown, known, cutoff=0.5)
+    return BlockError("E403", col, f"{shown} is not a code of .rbp",
+                      f"{hint} The codes are in docs/language.md" if hint else "see the code table in docs/language.md")
+
+
+def _feed_word(word: tuple[float, int], scale: float) -> float:
+    feed, col = word
+    if not feed > 0:
+        raise BlockError("E410", col, f"F{feed:g} is not a feed rate", "a feed rate is positive, mm/min (in/min under G20)")
+    return feed * scale
+
+
+def _no_motion(words: dict) -> BlockError:
+    first = next(axis for axis in LENGTH_AXES if axis in words)
+    return BlockError("E407", words[first][1], f"{first} with no motion mode in force", "give G0 or G1 in this block",
+                      causes=("motion",))
+
+
+def _g1_ready(words: dict, feed: float | None, col: int) -> None:
+    if "Z" not in words:
+        raise BlockError("E408", col or next(iter(words.values()))[1], "G1 needs Z",
+                         "a G1 feeds the profile: give its Z target")
+    if feed is None:
+        raise BlockError("E409", col or words["Z"][1], "G1 with no feed rate in force",
+                         "give F (mm/min) in this block or before it", causes=("feed",))
+
+
+def _axis_hint(letter: str) -> str:
+    return "set the clamp force with M10 P… or G0 P…" if letter == "P" else f"move {letter} with G0"
+
+
+def _targets(words: dict, scale: float, incremental: bool, position: dict, setup) -> tuple:
+    """The absolute targets of a G0/G1's axis words (lengths scaled; P is kN in any unit)."""
+    if incremental:
+        targets = []
+        for axis in AXIS_WORDS:
+            if axis in words:
+                here = position.get(axis)
+                if here is None:  # U starts open: that is the machine's to say
+                    here = setup.machine.open_position
+                targets.append((axis, words[axis][0] * (scale if axis != "P" else 1.0) + here))
+        return tuple(targets)
+    if scale == 1.0:
+        return tuple((axis, words[axis][0]) for axis in AXIS_WORDS if axis in words)
+    return tuple((axis, words[axis][0] * (scale if axis != "P" else 1.0)) for axis in AXIS_WORDS if axis in words)
+
+
+def home_targets(machine) -> dict[str, float]:
+    """G28: side rolls to 0, lower roll open, clamp released; Z stays."""
+    return {"X1": 0.0, "X2": 0.0, "U": machine.open_position, "P": 0.0}
 
 
 def interpret(program: Program, options: Options | None = None, base_dir: str = ".") -> Interpreter:

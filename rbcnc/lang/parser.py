@@ -110,7 +110,7 @@ class _Builder:
         token = c[0]
         if token.value == HOLE:
             return Hole(self.text.count(HOLE, 0, token.start_pos), token.column)
-        return Const(float(token.value), token.column)
+        return Const(_float(token.value), token.column)
 
     def num_param(self, c):
         return NumParam(c[1], c[0].column)
@@ -136,6 +136,21 @@ class _Builder:
 
 
 _INF = float("inf")
+
+
+def _float(text: str) -> float:
+    """A number token's value; blanks inside it are insignificant (spec §2)."""
+    try:
+        return float(text)
+    except ValueError:
+        return float("".join(text.split()))
+
+
+def _floats(texts) -> tuple[float, ...]:
+    try:
+        return tuple(map(float, texts))
+    except ValueError:  # a number written with blanks inside it
+        return tuple(map(_float, texts))
 
 
 @lru_cache(maxsize=2)
@@ -298,24 +313,24 @@ class Parser:
         if fast is not None:
             found = self.cache.get(fast[0])
             if found.__class__ is Template:
-                numbers = tuple(map(float, fast[1]))
+                numbers = _floats(fast[1])
                 if _INF not in numbers:
                     return Block(line_no, found, numbers, line)
         shape = shape_of(line)
-        numbers = tuple(map(float, shape.numbers))
+        numbers = _floats(shape.numbers)
         if _INF in numbers:  # a literal beyond a double's range
             where = Block(line_no, Template(None), numbers, line).column(shape.offsets[numbers.index(_INF)][0])
             return Diagnostic("E306", line_no, where, "this number is too large to represent (beyond about 1.8e308)",
                               "check the number: it has too many digits")
         found = self.template(shape)
         if isinstance(found, SyntaxProblem):
-            block = Block(line_no, Template(None), tuple(map(float, shape.numbers)), line)
+            block = Block(line_no, Template(None), numbers, line)
             message = found.message
             if "{token}" in message:
                 message = message.replace("{token}", _token_text(line, block.column(found.col)))
             return Diagnostic(found.code, line_no, block.column(found.col), message, found.hint)
         messages = tuple(Message(text, col) for text, col in shape.messages) if shape.messages else ()
-        return Block(line_no, found, tuple(map(float, shape.numbers)), line, messages)
+        return Block(line_no, found, numbers, line, messages)
 
     def parse(self, data: bytes | str, path: str = "<string>") -> Program:
         text, problem = decode(data)

@@ -16,12 +16,21 @@ from dataclasses import dataclass
 
 HOLE = "$"
 
-# A number token the grammar would read, not followed by "=" (possessive, so
-# that "12=" is not split into a lifted "1" and a kept "2=").
-_NUMBER = r"(\d++\.?+\d*+|\.\d++)(?![ \t]*=)"
+# A number token the grammar would read (blanks inside it are insignificant,
+# spec §2), not followed by "=" (possessive, so that "12=" is not split into a
+# lifted "1" and a kept "2=").
+_DIGITS = r"\d++(?:[ \t]*+\d++)*+"
+_NUMBER = rf"({_DIGITS}(?:[ \t]*+\.(?:[ \t]*+\d++)*+)?+|\.[ \t]*+{_DIGITS})(?![ \t]*=)"
+# In a setup statement a name may hold digits (`SECTION Z1`, `MATERIAL G0`):
+# there a number is only lifted where no name character runs into it.
+_SETUP_NUMBER = r"(?<![A-Za-z0-9_\-.])" + _NUMBER
+_SETUP_LINE = re.compile(r"[ \t]*(?:/[ \t]*)?(?:N[ \t]*\d[\d \t.]*)?(?:MACHINE|MATERIAL|SECTION|STOCK|CURVE|TOLERANCE)", re.I)
 _PLAIN = re.compile(_NUMBER)
+_PLAIN_SETUP = re.compile(_SETUP_NUMBER)
 # Protected regions first: comments, strings and <names> (each possibly unclosed).
-_GUARDED = re.compile(r'(\([^)\n]*\)?|;[^\n]*|"(?:[^"\\\n]|\\.)*"?|<[^>\n]*>?)|' + _NUMBER)
+_PROTECTED = r'(\([^)\n]*\)?|;[^\n]*|"(?:[^"\\\n]|\\.)*"?|<[^>\n]*>?)|'
+_GUARDED = re.compile(_PROTECTED + _NUMBER)
+_GUARDED_SETUP = re.compile(_PROTECTED + _SETUP_NUMBER)
 _MSG = re.compile(r"\(\s*MSG\s*,(.*)\)\Z", re.IGNORECASE | re.DOTALL)
 _SPECIAL = frozenset('(;"<')
 
@@ -37,7 +46,11 @@ class Shape:
 
 def fast_shape(line: str) -> tuple[str, list[str]] | None:
     """The shape and numbers of a plain line (no comment, string, name or hole);
-    None for any other line, which :func:`shape_of` handles.  The hot path."""
+    None for any other line, which :func:`shape_of` handles.  The hot path.
+
+    A setup line may get another shape here than from :func:`shape_of`
+    (``MATERIAL G$`` for ``MATERIAL G0``); only shape_of's shapes are ever
+    cached, so such a shape misses the cache and the line takes the slow path."""
     if not _SPECIAL.isdisjoint(line) or HOLE in line:
         return None
     parts = _PLAIN.split(line)
@@ -48,14 +61,15 @@ def shape_of(line: str) -> Shape:
     """Lift the numbers out of one line (no line terminator)."""
     if HOLE in line:
         return Shape(line, (), (), _messages_exact(line), exact=True)
+    setup = _SETUP_LINE.match(line) is not None
     if _SPECIAL.isdisjoint(line):
-        parts = _PLAIN.split(line)
+        parts = (_PLAIN_SETUP if setup else _PLAIN).split(line)
         if len(parts) == 1:
             return Shape(line, (), (), ())
         numbers = tuple(parts[1::2])
         text = HOLE.join(parts[0::2])
         return Shape(text, numbers, _offsets(parts), ())
-    return _shape_guarded(line)
+    return _shape_guarded(line, _GUARDED_SETUP if setup else _GUARDED)
 
 
 def _offsets(parts: list[str]) -> tuple[tuple[int, int], ...]:
@@ -68,14 +82,14 @@ def _offsets(parts: list[str]) -> tuple[tuple[int, int], ...]:
     return tuple(offsets)
 
 
-def _shape_guarded(line: str) -> Shape:
+def _shape_guarded(line: str, guarded_re: re.Pattern) -> Shape:
     pieces: list[str] = []
     numbers: list[str] = []
     offsets: list[tuple[int, int]] = []
     messages: list[tuple[str, int]] = []
     pos = 0
     shape_len = 0
-    for match in _GUARDED.finditer(line):
+    for match in guarded_re.finditer(line):
         start = match.start()
         pieces.append(line[pos:start])
         shape_len += start - pos

@@ -16,14 +16,20 @@ import hashlib
 import json
 from importlib import resources
 
-SHAPED_NUMBER = ("NUMBER: /[0-9]+\\.?[0-9]*|\\.[0-9]+/", "NUMBER: /[0-9]+\\.?[0-9]*|\\.[0-9]+|\\$/")
+# the NUMBER rule exactly as grammar.lark writes it, and the shaped grammar's
+NUMBER_RULE = "NUMBER: /[0-9](?:[ \\t]*[0-9])*(?:[ \\t]*\\.(?:[ \\t]*[0-9])*)?|\\.(?:[ \\t]*[0-9])+/"
+SHAPED_NUMBER = (NUMBER_RULE, NUMBER_RULE[:-1] + "|\\$/")
 OPTIONS = {"parser": "lalr", "lexer": "contextual"}
 
 
 def grammar_text(shaped: bool) -> str:
     """The grammar; ``shaped`` lets NUMBER also match a hole (``$``)."""
     grammar = resources.files("rbcnc.lang").joinpath("grammar.lark").read_text("utf-8")
-    return grammar.replace(*SHAPED_NUMBER) if shaped else grammar
+    if shaped:
+        if SHAPED_NUMBER[0] not in grammar:
+            raise RuntimeError("grammar.lark's NUMBER rule is not tables.NUMBER_RULE: update them together")
+        return grammar.replace(*SHAPED_NUMBER)
+    return grammar
 
 
 def table_name(shaped: bool) -> str:

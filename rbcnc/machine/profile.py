@@ -55,6 +55,9 @@ class MachineProfile:
     min_margin: float
     link: LinkMap
     max_dwell: float = 600.0  # s: the longest G4 a program may ask for
+    max_passes: int = 20  # bending.max_passes: the most passes a G72 may ask for
+    prebend_overlap: float = 20.0  # bending.prebend_overlap, mm a pre-bend drives past the side roll's reach
+    max_cycle_time: float = 3600.0  # s: a program estimated to run longer gets W505
 
     def limits(self, axis: str) -> AxisLimits:
         return self.axes[axis]
@@ -159,11 +162,11 @@ def _kind(value) -> str:
 
 _KEYS = {
     "": ("rbcnc-machine", "name", "description", "rolls", "position_accuracy", "axes", "clamp", "bending", "link",
-         "max_dwell"),
+         "max_dwell", "max_cycle_time"),
     "rolls": ("upper_diameter", "lower_diameter", "side_diameter", "side_inclination_deg", "side_x0"),
     "axes": AXES,
     "clamp": ("default_force", "feeding_minimum", "open_position"),
-    "bending": ("default_feed", "min_margin"),
+    "bending": ("default_feed", "min_margin", "max_passes", "prebend_overlap"),
     "link": ("unit", "word_order", "block_size", "bases", "offsets", "window", "scale"),
     "link.bases": AXES,
     "link.offsets": _LINK_OFFSETS,
@@ -209,6 +212,15 @@ class _Reader:
         if not isinstance(node, dict):
             self.fail(where, "must be a mapping")
         return node
+
+    def optional(self, table: dict, key: str, where: str, default: float, whole=False, **limits) -> float:
+        """A field that may be left out (``default`` then)."""
+        if key not in table:
+            return float(default)
+        value = self.number(table, key, where, **limits)
+        if whole and value != int(value):
+            self.fail(f"{where}.{key}" if where else key, f"must be a whole number, not {value:g}")
+        return value
 
     def number(self, table: dict, key: str, where: str, low=None, high=None, positive=False) -> float:
         field_name = f"{where}.{key}" if where else key
@@ -285,7 +297,10 @@ def build_profile(doc, path: str) -> MachineProfile:
         default_bending_feed=read.number(bending, "default_feed", "bending", positive=True),
         min_margin=read.number(bending, "min_margin", "bending", low=0),
         link=_link(read, link_doc),
-        max_dwell=read.number(doc, "max_dwell", "", positive=True) if "max_dwell" in doc else 600.0,
+        max_dwell=read.optional(doc, "max_dwell", "", 600.0, positive=True),
+        max_passes=int(read.optional(bending, "max_passes", "bending", 20, low=1, high=1000, whole=True)),
+        prebend_overlap=read.optional(bending, "prebend_overlap", "bending", 20.0, low=0, high=1000),
+        max_cycle_time=read.optional(doc, "max_cycle_time", "", 3600.0, positive=True),
     )
 
 

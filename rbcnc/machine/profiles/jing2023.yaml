@@ -32,6 +32,12 @@ bending:
   default_feed: 3000.0         # mm/min of Z for a cycle with no F in force (rbcnc choice)
   min_margin: 60.0             # mm: shortest straight edge a pre-bend can leave (rbcnc choice:
                                #   the end must still reach past the side roll's contact point)
+  max_passes: 20               # the most passes one G72 may ask for (rbcnc choice)
+  prebend_overlap: 20.0        # mm a pre-bend drives past the side roll's reach, so that rolling
+                               #   takes over where the pre-bend stops (rbcnc choice)
+
+max_dwell: 600.0               # s: the longest G4 a program may ask for (rbcnc choice)
+max_cycle_time: 3600.0         # s: a program estimated to run longer is warned of (W505) (rbcnc choice)
 
 # Drive link register map (the default map of docs/drive-link.md).
 link:

@@ -1,0 +1,164 @@
+"""A block's plan: what it would do, built without touching the interpreter.
+
+Planning (``Interpreter._plan``) fills a :class:`Draft` — the modal state the
+block leaves, the operations it emits, the axis positions after them, the
+segments it bends and the warnings it gives — from a copy of the state.  Only
+``Interpreter._commit`` applies a draft, so a block that is rejected anywhere
+in its planning leaves the state exactly as it was (grbl's
+``gc_execute_line``: check everything, then change things).
+
+A draft is also the narrow interface the cycle planners (``cycles.py``) work
+through: positions, the machine, the setup, the feed rate, the curve, the
+lookahead and ``move``/``emit``; they see nothing else of the interpreter.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from rbcnc import canon
+from rbcnc.canon import Op
+from rbcnc.lang.ast import Block, Hole
+
+from .errors import BlockError
+
+if TYPE_CHECKING:
+    from rbcnc.machine.profile import MachineProfile
+
+    from .curves import CurveChoice
+    from .setup import SetupState
+
+
+@dataclass(slots=True)
+class Modal:
+    """The modal state (spec §7); lengths are held in mm."""
+
+    scale: float = 1.0  # G21 mm; G20 inch -> 25.4
+    incremental: bool = False  # G91
+    motion: int | None = None  # 0 or 1
+    feed: float | None = None  # mm/min
+
+
+@dataclass(frozen=True, slots=True)
+class Span:
+    """A G72 that rolled to its default end, assuming what a later G71 E2 leaves."""
+
+    line: int
+    finish: float  # Z where it stopped
+    assumed_margin: float | None  # the G71 E2's straight edge it assumed (None: no G71 E2 found)
+
+
+def sequence_number(block: Block) -> int | None:
+    seq = block.template.seq
+    if seq is None:
+        return None
+    return int(block.numbers[seq.index] if isinstance(seq, Hole) else seq.value)
+
+
+class Draft:
+    __slots__ = (
+        "block", "setup", "modal", "position", "ops", "explanations", "segments", "earlier_segments",
+        "warnings", "moved", "curve", "end", "span", "open_span", "_seq", "_choose", "_lookahead",
+    )
+
+    def __init__(
+        self,
+        block: Block,
+        setup: SetupState,
+        modal: Modal,
+        position: dict[str, float],
+        earlier_segments: list,
+        curve: CurveChoice | None,
+        choose: Callable[[int], CurveChoice],
+        lookahead: Callable[[], tuple[float | None, int | None]],
+        open_span: Span | None,
+    ) -> None:
+        self.block = block
+        self.setup = setup  # read only: setup statements change it through their own plan
+        self.modal = modal  # this block's own copy
+        self.position = dict(position)
+        self.ops: list[Op] = []
+        self.explanations: dict[int, Any] = {}  # index in self.ops -> cycles.Explanation
+        self.segments: list = []
+        self.earlier_segments = earlier_segments  # the committed ones (read only)
+        self.warnings: list[BlockError] = []
+        self.moved = False
+        self.curve = curve
+        self.end = False  # M2/M30: the run ends after this block
+        self.span: Span | None | bool = False  # False: leave the open span as it is
+        self.open_span = open_span
+        self._seq = sequence_number(block)
+        self._choose = choose
+        self._lookahead = lookahead
+
+    # ------------------------------------------------------------------ what the planners read
+    @property
+    def machine(self) -> MachineProfile:
+        return self.setup.machine
+
+    def at(self, axis: str) -> float:
+        """Where an axis is (U starts open: the machine's to say)."""
+        found = self.position.get(axis)
+        if found is None:
+            found = self.position[axis] = self.machine.open_position
+        return found
+
+    def feed_rate(self) -> float:
+        """A cycle's feed: the one in force, else the machine's default bending feed."""
+        return self.modal.feed if self.modal.feed is not None else self.machine.default_bending_feed
+
+    def model(self, col: int) -> CurveChoice:
+        """The curve the cycles compile with, chosen at the first cycle that needs one
+        (``col``: the R word, where a curve that cannot be used is reported)."""
+        if self.curve is None:
+            self.curve = self._choose(col)
+            if self.curve.path is None:
+                setup = self.setup
+                self.warn(BlockError(
+                    "W502", col,
+                    f"no R–d curve for {setup.material.name} {setup.section.describe()} on {self.machine.name}: "
+                    "compiled with the physical prior",
+                    "start one with `rbcnc curve new` and record bends (run --learn) to make the radii exact",
+                ))
+        return self.curve
+
+    def following_end2(self) -> tuple[float | None, int | None]:
+        """The straight edge of the next G71 E2 the program reaches (evaluated), and its line."""
+        return self._lookahead()
+
+    # ------------------------------------------------------------------ what the planners do
+    def emit(self, kind: str, col: int, explain=None, **fields) -> None:
+        op = Op(kind, self.block.line, seq=self._seq, block=self.block, block_col=col, **fields)
+        self.ops.append(op)
+        for axis, value in op.axes:
+            self.position[axis] = value
+        if explain is not None:
+            self.explanations[len(self.ops) - 1] = explain
+
+    def move(self, col: int, kind: str, targets: dict, feed=None, origin=None, explain=None) -> None:
+        """Move the axes that are not already there (a rapid with nothing to do is left out)."""
+        position = self.position
+        changed = {axis: value for axis, value in targets.items() if position.get(axis) != value}
+        if not changed and kind == canon.RAPID:
+            return
+        self.emit(col=col, kind=kind, axes=canon.ordered(changed or targets), feed=feed, origin=origin,
+                  explain=explain)
+
+    def warn(self, error: BlockError) -> None:
+        self.warnings.append(error)
+
+    def add_segment(self, col: int, segment) -> None:
+        """Keep the segment; warn when it re-bends stock an earlier segment formed."""
+        for earlier in (*self.earlier_segments, *self.segments):
+            overlap = min(earlier.end, segment.end) - max(earlier.start, segment.start)
+            if overlap > 1.0 and earlier.target_radius != segment.target_radius:
+                shown = "straight" if earlier.target_radius == 0 else f"R{earlier.target_radius:g}"
+                self.warn(BlockError(
+                    "W503", col,
+                    f"{segment.kind} re-bends {overlap:.0f} mm that {earlier.kind} at line {earlier.line} formed {shown}",
+                    "give the earlier G72 an L that stops where this one starts",
+                ))
+                break
+        self.segments.append(segment)
