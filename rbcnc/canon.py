@@ -57,13 +57,18 @@ class Op(NamedTuple):
         return None
 
     def to_json(self) -> dict:
+        """The JSON form of an operation (docs/canon.md lists every key)."""
         return {
             "kind": self.kind,
             "line": self.line,
+            "column": self.column,
+            "seq": self.seq,
             "axes": dict(self.axes),
             "feed": self.feed,
             "seconds": self.seconds,
             "message": self.message,
+            "optional": self.optional,
+            "origin": self.origin,
         }
 
 

@@ -337,7 +337,7 @@ def dry_run(file, as_json, block_delete, max_iterations, curves, max_work, allow
     total = sum(duration for _, duration in rows)
     if as_json:
         _print_json({"cycle_time_s": total, "moves": [
-            {**op.to_json(), "start_s": start, "duration_s": duration, "origin": op.origin}
+            {**op.to_json(), "start_s": start, "duration_s": duration}
             for op, (start, duration) in zip(compiled.ops, rows)]})
         return
     from rich.table import Table

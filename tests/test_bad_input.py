@@ -66,11 +66,12 @@ def test_too_many_errors_stop_reading(tmp_path):
 
 def test_400000_lines_are_checked(tmp_path):
     path = tmp_path / "huge.rbp"
-    path.write_bytes(b"F1000\n" + b"".join(b"G1 Z%d X1=%d.5\n" % (i % 900, i % 50) for i in range(400_000)) + b"G0 Y1=2\n")
+    body = b"".join(b"G1 Z%d X1=%d.5\n" % (i % 900, (i % 900) // 20) for i in range(400_000))
+    path.write_bytes(b"M10\nF100\n" + body + b"G0 Y1=2\n")
     rc, report = check(path)
     assert rc == 1
-    (diag,) = report["files"][0]["diagnostics"]
-    assert (diag["code"], diag["line"]) == ("E413", 400_002)
+    (diag,) = [d for d in report["files"][0]["diagnostics"] if d["severity"] == "error"]
+    assert (diag["code"], diag["line"]) == ("E413", 400_003)
 
 
 def test_nested_loops_are_bounded_by_the_execution_budget(tmp_path):

@@ -103,8 +103,14 @@ def test_compile_json():
     proc = rbcnc("compile", "--format", "json", OK)
     moves = json.loads(proc.stdout)["moves"]
     feed = next(m for m in moves if m["kind"] == "feed")
-    assert feed == {"kind": "feed", "line": 7, "axes": {"Z": 200.0, "X1": 10.0}, "feed": 2400.0, "seconds": None, "message": None}
+    assert feed == {"kind": "feed", "line": 7, "column": 5, "seq": 40, "axes": {"Z": 200.0, "X1": 10.0}, "feed": 2400.0,
+                    "seconds": None, "message": None, "optional": False, "origin": "G1"}
     assert moves[-1]["kind"] == "end"
+    # docs/canon.md lists exactly these keys
+    import re
+
+    documented = re.findall(r"^\| `(\w+)` \|", (HERE.parent.parent / "docs" / "canon.md").read_text(), re.M)
+    assert documented == list(feed)
 
 
 def test_compile_with_errors_exits_1_and_prints_no_canon():

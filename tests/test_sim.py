@@ -12,8 +12,9 @@ from rbcnc import canon
 from rbcnc.canon import Op
 from rbcnc.forming.geometry import contact_distance
 from rbcnc.interp.compile import compile_source
+from rbcnc.machine.motion import trapezoid_time
 from rbcnc.machine.profile import load_profile
-from rbcnc.machine.sim import SimulatedMachine, trapezoid_time
+from rbcnc.machine.sim import SimulatedMachine
 from rbcnc.runs import simulate
 
 PROGRAMS = pathlib.Path(__file__).parent.parent / "programs"

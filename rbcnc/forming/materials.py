@@ -46,8 +46,11 @@ def material(
     """A library material by name (case-insensitive), with optional overrides."""
     found = library().get(name.strip().upper())
     if found is None:
-        known = ", ".join(m.name for m in library().values())
-        raise FormingError(f"unknown material {name!r}; the library has: {known}")
+        from rbcnc.lang.suggest import did_you_mean
+
+        names = [m.name for m in library().values()]
+        guess = did_you_mean(name.strip(), names)
+        raise FormingError(f"unknown material {name!r}; {guess + ' The' if guess else 'the'} library has: {', '.join(names)}")
     for label, value in (("YIELD", yield_stress), ("MODULUS", modulus_gpa), ("HARDENING", hardening)):
         if value is not None and not value > 0 and not (label == "HARDENING" and value == 0):
             raise FormingError(f"{label}= must be positive, not {value:g}")

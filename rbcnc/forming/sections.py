@@ -77,7 +77,10 @@ def section(kind: str, dims: dict[str, float]) -> Section:
     """Build a section from its kind and dimension words (mm)."""
     kind = kind.strip().upper()
     if kind not in KINDS:
-        raise FormingError(f"unknown section kind {kind!r}; the kinds are {', '.join(KINDS)}")
+        from rbcnc.lang.suggest import did_you_mean
+
+        guess = did_you_mean(kind, KINDS)
+        raise FormingError(f"unknown section kind {kind!r}; {guess + ' The' if guess else 'the'} kinds are {', '.join(KINDS)}")
     wanted = KINDS[kind]
     dims = {k.upper(): float(v) for k, v in dims.items()}
     missing = [w for w in wanted if w not in dims]

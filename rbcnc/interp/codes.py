@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from rbcnc.lang.parser import SETUP_KEYWORDS  # noqa: F401 (one list, the grammar's)
+
 
 @dataclass(frozen=True, slots=True)
 class Code:
@@ -70,7 +72,6 @@ WORD_LETTERS = frozenset("GMFPQRELZU") | {"X1", "X2"}
 LENGTH_AXES = ("Z", "X1", "X2", "U")
 AXIS_WORDS = ("Z", "X1", "X2", "U", "P")
 CYCLE_WORDS = {code.number: code.words + ("F",) for code in TABLE if code.group == "cycle"}
-SETUP_KEYWORDS = ("MACHINE", "MATERIAL", "SECTION", "STOCK", "CURVE", "TOLERANCE")
 
 
 def owners(letter: str) -> list[Code]:

@@ -18,6 +18,8 @@ from rbcnc.lang.parser import Program, parse_program
 from .interpreter import Options, interpret
 from .setup import SetupState
 
+MAX_SAFETY = 200  # safety diagnostics per file (the first problem of a line is the one that matters)
+
 
 @dataclass(slots=True)
 class Compiled:
@@ -62,7 +64,9 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
             result.segments = interp.segments
             result.curve = interp.curve
             result.diagnostics.extend(interp.diagnostics)
-            if not any(d.is_error for d in interp.diagnostics) and _needs_machine(interp):
+            # always, over every accepted operation: an error elsewhere never hides the safety checks
+            # (but with the program's MACHINE rejected there is no machine to check against)
+            if _needs_machine(interp) and "MACHINE" not in interp.rejected:
                 result.diagnostics.extend(_safety(interp))
     except Exception as exc:  # a bug: report it as data, never a traceback
         where = traceback.extract_tb(exc.__traceback__)[-1]
@@ -104,9 +108,37 @@ def _safety(interp) -> list[Diagnostic]:
             continue
         seen.add(key)
         found.append(Diagnostic(problem.code, op.line, op.column, problem.message, problem.hint))
-        if len(found) >= 50:
+        if len(found) >= MAX_SAFETY:
             break
+    found.extend(_cycle_time(interp, profile))
     return found
+
+
+def _cycle_time(interp, profile) -> list[Diagnostic]:
+    """W505 when the estimated cycle time passes the profile's max_cycle_time."""
+    from rbcnc.machine.motion import cycle_time
+
+    seconds = cycle_time(interp.ops, profile)
+    if seconds <= profile.max_cycle_time:
+        return []
+    op = next((op for op in interp.ops if op.axes), interp.ops[0])
+    return [Diagnostic(
+        "W505", op.line, op.column,
+        f"the program's estimated cycle time is {_duration(seconds)}, past {profile.name}'s max_cycle_time of "
+        f"{_duration(profile.max_cycle_time)}",
+        "check the passes and lengths of its cycles (dry-run shows the time of each block), "
+        "or raise max_cycle_time in the machine profile",
+    )]
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 172800:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.1f} days"
 
 
 def compile_file(path: str, options: Options | None = None) -> Compiled:

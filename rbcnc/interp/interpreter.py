@@ -640,11 +640,12 @@ class Interpreter:
     def _call(self, pc: int, block: Block, word: OWord, label: str) -> int:
         target = self.subs.get(label)
         if target is None:
+            near = did_you_mean(show(label), [show(name) for name in self.subs])
             raise BlockError(
                 "E206",
                 word.col,
                 f"{show(label)} is not defined",
-                f"define it with {show(label)} sub … {show(label)} endsub",
+                near or f"define it with {show(label)} sub … {show(label)} endsub",
             )
         if len(self.frames) >= MAX_CALL_DEPTH:
             raise BlockError(

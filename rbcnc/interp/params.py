@@ -22,12 +22,16 @@ class Parameters:
         except KeyError:
             if not name:
                 raise BlockError("E304", col, "#<> has no name") from None
+            from rbcnc.lang.suggest import close
+
             scope = "global" if name.startswith("_") else "local"
+            near = close(name, [n for n in table if n.startswith("_") == name.startswith("_")], count=1)
+            hint = f"did you mean #<{near[0]}>? Or set it first" if near else "set it first"
             raise BlockError(
                 "E304",
                 col,
                 f"#<{name}> is read before it is set",
-                f"set it first (#<{name}> = …); a {scope} parameter has no default",
+                f"{hint} (#<{name}> = …); a {scope} parameter has no default",
             ) from None
 
     def write_named(self, name: str, value: float, col: int) -> None:

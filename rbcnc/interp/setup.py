@@ -63,9 +63,13 @@ def _fields(statement: Setup, value, allowed: tuple[str, ...]) -> tuple[dict[str
             if item.name in fields:
                 raise BlockError("E503", item.col, f"{item.name}= is given twice")
             if item.name not in allowed:
+                from rbcnc.lang.suggest import did_you_mean
+
                 what = " ".join(a + "=" for a in allowed) or "no fields"
+                guess = did_you_mean(item.name + "=", [a + "=" for a in allowed], cutoff=0.5)
                 raise BlockError(
-                    "E503", item.col, f"{statement.keyword} does not take {item.name}=", f"it takes {what}"
+                    "E503", item.col, f"{statement.keyword} does not take {item.name}=",
+                    f"{guess} It takes {what}" if guess else f"it takes {what}",
                 )
             fields[item.name] = value(item.value)
         else:

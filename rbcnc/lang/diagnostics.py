@@ -84,6 +84,8 @@ CODES: dict[str, tuple[str, str]] = {
     "W101": (WARNING, "duplicate sequence number"),
     "W502": (WARNING, "no curve: compiled with the physical prior"),
     "W503": (WARNING, "segments overlap"),
+    "W504": (WARNING, "a G72's default span does not meet the G71 E2"),
+    "W505": (WARNING, "cycle time past the machine's limit"),
 }
 
 

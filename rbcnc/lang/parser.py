@@ -209,7 +209,48 @@ def _expected(names) -> str:
     return ", ".join(human)
 
 
+SETUP_KEYWORDS = ("MACHINE", "MATERIAL", "SECTION", "STOCK", "CURVE", "TOLERANCE")
+O_KEYWORDS = ("sub", "endsub", "call", "return", "if", "elseif", "else", "endif", "while", "endwhile", "do",
+              "repeat", "endrepeat", "break", "continue")
+_LEADING_NAME = re.compile(r"[ \t]*(?:/[ \t]*)?(?:N[ \t]*\$[ \t]*)?([A-Za-z_]{3,})")
+_OWORD_KEYWORD = re.compile(r"[ \t]*(?:/[ \t]*)?(?:N[ \t]*\$[ \t]*)?O[ \t]*(?:<[^>]*>|\$)[ \t]*([A-Za-z_]+)", re.I)
+
+
+def _explain(problem: SyntaxProblem, text: str) -> SyntaxProblem:
+    """Say what a person most likely meant, where a syntax error has a usual cause."""
+    from .suggest import did_you_mean
+
+    if problem.code != "E110":
+        return problem
+    col = problem.col
+    char = text[col - 1] if 0 < col <= len(text) else ""
+    before = text[: col - 1].rstrip(" \t")
+    after_number = bool(before) and (before[-1].isdigit() or before[-1] in ".$")
+    if char == "," and after_number:
+        return SyntaxProblem("E112", col, "a decimal comma: .rbp numbers take a decimal point",
+                             "write 2.5, not 2,5")
+    if char in "oO" and after_number and before == text[: col - 1]:
+        return SyntaxProblem("E112", col, "the letter O inside a number", "write the digit zero: G70, not G7O")
+    keyword = _OWORD_KEYWORD.match(text)
+    if keyword and keyword.group(1).lower() not in O_KEYWORDS:
+        guess = did_you_mean(keyword.group(1).lower(), O_KEYWORDS)
+        if guess:
+            return SyntaxProblem("E110", keyword.start(1) + 1, f"'{keyword.group(1)}' is not an O-word keyword",
+                                 f"{guess} The keywords are {', '.join(O_KEYWORDS)}")
+    leading = _LEADING_NAME.match(text)
+    if leading and leading.group(1).upper() not in SETUP_KEYWORDS:
+        guess = did_you_mean(leading.group(1), SETUP_KEYWORDS, cutoff=0.75)
+        if guess:
+            return SyntaxProblem("E110", leading.start(1) + 1, f"'{leading.group(1)}' is not a setup statement",
+                                 f"{guess} The setup statements are {', '.join(SETUP_KEYWORDS)}")
+    return problem
+
+
 def _problem(exc, text: str) -> SyntaxProblem:
+    return _explain(_grammar_problem(exc, text), text)
+
+
+def _grammar_problem(exc, text: str) -> SyntaxProblem:
     from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedToken
 
     if isinstance(exc, UnexpectedCharacters):

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from rbcnc import canon
 from rbcnc.canon import Op
 
+from .motion import start_position
 from .profile import MachineProfile
 
 EPS = 1e-9
@@ -39,7 +40,7 @@ class Monitor:
     def __init__(self, profile: MachineProfile, stock_length: float | None = None) -> None:
         self.profile = profile
         self.stock_length = stock_length
-        self.position = {"Z": 0.0, "X1": 0.0, "X2": 0.0, "U": profile.open_position, "P": 0.0}
+        self.position = start_position(profile)
         self._bounds = {axis: (lim.min - EPS, lim.max + EPS) for axis, lim in profile.axes.items()}
         self._z_rate = profile.axes["Z"].rate * 60  # mm/min
         self._feeding = profile.feeding_minimum - EPS

@@ -1,9 +1,8 @@
 """The simulated machine: executes the canon, and forms the part.
 
-Motion: each axis follows a trapezoidal velocity profile (its rate and
-acceleration from the profile); a G0 moves every axis at its own rate and
-lasts as long as the slowest; a G1 moves Z at the feed and the side rolls
-with it, linearly in Z.  Limits and interlocks are checked before every
+Motion: machine/motion.py (trapezoidal moves; a G0 lasts as long as its
+slowest axis; a G1 moves Z at the feed and the side rolls with it, linearly
+in Z).  Limits and interlocks are checked before every
 operation by the same monitor that `rbcnc check` runs (machine/safety.py); an
 operation that fails stops the machine.
 
@@ -31,21 +30,12 @@ from rbcnc.forming.materials import Material
 from rbcnc.forming.sections import Section
 from rbcnc.forming.springback import bend, elastic_limit_curvature
 
+from .motion import op_duration
 from .profile import MachineProfile
 from .safety import Monitor, Problem
 
 STRAIGHT_CURVATURE = 1e-5  # 1/mm: flatter than R 100 m counts as straight
 POINT_SPACING = 1.0  # mm
-
-
-def trapezoid_time(distance: float, rate: float, accel: float) -> float:
-    """Time to travel ``distance`` from rest to rest at most ``rate``, ``accel``."""
-    distance = abs(distance)
-    if distance <= 0:
-        return 0.0
-    if distance >= rate * rate / accel:
-        return distance / rate + rate / accel
-    return 2 * math.sqrt(distance / accel)
 
 
 @dataclass(slots=True)
@@ -120,34 +110,6 @@ class SimResult:
     part: FormedPart | None = None
     messages: list[tuple[int, str]] = field(default_factory=list)
     stops: list[tuple[int, bool]] = field(default_factory=list)  # (line, optional)
-
-
-def op_duration(op: Op, position: dict, profile: MachineProfile) -> float:
-    axes = profile.axes
-    if op.kind == canon.DWELL:
-        return op.seconds or 0.0
-    if op.kind == canon.FEED:
-        z_from = position["Z"]
-        z_to = op.target("Z")
-        distance = abs(z_to - z_from) if z_to is not None else 0.0
-        z_limits = axes["Z"]
-        rate = min((op.feed or z_limits.rate * 60) / 60, z_limits.rate)
-        seconds = trapezoid_time(distance, rate, z_limits.accel)
-        for side in ("X1", "X2"):
-            target = op.target(side)
-            if target is not None:
-                seconds = max(seconds, trapezoid_time(target - position[side], axes[side].rate, axes[side].accel))
-        return seconds
-    if op.kind == canon.HOME:  # side rolls first, then the lower roll and the clamp
-        rolls = max(trapezoid_time(position[s], axes[s].rate, axes[s].accel) for s in ("X1", "X2"))
-        rest = max(
-            trapezoid_time((op.target(a) or 0.0) - position[a], axes[a].rate, axes[a].accel) for a in ("U", "P")
-        )
-        return rolls + rest
-    return max(
-        (trapezoid_time(value - position[axis], axes[axis].rate, axes[axis].accel) for axis, value in op.axes),
-        default=0.0,
-    )
 
 
 class SimulatedMachine:

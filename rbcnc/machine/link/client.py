@@ -33,9 +33,9 @@ from dataclasses import dataclass, field
 from rbcnc import canon
 from rbcnc.canon import AXES, Op
 
+from ..motion import home_stages, op_duration
 from ..profile import MachineProfile
 from ..safety import Monitor
-from ..sim import op_duration
 from . import cia402
 from .bus import Bus, Endpoint, LinkError, RefusedRequest, StartRefused, parse_url
 from .journal import Journal, JournalError
@@ -434,8 +434,7 @@ class DriveLink:
         if op.kind in (canon.RAPID, canon.FEED, canon.CLAMP, canon.UNCLAMP):
             self._move(op, op.axes, position, index)
         elif op.kind == canon.HOME:  # side rolls first, then the lower roll and the clamp
-            rolls = tuple((a, v) for a, v in op.axes if a in ("X1", "X2"))
-            rest = tuple((a, v) for a, v in op.axes if a not in ("X1", "X2"))
+            rolls, rest = home_stages(op)
             self._move(op, rolls, position, index)
             after = dict(position, **dict(rolls))
             self._move(op, rest, after, index)

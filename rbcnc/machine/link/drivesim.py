@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 from rbcnc.canon import AXES
 
+from ..motion import start_position, trapezoid_position, trapezoid_time
 from ..profile import MachineProfile
 from . import cia402
 from .registers import RegisterMap
@@ -89,40 +90,6 @@ class Drive:
         return word
 
 
-def _trapezoid_position(p0: float, p1: float, v: float, a: float, t: float) -> float:
-    distance = abs(p1 - p0)
-    sign = 1.0 if p1 >= p0 else -1.0
-    if distance == 0:
-        return p1
-    if distance >= v * v / a:
-        t_acc = v / a
-        total = distance / v + t_acc
-        if t < t_acc:
-            s = 0.5 * a * t * t
-        elif t < total - t_acc:
-            s = 0.5 * a * t_acc * t_acc + v * (t - t_acc)
-        else:
-            rest = max(total - t, 0.0)
-            s = distance - 0.5 * a * rest * rest
-    else:
-        t_half = math.sqrt(distance / a)
-        if t < t_half:
-            s = 0.5 * a * t * t
-        else:
-            rest = max(2 * t_half - t, 0.0)
-            s = distance - 0.5 * a * rest * rest
-    return p0 + sign * min(s, distance)
-
-
-def _duration(distance: float, v: float, a: float) -> float:
-    distance = abs(distance)
-    if distance == 0:
-        return 0.0
-    if distance >= v * v / a:
-        return distance / v + v / a
-    return 2 * math.sqrt(distance / a)
-
-
 class DriveRack:
     """The drives and their registers; ``access`` is pymodbus' device action."""
 
@@ -138,8 +105,7 @@ class DriveRack:
         self.speedup = speedup
         self.started = time.monotonic()
         self.drives = {axis: Drive(axis) for axis in AXES}
-        self.drives["U"].position = profile.open_position
-        for axis, value in (positions or {}).items():
+        for axis, value in {**start_position(profile), **(positions or {})}.items():
             self.drives[axis].position = value
         self.log = log  # a text file, or None
         self.peer = "?"  # the connection the request being served came from
@@ -164,7 +130,7 @@ class DriveRack:
             return
         t0, p0, p1, v, a, duration = drive.move
         if drive.fault_at is not None and now >= drive.fault_at:
-            drive.position = _trapezoid_position(p0, p1, v, a, drive.fault_at - t0)
+            drive.position = trapezoid_position(p0, p1, v, a, drive.fault_at - t0)
             drive.move, drive.fault_at = None, None
             drive.state = cia402.FAULT
             drive.reached = False
@@ -174,7 +140,7 @@ class DriveRack:
             drive.move = None
             drive.reached = True
         else:
-            drive.position = _trapezoid_position(p0, p1, v, a, now - t0)
+            drive.position = trapezoid_position(p0, p1, v, a, now - t0)
 
     def _start(self, drive: Drive, regs: list[int], now: float) -> None:
         m = self.map
@@ -191,7 +157,7 @@ class DriveRack:
         target = min(max(target, limits.min), limits.max)
         velocity = velocity if velocity > 0 else self.profile.axes[axis].rate
         accel = accel if accel > 0 else self.profile.axes[axis].accel
-        duration = _duration(target - drive.position, velocity, accel)
+        duration = trapezoid_time(target - drive.position, velocity, accel)
         drive.move = (now, drive.position, target, velocity, accel, duration)
         drive.reached = duration == 0
         if duration == 0:

@@ -1,0 +1,107 @@
+"""How the axes move, in one place: the start state, trapezoidal moves and the
+time each canon operation takes (the simulator, the drive simulator, the drive
+link's watchdog and the cycle-time estimate of ``check`` all use these).
+
+Each axis follows a trapezoidal velocity profile from rest to rest (its rate
+and acceleration from the profile); a G0 lasts as long as its slowest axis; a
+G1 moves Z at the feed and the side rolls with it; G28 brings the side rolls
+down first, then opens the lower roll and releases the clamp.
+"""
+
+from __future__ import annotations
+
+import math
+
+from rbcnc import canon
+from rbcnc.canon import Op
+
+from .profile import MachineProfile
+
+
+def start_position(profile: MachineProfile) -> dict[str, float]:
+    """The machine's start state: Z, X1, X2, P at 0 and the lower roll open."""
+    return {"Z": 0.0, "X1": 0.0, "X2": 0.0, "U": profile.open_position, "P": 0.0}
+
+
+def trapezoid_time(distance: float, rate: float, accel: float) -> float:
+    """Time to travel ``distance`` from rest to rest at most ``rate``, ``accel``."""
+    distance = abs(distance)
+    if distance <= 0:
+        return 0.0
+    if distance >= rate * rate / accel:
+        return distance / rate + rate / accel
+    return 2 * math.sqrt(distance / accel)
+
+
+def trapezoid_position(p0: float, p1: float, rate: float, accel: float, t: float) -> float:
+    """Where a trapezoidal move from ``p0`` to ``p1`` is ``t`` seconds after it began."""
+    distance = abs(p1 - p0)
+    sign = 1.0 if p1 >= p0 else -1.0
+    if distance == 0:
+        return p1
+    if distance >= rate * rate / accel:
+        t_acc = rate / accel
+        total = distance / rate + t_acc
+        if t < t_acc:
+            s = 0.5 * accel * t * t
+        elif t < total - t_acc:
+            s = 0.5 * accel * t_acc * t_acc + rate * (t - t_acc)
+        else:
+            rest = max(total - t, 0.0)
+            s = distance - 0.5 * accel * rest * rest
+    else:
+        t_half = math.sqrt(distance / accel)
+        if t < t_half:
+            s = 0.5 * accel * t * t
+        else:
+            rest = max(2 * t_half - t, 0.0)
+            s = distance - 0.5 * accel * rest * rest
+    return p0 + sign * min(s, distance)
+
+
+def home_stages(op: Op) -> tuple[tuple, tuple]:
+    """G28's two stages: the side rolls down first, then the lower roll and the clamp."""
+    rolls = tuple((a, v) for a, v in op.axes if a in ("X1", "X2"))
+    rest = tuple((a, v) for a, v in op.axes if a not in ("X1", "X2"))
+    return rolls, rest
+
+
+def _stage_time(axes_targets, position: dict, profile: MachineProfile) -> float:
+    axes = profile.axes
+    return max((trapezoid_time(v - position[a], axes[a].rate, axes[a].accel) for a, v in axes_targets), default=0.0)
+
+
+def op_duration(op: Op, position: dict, profile: MachineProfile) -> float:
+    """Seconds ``op`` takes from ``position`` (which it does not change)."""
+    axes = profile.axes
+    if op.kind == canon.DWELL:
+        return op.seconds or 0.0
+    if op.kind == canon.FEED:
+        z_from = position["Z"]
+        z_to = op.target("Z")
+        distance = abs(z_to - z_from) if z_to is not None else 0.0
+        z_limits = axes["Z"]
+        rate = min((op.feed or z_limits.rate * 60) / 60, z_limits.rate)
+        seconds = trapezoid_time(distance, rate, z_limits.accel)
+        for side in ("X1", "X2"):
+            target = op.target(side)
+            if target is not None:
+                seconds = max(seconds, trapezoid_time(target - position[side], axes[side].rate, axes[side].accel))
+        return seconds
+    if op.kind == canon.HOME:
+        rolls, rest = home_stages(op)
+        return _stage_time(rolls, position, profile) + _stage_time(rest, position, profile)
+    return _stage_time(op.axes, position, profile)
+
+
+def cycle_time(ops: list[Op], profile: MachineProfile) -> float:
+    """The estimated time of a whole canon, operator stops not counted."""
+    position = start_position(profile)
+    total = 0.0
+    for op in ops:
+        total += op_duration(op, position, profile)
+        for axis, value in op.axes:
+            position[axis] = value
+        if op.kind == canon.END:
+            break
+    return total
