@@ -77,8 +77,11 @@ def main() -> None:
     "--format", "fmt", type=click.Choice(["text", "json", "junit", "github"]), default="text", show_default=True
 )
 @click.option("--strict", is_flag=True, help="Fail on warnings too.")
+@click.option("--max-diagnostics", "max_diagnostics", type=click.IntRange(min=0), default=200, show_default=True,
+              help="Most diagnostics printed per file in text (the rest are counted by code); 0 prints all. "
+                   "JSON, JUnit and GitHub output always hold all.")
 @run_options
-def check(files, fmt, strict, block_delete, max_iterations, curves, max_work, allow_paths):
+def check(files, fmt, strict, max_diagnostics, block_delete, max_iterations, curves, max_work, allow_paths):
     """Check part programs: the same run as compiling, stopped before motion."""
     from rbcnc import report
     from rbcnc.interp.compile import compile_file
@@ -86,7 +89,7 @@ def check(files, fmt, strict, block_delete, max_iterations, curves, max_work, al
     options = _options(block_delete, max_iterations, curves, max_work, allow_paths)
     results = [compile_file(path, options) for path in files]
     if fmt == "text":
-        report.render_text(results, _console())
+        report.render_text(results, _console(), limit=max_diagnostics, strict=strict)
     elif fmt == "json":
         click.echo(report.render_json(results))
     elif fmt == "junit":

@@ -12,48 +12,72 @@ def summary(results: list[Compiled]) -> tuple[int, int]:
     return sum(r.errors for r in results), sum(r.warnings for r in results)
 
 
-def _source_line(result: Compiled, line: int) -> str | None:
-    program = result.program
-    if program is None or not 1 <= line <= len(program.lines):
-        return None
-    return program.lines[line - 1].rstrip("\r")
+MAX_TEXT = 200  # diagnostics printed per file in text; the rest are counted by code
+
+_CONTROL = {c: "?" for c in [*range(0, 9), *range(10, 32), 127, *range(128, 160)]}
 
 
-def render_text(results: list[Compiled], console) -> None:
-    from rich.markup import escape
+def _clean(text: str) -> str:
+    """Text from a program, safe for a terminal: control characters become '?'."""
+    return text.translate(_CONTROL)
 
+
+class _Styles:
+    """ANSI styles when the console shows colour, nothing otherwise (rich decides which)."""
+
+    def __init__(self, console) -> None:
+        on = bool(console.is_terminal and console.color_system and not console.no_color)
+        codes = {"bold": "1", "red": "1;31", "yellow": "1;33", "green": "1;32", "dim": "2", "cyan": "36"}
+        self.styles = {name: (f"\x1b[{code}m", "\x1b[0m") if on else ("", "") for name, code in codes.items()}
+
+    def __call__(self, name: str, text: str) -> str:
+        start, end = self.styles[name]
+        return f"{start}{text}{end}"
+
+
+def render_text(results: list[Compiled], console, limit: int = MAX_TEXT, strict: bool = False) -> None:
+    """Diagnostics as compilers print them: ``file:line:col: severity CODE: message``, the
+    source line with a caret, the hint and the call chain.  Built as plain strings and
+    written at once (tens of thousands per second); at most ``limit`` per file (0: all)."""
+    style = _Styles(console)
+    out: list[str] = []
     for result in results:
-        for diag in result.diagnostics:
+        path = _clean(result.path)
+        shown = result.diagnostics if not limit else result.diagnostics[:limit]
+        lines = result.program.lines if result.program is not None else []
+        for diag in shown:
             colour = "red" if diag.is_error else "yellow"
-            console.print(
-                f"[bold]{escape(result.path)}:{diag.line}:{diag.column}:[/bold] "
-                f"[bold {colour}]{diag.severity} {diag.code}[/bold {colour}]: {escape(diag.message)}",
-                soft_wrap=True,
-            )
-            source = _source_line(result, diag.line)
+            out.append(f"{style('bold', f'{path}:{diag.line}:{diag.column}:')} "
+                       f"{style(colour, f'{diag.severity} {diag.code}')}: {_clean(diag.message)}")
+            source = lines[diag.line - 1].rstrip("\r") if 1 <= diag.line <= len(lines) else None
             if source is not None and len(source) <= 400:
                 gutter = f"{diag.line:>5} | "
-                shown = source.expandtabs(1)
-                console.print(f"[dim]{gutter}[/dim]{escape(shown)}", soft_wrap=True)
-                console.print(
-                    f"[dim]{' ' * (len(gutter) - 2)}| [/dim]{' ' * (diag.column - 1)}[bold {colour}]^[/bold {colour}]",
-                    soft_wrap=True,
-                )
+                out.append(style("dim", gutter) + _clean(source.expandtabs(1)))
+                out.append(style("dim", " " * (len(gutter) - 2) + "| ") + " " * (diag.column - 1) + style(colour, "^"))
             if diag.hint:
-                console.print(f"      [cyan]hint:[/cyan] {escape(diag.hint)}", soft_wrap=True)
+                out.append(f"      {style('cyan', 'hint:')} {_clean(diag.hint)}")
             for site in diag.call_chain:
-                console.print(f"      [dim]in {escape(str(site))}[/dim]", soft_wrap=True)
+                out.append("      " + style("dim", f"in {_clean(str(site))}"))
+        rest = result.diagnostics[len(shown):]
+        if rest:
+            counts: dict[str, int] = {}
+            for diag in rest:
+                counts[diag.code] = counts.get(diag.code, 0) + 1
+            listed = ", ".join(f"{code} ×{count}" for code, count in sorted(counts.items()))
+            out.append(f"{path}: {len(rest)} more not shown ({listed}); --max-diagnostics 0 shows them all")
     errors, warnings = summary(results)
     files = len(results)
     noun = "file" if files == 1 else "files"
     if errors:
-        console.print(
-            f"[bold red]{errors} error(s)[/bold red], {warnings} warning(s) in {files} {noun}", soft_wrap=True
-        )
+        out.append(f"{style('red', f'{errors} error(s)')}, {warnings} warning(s) in {files} {noun}")
+    elif warnings and strict:
+        out.append(f"{style('red', f'{warnings} warning(s)')} in {files} {noun}, no errors: failing under --strict")
     elif warnings:
-        console.print(f"[bold yellow]{warnings} warning(s)[/bold yellow] in {files} {noun}, no errors", soft_wrap=True)
+        out.append(f"{style('yellow', f'{warnings} warning(s)')} in {files} {noun}, no errors")
     else:
-        console.print(f"[bold green]ok[/bold green]: {files} {noun}, no problems", soft_wrap=True)
+        out.append(f"{style('green', 'ok')}: {files} {noun}, no problems")
+    console.file.write("\n".join(out) + "\n")
+    console.file.flush()
 
 
 def render_json(results: list[Compiled]) -> str:

@@ -122,3 +122,23 @@ def test_compile_with_errors_exits_1_and_prints_no_canon():
 def test_example_programs_check_clean(program):
     proc = rbcnc("check", program)
     assert proc.returncode == 0, proc.stdout
+
+
+def test_text_prints_200_diagnostics_per_file_then_counts_the_rest(tmp_path):
+    path = tmp_path / "many.rbp"
+    path.write_text("N10 G4 P0\n" * 500 + "G5\n")
+    proc = rbcnc("check", path)
+    assert proc.returncode == 1
+    assert proc.stdout.count(": warning W101:") + proc.stdout.count(": error E403:") == 200
+    assert "300 more not shown (E403 ×1, W101 ×299); --max-diagnostics 0 shows them all" in proc.stdout
+    every = rbcnc("check", "--max-diagnostics", "0", path)
+    assert every.stdout.count(": warning W101:") == 499 and "more not shown" not in every.stdout
+    assert len(json.loads(rbcnc("check", "--format", "json", path).stdout)["files"][0]["diagnostics"]) == 500
+
+
+def test_strict_summary_says_it_fails_and_control_characters_never_reach_the_terminal(tmp_path):
+    path = tmp_path / "warn.rbp"
+    path.write_text("N1 G4 P0\nN1 G4 P0 (\x1b]0;pwned\x07)\n")
+    proc = rbcnc("check", "--strict", path)
+    assert proc.returncode == 1 and "failing under --strict" in proc.stdout and "no errors" in proc.stdout
+    assert "\x1b" not in proc.stdout and "\x07" not in proc.stdout
