@@ -108,7 +108,7 @@ def test_typos_get_a_human_answer():
         'MATERIAL "6036-T5"\n': "did you mean 6063-T5",
         "SECTION TUBEE D=40 T=2\n": "did you mean TUBE",
         "SECTION Z H=40 B=20 TT=2\n": "did you mean T=?",
-        "O100 iff [1]\nO100 endif\n": "did you mean if?",
+        "O100 iff [1]\n": "did you mean if?",
         "G73\n": "did you mean G72",
     }
     for source, wanted in cases.items():

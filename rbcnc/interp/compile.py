@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import gc
 import os
+import re
 import traceback
 from dataclasses import dataclass, field
 
@@ -55,9 +56,9 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
         program = parse_program(data, path)
         result.program = program
         result.diagnostics.extend(program.diagnostics)
-        if not program.has_errors:
+        if not program.truncated:  # a line with a syntax error is a rejected block: the rest still runs
             base_dir = os.path.dirname(os.path.abspath(path)) if path != "<string>" else os.getcwd()
-            interp = interpret(program, options, base_dir)
+            interp = interpret(program, options, base_dir, _would_give(program))
             result.ops = interp.ops
             result.setup = interp.setup
             result.explanations = interp.explanations
@@ -84,6 +85,34 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
             gc.enable()
     result.diagnostics.sort(key=lambda d: (d.line, d.column))
     return result
+
+
+_SETUP_WORD = re.compile(r"[ \t]*(?:/[ \t]*)?(?:N[ \t]*[\d.]+[ \t]*)?([A-Za-z]{4,})")
+_MOTION_WORD = re.compile(r"(?<![A-Za-z])G[ \t]*0*[01](?![ \t]*[0-9.])", re.I)
+_FEED_WORD = re.compile(r"(?<![A-Za-z])F[ \t]*[0-9.]", re.I)
+
+
+def _would_give(program: Program) -> dict[str, int]:
+    """What each line with a syntax error would most likely have given (a setup
+    statement, a motion mode, a feed): errors that follow from it are follow-ons."""
+    from rbcnc.lang.parser import SETUP_KEYWORDS
+    from rbcnc.lang.suggest import close
+
+    found: dict[str, int] = {}
+    for diag in program.diagnostics:
+        if not diag.is_error or not 1 <= diag.line <= len(program.lines):
+            continue
+        text = program.lines[diag.line - 1].split(";", 1)[0]
+        leading = _SETUP_WORD.match(text)
+        keyword = close(leading.group(1), SETUP_KEYWORDS, count=1, cutoff=0.75) if leading else []
+        if keyword:
+            found.setdefault(keyword[0], diag.line)
+            continue
+        if _MOTION_WORD.search(text):
+            found.setdefault("motion", diag.line)
+        if _FEED_WORD.search(text):
+            found.setdefault("feed", diag.line)
+    return found
 
 
 def _needs_machine(interp) -> bool:

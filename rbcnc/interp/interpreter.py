@@ -735,7 +735,10 @@ def home_targets(machine) -> dict[str, float]:
     return {"X1": 0.0, "X2": 0.0, "U": machine.open_position, "P": 0.0}
 
 
-def interpret(program: Program, options: Options | None = None, base_dir: str = ".") -> Interpreter:
+def interpret(program: Program, options: Options | None = None, base_dir: str = ".",
+              rejected: dict[str, int] | None = None) -> Interpreter:
+    """Run ``program``; ``rejected`` names what lines that did not parse would have given."""
     interpreter = Interpreter(program, options, base_dir)
+    interpreter.rejected.update(rejected or {})
     interpreter.run()
     return interpreter
