@@ -60,7 +60,7 @@ def sequence_number(block: Block) -> int | None:
 class Draft:
     __slots__ = (
         "block", "setup", "modal", "position", "ops", "explanations", "segments", "earlier_segments",
-        "warnings", "moved", "curve", "end", "span", "open_span", "_seq", "_choose", "_lookahead",
+        "warnings", "moved", "curve", "end", "span", "open_span", "codes", "words", "_seq", "_choose", "_lookahead",
     )
 
     def __init__(
@@ -89,6 +89,8 @@ class Draft:
         self.end = False  # M2/M30: the run ends after this block
         self.span: Span | None | bool = False  # False: leave the open span as it is
         self.open_span = open_span
+        self.codes: tuple = ()  # the block's codes (set by the planner)
+        self.words: dict = {}  # the block's words
         self._seq = sequence_number(block)
         self._choose = choose
         self._lookahead = lookahead

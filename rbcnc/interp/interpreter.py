@@ -88,7 +88,6 @@ class Interpreter:
         self.position: dict[str, float] = {"Z": 0.0, "X1": 0.0, "X2": 0.0, "P": 0.0}
         self.moved = False
         self.rejected: dict[str, int] = {}  # what a rejected block would have given -> its line
-        self._would: tuple[str, ...] = ()  # what the block being run would give (setup keyword, motion, feed)
         self.open_span: Span | None = None  # the last G72 that rolled to its default end
         self.frames: list[Frame] = []
         self._prep: dict[int, WordsPrep] = {}
@@ -187,10 +186,9 @@ class Interpreter:
                 elif cls is Setup:
                     self._setup(block, body)
             except BlockError as error:
-                for cause in self._would:
+                for cause in self._would_give(block):
                     self.rejected.setdefault(cause, block.line)
                 self.report(block, error)
-            self._would = ()
             pc += 1
 
     # ------------------------------------------------------------------ blocks
@@ -209,7 +207,6 @@ class Interpreter:
     def _setup(self, block: Block, body: Setup) -> None:
         """Plan the statement on a copy of the setup; commit by putting the copy in place."""
         keyword = body.keyword
-        self._would = (keyword,)
         if keyword in self.setup.lines:
             raise BlockError(
                 "E501",
@@ -257,7 +254,6 @@ class Interpreter:
         words_in: dict[str, tuple[float, int]] = {}
         for letter, node, col in prep.other:
             words_in[letter] = (numbers[node.index] if node.__class__ is Hole else value(node, numbers), col)
-        self._would = ("motion",) * ("motion" in codes) + ("feed",) * ("F" in words_in)
         if prep.simple and not prep.m and "cycle" not in codes and "non-modal" not in codes:
             self._motion_block(block, codes, words_in)
         else:
@@ -287,18 +283,29 @@ class Interpreter:
                 _g1_ready(words, feed, col)
         # commit
         modal.scale, modal.incremental, modal.feed = scale, incremental, feed
+        rejected = self.rejected
         if motion is not None:
             modal.motion = motion[0].number
-            self.rejected.pop("motion", None)
-        if "F" in words:
-            self.rejected.pop("feed", None)
+            if rejected:
+                rejected.pop("motion", None)
+        if rejected and "F" in words:
+            rejected.pop("feed", None)
         if code is not None:
             axes = _targets(words, scale, incremental, self.position, self.setup)
             col = motion[1] if motion else 0
+            seq = block.template.seq
+            if seq is not None:
+                seq = int(block.numbers[seq.index] if seq.__class__ is Hole else seq.value)
             if code == 0:
-                self._emit(block, canon.RAPID, col or words[axes[0][0]][1], axes=axes, origin="G0")
+                op = Op(canon.RAPID, block.line, axes, None, seq=seq, origin="G0", block=block,
+                        block_col=col or words[axes[0][0]][1])
             else:
-                self._emit(block, canon.FEED, col or words["Z"][1], axes=axes, feed=feed, origin="G1")
+                op = Op(canon.FEED, block.line, axes, feed, seq=seq, origin="G1", block=block,
+                        block_col=col or words["Z"][1])
+            self.ops.append(op)
+            position = self.position
+            for axis, value in axes:
+                position[axis] = value
             self.moved = True
 
     def _emit(self, block: Block, kind: str, col: int, **fields) -> None:
@@ -364,6 +371,8 @@ class Interpreter:
         planned = Modal(scale, incremental, motion[0].number if motion is not None else modal.motion, feed)
         draft = Draft(block, self.setup, planned, self.position, self.segments, self.curve, self._choose_curve,
                       self._following_end2, self.open_span)
+        draft.codes = tuple(present)
+        draft.words = words
         steps = [item for item in codes.values() if item[0].group != "motion"]
         if has_axes and axis_code is not None:
             steps.append((axis_code, motion[1] if motion is not None else 0))
@@ -427,14 +436,35 @@ class Interpreter:
         else:
             draft.emit(canon.FEED, col or words["Z"][1], axes=axes, feed=modal.feed, origin="G1")
 
+    def _would_give(self, block: Block) -> list[str]:
+        """What a rejected block would have given later blocks: its setup keyword,
+        its motion mode, its feed (worked out only for the rare rejected block)."""
+        body = block.template.body
+        if body.__class__ is Setup:
+            return [body.keyword]
+        if body.__class__ is not Words:
+            return []
+        prep = self._prep.get(id(body)) or prepare(body)
+        gives = []
+        for node, _ in prep.g:
+            try:
+                if self.evaluator.value(node, block.numbers) in (0.0, 1.0):
+                    gives.append("motion")
+            except BlockError:
+                pass
+        if any(letter == "F" for letter, _, _ in prep.other):
+            gives.append("feed")
+        return gives
+
     def _commit(self, block: Block, draft: Draft) -> None:
         """Apply a plan: the only place a block's effects reach the interpreter's state."""
-        before = self.modal
+        rejected = self.rejected
+        if rejected:  # what this block gives is no longer missing
+            if any(code.group == "motion" for code in draft.codes):
+                rejected.pop("motion", None)
+            if "F" in draft.words:
+                rejected.pop("feed", None)
         self.modal = draft.modal
-        if draft.modal.motion != before.motion or "motion" in self._would:
-            self.rejected.pop("motion", None)
-        if "feed" in self._would:
-            self.rejected.pop("feed", None)
         if draft.ops:
             base = len(self.ops)
             self.ops.extend(draft.ops)

@@ -95,13 +95,39 @@ def op_duration(op: Op, position: dict, profile: MachineProfile) -> float:
 
 
 def cycle_time(ops: list[Op], profile: MachineProfile) -> float:
-    """The estimated time of a whole canon, operator stops not counted."""
+    """The estimated time of a whole canon, operator stops not counted.
+
+    The same times as :func:`op_duration`, with the common kinds inlined: ``check``
+    runs this over every program, so it must cost little beside the interpreter."""
+    timing = {axis: (lim.rate, lim.accel, lim.rate * lim.rate / lim.accel, lim.rate / lim.accel)
+              for axis, lim in profile.axes.items()}
+    z_rate = profile.axes["Z"].rate
     position = start_position(profile)
+    sqrt = math.sqrt
     total = 0.0
+    rapid, feed_kind, end = canon.RAPID, canon.FEED, canon.END
     for op in ops:
+        kind = op.kind
+        if kind == rapid or kind == feed_kind:
+            longest = 0.0
+            feed = op.feed
+            for axis, value in op.axes:
+                distance = abs(value - position[axis])
+                position[axis] = value
+                if distance <= 0.0:
+                    continue
+                rate, accel, knee, ramp = timing[axis]
+                if axis == "Z" and kind == feed_kind:
+                    rate = min((feed or z_rate * 60) / 60, z_rate)
+                    knee, ramp = rate * rate / accel, rate / accel
+                seconds = distance / rate + ramp if distance >= knee else 2 * sqrt(distance / accel)
+                if seconds > longest:
+                    longest = seconds
+            total += longest
+            continue
         total += op_duration(op, position, profile)
         for axis, value in op.axes:
             position[axis] = value
-        if op.kind == canon.END:
+        if kind == end:
             break
     return total
