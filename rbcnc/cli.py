@@ -11,6 +11,8 @@ import sys
 
 import click
 
+from rbcnc.machine import DEFAULT_MACHINE
+
 EXIT_OK, EXIT_ERRORS, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 
 _file = click.Path(exists=True, dir_okay=False, readable=True)
@@ -473,7 +475,7 @@ def _report_stop(exc, compiled, lines, url, program, journal_path, as_json, verb
 
 @main.command()
 @click.option("--link", "link_url", required=True, metavar="modbus://HOST:PORT[/UNIT]", help="The drive rack.")
-@click.option("--machine", default="jing2023", show_default=True, help="Machine profile name or YAML path.")
+@click.option("--machine", default=DEFAULT_MACHINE, show_default=True, help="Machine profile name or YAML path.")
 @click.option("--journal", "journal_path", type=click.Path(dir_okay=False), default=None,
               help="Journal of the homing run (default: none).")
 @click.option("--reset-faults", is_flag=True, help="Reset drive faults first (CiA 402 fault reset), logged in the journal.")
@@ -540,7 +542,7 @@ def journal_show(path, as_json):
 @click.option("--speedup", type=click.FloatRange(min=0.001), default=1.0, show_default=True, help="Move K times faster than real time.")
 @click.option("--fault", "faults", multiple=True, metavar="AXIS:N[:CODE]", help="Fault AXIS during its Nth set-point (0: at power-up).")
 @click.option("--position-error", "offsets", multiple=True, metavar="AXIS:N:OFFSET", help="End AXIS's Nth set-point OFFSET off target.")
-@click.option("--machine", default="jing2023", show_default=True, help="Profile whose register map to serve.")
+@click.option("--machine", default=DEFAULT_MACHINE, show_default=True, help="Profile whose register map to serve.")
 @click.option("--strict-reads", is_flag=True, help="Refuse reads of registers that are not readable CiA 402 objects.")
 @click.option("--position", "positions", multiple=True, metavar="AXIS=VALUE", help="Start AXIS at VALUE (mm; kN for P).")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
@@ -615,7 +617,7 @@ def curve() -> None:
 
 @curve.command("new")
 @click.argument("out", type=click.Path(dir_okay=False))
-@click.option("--machine", default="jing2023", show_default=True, help="Machine profile name or YAML path.")
+@click.option("--machine", default=DEFAULT_MACHINE, show_default=True, help="Machine profile name or YAML path.")
 @click.option("--material", "material_name", required=True, help='Library material, e.g. "6063-T5".')
 @click.option("--section", "section_text", required=True, help='Section, e.g. "Z H=40 B=20 T=2".')
 @click.option("--model", type=click.Choice(["default", "powerlaw"]), default="default", show_default=True)
@@ -719,7 +721,7 @@ def forming() -> None:
 def _physical_options(func):
     for option in reversed(
         [
-            click.option("--machine", default="jing2023", show_default=True),
+            click.option("--machine", default=DEFAULT_MACHINE, show_default=True),
             click.option("--material", "material_name", required=True),
             click.option("--section", "section_text", required=True),
             click.option("--json", "as_json", is_flag=True),

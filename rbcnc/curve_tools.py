@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 from rbcnc.forming.curve import Curve, Model, Trial, fit_powerlaw, material_data, prior_material
+from rbcnc.forming.geometry import check_feed
 from rbcnc.forming.materials import FormingError, Material, material
 from rbcnc.forming.prior import Prior
 from rbcnc.forming.sections import Section, parse_section, section
@@ -56,8 +57,7 @@ def new_curve(out: str, machine: str, material_name: str, section_text: str, mod
 def record(path: str, feed: float, radius: float, program: str | None = None, note: str | None = None) -> Model:
     curve = read_curve(path)
     model = model_for(curve)
-    if feed > model.prior.rolls.travel:
-        raise FormingError(f"feed {feed:g} mm is past the side-roll travel (0 … {model.prior.rolls.travel:g} mm)")
+    check_feed(feed, model.prior.rolls)
     updated = record_trial(path, Trial(feed, radius, now_iso(), program, note), curve.key())
     return model_for(updated)
 

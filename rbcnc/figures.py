@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 
 
 class PlotError(ValueError):
@@ -29,15 +28,16 @@ def pyplot():
 
 def save(fig, out: str, dpi: int = 110) -> str:
     """Write ``fig`` to ``out`` whole or not at all (temporary file, then rename)."""
+    import io
+
+    from rbcnc.atomicfile import write_atomic
+
     plt = pyplot()
     ext = image_format(out)
-    handle = tempfile.NamedTemporaryFile(dir=os.path.dirname(os.path.abspath(out)), prefix=".~", suffix="." + ext, delete=False)
-    handle.close()
+    buffer = io.BytesIO()
     try:
-        fig.savefig(handle.name, format=ext, dpi=dpi)
-        os.replace(handle.name, out)
+        fig.savefig(buffer, format=ext, dpi=dpi)
     finally:
         plt.close(fig)
-        if os.path.exists(handle.name):
-            os.unlink(handle.name)
+    write_atomic(out, buffer.getvalue())
     return out

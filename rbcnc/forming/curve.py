@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .geometry import check_feed
 from .materials import FormingError
 from .prior import Prior
 from .solve import root
@@ -231,10 +232,7 @@ class Model:
 
     def radius_for(self, feed: float) -> Prediction:
         """The finished radius a feed gives (None-free: raises when it springs back straight)."""
-        if not feed > 0:
-            raise FormingError(f"a feed must be positive, not {feed:g} mm")
-        if feed > self.prior.rolls.travel:
-            raise FormingError(f"feed {feed:g} mm is past the side-roll travel (0 … {self.prior.rolls.travel:g} mm)")
+        check_feed(feed, self.prior.rolls)
         regime = self.regime
         model = self.curve.model
         n = len(self.trials)

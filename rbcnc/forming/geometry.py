@@ -73,3 +73,13 @@ def contact_distance(d: float, rolls: RollGeometry) -> float:
     """Horizontal distance from the pinch to the side-roll centre at feed ``d``:
     how far an end must reach past the pinch for that roll to push on it."""
     return rolls.x0 - d * math.sin(rolls.alpha)
+
+
+def check_feed(feed: float, rolls: RollGeometry) -> None:
+    """A side-roll feed the machine can give: positive and within the travel."""
+    from .materials import FormingError
+
+    if not feed > 0:
+        raise FormingError(f"a feed must be positive, not {feed:g} mm")
+    if feed > rolls.travel:
+        raise FormingError(f"feed {feed:g} mm is past the side-roll travel (0 … {rolls.travel:g} mm)")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .geometry import RollGeometry, feed_for_loaded_radius, loaded_radius, min_loaded_radius
+from .geometry import RollGeometry, check_feed, feed_for_loaded_radius, loaded_radius, min_loaded_radius
 from .materials import FormingError, Material
 from .sections import Section
 from .springback import bend, elastic_limit_curvature, loaded_for_finished
@@ -53,10 +53,7 @@ class Prior:
         return feed_for_loaded_radius(1 / elastic_limit_curvature(self.section, self.material), self.depth, self.rolls)
 
     def result(self, feed: float) -> PhysicalResult:
-        if not feed > 0:
-            raise FormingError(f"a feed must be positive, not {feed:g} mm")
-        if feed > self.rolls.travel:
-            raise FormingError(f"feed {feed:g} mm is past the side-roll travel (0 … {self.rolls.travel:g} mm)")
+        check_feed(feed, self.rolls)
         loaded = loaded_radius(feed, self.depth, self.rolls)
         state = bend(self.section, self.material, 1 / loaded)
         finished = None if state.springs_back_straight else 1 / state.finished_curvature

@@ -14,8 +14,9 @@ import datetime as _dt
 import math
 import os
 import re
-import tempfile
 from dataclasses import replace
+
+from rbcnc.atomicfile import write_atomic
 
 from .curve import MODELS, Curve, Trial, fit_powerlaw, identity
 from .materials import FormingError
@@ -168,51 +169,6 @@ def read_curve(path: str, max_feed: float | None = None) -> Curve:
     except OSError as exc:
         raise CurveFileError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     return parse_curve(data, path, max_feed)
-
-
-def write_atomic(path: str, text: str) -> None:
-    """Replace ``path`` with ``text``: all of it or, if anything fails, none of it.
-
-    A symlink is written through (the temporary file is made beside its
-    target, which is replaced); the file keeps its mode, and its owner and
-    group where this user may set them."""
-    target = os.path.realpath(path)
-    folder = os.path.dirname(target)
-    try:
-        before = os.stat(target)
-    except FileNotFoundError:
-        before = None
-    handle = tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=folder, prefix=".~", suffix=".tmp", delete=False)
-    try:
-        with handle:
-            handle.write(text)
-            handle.flush()
-            if before is not None:
-                os.fchmod(handle.fileno(), before.st_mode & 0o7777)
-                try:
-                    os.fchown(handle.fileno(), before.st_uid, before.st_gid)
-                except OSError:
-                    pass  # not ours to give away: the mode is kept, the owner becomes this user
-            else:
-                umask = os.umask(0)
-                os.umask(umask)
-                os.fchmod(handle.fileno(), 0o666 & ~umask)
-            os.fsync(handle.fileno())
-        os.replace(handle.name, target)
-    except BaseException:
-        try:
-            os.unlink(handle.name)
-        except OSError:
-            pass
-        raise
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def _lock(path: str):

@@ -35,6 +35,17 @@ class CurveChoice:
         return self.path if self.path else "physical prior (no curve file)"
 
 
+def check_identity(curve: Curve, shown: str, machine: str, material, section, col: int) -> None:
+    """E508 unless ``curve`` was learnt on this machine, material and section."""
+    if curve.key() != identity(machine, material.name, section.to_json()):
+        raise BlockError(
+            "E508",
+            col,
+            f"curve {shown} belongs to {describe(curve)}",
+            f"this program bends {material.name} {section.describe()} on {machine}",
+        )
+
+
 def store_folder(base_dir: str, curves_dir: str | None) -> str:
     return curves_dir or os.environ.get("RBCNC_CURVES") or os.path.join(base_dir, "curves")
 
@@ -43,7 +54,6 @@ def choose(setup, curves_dir: str | None, col: int) -> CurveChoice:
     machine = setup.machine
     section = setup.section
     material = setup.material
-    want = identity(machine.name, material.name, section.to_json())
     path, source = setup.curve_path, "CURVE statement"
     if path is None:
         path, source = find_in_store(store_folder(setup.base_dir, curves_dir), machine.name, material.name, section.to_json()), "store"
@@ -52,13 +62,7 @@ def choose(setup, curves_dir: str | None, col: int) -> CurveChoice:
         return CurveChoice(Model(curve, Prior(machine.rolls, section, material)), None, "prior")
     try:
         curve = read_curve(path, machine.rolls.travel)
-        if curve.key() != want:
-            raise BlockError(
-                "E508",
-                col,
-                f"curve {path} belongs to {describe(curve)}",
-                f"this program bends {material.name} {section.describe()} on {machine.name}",
-            )
+        check_identity(curve, path, machine.name, material, section, col)
         prior = Prior(machine.rolls, section, prior_material(curve, material))
         return CurveChoice(Model(curve, prior), path, source)
     except FormingError as exc:

@@ -18,9 +18,10 @@ if TYPE_CHECKING:  # imported where used: a program without setup statements nev
     from rbcnc.forming.sections import Section
     from rbcnc.machine.profile import MachineProfile
 
+from rbcnc.machine import DEFAULT_MACHINE
+
 from .errors import BlockError
 
-DEFAULT_MACHINE = "jing2023"
 DEFAULT_TOLERANCE = 1.0  # percent
 
 
@@ -101,7 +102,7 @@ def apply(state: SetupState, statement: Setup, value, line: int, scale: float = 
             raise BlockError("E503", positional[0].col, f"{keyword} takes no value here")
 
     if keyword == "MACHINE":
-        name = need_string('"jing2023"')
+        name = need_string(f'"{DEFAULT_MACHINE}"')
         _, positional = _fields(statement, value, ())
         no_positional(positional)
         from .paths import PathRefused, resolve
@@ -172,10 +173,11 @@ def apply(state: SetupState, statement: Setup, value, line: int, scale: float = 
 
 def _check_curve(state: SetupState, full: str, shown: str, col: int) -> None:
     """A CURVE file must read, and belong to this machine, material and section when they are known."""
-    from rbcnc.forming.curve import identity
     from rbcnc.forming.materials import FormingError
-    from rbcnc.forming.store import describe, read_curve
+    from rbcnc.forming.store import read_curve
     from rbcnc.machine.profile import ProfileError
+
+    from .curves import check_identity
 
     try:
         try:
@@ -191,10 +193,4 @@ def _check_curve(state: SetupState, full: str, shown: str, col: int) -> None:
         machine = state.machine.name
     except ProfileError:
         return
-    if curve.key() != identity(machine, state.material.name, state.section.to_json()):
-        raise BlockError(
-            "E508",
-            col,
-            f"curve {shown} belongs to {describe(curve)}",
-            f"this program bends {state.material.name} {state.section.describe()} on {machine}",
-        )
+    check_identity(curve, shown, machine, state.material, state.section, col)

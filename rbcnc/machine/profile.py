@@ -15,6 +15,8 @@ from importlib import resources
 from rbcnc.canon import AXES
 from rbcnc.forming.geometry import RollGeometry
 
+from . import DEFAULT_MACHINE
+
 
 class ProfileError(ValueError):
     """A machine profile that cannot be used; the message says where and why."""
@@ -99,7 +101,7 @@ def resolve(name: str, base_dir: str | None = None) -> str:
     return str(path)
 
 
-def load_profile(name: str = "jing2023", base_dir: str | None = None) -> MachineProfile:
+def load_profile(name: str = DEFAULT_MACHINE, base_dir: str | None = None) -> MachineProfile:
     return _load(resolve(name, base_dir))
 
 
