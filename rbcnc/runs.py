@@ -218,6 +218,7 @@ def plot_part(outcome: RunOutcome, out: str) -> str:
     import numpy as np
 
     from rbcnc import figures
+    from rbcnc.forming.geometry import contour
 
     figures.image_format(out)
     plt = figures.pyplot()
@@ -227,10 +228,7 @@ def plot_part(outcome: RunOutcome, out: str) -> str:
         if segment.target_radius > 0:
             mask = (part.s >= segment.start) & (part.s <= segment.end)
             target_curvature[mask] = 1.0 / segment.target_radius
-    ds = np.diff(part.s)
-    theta = np.concatenate([[0.0], np.cumsum((target_curvature[1:] + target_curvature[:-1]) / 2 * ds)])
-    tx = np.concatenate([[0.0], np.cumsum((np.cos(theta[1:]) + np.cos(theta[:-1])) / 2 * ds)])
-    ty = np.concatenate([[0.0], np.cumsum((np.sin(theta[1:]) + np.sin(theta[:-1])) / 2 * ds)])
+    tx, ty = contour(part.s, target_curvature)
     fig, (ax_shape, ax_curv) = plt.subplots(2, 1, figsize=(10, 8))
     ax_shape.plot(tx, ty, "--", color="grey", label="target contour")
     ax_shape.plot(part.x, part.y, "-", color="C0", label="formed part (simulated)")

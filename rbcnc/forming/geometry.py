@@ -83,3 +83,16 @@ def check_feed(feed: float, rolls: RollGeometry) -> None:
         raise FormingError(f"a feed must be positive, not {feed:g} mm")
     if feed > rolls.travel:
         raise FormingError(f"feed {feed:g} mm is past the side-roll travel (0 … {rolls.travel:g} mm)")
+
+
+def contour(s, curvature):
+    """The plane curve (x, y) of a line with ``curvature`` (1/mm) at arc lengths ``s``
+    (numpy arrays), from the origin along +x: trapezoidal integration of the
+    angle, then of its cosine and sine."""
+    import numpy as np
+
+    ds = np.diff(s)
+    theta = np.concatenate([[0.0], np.cumsum((curvature[1:] + curvature[:-1]) / 2 * ds)])
+    x = np.concatenate([[0.0], np.cumsum((np.cos(theta[1:]) + np.cos(theta[:-1])) / 2 * ds)])
+    y = np.concatenate([[0.0], np.cumsum((np.sin(theta[1:]) + np.sin(theta[:-1])) / 2 * ds)])
+    return x, y

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 from rbcnc import canon
 from rbcnc.canon import Op
-from rbcnc.lang.ast import Block, Hole
+from rbcnc.lang.ast import Block
 
 from .errors import BlockError
 
@@ -54,7 +54,7 @@ def sequence_number(block: Block) -> int | None:
     seq = block.template.seq
     if seq is None:
         return None
-    return int(block.numbers[seq.index] if isinstance(seq, Hole) else seq.value)
+    return int(block.literal(seq))
 
 
 class Draft:

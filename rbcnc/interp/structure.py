@@ -39,8 +39,10 @@ def label_of(block: Block, word: OWord) -> str | None:
     label = word.label
     if isinstance(label, str):
         return f"<{label}>" if label else None
-    value = block.numbers[label.index] if isinstance(label, Hole) else label.value
-    if not isinstance(label, (Hole, Const)) or value != int(value):
+    if not isinstance(label, (Hole, Const)):
+        return None
+    value = block.literal(label)
+    if value != int(value):
         return None
     return str(int(value))
 

@@ -172,6 +172,11 @@ class Block:
 
         return shape_of(self.source).offsets if self.numbers else ()
 
+    def literal(self, node) -> float:
+        """The value of a number in this block: a hole (this line's number) or a constant.
+        The interpreter's hot paths inline this; everything else calls it."""
+        return self.numbers[node.index] if node.__class__ is Hole else node.value
+
     def column(self, shape_col: int) -> int:
         """The source column of a template column."""
         col = shape_col

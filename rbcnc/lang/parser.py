@@ -445,7 +445,7 @@ class Parser:
     def _sequence(block: Block, seen: dict[float, int], add) -> None:
         template = block.template
         seq = template.seq
-        value = block.numbers[seq.index] if isinstance(seq, Hole) else seq.value
+        value = block.literal(seq)
         if value != int(value):
             add(Diagnostic("E414", block.line, block.column(template.seq_col), "N needs a whole number"))
             return
@@ -469,7 +469,7 @@ class Parser:
                 continue
             if isinstance(body, OWord) and body.keyword is None and not isinstance(body.label, str):
                 label = body.label
-                value = block.numbers[label.index] if isinstance(label, Hole) else label.value
+                value = block.literal(label)
                 program.name = f"O{int(value)}" if value == int(value) else None
                 block.template = Template(None)
             return

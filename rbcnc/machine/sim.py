@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 from rbcnc import canon
 from rbcnc.canon import Op
-from rbcnc.forming.geometry import contact_distance, contact_radius, loaded_radius
+from rbcnc.forming.geometry import contact_distance, contact_radius, contour, loaded_radius
 from rbcnc.forming.materials import Material
 from rbcnc.forming.sections import Section
 from rbcnc.forming.springback import bend, elastic_limit_curvature
@@ -223,8 +223,5 @@ class _Forming:
             finished = np.array([bend(section, material, k).finished_curvature for k in grid])
             springback = np.interp(self.kappa, grid, finished, left=0.0)
         springback[self.kappa <= elastic] = 0.0
-        ds = np.diff(self.s)
-        theta = np.concatenate([[0.0], np.cumsum((springback[1:] + springback[:-1]) / 2 * ds)])
-        x = np.concatenate([[0.0], np.cumsum((np.cos(theta[1:]) + np.cos(theta[:-1])) / 2 * ds)])
-        y = np.concatenate([[0.0], np.cumsum((np.sin(theta[1:]) + np.sin(theta[:-1])) / 2 * ds)])
+        x, y = contour(self.s, springback)
         return FormedPart(self.s, self.kappa.copy(), springback, x, y)
