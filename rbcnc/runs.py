@@ -13,8 +13,6 @@ from rbcnc.interp.compile import Compiled, compile_file
 from rbcnc.interp.interpreter import Options
 from rbcnc.machine.sim import SimResult, SimulatedMachine, Workpiece
 
-STRAIGHT_SAGITTA = 1.0  # mm: an R0 segment is straight when it bows less than this
-
 
 @dataclass(slots=True)
 class SegmentResult:
@@ -107,16 +105,18 @@ def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | No
     part = outcome.sim.part
     if part is not None and outcome.sim.problem is None:
         for segment in compiled.segments:
-            outcome.segments.append(judge(segment, part, outcome.tolerance))
+            outcome.segments.append(judge(segment, part, outcome.tolerance, compiled.setup.machine.straight_sagitta))
     return outcome
 
 
-def judge(segment, part, tolerance: float) -> SegmentResult:
+def judge(segment, part, tolerance: float, straight_sagitta: float = 1.0) -> SegmentResult:
+    """A segment against its target; an R0 one is straight when it bows less than the
+    profile's ``verify.straight_sagitta`` (mm)."""
     measured = part.radius_between(segment.start, segment.end)
     if segment.target_radius == 0:
         sagitta = part.bow(segment.start, segment.end)
         return SegmentResult(segment.line, segment.kind, 0.0, None if math.isinf(measured) else measured, None,
-                             sagitta <= STRAIGHT_SAGITTA, segment.start, segment.end, segment.feed)
+                             sagitta <= straight_sagitta, segment.start, segment.end, segment.feed)
     if math.isinf(measured):
         return SegmentResult(segment.line, segment.kind, segment.target_radius, None, None, False, segment.start,
                              segment.end, segment.feed)

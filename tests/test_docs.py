@@ -57,3 +57,22 @@ def test_no_file_of_the_project_points_outside_it():
     offenders = [str(p.relative_to(ROOT)) for p in tracked if p.suffix in (".md", ".py", ".toml", ".yaml", ".lark", ".rbp")
                  and "../shared" in p.read_text(encoding="utf-8", errors="replace")]
     assert offenders == [str(pathlib.Path(__file__).relative_to(ROOT))]
+
+
+def test_every_profile_field_is_documented():
+    from rbcnc.machine.profile import _KEYS, LinkTiming
+
+    text = (ROOT / "docs" / "machine-profile.md").read_text(encoding="utf-8")
+    documented = set(re.findall(r"^\| `([\w.-]+)`", text, re.M))
+    wanted = set()
+    for where, keys in _KEYS.items():
+        if where in ("axes", "link.bases", "link.window", "link.scale") or where.startswith("link.offsets"):
+            continue
+        for key in keys:
+            full = f"{where}.{key}" if where else key
+            if full not in ("rolls", "axes", "clamp", "bending", "link", "verify", "link.timing", "link.bases",
+                            "link.offsets", "link.window", "link.scale"):
+                wanted.add(full)
+    wanted |= {"link.bases", "link.offsets", "link.window", "link.scale"}
+    wanted |= {f"link.timing.{name}" for name in LinkTiming.__dataclass_fields__}
+    assert wanted - documented == set()

@@ -41,6 +41,23 @@ class LinkMap:
     scale: dict
     windows: dict  # axis -> accepted position error, axis units
     block_size: int = 32  # holding registers per axis block
+    timing: LinkTiming = None  # type: ignore[assignment]  # set by _link; the defaults below when absent
+
+    def __post_init__(self) -> None:
+        if self.timing is None:
+            object.__setattr__(self, "timing", LinkTiming())
+
+
+@dataclass(frozen=True, slots=True)
+class LinkTiming:
+    """The link's timings (profile ``link.timing``, seconds)."""
+
+    poll: float = 0.0005  # between status reads while waiting
+    step_timeout: float = 2.0  # for each state change and each set-point acknowledge
+    deadline_factor: float = 2.0  # a move must reach its target within this × its planned duration …
+    deadline_slack: float = 1.0  # … plus this
+    master_gap: float = 0.05  # between the two start reads that look for another master
+    stop_timeout: float = 0.1  # per request on the stop path
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,6 +77,7 @@ class MachineProfile:
     max_passes: int = 20  # bending.max_passes: the most passes a G72 may ask for
     prebend_overlap: float = 20.0  # bending.prebend_overlap, mm a pre-bend drives past the side roll's reach
     max_cycle_time: float = 3600.0  # s: a program estimated to run longer gets W505
+    straight_sagitta: float = 1.0  # verify.straight_sagitta, mm: an R0 segment is straight when it bows less
 
     def limits(self, axis: str) -> AxisLimits:
         return self.axes[axis]
@@ -164,12 +182,14 @@ def _kind(value) -> str:
 
 _KEYS = {
     "": ("rbcnc-machine", "name", "description", "rolls", "position_accuracy", "axes", "clamp", "bending", "link",
-         "max_dwell", "max_cycle_time"),
+         "max_dwell", "max_cycle_time", "verify"),
+    "verify": ("straight_sagitta",),
     "rolls": ("upper_diameter", "lower_diameter", "side_diameter", "side_inclination_deg", "side_x0"),
     "axes": AXES,
     "clamp": ("default_force", "feeding_minimum", "open_position"),
     "bending": ("default_feed", "min_margin", "max_passes", "prebend_overlap"),
-    "link": ("unit", "word_order", "block_size", "bases", "offsets", "window", "scale"),
+    "link": ("unit", "word_order", "block_size", "bases", "offsets", "window", "scale", "timing"),
+    "link.timing": ("poll", "step_timeout", "deadline_factor", "deadline_slack", "master_gap", "stop_timeout"),
     "link.bases": AXES,
     "link.offsets": _LINK_OFFSETS,
     "link.window": AXES,
@@ -303,7 +323,16 @@ def build_profile(doc, path: str) -> MachineProfile:
         max_passes=int(read.optional(bending, "max_passes", "bending", 20, low=1, high=1000, whole=True)),
         prebend_overlap=read.optional(bending, "prebend_overlap", "bending", 20.0, low=0, high=1000),
         max_cycle_time=read.optional(doc, "max_cycle_time", "", 3600.0, positive=True),
+        straight_sagitta=read.optional(_optional_table(read, doc, "verify"), "straight_sagitta", "verify", 1.0,
+                                       positive=True),
     )
+
+
+def _optional_table(read: _Reader, doc: dict, where: str) -> dict:
+    table = doc.get(where, {})
+    if not isinstance(table, dict):
+        read.fail(where, "must be a mapping")
+    return table
 
 
 def _link(read: _Reader, doc: dict) -> LinkMap:
@@ -322,4 +351,10 @@ def _link(read: _Reader, doc: dict) -> LinkMap:
         read.fail("link.window", "must be a mapping of axis to window")
     windows = {a: read.number(windows_doc, a, "link.window", positive=True) for a in AXES if a in windows_doc}
     block_size = int(read.number(doc, "block_size", "link", low=1, high=65535)) if "block_size" in doc else 32
-    return LinkMap(int(unit), order == "high_first", bases, offsets, scale, windows, block_size)
+    timing_doc = doc.get("timing", {})
+    if not isinstance(timing_doc, dict):
+        read.fail("link.timing", "must be a mapping of name to seconds")
+    defaults = LinkTiming()
+    timing = LinkTiming(**{name: read.optional(timing_doc, name, "link.timing", getattr(defaults, name), positive=True,
+                                               high=60.0) for name in LinkTiming.__dataclass_fields__})
+    return LinkMap(int(unit), order == "high_first", bases, offsets, scale, windows, block_size, timing)

@@ -43,12 +43,6 @@ from .registers import RegisterMap
 
 __all__ = ["DriveLink", "Endpoint", "LinkError", "RefusedRequest", "StartPlan", "StartRefused", "parse_url"]
 
-POLL_S = 0.0005
-STEP_TIMEOUT_S = 2.0  # for each state change and each acknowledge
-DEADLINE_FACTOR = 2.0  # target reached within this x the planned duration …
-DEADLINE_SLACK_S = 1.0  # … plus this
-MASTER_GAP_S = 0.05  # between the two reads that look for another master at the start
-STOP_TIMEOUT_S = 0.1  # per request on the stop path
 SIGNALS = {signal.SIGINT: "interrupted (Ctrl-C, SIGINT)", signal.SIGTERM: "terminated (SIGTERM)"}
 if hasattr(signal, "SIGHUP"):
     SIGNALS[signal.SIGHUP] = "the terminal hung up (SIGHUP)"
@@ -98,6 +92,7 @@ class DriveLink:
     def __init__(self, profile: MachineProfile, endpoint: Endpoint, interactive: bool = False, confirm=None,
                  say=None, handle_signals: bool = True) -> None:
         self.profile = profile
+        self.timing = profile.link.timing
         self.map = RegisterMap.of(profile, endpoint.unit)
         self.bus = Bus(endpoint, self.map)
         self.journal: Journal | None = None
@@ -189,7 +184,7 @@ class DriveLink:
                 return status
             if time.monotonic() > deadline:
                 raise LinkError(f"{what}: not within {timeout:.2f} s", axis)
-            time.sleep(POLL_S)
+            time.sleep(self.timing.poll)
 
     def _write_cw(self, axis: str, word: int) -> None:
         self.wrote = True
@@ -201,7 +196,7 @@ class DriveLink:
         """Read the drives twice; refuse (nothing written) on another master,
         motion or a start state away from the plan's.  The faulted axes to reset."""
         first = self.status()
-        time.sleep(MASTER_GAP_S)
+        time.sleep(self.timing.master_gap)
         second = self.status()
         problems, faulted = [], []
         refused_for = set()  # "fault", "position", "master": what the next step is about
@@ -212,13 +207,13 @@ class DriveLink:
             enabled = b.statusword & cia402.STATE_MASK == cia402.OPERATION_ENABLED
             if enabled and (a.controlword != b.controlword or a.target != b.target):
                 problems.append(f"{axis}: its controlword or target changed between two reads "
-                                f"{MASTER_GAP_S * 1000:.0f} ms apart: another master is driving it")
+                                f"{self.timing.master_gap * 1000:.0f} ms apart: another master is driving it")
                 refused_for.add("master")
             elif enabled and ((b.controlword or 0) & 0x0010 or b.statusword & cia402.SET_POINT_ACK):
                 problems.append(f"{axis}: a set-point is pending: another master is driving it")
                 refused_for.add("master")
             if abs(a.actual - b.actual) > 1.5 / self.map.scale[axis]:
-                problems.append(f"{axis}: moving ({a.actual:.3f} -> {b.actual:.3f} {unit} in {MASTER_GAP_S * 1000:.0f} ms)")
+                problems.append(f"{axis}: moving ({a.actual:.3f} -> {b.actual:.3f} {unit} in {self.timing.master_gap * 1000:.0f} ms)")
                 refused_for.add("master")
             if cia402.is_fault(b.statusword):
                 if plan.reset_faults:
@@ -275,7 +270,7 @@ class DriveLink:
                                    error=cia402.describe_error(self.start_status[axis].error_code))
         if faulted:
             self._wait("resetting the faults", lambda s: not any(cia402.is_fault(s[a].statusword) for a in faulted),
-                       STEP_TIMEOUT_S, faulted[0], watch=False)
+                       self.timing.step_timeout, faulted[0], watch=False)
 
     def enable(self) -> dict[str, AxisStatus]:
         """Mode profile position, then shutdown → switch on → enable operation on every drive."""
@@ -296,7 +291,7 @@ class DriveLink:
                 f"bringing the drives to {cia402.state_name(state)}",
                 lambda s, state=state: all(
                     s[a].statusword & cia402.STATE_MASK in (state, cia402.OPERATION_ENABLED) for a in AXES),
-                STEP_TIMEOUT_S,
+                self.timing.step_timeout,
             )
         for axis in AXES:
             if status[axis].statusword & cia402.STATE_MASK != cia402.OPERATION_ENABLED:
@@ -311,10 +306,10 @@ class DriveLink:
         reached: list[str] = []
         fresh = False
         if not self.bus.alive or self.bus.busy:
-            fresh = self.bus.reconnect(STOP_TIMEOUT_S)
+            fresh = self.bus.reconnect(self.timing.stop_timeout)
             if not fresh:
                 return reached
-        self.bus.set_timeout(STOP_TIMEOUT_S)
+        self.bus.set_timeout(self.timing.stop_timeout)
         for axis in AXES:
             for attempt in (1, 2):
                 try:
@@ -324,7 +319,7 @@ class DriveLink:
                 except RefusedRequest:
                     break  # the rack answered: this drive refused, go on with the others
                 except LinkError:
-                    if attempt == 2 or fresh or not self.bus.reconnect(STOP_TIMEOUT_S):
+                    if attempt == 2 or fresh or not self.bus.reconnect(self.timing.stop_timeout):
                         return reached  # the connection is gone: the others cannot be reached either
                     fresh = True
         return reached
@@ -408,11 +403,11 @@ class DriveLink:
             self._write_cw(axis, cia402.NEW_SET_POINT)
             self.set_points_sent += 1
         self._wait("waiting for the set-point acknowledge",
-                   lambda s: all(s[a].statusword & cia402.SET_POINT_ACK for a in moves), STEP_TIMEOUT_S)
+                   lambda s: all(s[a].statusword & cia402.SET_POINT_ACK for a in moves), self.timing.step_timeout)
         for axis in moves:
             self._write_cw(axis, cia402.ENABLE_OPERATION)
         started = time.monotonic()
-        deadline = seconds * DEADLINE_FACTOR + DEADLINE_SLACK_S
+        deadline = seconds * self.timing.deadline_factor + self.timing.deadline_slack
         status = self._wait(
             f"target not reached within {deadline:.1f} s (planned {seconds:.2f} s)",
             lambda s: all(s[a].statusword & cia402.TARGET_REACHED and not s[a].statusword & cia402.SET_POINT_ACK

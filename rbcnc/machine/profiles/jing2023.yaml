@@ -39,6 +39,9 @@ bending:
 max_dwell: 600.0               # s: the longest G4 a program may ask for (rbcnc choice)
 max_cycle_time: 3600.0         # s: a program estimated to run longer is warned of (W505) (rbcnc choice)
 
+verify:
+  straight_sagitta: 1.0        # mm: verify counts an R0 segment straight when it bows less (rbcnc choice)
+
 # Drive link register map (the default map of docs/drive-link.md).
 link:
   unit: 1
@@ -67,3 +70,10 @@ link:
     X2: 1000
     U: 1000
     P: 1000
+  timing:                      # seconds (rbcnc choices)
+    poll: 0.0005               #   between status reads while waiting
+    step_timeout: 2.0          #   for each CiA 402 state change and set-point acknowledge
+    deadline_factor: 2.0       #   a move must reach its target within this x its planned time ...
+    deadline_slack: 1.0        #   ... plus this
+    master_gap: 0.05           #   between the two start reads that look for another master
+    stop_timeout: 0.1          #   per request on the stop path
