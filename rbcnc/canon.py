@@ -10,7 +10,7 @@ LinuxCNC's ``rs274 -g``; golden tests live on it.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 AXES = ("Z", "X1", "X2", "U", "P")
 
@@ -42,7 +42,7 @@ class Op(NamedTuple):
     seq: int | None = None  # the block's N number
     origin: str | None = None  # what made it: "G0", "G70", "G72 pass 2/3", …
     # where in the source: the block (for the column, mapped only when asked)
-    block: object = None
+    block: Any = None
     block_col: int = 1
 
     @property
@@ -56,7 +56,7 @@ class Op(NamedTuple):
                 return value
         return None
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         """The JSON form of an operation (docs/canon.md lists every key)."""
         return {
             "kind": self.kind,

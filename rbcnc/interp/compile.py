@@ -11,13 +11,19 @@ import os
 import re
 import traceback
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from rbcnc.canon import Op
 from rbcnc.lang.diagnostics import Diagnostic
 from rbcnc.lang.parser import Program, parse_program
 
-from .interpreter import Options, interpret
+from .curves import CurveChoice
+from .draft import Explanation, Segment
+from .interpreter import Interpreter, Options, interpret
 from .setup import SetupState
+
+if TYPE_CHECKING:
+    from rbcnc.machine.profile import MachineProfile
 
 MAX_SAFETY = 200  # safety diagnostics per file (the first problem of a line is the one that matters)
 
@@ -29,9 +35,9 @@ class Compiled:
     diagnostics: list[Diagnostic] = field(default_factory=list)
     program: Program | None = None
     setup: SetupState | None = None
-    explanations: dict = field(default_factory=dict)  # op index -> cycles.Explanation
-    segments: list = field(default_factory=list)  # cycles.Segment
-    curve: object = None  # curves.CurveChoice, when a cycle needed one
+    explanations: dict[int, Explanation] = field(default_factory=dict)  # op index -> its explanation
+    segments: list[Segment] = field(default_factory=list)
+    curve: CurveChoice | None = None  # when a cycle needed one
 
     @property
     def errors(self) -> int:
@@ -115,12 +121,12 @@ def _would_give(program: Program) -> dict[str, int]:
     return found
 
 
-def _needs_machine(interp) -> bool:
+def _needs_machine(interp: Interpreter) -> bool:
     """Limits need the machine profile: load it only for programs that move."""
     return bool(interp.ops) and any(op.axes for op in interp.ops)
 
 
-def _safety(interp) -> list[Diagnostic]:
+def _safety(interp: Interpreter) -> list[Diagnostic]:
     """The machine's limits and interlocks over the whole canon (machine/safety.py)."""
     from rbcnc.machine.profile import ProfileError
     from rbcnc.machine.safety import check_ops
@@ -143,7 +149,7 @@ def _safety(interp) -> list[Diagnostic]:
     return found
 
 
-def _cycle_time(interp, profile) -> list[Diagnostic]:
+def _cycle_time(interp: Interpreter, profile: MachineProfile) -> list[Diagnostic]:
     """W505 when the estimated cycle time passes the profile's max_cycle_time."""
     from rbcnc.machine.motion import cycle_time
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from rbcnc.forming.curve import Curve, Model, identity, prior_material
 from rbcnc.forming.materials import FormingError
@@ -16,6 +17,12 @@ from rbcnc.forming.prior import Prior
 from rbcnc.forming.store import describe, find_in_store, read_curve
 
 from .errors import BlockError
+
+if TYPE_CHECKING:
+    from rbcnc.forming.materials import Material
+    from rbcnc.forming.sections import Section
+
+    from .setup import SetupState
 
 
 @dataclass(slots=True)
@@ -35,7 +42,7 @@ class CurveChoice:
         return self.path if self.path else "physical prior (no curve file)"
 
 
-def check_identity(curve: Curve, shown: str, machine: str, material, section, col: int) -> None:
+def check_identity(curve: Curve, shown: str, machine: str, material: Material, section: Section, col: int) -> None:
     """E508 unless ``curve`` was learnt on this machine, material and section."""
     if curve.key() != identity(machine, material.name, section.to_json()):
         raise BlockError(
@@ -50,10 +57,9 @@ def store_folder(base_dir: str, curves_dir: str | None) -> str:
     return curves_dir or os.environ.get("RBCNC_CURVES") or os.path.join(base_dir, "curves")
 
 
-def choose(setup, curves_dir: str | None, col: int) -> CurveChoice:
+def choose(setup: SetupState, curves_dir: str | None, col: int) -> CurveChoice:
     machine = setup.machine
-    section = setup.section
-    material = setup.material
+    material, section, _ = setup.piece()
     path, source = setup.curve_path, "CURVE statement"
     if path is None:
         path, source = find_in_store(store_folder(setup.base_dir, curves_dir), machine.name, material.name, section.to_json()), "store"

@@ -22,43 +22,14 @@ that fails any check leaves nothing behind.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from rbcnc import canon
 from rbcnc.forming.materials import FormingError
 
-from .draft import Draft, Span
+from .draft import Draft, Explanation, Segment, Span, WordMap
 from .errors import BlockError
 
 
-@dataclass(frozen=True, slots=True)
-class Segment:
-    """A bent stretch of the part, as the program meant it (verify judges it)."""
-
-    line: int
-    column: int
-    kind: str  # "G72", "G71 E1", "G71 E2"
-    target_radius: float  # 0: straight
-    start: float  # material coordinate from the leading end, mm
-    end: float
-    feed: float | None  # side-roll feed of the final pass
-    passes: int
-
-
-@dataclass(frozen=True, slots=True)
-class Explanation:
-    radius: float
-    feed: float
-    curve: str
-    regime: str
-    fit: str
-    what: str
-
-    def to_json(self) -> dict:
-        return {"radius": self.radius, "feed": self.feed, "curve": self.curve, "regime": self.regime, "fit": self.fit, "what": self.what}
-
-
-def _positive(words: dict, letter: str, code: int, what: str, scale: float = 1.0) -> float | None:
+def _positive(words: WordMap, letter: str, code: int, what: str, scale: float = 1.0) -> float | None:
     if letter not in words:
         return None
     value, col = words[letter]
@@ -67,7 +38,7 @@ def _positive(words: dict, letter: str, code: int, what: str, scale: float = 1.0
     return value * scale
 
 
-def plan_cycle(draft: Draft, code: int, col: int, words: dict) -> None:
+def plan_cycle(draft: Draft, code: int, col: int, words: WordMap) -> None:
     """Check a cycle block's words and setup, then plan its moves into ``draft``."""
     setup = draft.setup
     missing = setup.missing_for_cycles()
@@ -93,7 +64,7 @@ def plan_cycle(draft: Draft, code: int, col: int, words: dict) -> None:
             raise BlockError("E412", ecol, f"G71 E{end:g}: the end is E1 (leading) or E2 (trailing)")
         if "R" not in words:
             raise BlockError("E411", col, "G71 needs R, the finished radius of the end")
-        radius = _positive(words, "R", code, "the radius", scale)
+        radius = _positive(words, "R", code, "the radius", scale) or 0.0  # R is there: checked above
         margin = _positive(words, "Q", code, "the straight edge", scale)
         minimum = draft.machine.min_margin
         if margin is not None and margin < minimum:
@@ -159,7 +130,7 @@ def _centre(draft: Draft, col: int, force: float | None) -> None:
     force = draft.machine.default_clamp_force if force is None else force
     _rolls_down(draft, col, "G70: side rolls down")
     draft.emit(canon.CLAMP, col, axes=canon.ordered({"U": 0.0, "P": force}), origin="G70: clamp")
-    draft.move(col, canon.RAPID, {"Z": draft.setup.stock_length / 2}, origin="G70: centre at the pinch")
+    draft.move(col, canon.RAPID, {"Z": draft.stock / 2}, origin="G70: centre at the pinch")
 
 
 def prebend_span(draft: Draft) -> float:
@@ -168,7 +139,7 @@ def prebend_span(draft: Draft) -> float:
 
 
 def _prebend(draft: Draft, col: int, end: int, radius: float, rcol: int, margin: float) -> None:
-    length = draft.setup.stock_length
+    length = draft.stock
     span = prebend_span(draft)
     if margin + span > length:
         raise BlockError("E512", col, f"G71 E{end}: the stock ({length:g} mm) is shorter than the pre-bend needs ({margin + span:g} mm)")
@@ -193,7 +164,7 @@ def _prebend(draft: Draft, col: int, end: int, radius: float, rcol: int, margin:
 def _meet_open_span(draft: Draft, col: int, low: float, margin: float) -> None:
     """A G72 that rolled to its default end assumed where this G71 E2 starts: say so when it did not."""
     span = draft.open_span
-    draft.span = None  # this pre-bend closes it
+    draft.set_span(None)  # this pre-bend closes it
     if span is None or abs(span.finish - low) <= 0.5:
         return
     assumed = "no G71 E2" if span.assumed_margin is None else f"a straight edge of {span.assumed_margin:g} mm"
@@ -209,7 +180,7 @@ def _meet_open_span(draft: Draft, col: int, low: float, margin: float) -> None:
 
 def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length: float | None) -> None:
     machine = draft.machine
-    stock = draft.setup.stock_length
+    stock = draft.stock
     start = draft.at("Z")
     default_span = length is None
     assumed = None
@@ -228,7 +199,7 @@ def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length:
     rate = draft.feed_rate()
     what = f"G72 R{radius:g}"
     block = draft.block
-    draft.span = Span(block.line, finish, assumed) if default_span else None
+    draft.set_span(Span(block.line, finish, assumed) if default_span else None)
     _rolls_down(draft, col, f"{what}: side rolls down")
     if radius == 0:
         draft.move(col, canon.FEED, {"Z": finish}, feed=rate, origin="G72 R0: straight")

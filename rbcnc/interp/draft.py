@@ -22,6 +22,7 @@ from rbcnc import canon
 from rbcnc.canon import Op
 from rbcnc.lang.ast import Block
 
+from .codes import Code
 from .errors import BlockError
 
 if TYPE_CHECKING:
@@ -39,6 +40,36 @@ class Modal:
     incremental: bool = False  # G91
     motion: int | None = None  # 0 or 1
     feed: float | None = None  # mm/min
+
+
+@dataclass(frozen=True, slots=True)
+class Segment:
+    """A bent stretch of the part, as the program meant it (verify judges it)."""
+
+    line: int
+    column: int
+    kind: str  # "G72", "G71 E1", "G71 E2"
+    target_radius: float  # 0: straight
+    start: float  # material coordinate from the leading end, mm
+    end: float
+    feed: float | None  # side-roll feed of the final pass
+    passes: int
+
+
+@dataclass(frozen=True, slots=True)
+class Explanation:
+    radius: float
+    feed: float
+    curve: str
+    regime: str
+    fit: str
+    what: str
+
+    def to_json(self) -> dict[str, Any]:
+        return {"radius": self.radius, "feed": self.feed, "curve": self.curve, "regime": self.regime, "fit": self.fit, "what": self.what}
+
+
+WordMap = dict[str, tuple[float, int]]  # a block's words: letter -> (value, template column)
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,7 +91,7 @@ def sequence_number(block: Block) -> int | None:
 class Draft:
     __slots__ = (
         "block", "setup", "modal", "position", "ops", "explanations", "segments", "earlier_segments",
-        "warnings", "moved", "curve", "end", "span", "open_span", "codes", "words", "_seq", "_choose", "_lookahead",
+        "warnings", "moved", "curve", "end", "span", "span_set", "open_span", "codes", "words", "_seq", "_choose", "_lookahead",
     )
 
     def __init__(
@@ -69,7 +100,7 @@ class Draft:
         setup: SetupState,
         modal: Modal,
         position: dict[str, float],
-        earlier_segments: list,
+        earlier_segments: list[Segment],
         curve: CurveChoice | None,
         choose: Callable[[int], CurveChoice],
         lookahead: Callable[[], tuple[float | None, int | None]],
@@ -80,17 +111,18 @@ class Draft:
         self.modal = modal  # this block's own copy
         self.position = dict(position)
         self.ops: list[Op] = []
-        self.explanations: dict[int, Any] = {}  # index in self.ops -> cycles.Explanation
-        self.segments: list = []
+        self.explanations: dict[int, Explanation] = {}  # index in self.ops -> its explanation
+        self.segments: list[Segment] = []
         self.earlier_segments = earlier_segments  # the committed ones (read only)
         self.warnings: list[BlockError] = []
         self.moved = False
         self.curve = curve
         self.end = False  # M2/M30: the run ends after this block
-        self.span: Span | None | bool = False  # False: leave the open span as it is
+        self.span: Span | None = None  # the open span this block leaves (when span_set)
+        self.span_set = False
         self.open_span = open_span
-        self.codes: tuple = ()  # the block's codes (set by the planner)
-        self.words: dict = {}  # the block's words
+        self.codes: tuple[Code, ...] = ()  # the block's codes (set by the planner)
+        self.words: WordMap = {}  # the block's words
         self._seq = sequence_number(block)
         self._choose = choose
         self._lookahead = lookahead
@@ -107,6 +139,11 @@ class Draft:
             found = self.position[axis] = self.machine.open_position
         return found
 
+    @property
+    def stock(self) -> float:
+        """The stock length (the cycles check that STOCK was given before they ask)."""
+        return self.setup.piece()[2]
+
     def feed_rate(self) -> float:
         """A cycle's feed: the one in force, else the machine's default bending feed."""
         return self.modal.feed if self.modal.feed is not None else self.machine.default_bending_feed
@@ -117,10 +154,10 @@ class Draft:
         if self.curve is None:
             self.curve = self._choose(col)
             if self.curve.path is None:
-                setup = self.setup
+                material, section, _ = self.setup.piece()
                 self.warn(BlockError(
                     "W502", col,
-                    f"no R–d curve for {setup.material.name} {setup.section.describe()} on {self.machine.name}: "
+                    f"no R–d curve for {material.name} {section.describe()} on {self.machine.name}: "
                     "compiled with the physical prior",
                     "start one with `rbcnc curve new` and record bends (run --learn) to make the radii exact",
                 ))
@@ -131,7 +168,7 @@ class Draft:
         return self._lookahead()
 
     # ------------------------------------------------------------------ what the planners do
-    def emit(self, kind: str, col: int, explain=None, **fields) -> None:
+    def emit(self, kind: str, col: int, explain: Explanation | None = None, **fields: Any) -> None:
         op = Op(kind, self.block.line, seq=self._seq, block=self.block, block_col=col, **fields)
         self.ops.append(op)
         for axis, value in op.axes:
@@ -139,7 +176,8 @@ class Draft:
         if explain is not None:
             self.explanations[len(self.ops) - 1] = explain
 
-    def move(self, col: int, kind: str, targets: dict, feed=None, origin=None, explain=None) -> None:
+    def move(self, col: int, kind: str, targets: dict[str, float], feed: float | None = None, origin: str | None = None,
+             explain: Explanation | None = None) -> None:
         """Move the axes that are not already there (a rapid with nothing to do is left out)."""
         position = self.position
         changed = {axis: value for axis, value in targets.items() if position.get(axis) != value}
@@ -148,10 +186,14 @@ class Draft:
         self.emit(col=col, kind=kind, axes=canon.ordered(changed or targets), feed=feed, origin=origin,
                   explain=explain)
 
+    def set_span(self, span: Span | None) -> None:
+        """The G72 default span this block leaves open (None: it closes the open one)."""
+        self.span, self.span_set = span, True
+
     def warn(self, error: BlockError) -> None:
         self.warnings.append(error)
 
-    def add_segment(self, col: int, segment) -> None:
+    def add_segment(self, col: int, segment: Segment) -> None:
         """Keep the segment; warn when it re-bends stock an earlier segment formed."""
         for earlier in (*self.earlier_segments, *self.segments):
             overlap = min(earlier.end, segment.end) - max(earlier.start, segment.start)

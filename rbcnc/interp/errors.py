@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 
 class BlockError(Exception):
     """Raised while a block is evaluated; the block is thrown away whole.
@@ -14,7 +16,7 @@ class BlockError(Exception):
     """
 
     def __init__(
-        self, code: str, col: int, message: str, hint: str | None = None, fatal: bool = False, block=None,
+        self, code: str, col: int, message: str, hint: str | None = None, fatal: bool = False, block: Any = None,
         causes: tuple[str, ...] = (),
     ) -> None:
         super().__init__(message)

@@ -9,10 +9,14 @@ operator or function where it happened.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from rbcnc.lang.ast import Binary, Call, Const, Hole, NamedParam, NumParam, Unary
 
 from .errors import BlockError
+
+if TYPE_CHECKING:
+    from .params import Parameters
 
 EQUAL_WITHIN = 1e-6
 MAX_NUMBERED = 5000
@@ -24,7 +28,7 @@ def _checked(value: float, col: int) -> float:
     raise BlockError("E306", col, "result is too large to represent", "check the expression's magnitude")
 
 
-def _domain(name: str, x: float, col: int, what: str):
+def _domain(name: str, x: float, col: int, what: str) -> NoReturn:
     raise BlockError("E302", col, f"{name}[{x:g}] is undefined: {what}")
 
 
@@ -141,15 +145,15 @@ def numbered_index(value: float, col: int) -> int:
 class Evaluator:
     """Evaluates expression nodes against a parameter store."""
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: Parameters) -> None:
         self.params = params
 
-    def value(self, node, numbers) -> float:
+    def value(self, node: Any, numbers: tuple[float, ...]) -> float:  # node: an Expr
         cls = node.__class__
         if cls is Hole:
-            return numbers[node.index]
+            return numbers[node.index]  # type: ignore[no-any-return]  # (node is Any: the hot path dispatches on class)
         if cls is Const:
-            return node.value
+            return node.value  # type: ignore[no-any-return]
         if cls is Binary:
             return binary(node.op, self.value(node.left, numbers), self.value(node.right, numbers), node.col)
         if cls is NumParam:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any, cast
 
 from rbcnc import canon
 from rbcnc.canon import Op
@@ -25,13 +26,17 @@ from rbcnc.lang.suggest import did_you_mean
 
 from . import setup as setup_statements
 from .codes import AXIS_WORDS, G_CODES, INCH, LENGTH_AXES, M_CODES, TABLE, Code, owners
+from .curves import CurveChoice
 from .cycles import plan_cycle
-from .draft import Draft, Modal, Span, sequence_number
+from .draft import Draft, Explanation, Modal, Segment, Span, WordMap, sequence_number
 from .errors import BlockError
 from .expressions import Evaluator, numbered_index
 from .params import Parameters
-from .structure import analyse, show
+from .structure import Link, analyse, show
 from .words import WordsPrep, prepare
+
+if TYPE_CHECKING:
+    from rbcnc.machine.profile import MachineProfile
 
 MAX_CALL_DEPTH = 64
 MAX_DIAGNOSTICS = 10_000  # kept per run (text output prints the first 200 per file)
@@ -43,7 +48,7 @@ class Options:
     max_iterations: int = 100_000
     curves_dir: str | None = None  # the curve store (else RBCNC_CURVES, else curves/ beside the program)
     max_work: int = 5_000_000  # expression nodes + blocks + operations a run may spend, all told
-    allow_paths: tuple = ()  # more folders a program may name files in (--allow-path)
+    allow_paths: tuple[str, ...] = ()  # more folders a program may name files in (--allow-path)
 
 
 @dataclass(slots=True)
@@ -52,10 +57,10 @@ class Frame:
     return_pc: int
     call_line: int
     call_col: int
-    loops: dict = field(default_factory=dict)  # loop pc -> iterations (or repeats left)
+    loops: dict[int, int] = field(default_factory=dict)  # loop pc -> iterations (or repeats left)
 
 
-def node_count(node) -> int:
+def node_count(node: Any) -> int:
     """Expression nodes in a block's AST (its share of the work budget)."""
     if node is None or isinstance(node, (str, int, float, bool)):
         return 0
@@ -65,6 +70,9 @@ def node_count(node) -> int:
     if fields is None:
         return 0
     return 1 + sum(node_count(getattr(node, name)) for name in fields)
+
+
+_NO_LINK = Link("")
 
 
 class _Stop(Exception):
@@ -77,7 +85,7 @@ class Interpreter:
         self.options = options or Options()
         self.ops: list[Op] = []
         self.diagnostics: list[Diagnostic] = []
-        self._seen: set = set()
+        self._seen: set[tuple[Any, ...]] = set()
         self.params = Parameters()
         self.evaluator = Evaluator(self.params)
         self.modal = Modal()
@@ -92,10 +100,10 @@ class Interpreter:
         self.frames: list[Frame] = []
         self._prep: dict[int, WordsPrep] = {}
         self._budget = 10 * self.options.max_iterations
-        self._main_loops: dict = {}
-        self.curve = None  # the CurveChoice, chosen at the first cycle that needs a radius
-        self.explanations: dict = {}  # op index -> cycles.Explanation
-        self.segments: list = []  # cycles.Segment, in program order
+        self._main_loops: dict[int, int] = {}
+        self.curve: CurveChoice | None = None  # chosen at the first cycle that needs a radius
+        self.explanations: dict[int, Explanation] = {}  # op index -> its explanation
+        self.segments: list[Segment] = []  # in program order
         self.pc = 0
         self.current_block: Block | None = None
 
@@ -108,10 +116,10 @@ class Interpreter:
         message, hint = error.message, error.hint
         if error.causes and all(cause in self.rejected for cause in error.causes):
             # a follow-on of an earlier rejected block: said once, at its first place
-            key = ("follow-on", error.code, error.causes)
-            if key in self._seen:
+            follow_on = ("follow-on", error.code, error.causes)
+            if follow_on in self._seen:
                 return
-            self._seen.add(key)
+            self._seen.add(follow_on)
             because = ", ".join(f"{_cause(cause)} at line {self.rejected[cause]}" for cause in error.causes)
             message = f"{message}: {because} was rejected"
             hint = f"fix line {self.rejected[error.causes[0]]} first; this follows from it"
@@ -174,16 +182,15 @@ class Interpreter:
                         Op(canon.MESSAGE, block.line, message=message.text, block=block, block_col=message.col)
                     )
             body = template.body
-            cls = body.__class__
             try:
-                if cls is Words:
+                if isinstance(body, Words):
                     words_block(block, body)
-                elif cls is OWord:
+                elif isinstance(body, OWord):
                     pc = self._oword(pc, block, body)
                     continue
-                elif cls is Assign:
+                elif isinstance(body, Assign):
                     self._assign(block, body)
-                elif cls is Setup:
+                elif isinstance(body, Setup):
                     self._setup(block, body)
             except BlockError as error:
                 for cause in self._would_give(block):
@@ -192,13 +199,13 @@ class Interpreter:
             pc += 1
 
     # ------------------------------------------------------------------ blocks
-    def _value(self, node, block: Block) -> float:
+    def _value(self, node: Any, block: Block) -> float:
         return self.evaluator.value(node, block.numbers)
 
     def _assign(self, block: Block, body: Assign) -> None:
         value = self.evaluator.value(body.value, block.numbers)
         target = body.target
-        if target.__class__ is NamedParam:
+        if isinstance(target, NamedParam):
             self.params.write_named(target.name, value, target.col)
         else:
             index = numbered_index(self.evaluator.value(target.index, block.numbers), target.col)
@@ -260,7 +267,7 @@ class Interpreter:
             self._commit(block, self._plan(block, codes, words_in))
 
     # ------------------------------------------------------------------ the common block, planned and committed inline
-    def _motion_block(self, block: Block, codes: dict, words: dict) -> None:
+    def _motion_block(self, block: Block, codes: dict[str, tuple[Code, int]], words: WordMap) -> None:
         """Modal codes, feed and one move of Z X1 X2 U: every check first, then the changes."""
         modal = self.modal
         units = codes.get("units")
@@ -293,9 +300,9 @@ class Interpreter:
         if code is not None:
             axes = _targets(words, scale, incremental, self.position, self.setup)
             col = motion[1] if motion else 0
-            seq = block.template.seq
-            if seq is not None:
-                seq = int(block.numbers[seq.index] if seq.__class__ is Hole else seq.value)
+            seq_node = block.template.seq
+            seq = None if seq_node is None else int(block.numbers[seq_node.index] if isinstance(seq_node, Hole)
+                                                    else seq_node.value)
             if code == 0:
                 op = Op(canon.RAPID, block.line, axes, None, seq=seq, origin="G0", block=block,
                         block_col=col or words[axes[0][0]][1])
@@ -308,7 +315,7 @@ class Interpreter:
                 position[axis] = value
             self.moved = True
 
-    def _emit(self, block: Block, kind: str, col: int, **fields) -> None:
+    def _emit(self, block: Block, kind: str, col: int, **fields: Any) -> None:
         op = Op(kind, block.line, seq=sequence_number(block), block=block, block_col=col, **fields)
         self.ops.append(op)
         position = self.position
@@ -316,7 +323,7 @@ class Interpreter:
             position[axis] = value
 
     # ------------------------------------------------------------------ plan, then commit
-    def _plan(self, block: Block, codes: dict, words: dict) -> Draft:
+    def _plan(self, block: Block, codes: dict[str, tuple[Code, int]], words: WordMap) -> Draft:
         """Assign every word to its code, run every check and plan the block's effects; change nothing."""
         modal = self.modal
         units = codes.get("units")
@@ -395,7 +402,7 @@ class Interpreter:
                     draft.end = True
         return draft
 
-    def _plan_clamp(self, draft: Draft, number: int, col: int, words: dict) -> None:
+    def _plan_clamp(self, draft: Draft, number: int, col: int, words: WordMap) -> None:
         machine = draft.machine  # clamping is not motion: setup statements may still follow
         if number == 10:
             force = machine.default_clamp_force
@@ -407,7 +414,7 @@ class Interpreter:
         else:
             draft.emit(canon.UNCLAMP, col, axes=canon.ordered({"U": machine.open_position, "P": 0.0}), origin="M11")
 
-    def _plan_nonmodal(self, draft: Draft, number: int, col: int, words: dict) -> None:
+    def _plan_nonmodal(self, draft: Draft, number: int, col: int, words: WordMap) -> None:
         if number == 4:
             if "P" not in words:
                 raise BlockError("E411", col, "G4 needs P, the dwell in seconds")
@@ -425,7 +432,7 @@ class Interpreter:
         targets = home_targets(machine)
         draft.emit(canon.HOME, col, axes=canon.ordered(targets), origin="G28")
 
-    def _plan_motion(self, draft: Draft, number: int, col: int, words: dict) -> None:
+    def _plan_motion(self, draft: Draft, number: int, col: int, words: WordMap) -> None:
         modal = draft.modal
         if number == 1:
             _g1_ready(words, modal.feed, col)
@@ -477,14 +484,14 @@ class Interpreter:
             self.curve = draft.curve
         if draft.moved:
             self.moved = True
-        if draft.span is not False:
+        if draft.span_set:
             self.open_span = draft.span
         for warning in draft.warnings:
             self.report(block, warning)
         if draft.end:
             raise _Stop
 
-    def _choose_curve(self, col: int):
+    def _choose_curve(self, col: int) -> CurveChoice:
         """The curve for the cycles (its W502 goes with the block that first needs it)."""
         from .curves import choose
 
@@ -529,7 +536,7 @@ class Interpreter:
         what = "the program"
         if active:
             where = self.program.blocks[max(active)]
-            col, what = where.template.body.col, f"the loop at line {where.line}"
+            col, what = _oword_of(where).col, f"the loop at line {where.line}"
         elif self.frames:
             frame = self.frames[-1]
             what, col = f"the call at line {frame.call_line}", frame.call_col
@@ -552,7 +559,7 @@ class Interpreter:
                 fatal=True,
             )
 
-    def _loops(self) -> dict:
+    def _loops(self) -> dict[int, int]:
         return self.frames[-1].loops if self.frames else self._main_loops
 
     def _iterate(self, loop_pc: int, col: int, label: str) -> None:
@@ -562,7 +569,7 @@ class Interpreter:
             opening = self.program.blocks[loop_pc]
             raise BlockError(
                 "E308",
-                opening.template.body.col,
+                _oword_of(opening).col,
                 f"{show(label)} ran more than {self.options.max_iterations} iterations",
                 "check its condition, or raise --max-iterations",
                 fatal=True,
@@ -580,7 +587,7 @@ class Interpreter:
 
     def _oword(self, pc: int, block: Block, word: OWord) -> int:
         keyword = word.keyword
-        link = self.links.get(pc)
+        link = self.links.get(pc, _NO_LINK)
         label = self.labels[pc]
         if keyword == "sub":
             return link[1] + 1  # definitions are skipped; they run when called
@@ -591,7 +598,7 @@ class Interpreter:
         if keyword == "if":
             here = pc
             while True:
-                if self._condition(self.program.blocks[here], self.program.blocks[here].template.body):
+                if self._condition(self.program.blocks[here], _oword_of(self.program.blocks[here])):
                     return here + 1
                 following = self.links[here][1]
                 if self.links[following][0] == "elseif":
@@ -706,6 +713,11 @@ class Interpreter:
 
 
 # ---------------------------------------------------------------------- checks shared by both paths
+def _oword_of(block: Block) -> OWord:
+    """The O-word of a block the structure table says is one."""
+    return cast(OWord, block.template.body)
+
+
 def _cause(cause: str) -> str:
     return {"motion": "the G0/G1", "feed": "the F"}.get(cause, cause)
 
@@ -725,13 +737,13 @@ def _feed_word(word: tuple[float, int], scale: float) -> float:
     return feed * scale
 
 
-def _no_motion(words: dict) -> BlockError:
+def _no_motion(words: WordMap) -> BlockError:
     first = next(axis for axis in LENGTH_AXES if axis in words)
     return BlockError("E407", words[first][1], f"{first} with no motion mode in force", "give G0 or G1 in this block",
                       causes=("motion",))
 
 
-def _g1_ready(words: dict, feed: float | None, col: int) -> None:
+def _g1_ready(words: WordMap, feed: float | None, col: int) -> None:
     if "Z" not in words:
         raise BlockError("E408", col or next(iter(words.values()))[1], "G1 needs Z",
                          "a G1 feeds the profile: give its Z target")
@@ -744,7 +756,8 @@ def _axis_hint(letter: str) -> str:
     return "set the clamp force with M10 P… or G0 P…" if letter == "P" else f"move {letter} with G0"
 
 
-def _targets(words: dict, scale: float, incremental: bool, position: dict, setup) -> tuple:
+def _targets(words: WordMap, scale: float, incremental: bool, position: dict[str, float],
+             setup: setup_statements.SetupState) -> tuple[tuple[str, float], ...]:
     """The absolute targets of a G0/G1's axis words (lengths scaled; P is kN in any unit)."""
     if incremental:
         targets = []
@@ -760,7 +773,7 @@ def _targets(words: dict, scale: float, incremental: bool, position: dict, setup
     return tuple((axis, words[axis][0] * (scale if axis != "P" else 1.0)) for axis in AXIS_WORDS if axis in words)
 
 
-def home_targets(machine) -> dict[str, float]:
+def home_targets(machine: MachineProfile) -> dict[str, float]:
     """G28: side rolls to 0, lower roll open, clamp released; Z stays."""
     return {"X1": 0.0, "X2": 0.0, "U": machine.open_position, "P": 0.0}
 

@@ -8,8 +8,9 @@ an unknown name is reported at its own word.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from rbcnc.lang.ast import Field, Name, Setup, Str
 
@@ -21,6 +22,8 @@ if TYPE_CHECKING:  # imported where used: a program without setup statements nev
 from rbcnc.machine import DEFAULT_MACHINE
 
 from .errors import BlockError
+
+Evaluate = Callable[[Any], float]  # evaluates an expression node of the statement
 
 DEFAULT_TOLERANCE = 1.0  # percent
 
@@ -36,7 +39,7 @@ class SetupState:
     stock_length: float | None = None
     curve_path: str | None = None
     tolerance: float = DEFAULT_TOLERANCE
-    allow: tuple = ()  # more folders a program may name files in (--allow-path, RBCNC_PATH)
+    allow: tuple[str, ...] = ()  # more folders a program may name files in (--allow-path, RBCNC_PATH)
 
     @property
     def machine(self) -> MachineProfile:
@@ -47,6 +50,13 @@ class SetupState:
             self._machine = load_profile(self.machine_name, self.base_dir)
         return self._machine
 
+    def piece(self) -> tuple[Material, Section, float]:
+        """What is bent: the material, the section and the stock length (the cycles
+        check that all three were given before they ask)."""
+        if self.material is None or self.section is None or self.stock_length is None:
+            raise AssertionError("a cycle ran without MATERIAL, SECTION and STOCK")
+        return self.material, self.section, self.stock_length
+
     def missing_for_cycles(self) -> list[str]:
         return [k for k in ("MATERIAL", "SECTION", "STOCK") if k not in self.lines]
 
@@ -56,7 +66,7 @@ def is_path(name: str) -> bool:
     return name.endswith((".yaml", ".yml")) or os.sep in name or "/" in name
 
 
-def _fields(statement: Setup, value, allowed: tuple[str, ...]) -> tuple[dict[str, float], list]:
+def _fields(statement: Setup, value: Evaluate, allowed: tuple[str, ...]) -> tuple[dict[str, float], list[Any]]:
     fields: dict[str, float] = {}
     positional = []
     for item in statement.items:
@@ -78,7 +88,7 @@ def _fields(statement: Setup, value, allowed: tuple[str, ...]) -> tuple[dict[str
     return fields, positional
 
 
-def apply(state: SetupState, statement: Setup, value, line: int, scale: float = 1.0) -> None:
+def apply(state: SetupState, statement: Setup, value: Evaluate, line: int, scale: float = 1.0) -> None:
     """Read one setup statement into ``state``; ``value`` evaluates an expression.
 
     ``scale`` is the unit in force (25.4 under G20): section dimensions and the
@@ -90,6 +100,7 @@ def apply(state: SetupState, statement: Setup, value, line: int, scale: float = 
 
     keyword = statement.keyword
     head = statement.head
+    head_col = head.col if head is not None else statement.col
 
     def need_string(example: str) -> str:
         if isinstance(head, Str):
@@ -97,7 +108,7 @@ def apply(state: SetupState, statement: Setup, value, line: int, scale: float = 
         col = head.col if head is not None else statement.col
         raise BlockError("E503", col, f"{keyword} needs a quoted name", f"write {keyword} {example}")
 
-    def no_positional(positional) -> None:
+    def no_positional(positional: list[Any]) -> None:
         if positional:
             raise BlockError("E503", positional[0].col, f"{keyword} takes no value here")
 
@@ -112,10 +123,10 @@ def apply(state: SetupState, statement: Setup, value, line: int, scale: float = 
                 name = resolve(name, state.base_dir, state.allow)
             profile = load_profile(name, state.base_dir)
         except PathRefused as exc:
-            raise BlockError("E505", head.col, str(exc), "move the profile into the project, or allow its folder") from None
+            raise BlockError("E505", head_col, str(exc), "move the profile into the project, or allow its folder") from None
         except ProfileError as exc:
             raise BlockError(
-                "E505", head.col, str(exc), "give a built-in profile name or the path of a profile YAML file"
+                "E505", head_col, str(exc), "give a built-in profile name or the path of a profile YAML file"
             ) from None
         state.machine_name, state._machine = name, profile
     elif keyword == "MATERIAL":
@@ -126,7 +137,7 @@ def apply(state: SetupState, statement: Setup, value, line: int, scale: float = 
             state.material = material(name, fields.get("YIELD"), fields.get("MODULUS"), fields.get("HARDENING"))
         except FormingError as exc:
             code = "E506" if "unknown material" in str(exc) else "E503"
-            raise BlockError(code, head.col, str(exc)) from None
+            raise BlockError(code, head_col, str(exc)) from None
     elif keyword == "SECTION":
         if not isinstance(head, Name):
             col = head.col if head is not None else statement.col
@@ -136,7 +147,7 @@ def apply(state: SetupState, statement: Setup, value, line: int, scale: float = 
         try:
             state.section = section(head.text, {k: v * scale for k, v in fields.items()})
         except FormingError as exc:
-            raise BlockError("E507", head.col, str(exc)) from None
+            raise BlockError("E507", head_col, str(exc)) from None
     elif keyword == "STOCK":
         fields, positional = _fields(statement, value, ("LENGTH",))
         no_positional(positional)
@@ -155,10 +166,10 @@ def apply(state: SetupState, statement: Setup, value, line: int, scale: float = 
         try:
             full = resolve(path, state.base_dir, state.allow)
         except PathRefused as exc:
-            raise BlockError("E508", head.col, str(exc), "move the curve into the project, or allow its folder") from None
+            raise BlockError("E508", head_col, str(exc), "move the curve into the project, or allow its folder") from None
         if not os.path.isfile(full):
-            raise BlockError("E508", head.col, f"curve file {path!r} does not exist", f"looked for {shown_full}")
-        _check_curve(state, full, path, head.col)
+            raise BlockError("E508", head_col, f"curve file {path!r} does not exist", f"looked for {shown_full}")
+        _check_curve(state, full, path, head_col)
         state.curve_path = full
     elif keyword == "TOLERANCE":
         _, positional = _fields(statement, value, ())

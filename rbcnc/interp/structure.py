@@ -9,6 +9,7 @@ word, spec §6).  Iterative, so 20 000 unclosed words cost nothing special.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple, cast
 
 from rbcnc.lang.ast import Block, Const, Hole, OWord
 from rbcnc.lang.diagnostics import Diagnostic
@@ -60,10 +61,18 @@ class _Open:
     has_else: bool = False
 
 
+class Link(NamedTuple):
+    """A construct's jump: its role and up to two block indices (-1: none)."""
+
+    role: str
+    a: int = -1
+    b: int = -1
+
+
 @dataclass(slots=True)
 class Structure:
     # pc -> (role, targets…): see Interpreter._oword for how each is followed
-    links: dict[int, tuple] = field(default_factory=dict)
+    links: dict[int, Link] = field(default_factory=dict)
     subs: dict[str, tuple[int, int]] = field(default_factory=dict)  # label -> (sub pc, endsub pc)
     labels: dict[int, str] = field(default_factory=dict)  # pc -> label
     diagnostics: list[Diagnostic] = field(default_factory=list)
@@ -79,7 +88,7 @@ def analyse(blocks: list[Block], block_delete: bool = False, limit: int = 200) -
         if len(diags) >= limit:
             return
         block = blocks[pc]
-        word = block.template.body
+        word = cast(OWord, block.template.body)
         col = word.keyword_col if keyword and word.keyword_col else word.col
         diags.append(Diagnostic(code, block.line, block.column(col), message, hint))
 
@@ -152,8 +161,8 @@ def analyse(blocks: list[Block], block_delete: bool = False, limit: int = 200) -
         elif keyword == "endsub":
             entry = close(pc, "sub", label, keyword)
             if entry is not None:
-                links[entry.pc] = ("sub", pc)
-                links[pc] = ("endsub",)
+                links[entry.pc] = Link("sub", pc)
+                links[pc] = Link("endsub",)
                 out.subs.setdefault(label, (entry.pc, pc))
         elif keyword == "if":
             stack.append(_Open("if", label, pc, [pc]))
@@ -174,30 +183,30 @@ def analyse(blocks: list[Block], block_delete: bool = False, limit: int = 200) -
             if entry is not None:
                 branches = entry.branches + [pc]
                 for here, following in zip(branches, branches[1:]):
-                    links[here] = (blocks[here].template.body.keyword, following, pc)
-                links[pc] = ("endif",)
+                    links[here] = Link(cast(OWord, blocks[here].template.body).keyword or "", following, pc)
+                links[pc] = Link("endif",)
         elif keyword == "do":
             stack.append(_Open("do", label, pc))
         elif keyword == "while":
             top = stack[-1] if stack else None
             if top is not None and top.kind == "do" and top.label == label:
                 stack.pop()
-                links[top.pc] = ("do", pc)
-                links[pc] = ("do-while", top.pc)
+                links[top.pc] = Link("do", pc)
+                links[pc] = Link("do-while", top.pc)
             else:
                 stack.append(_Open("while", label, pc))
         elif keyword == "endwhile":
             entry = close(pc, "while", label, keyword)
             if entry is not None:
-                links[entry.pc] = ("while", pc)
-                links[pc] = ("endwhile", entry.pc)
+                links[entry.pc] = Link("while", pc)
+                links[pc] = Link("endwhile", entry.pc)
         elif keyword == "repeat":
             stack.append(_Open("repeat", label, pc))
         elif keyword == "endrepeat":
             entry = close(pc, "repeat", label, keyword)
             if entry is not None:
-                links[entry.pc] = ("repeat", pc)
-                links[pc] = ("endrepeat", entry.pc)
+                links[entry.pc] = Link("repeat", pc)
+                links[pc] = Link("endrepeat", entry.pc)
         elif keyword in ("break", "continue"):
             loop = None
             for entry in reversed(stack):
@@ -215,14 +224,14 @@ def analyse(blocks: list[Block], block_delete: bool = False, limit: int = 200) -
                     True,
                 )
                 continue
-            links[pc] = (keyword, loop.pc)  # the loop's own links are complete by run time
+            links[pc] = Link(keyword, loop.pc)  # the loop's own links are complete by run time
         elif keyword == "return":
             if not any(entry.kind == "sub" for entry in stack):
                 report(pc, "E208", f"{show(label)} return is outside any subroutine", None, True)
                 continue
-            links[pc] = ("return",)
+            links[pc] = Link("return",)
         elif keyword == "call":
-            links[pc] = ("call",)
+            links[pc] = Link("call",)
     for entry in stack:
         unclosed(entry, " by the end of the program")
     return out

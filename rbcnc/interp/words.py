@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rbcnc.lang.ast import Words
+from rbcnc.lang.ast import Expr, Words
 
 from .codes import WORD_LETTERS
 from .errors import BlockError
@@ -16,9 +16,9 @@ from .errors import BlockError
 
 @dataclass(slots=True)
 class WordsPrep:
-    g: tuple  # (value node, col) of each G word
-    m: tuple  # (value node, col) of each M word
-    other: tuple  # (letter, value node, col) of every other word
+    g: tuple[tuple[Expr, int], ...]  # (value node, col) of each G word
+    m: tuple[tuple[Expr, int], ...]  # (value node, col) of each M word
+    other: tuple[tuple[str, Expr, int], ...]  # (letter, value node, col) of every other word
     error: BlockError | None = None
     simple: bool = False  # only Z X1 X2 U F besides G and M: no word-ownership questions
 

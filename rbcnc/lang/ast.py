@@ -14,6 +14,7 @@ and do.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, is_dataclass, replace
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -127,7 +128,7 @@ class Setup:
 class OWord:
     """``O<label> keyword values…``; ``keyword`` is None for ``O1001`` alone."""
 
-    label: Expr | str  # a number node, or a normalised name "frame"
+    label: Const | Hole | str  # a number node, or a normalised name "frame"
     keyword: str | None  # lower case
     args: tuple[Expr, ...]
     col: int
@@ -151,7 +152,7 @@ class Template:
 
     body: Body
     delete: bool = False
-    seq: Expr | None = None
+    seq: Const | Hole | None = None
     seq_col: int = 0
 
 
@@ -172,10 +173,10 @@ class Block:
 
         return shape_of(self.source).offsets if self.numbers else ()
 
-    def literal(self, node) -> float:
+    def literal(self, node: Hole | Const) -> float:
         """The value of a number in this block: a hole (this line's number) or a constant.
         The interpreter's hot paths inline this; everything else calls it."""
-        return self.numbers[node.index] if node.__class__ is Hole else node.value
+        return self.numbers[node.index] if isinstance(node, Hole) else node.value
 
     def column(self, shape_col: int) -> int:
         """The source column of a template column."""
@@ -188,7 +189,7 @@ class Block:
         return col
 
 
-def concrete(node, block: Block):
+def concrete(node: Any, block: Block) -> Any:
     """``node`` with holes filled from ``block`` and columns of the source line.
 
     For tests and tools; the interpreter reads templates directly.
@@ -206,4 +207,4 @@ def concrete(node, block: Block):
             changes[f.name] = block.column(value)
         elif is_dataclass(value) or isinstance(value, tuple):
             changes[f.name] = concrete(value, block)
-    return replace(node, **changes)
+    return replace(node, **changes)  # type: ignore[type-var]

@@ -8,6 +8,7 @@ a one-line message.  Functions return them; exceptions are for bugs.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 ERROR = "error"
 WARNING = "warning"
@@ -97,7 +98,7 @@ class CallSite:
     line: int
     column: int
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {"sub": self.sub, "line": self.line, "column": self.column}
 
     def __str__(self) -> str:
@@ -122,10 +123,10 @@ class Diagnostic:
     def is_error(self) -> bool:
         return self.severity == ERROR
 
-    def key(self) -> tuple:
+    def key(self) -> tuple[str, int, int, str]:
         return (self.code, self.line, self.column, self.message)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {
             "severity": self.severity,
             "code": self.code,

@@ -10,8 +10,10 @@ and is the reference that the shape cache is tested against.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Any, cast
 
 from .ast import (
     Assign,
@@ -55,82 +57,82 @@ class _Builder:
     def __init__(self) -> None:
         self.text = ""  # the shape being parsed (for hole indices)
 
-    def start(self, c):
+    def start(self, c: list[Any]) -> Any:
         delete, seq, body = c
         if seq is None:
             return Template(body, delete is not None)
         return Template(body, delete is not None, seq[0], seq[1])
 
-    def block_delete(self, c):
+    def block_delete(self, c: list[Any]) -> Any:
         return True
 
-    def seqnum(self, c):
+    def seqnum(self, c: list[Any]) -> Any:
         return (c[1], c[0].column)
 
-    def words(self, c):
+    def words(self, c: list[Any]) -> Any:
         return Words(tuple(c))
 
-    def word(self, c):
+    def word(self, c: list[Any]) -> Any:
         return Word(c[0].value.upper(), c[1], c[0].column)
 
-    def ext_word(self, c):
+    def ext_word(self, c: list[Any]) -> Any:
         name = "".join(c[0].value[:-1].split()).upper()
         return Word(name, c[1], c[0].column)
 
-    def assignment(self, c):
+    def assignment(self, c: list[Any]) -> Any:
         return Assign(c[0], c[2], c[1].column)
 
-    def setup(self, c):
+    def setup(self, c: list[Any]) -> Any:
         return Setup(c[0].value.upper(), c[1], tuple(c[2:]), c[0].column)
 
-    def setup_string(self, c):
+    def setup_string(self, c: list[Any]) -> Any:
         raw = c[0].value[1:-1]
         return Str(re.sub(r"\\(.)", r"\1", raw), c[0].column)
 
-    def setup_name(self, c):
+    def setup_name(self, c: list[Any]) -> Any:
         return Name(c[0].value.upper(), c[0].column)
 
-    def setup_field(self, c):
+    def setup_field(self, c: list[Any]) -> Any:
         return Field("".join(c[0].value[:-1].split()).upper(), c[1], c[0].column)
 
-    def oword(self, c):
+    def oword(self, c: list[Any]) -> Any:
         keyword = c[2]
         args = tuple(a for a in c[3:] if a is not None)
         if keyword is None:
             return OWord(c[1], None, args, c[0].column, 0)
         return OWord(c[1], keyword.value.lower(), args, c[0].column, keyword.column)
 
-    def olabel(self, c):
+    def olabel(self, c: list[Any]) -> Any:
         item = c[0]
         if hasattr(item, "type"):  # ANGLE_NAME token
             return _name(item.value)
         return item
 
-    def number(self, c):
+    def number(self, c: list[Any]) -> Any:
         token = c[0]
         if token.value == HOLE:
             return Hole(self.text.count(HOLE, 0, token.start_pos), token.column)
         return Const(_float(token.value), token.column)
 
-    def num_param(self, c):
+    def num_param(self, c: list[Any]) -> Any:
         return NumParam(c[1], c[0].column)
 
-    def named_param(self, c):
+    def named_param(self, c: list[Any]) -> Any:
         return NamedParam(_name(c[1].value), c[0].column)
 
-    def neg(self, c):
+    def neg(self, c: list[Any]) -> Any:
         return Unary("-", c[1], c[0].column)
 
-    def pos(self, c):
+    def pos(self, c: list[Any]) -> Any:
         return Unary("+", c[1], c[0].column)
 
-    def call(self, c):
+    def call(self, c: list[Any]) -> Any:
         return Call(c[0].value.upper(), (c[1],), c[0].column)
 
-    def atan(self, c):
+    def atan(self, c: list[Any]) -> Any:
         return Call("ATAN", (c[1], c[3]), c[0].column)
 
-    def binop(self, c):
+    def binop(self, c: list[Any]) -> Any:
         op = c[1]
         return Binary(op.value.upper(), c[0], c[2], op.column)
 
@@ -146,7 +148,7 @@ def _float(text: str) -> float:
         return float("".join(text.split()))
 
 
-def _floats(texts) -> tuple[float, ...]:
+def _floats(texts: Iterable[str]) -> tuple[float, ...]:
     try:
         return tuple(map(float, texts))
     except ValueError:  # a number written with blanks inside it
@@ -154,7 +156,7 @@ def _floats(texts) -> tuple[float, ...]:
 
 
 @lru_cache(maxsize=2)
-def _parser(shaped: bool):
+def _parser(shaped: bool) -> tuple[Any, _Builder]:
     """The LALR parser (from the tables shipped in the package); ``shaped`` lets NUMBER also match a hole."""
     from . import tables
 
@@ -202,7 +204,7 @@ _HUMAN = {
 }
 
 
-def _expected(names) -> str:
+def _expected(names: Iterable[str]) -> str:
     human = sorted({_HUMAN.get(n, n) for n in names})
     if len(human) > 6:
         human = human[:6] + ["…"]
@@ -246,11 +248,11 @@ def _explain(problem: SyntaxProblem, text: str) -> SyntaxProblem:
     return problem
 
 
-def _problem(exc, text: str) -> SyntaxProblem:
+def _problem(exc: Exception, text: str) -> SyntaxProblem:
     return _explain(_grammar_problem(exc, text), text)
 
 
-def _grammar_problem(exc, text: str) -> SyntaxProblem:
+def _grammar_problem(exc: Exception, text: str) -> SyntaxProblem:
     from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedToken
 
     if isinstance(exc, UnexpectedCharacters):
@@ -293,7 +295,7 @@ def parse_shape(text: str, shaped: bool = True) -> Template | SyntaxProblem:
     parser, builder = _parser(shaped)
     builder.text = text
     try:
-        return parser.parse(text)
+        return cast("Template | SyntaxProblem", parser.parse(text))
     except UnexpectedInput as exc:
         return _problem(exc, text)
 
@@ -442,9 +444,11 @@ class Parser:
         return program
 
     @staticmethod
-    def _sequence(block: Block, seen: dict[float, int], add) -> None:
+    def _sequence(block: Block, seen: dict[float, int], add: Callable[[Diagnostic], None]) -> None:
         template = block.template
         seq = template.seq
+        if seq is None:
+            return
         value = block.literal(seq)
         if value != int(value):
             add(Diagnostic("E414", block.line, block.column(template.seq_col), "N needs a whole number"))
@@ -505,7 +509,7 @@ def decode(data: bytes | str) -> tuple[str, Diagnostic | None]:
         )
 
 
-def _nul(data, nul, newline) -> Diagnostic | None:
+def _nul(data: Any, nul: Any, newline: Any) -> Diagnostic | None:
     at = data.find(nul)
     if at < 0:
         return None

@@ -82,7 +82,7 @@ def _offsets(parts: list[str]) -> tuple[tuple[int, int], ...]:
     return tuple(offsets)
 
 
-def _shape_guarded(line: str, guarded_re: re.Pattern) -> Shape:
+def _shape_guarded(line: str, guarded_re: re.Pattern[str]) -> Shape:
     pieces: list[str] = []
     numbers: list[str] = []
     offsets: list[tuple[int, int]] = []
@@ -122,6 +122,7 @@ def _messages_exact(line: str) -> tuple[tuple[str, int], ...]:
     found = []
     for match in _GUARDED.finditer(line):
         guarded = match.group(1)
-        if guarded and _MSG.match(guarded):
-            found.append((_MSG.match(guarded).group(1).strip(), match.start() + 1))
+        message = _MSG.match(guarded) if guarded else None
+        if message:
+            found.append((message.group(1).strip(), match.start() + 1))
     return tuple(found)

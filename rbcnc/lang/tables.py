@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import json
 from importlib import resources
+from typing import Any
 
 # the NUMBER rule exactly as grammar.lark writes it, and the shaped grammar's
 NUMBER_RULE = "NUMBER: /[0-9](?:[ \\t]*[0-9])*(?:[ \\t]*\\.(?:[ \\t]*[0-9])*)?|\\.(?:[ \\t]*[0-9])+/"
@@ -40,13 +41,13 @@ def digest(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def build(shaped: bool, transformer=None):
+def build(shaped: bool, transformer: Any = None) -> Any:
     from lark import Lark
 
     return Lark(grammar_text(shaped), transformer=transformer, **OPTIONS)
 
 
-def serialize(parser, grammar: str) -> str:
+def serialize(parser: Any, grammar: str) -> str:
     from lark.grammar import Rule
     from lark.lexer import TerminalDef
 
@@ -55,12 +56,12 @@ def serialize(parser, grammar: str) -> str:
                        "data": data, "memo": memo}, sort_keys=True, separators=(",", ":"))
 
 
-def _int_keys(pairs) -> dict:
+def _int_keys(pairs: list[tuple[str, Any]]) -> dict[Any, Any]:
     """JSON keeps object keys as strings; lark's tables key states and memo entries by int."""
     return {int(key) if key.isdigit() else key: value for key, value in pairs}
 
 
-def load(shaped: bool, transformer=None):
+def load(shaped: bool, transformer: Any = None) -> Any:
     """The parser from the shipped tables, or built from the grammar when they do not match it."""
     from lark import Lark
 
