@@ -77,6 +77,8 @@ def predict(path: str, radius: float | None = None, feed: float | None = None) -
         low, high = model.prior.reachable()
         return {"d": found.value, "radius": radius, "regime": found.regime, "model": found.model, "trials": found.trials,
                 "explanation": found.describe(), "reachable": [low, high]}
+    if feed is None:
+        raise FormingError("give a radius or a feed")
     found = model.radius_for(feed)
     return {"radius": found.value, "d": feed, "regime": found.regime, "model": found.model, "trials": found.trials,
             "explanation": found.describe()}
@@ -108,6 +110,8 @@ def physical(machine: str, material_name: str, section_text: str, feed: float | 
         if not low <= radius <= high:
             raise FormingError(f"R{radius:g} is out of reach: this machine bends this section to {low:.1f} … {high:.4g} mm")
         feed = prior.feed_for(radius)
+    if feed is None:
+        raise FormingError("give a radius or a feed")
     result = prior.result(feed)
     return {
         "feed": result.feed,
@@ -143,7 +147,7 @@ def plot(path: str, out: str) -> str:
     ax_curve.plot(grid, [model.feed_for(r).value for r in grid], "-", color="C0", label=f"{curve.model} model ({model.regime})")
     fit = fit_powerlaw(curve.trials)
     if fit is not None:
-        ax_curve.plot(grid, fit.feed(grid), "--", color="C1", label=f"d = {fit.a:.4g}·R^{fit.b:.4f} (R² {fit.r2:.4f})")
+        ax_curve.plot(grid, [fit.feed(r) for r in grid], "--", color="C1", label=f"d = {fit.a:.4g}·R^{fit.b:.4f} (R² {fit.r2:.4f})")
     if curve.trials:
         ax_curve.plot(radii, [t.d for t in curve.trials], "o", color="C3", label="trials")
     ax_curve.set_xlabel("finished radius R (mm)")

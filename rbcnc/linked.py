@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import shlex
 from dataclasses import dataclass
+from typing import Any
 
 from rbcnc.canon import AXES
 from rbcnc.interp.compile import Compiled, compile_file, compile_source
@@ -46,6 +47,8 @@ def default_journal(program: str) -> str:
 
 def _state_before(compiled: Compiled, first: int) -> dict:
     """Every axis' position once operations 0 … first-1 are done."""
+    if compiled.setup is None:
+        raise SetupError("the program did not compile: nothing was sent to the drives")
     monitor = Monitor(compiled.setup.machine)
     for op in compiled.ops[:first]:
         monitor.apply(op)
@@ -69,7 +72,7 @@ def prepare(program: str, url: str, options: Options | None = None, journal_path
     except OSError as exc:
         raise SetupError(f"cannot read {program}: {exc.strerror or exc}") from None
     canon_hash = journals.canon_digest(compiled.ops)
-    header = {"program": os.path.abspath(program), "sha256": program_hash, "canon_sha256": canon_hash}
+    header: dict[str, Any] = {"program": os.path.abspath(program), "sha256": program_hash, "canon_sha256": canon_hash}
     ops = compiled.ops
     if resume is not None:
         plan = _resume_plan(compiled, program, url, resume, program_hash, canon_hash, header)

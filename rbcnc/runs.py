@@ -8,6 +8,7 @@ import math
 import os
 import random
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 from rbcnc.interp.compile import Compiled, compile_file
 from rbcnc.interp.interpreter import Options
@@ -59,14 +60,15 @@ class RunOutcome:
 
     def to_json(self, with_ok: bool = False) -> dict:
         edges = self.straight_edges()
-        data = {
+        data: dict[str, Any] = {
             "cycle_time_s": self.sim.cycle_time if self.sim else None,
             "segments": [s.to_json() for s in self.segments],
             "straight_edges": {"leading": edges[0], "trailing": edges[1]} if edges else None,
             "tolerance_pct": self.tolerance,
         }
         if self.sim is not None and self.sim.problem is not None:
-            data["stopped"] = {"line": self.sim.failed_op.line, "code": self.sim.problem.code, "message": self.sim.problem.message}
+            failed = self.sim.failed_op
+            data["stopped"] = {"line": failed.line if failed is not None else None, "code": self.sim.problem.code, "message": self.sim.problem.message}
         if with_ok:
             data["ok"] = self.ok
         return data
@@ -154,12 +156,14 @@ def _curve_target(compiled: Compiled, options: Options | None) -> tuple[str, boo
     if choice is not None and choice.path is not None:
         return choice.path, False
     setup = compiled.setup
+    if setup is None:
+        raise RecordError(f"{compiled.path} did not compile: nothing to record")
+    material, bent, _ = setup.piece()
     folder = store_folder(setup.base_dir, options.curves_dir if options else None)
     os.makedirs(folder, exist_ok=True)
-    section = setup.section.to_json()
-    path = os.path.join(folder, store_name(setup.machine.name, setup.material.name, section))
+    section = bent.to_json()
+    path = os.path.join(folder, store_name(setup.machine.name, material.name, section))
     if not os.path.exists(path):
-        material = setup.material
         create_curve(path, Curve(setup.machine.name, material.name, section, "default", [], material_data(material)))
         return path, True
     return path, False
@@ -175,8 +179,10 @@ def learn(outcome: RunOutcome, options: Options | None = None) -> Recorded | Non
         return None
     path, created = _curve_target(outcome.compiled, options)
     program = os.path.basename(outcome.compiled.path)
-    done = []
+    done: list[tuple[int, float, float]] = []
     for segment in rolled:
+        if segment.feed is None or segment.radius is None:
+            continue
         record_trial(path, Trial(segment.feed, segment.radius, now_iso(), program, f"simulated, line {segment.line}"))
         done.append((segment.line, segment.feed, segment.radius))
     return Recorded(path, created, done)
@@ -208,6 +214,8 @@ def record_measurement(path: str, radius: float, line: int | None = None, option
     if not radius > 0 or not math.isfinite(radius):
         raise RecordError(f"a measured radius must be positive, not {radius:g}")
     segment = rolled[0]
+    if segment.feed is None:
+        raise RecordError(f"the G72 at line {segment.line} of {path} has no side-roll feed to record against")
     target, created = _curve_target(compiled, options)
     record_trial(target, Trial(segment.feed, radius, now_iso(), os.path.basename(path), note))
     return Recorded(target, created, [(segment.line, segment.feed, radius)])
@@ -222,7 +230,9 @@ def plot_part(outcome: RunOutcome, out: str) -> str:
 
     figures.image_format(out)
     plt = figures.pyplot()
-    part = outcome.sim.part
+    part = outcome.sim.part if outcome.sim is not None else None
+    if part is None:
+        raise ValueError("no formed part to plot: the run did not finish")
     target_curvature = np.zeros_like(part.s)
     for segment in outcome.compiled.segments:
         if segment.target_radius > 0:
@@ -242,10 +252,10 @@ def plot_part(outcome: RunOutcome, out: str) -> str:
     ax_curv.plot(part.s, target_curvature * 1000, "--", color="grey", label="target")
     ax_curv.plot(part.s, part.curvature * 1000, "-", color="C0", label="finished (after springback)")
     ax_curv.plot(part.s, part.loaded_curvature * 1000, ":", color="C1", label="loaded")
-    for segment in outcome.segments:
-        label = "straight" if segment.target_radius == 0 else (
-            f"R{segment.radius:.1f} ({segment.error_pct:+.2f} %)" if segment.radius else "springs back")
-        ax_curv.annotate(label, ((segment.start + segment.end) / 2, 1000 / segment.target_radius if segment.target_radius else 0),
+    for judged in outcome.segments:
+        label = "straight" if judged.target_radius == 0 else (
+            f"R{judged.radius:.1f} ({judged.error_pct:+.2f} %)" if judged.radius else "springs back")
+        ax_curv.annotate(label, ((judged.start + judged.end) / 2, 1000 / judged.target_radius if judged.target_radius else 0),
                          textcoords="offset points", xytext=(0, 8), ha="center", fontsize=8)
     ax_curv.set_xlabel("along the profile from the leading end (mm)")
     ax_curv.set_ylabel("curvature (1/m)")

@@ -22,7 +22,7 @@ def _loader():
 
     base = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
-    class Loader(base):  # type: ignore[misc, valid-type]
+    class Loader(base):
         pass
 
     def mapping(loader, node, deep=False):
@@ -68,7 +68,8 @@ def load(data: bytes | str, path: str, max_bytes: int):
         for event in yaml.parse(data, Loader=_LOADER):
             if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
                 mark = event.start_mark
-                raise YamlError(f"{path}:{mark.line + 1}:{mark.column + 1}: YAML anchors and aliases are not allowed "
+                where = f"{mark.line + 1}:{mark.column + 1}" if mark is not None else "?"
+                raise YamlError(f"{path}:{where}: YAML anchors and aliases are not allowed "
                                 "here (write the values out)")
         return yaml.load(data, Loader=_LOADER)
     except YamlError as exc:

@@ -116,7 +116,7 @@ def test_a_full_disk_under_the_journal_stops_the_machine_first(drives, tmp_path)
         assert "Traceback" not in err and "internal error" not in err
         assert set(quick_stops(sim)) == {"Z", "X1", "X2", "U", "P"}
         record = journals.read(str(journal))  # whatever was written reads back; a cut last line is noted
-        assert record.start is not None and not record.ended()
+        assert record.start and not record.ended()
         state = sim.registers()
         assert all(state[a]["statusword"] & 0x006F == 0x0007 for a in ("Z", "X1", "X2", "U", "P"))
     finally:

@@ -54,7 +54,7 @@ def trials_digest(trials) -> str:
     return hashlib.sha256(json.dumps(rows, separators=(",", ":")).encode()).hexdigest()
 
 
-def parse_curve(text: str, path: str = "<curve>", max_feed: float | None = None) -> Curve:
+def parse_curve(text: str | bytes, path: str = "<curve>", max_feed: float | None = None) -> Curve:
     """A curve file's document, validated (``max_feed``: the machine's side-roll travel, when known)."""
     from rbcnc.safeyaml import YamlError, load, unknown_keys
 
@@ -76,7 +76,7 @@ def parse_curve(text: str, path: str = "<curve>", max_feed: float | None = None)
     section = doc.get("section")
     if not isinstance(section, dict) or "kind" not in section:
         raise CurveFileError(f"{path}: field 'section' must be a mapping with 'kind' and dimensions")
-    dims = {"kind": str(section["kind"]).upper()}
+    dims: dict[str, str | float] = {"kind": str(section["kind"]).upper()}
     for key, value in section.items():
         if key != "kind":
             dims[str(key).upper()] = _number(value, f"section.{key}", path)

@@ -11,6 +11,7 @@ import os
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
+from typing import Any
 
 from rbcnc.canon import AXES
 from rbcnc.forming.geometry import RollGeometry
@@ -112,11 +113,11 @@ def resolve(name: str, base_dir: str | None = None) -> str:
         if not os.path.isfile(path):
             raise ProfileError(f"machine profile file {path!r} does not exist")
         return path
-    path = resources.files("rbcnc.machine").joinpath("profiles", f"{name.lower()}.yaml")
-    if not path.is_file():
+    builtin = resources.files("rbcnc.machine").joinpath("profiles", f"{name.lower()}.yaml")
+    if not builtin.is_file():
         known = ", ".join(builtin_names())
         raise ProfileError(f"unknown machine {name!r}; the built-in profiles are: {known}")
-    return str(path)
+    return str(builtin)
 
 
 def load_profile(name: str = DEFAULT_MACHINE, base_dir: str | None = None) -> MachineProfile:
@@ -202,7 +203,7 @@ def _check_keys(read, doc: dict) -> None:
     from rbcnc.safeyaml import unknown_keys
 
     for where, known in _KEYS.items():
-        table = doc
+        table: Any = doc
         for part in where.split(".") if where else ():
             table = table.get(part) if isinstance(table, dict) else None
         if isinstance(table, dict):
@@ -211,9 +212,9 @@ def _check_keys(read, doc: dict) -> None:
                 raise ProfileError(f"{read.path}: {problem}")
     axes = doc.get("axes")
     for axis in AXES:
-        table = axes.get(axis) if isinstance(axes, dict) else None
-        if isinstance(table, dict):
-            problem = unknown_keys(table, _AXIS_KEYS, f"axes.{axis}")
+        axis_table = axes.get(axis) if isinstance(axes, dict) else None
+        if isinstance(axis_table, dict):
+            problem = unknown_keys(axis_table, _AXIS_KEYS, f"axes.{axis}")
             if problem:
                 raise ProfileError(f"{read.path}: {problem}")
 
@@ -308,7 +309,7 @@ def build_profile(doc, path: str) -> MachineProfile:
     p_max = axes["P"].max
     link_doc = read.table(doc, "link")
     return MachineProfile(
-        name=name,
+        name=str(name),
         source=path,
         description=str(doc.get("description", "")),
         rolls=geometry,

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 from rbcnc import canon
 from rbcnc.canon import Op
@@ -49,11 +50,11 @@ class Workpiece:
 
 @dataclass(slots=True)
 class FormedPart:
-    s: object  # numpy arrays: material coordinate from the leading end, mm
-    loaded_curvature: object
-    curvature: object  # finished, after springback
-    x: object
-    y: object
+    s: Any  # numpy arrays: material coordinate from the leading end, mm
+    loaded_curvature: Any
+    curvature: Any  # finished, after springback
+    x: Any
+    y: Any
 
     def straight_edges(self) -> tuple[float, float]:
         import numpy as np

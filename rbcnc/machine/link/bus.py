@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import Any
 
 from .registers import RegisterMap
 
@@ -25,7 +26,7 @@ class LinkError(Exception):
         super().__init__(message)
         self.axis = axis
         self.detail = detail
-        self.op = None
+        self.op: Any = None  # the canon Op
         self.index: int | None = None
         self.quick_stopped: list[str] = []
         self.sent = False

@@ -52,7 +52,7 @@ class Interrupted(BaseException):
     """A signal ended the run (a BaseException: no ``except Exception`` in a driver swallows it)."""
 
     def __init__(self, signum: int) -> None:
-        super().__init__(SIGNALS.get(signum, f"signal {signum}"))
+        super().__init__(SIGNALS.get(signal.Signals(signum), f"signal {signum}"))
         self.signum = signum
 
 
@@ -169,10 +169,11 @@ class DriveLink:
                 if self.written_cw.get(axis) is not None and axis_status.controlword != self.written_cw[axis]:
                     raise LinkError(f"another master wrote to drive {axis}: its controlword reads 0x{axis_status.controlword:04X}, "
                                     f"this link last wrote 0x{self.written_cw[axis]:04X}", axis)
-                if self.written_target.get(axis) is not None and axis_status.target != self.written_target[axis]:
+                last = self.written_target.get(axis)
+                if last is not None and axis_status.target is not None and axis_status.target != last:
                     raise LinkError(f"another master wrote to drive {axis}: its target reads "
                                     f"{self.map.units(axis, axis_status.target):.3f}, this link last wrote "
-                                    f"{self.map.units(axis, self.written_target[axis]):.3f}", axis)
+                                    f"{self.map.units(axis, last):.3f}", axis)
 
     def _wait(self, what: str, test, timeout: float, axis: str | None = None, watch=True) -> dict[str, AxisStatus]:
         deadline = time.monotonic() + timeout

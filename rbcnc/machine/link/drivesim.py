@@ -97,7 +97,7 @@ class DriveRack:
                  positions=None, log=None) -> None:
         self.map = RegisterMap.of(profile)
         self.strict = strict  # refuse reads of anything but the readable CiA 402 objects
-        self.readable = set()
+        self.readable: set[int] = set()
         for axis in AXES:  # the read-only objects and the read-write ones the link reads back
             for name, count in RegisterMap.STATUS + RegisterMap.WRITTEN:
                 self.readable.update(range(self.map.address(axis, name), self.map.address(axis, name) + count))

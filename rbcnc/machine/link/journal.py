@@ -159,8 +159,9 @@ class JournalRecord:
     bad_lines: list = field(default_factory=list)  # other lines that are not JSON (not written by rbcnc)
 
     @property
-    def start(self) -> dict | None:
-        return self.events[0] if self.events and self.events[0].get("event") == "start" else None
+    def start(self) -> dict:
+        """The start event ({} when the journal has none)."""
+        return self.events[0] if self.events and self.events[0].get("event") == "start" else {}
 
     def done_indices(self) -> list[int]:
         return [e["index"] for e in self.events if e.get("event") == "done" and isinstance(e.get("index"), int)]
@@ -206,6 +207,6 @@ def read(path: str) -> JournalRecord:
                 found.bad_lines.append(number)
             continue
         found.events.append(event)
-    if found.start is None or found.start.get("rbcnc_journal") != FORMAT:
+    if found.start.get("rbcnc_journal") != FORMAT:
         raise JournalError(f"{path} is not an rbcnc journal (its first line is not a journal start)")
     return found

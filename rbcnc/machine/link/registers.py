@@ -46,11 +46,12 @@ class RegisterMap:
         registers it does not define as readable); last, the status objects
         alone (a server that refuses reads of written objects: then another
         master cannot be seen)."""
-        plans = []
+        plans: list[tuple[list[tuple[int, int, str | None]], bool]] = []
         for written in (True, False):
             objects = self.STATUS + (self.WRITTEN if written else ())
-            per_axis = [(*self.block_span(a, written), a) for a in AXES]
-            per_object = [(self.address(a, name), count, a) for a in AXES for name, count in objects]
+            per_axis: list[tuple[int, int, str | None]] = [(*self.block_span(a, written), a) for a in AXES]
+            per_object: list[tuple[int, int, str | None]] = [(self.address(a, name), count, a) for a in AXES
+                                                             for name, count in objects]
             if written:
                 plans.append(([(first, count, None) for first, count in self.read_plan()], True))
                 plans.append((per_axis, True))
