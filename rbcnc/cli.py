@@ -282,10 +282,7 @@ def run(file, as_json, scatter, seed, learn, link_url, journal_path, resume, fro
     if as_json:
         data = outcome.to_json()
         if learn:
-            data["learned"] = None if recorded is None else {
-                "curve": recorded.curve_path, "created": recorded.created,
-                "trials": [{"line": line, "d": feed, "R": radius} for line, feed, radius in recorded.trials],
-            }
+            data["learned"] = None if recorded is None else recorded.to_json()
         _print_json(data)
     else:
         _render_outcome(outcome)
@@ -341,9 +338,7 @@ def dry_run(file, as_json, block_delete, max_iterations, curves, max_work, allow
         sys.exit(EXIT_ERRORS)
     total = sum(duration for _, duration in rows)
     if as_json:
-        _print_json({"cycle_time_s": total, "moves": [
-            {**op.to_json(), "start_s": start, "duration_s": duration}
-            for op, (start, duration) in zip(compiled.ops, rows)]})
+        _print_json(runs.timeline_json(compiled, rows))
         return
     from rich.table import Table
 
@@ -426,8 +421,7 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
                 link.run(compiled.ops, plan, update)
     except LinkError as exc:
         written = journal_path if link.journal is not None else None
-        _report_stop(exc, compiled, lines, url, program, written, as_json, verbose, linked.stop_advice(
-            exc, program, url, written))
+        _report_stop(exc, lines, written, as_json, verbose, linked.stop_advice(exc, program, url, written))
     elapsed = time.monotonic() - started
     if as_json:
         _print_json({"ok": True, "moves": len(compiled.ops), "first": plan.first, "wall_s": elapsed, "journal": journal_path})
@@ -436,41 +430,16 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
                    + (f"; journal {journal_path}" if journal_path else ""))
 
 
-def _report_stop(exc, compiled, lines, url, program, journal_path, as_json, verbose, advice) -> None:
-    import signal
+def _report_stop(exc, lines, journal_path, as_json, verbose, advice) -> None:
+    from rbcnc import linked
 
-    op = exc.op
-    where = ""
-    if op is not None:
-        block = f"N{op.seq}, " if op.seq is not None else ""
-        where = f" at operation {exc.index} ({block}line {op.line}: {_source_text(lines, op.line)[:60]})"
-    axis = f", axis {exc.axis}" if exc.axis and f"drive {exc.axis}" not in str(exc) else ""
-    if not exc.sent and not exc.quick_stopped:
-        stopped = "no set-point was sent"
-    elif exc.quick_stopped:
-        stopped = f"quick stop sent to {' '.join(exc.quick_stopped)}"
-        missing = [a for a in ("Z", "X1", "X2", "U", "P") if a not in exc.quick_stopped]
-        if missing:
-            stopped += f"; NOT reached: {' '.join(missing)} (use the machine's emergency stop)"
-    else:
-        stopped = "no quick stop could be sent: the drives cannot be reached (use the machine's emergency stop)"
-    code = EXIT_INTERNAL if exc.bug else {signal.SIGINT: 130, signal.SIGTERM: 143}.get(exc.signal, EXIT_ERRORS)
+    report = linked.stop_report(exc, lines, journal_path, advice, verbose)
     try:
         if as_json:
-            _print_json({"ok": False, "error": str(exc), "axis": exc.axis, "index": exc.index,
-                         "line": op.line if op else None, "quick_stopped": exc.quick_stopped, "journal": journal_path,
-                         "next": advice, "signal": exc.signal})
-        text = f"drive link stopped{where}{axis}: {exc}\n  {stopped}" if exc.sent or exc.quick_stopped or where else \
-            f"drive link: {exc}" + ("" if "nothing was sent" in str(exc) else "\n  nothing was sent to the drives")
-        if journal_path:
-            text += f"\n  journal: {journal_path}"
-        if advice:
-            text += f"\n  next: {advice}"
-        if verbose and exc.detail:
-            text += f"\n  driver: {exc.detail}"
-        _fail(text, code)
+            _print_json(report.data)
+        _fail(report.text, report.exit_code)
     except OSError:  # the output is gone too (a closed pipe): the machine is stopped, the exit code says it
-        sys.exit(code)
+        sys.exit(report.exit_code)
 
 
 @main.command()

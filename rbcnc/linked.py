@@ -22,6 +22,7 @@ from rbcnc.canon import AXES
 from rbcnc.interp.compile import Compiled, compile_file, compile_source
 from rbcnc.interp.interpreter import Options
 from rbcnc.machine.link import journal as journals
+from rbcnc.machine.link.bus import LinkError
 from rbcnc.machine.link.client import StartPlan
 from rbcnc.machine.safety import Monitor
 
@@ -154,3 +155,49 @@ def stop_advice(error, program: str | None, url: str, journal_path: str | None) 
         return None
     faulted = "fault" in str(error)
     return "finish the part with: " + command(program, url, "--resume", journal_path, *(["--reset-faults"] if faulted else []))
+
+
+@dataclass(frozen=True, slots=True)
+class StopReport:
+    """What a stopped link run tells the operator: text, JSON and the exit code."""
+
+    text: str
+    data: dict[str, Any]
+    exit_code: int
+
+
+def stop_report(exc: LinkError, lines: list[str], journal_path: str | None, advice: str | None,
+                verbose: bool = False) -> StopReport:
+    """The report of a run the link stopped (after the machine is stopped): where, what
+    reached the drives, the journal and the next step.  Exit 130 SIGINT, 143 SIGTERM,
+    3 a bug, 1 otherwise."""
+    import signal
+
+    op = exc.op
+    where = ""
+    if op is not None:
+        block = f"N{op.seq}, " if op.seq is not None else ""
+        source = lines[op.line - 1].strip() if 0 < op.line <= len(lines) else ""
+        where = f" at operation {exc.index} ({block}line {op.line}: {source[:60]})"
+    axis = f", axis {exc.axis}" if exc.axis and f"drive {exc.axis}" not in str(exc) else ""
+    if not exc.sent and not exc.quick_stopped:
+        stopped = "no set-point was sent"
+    elif exc.quick_stopped:
+        stopped = f"quick stop sent to {' '.join(exc.quick_stopped)}"
+        missing = [a for a in ("Z", "X1", "X2", "U", "P") if a not in exc.quick_stopped]
+        if missing:
+            stopped += f"; NOT reached: {' '.join(missing)} (use the machine's emergency stop)"
+    else:
+        stopped = "no quick stop could be sent: the drives cannot be reached (use the machine's emergency stop)"
+    code = 3 if exc.bug else {int(signal.SIGINT): 130, int(signal.SIGTERM): 143}.get(exc.signal or 0, 1)
+    data = {"ok": False, "error": str(exc), "axis": exc.axis, "index": exc.index, "line": op.line if op else None,
+            "quick_stopped": exc.quick_stopped, "journal": journal_path, "next": advice, "signal": exc.signal}
+    text = f"drive link stopped{where}{axis}: {exc}\n  {stopped}" if exc.sent or exc.quick_stopped or where else \
+        f"drive link: {exc}" + ("" if "nothing was sent" in str(exc) else "\n  nothing was sent to the drives")
+    if journal_path:
+        text += f"\n  journal: {journal_path}"
+    if advice:
+        text += f"\n  next: {advice}"
+    if verbose and exc.detail:
+        text += f"\n  driver: {exc.detail}"
+    return StopReport(text, data, code)

@@ -139,11 +139,21 @@ def timeline(path: str, options: Options | None = None) -> tuple[Compiled, list[
     return compiled, list(zip(starts, durations))
 
 
+def timeline_json(compiled: Compiled, rows: list[tuple[float, float]]) -> dict[str, Any]:
+    """``dry-run --json``: the cycle time and every operation with its start and duration (docs/canon.md)."""
+    return {"cycle_time_s": sum(duration for _, duration in rows), "moves": [
+        {**op.to_json(), "start_s": start, "duration_s": duration} for op, (start, duration) in zip(compiled.ops, rows)]}
+
+
 @dataclass(slots=True)
 class Recorded:
     curve_path: str
     created: bool
     trials: list[tuple[int, float, float]]  # (line, feed, radius)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"curve": self.curve_path, "created": self.created,
+                "trials": [{"line": line, "d": feed, "R": radius} for line, feed, radius in self.trials]}
 
 
 def _curve_target(compiled: Compiled, options: Options | None) -> tuple[str, bool]:
