@@ -26,10 +26,10 @@ class Material:
 
 @lru_cache(maxsize=1)
 def library() -> dict[str, Material]:
-    import yaml
+    from rbcnc.safeyaml import load
 
-    text = resources.files("rbcnc.forming").joinpath("materials.yaml").read_text("utf-8")
-    doc = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+    source = resources.files("rbcnc.forming").joinpath("materials.yaml")
+    doc = load(source.read_bytes(), "materials.yaml", 1 << 20)  # the one YAML reader, though this file ships with rbcnc
     found = {}
     for name, row in doc["materials"].items():
         name = str(name)

@@ -17,13 +17,14 @@ from rbcnc.canon import Op
 from rbcnc.lang.diagnostics import Diagnostic
 from rbcnc.lang.parser import Program, parse_program
 
-from .curves import CurveChoice
 from .draft import Explanation, Segment
 from .interpreter import Interpreter, Options, interpret
 from .setup import SetupState
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # (the curve and profile modules are imported only by programs that need them)
     from rbcnc.machine.profile import MachineProfile
+
+    from .curves import CurveChoice
 
 MAX_SAFETY = 200  # safety diagnostics per file (the first problem of a line is the one that matters)
 

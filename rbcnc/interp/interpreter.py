@@ -26,8 +26,6 @@ from rbcnc.lang.suggest import did_you_mean
 
 from . import setup as setup_statements
 from .codes import AXIS_WORDS, G_CODES, INCH, LENGTH_AXES, M_CODES, TABLE, Code, owners
-from .curves import CurveChoice
-from .cycles import plan_cycle
 from .draft import Draft, Explanation, Modal, Segment, Span, WordMap, sequence_number
 from .errors import BlockError
 from .expressions import Evaluator, numbered_index
@@ -35,8 +33,10 @@ from .params import Parameters
 from .structure import Link, analyse, show
 from .words import WordsPrep, prepare
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # (curves and cycles are imported by the first cycle: start-up does not pay for them)
     from rbcnc.machine.profile import MachineProfile
+
+    from .curves import CurveChoice
 
 MAX_CALL_DEPTH = 64
 MAX_DIAGNOSTICS = 10_000  # kept per run (text output prints the first 200 per file)
@@ -393,6 +393,8 @@ class Interpreter:
             elif group == "non-modal":
                 self._plan_nonmodal(draft, code.number, col, words)
             elif group == "cycle":
+                from .cycles import plan_cycle
+
                 plan_cycle(draft, code.number, col, words)
             elif group == "stop":
                 if code.number in (0, 1):

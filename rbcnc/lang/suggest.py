@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Iterable
 
 
 def close(word: str, known: Iterable[str], count: int = 3, cutoff: float = 0.6) -> list[str]:
     """The known names nearest to ``word`` (case-insensitive), best first."""
+    import difflib  # only when a name is unknown: start-up does not pay for it
+
     names = {name.upper(): name for name in known}
     return [names[found] for found in difflib.get_close_matches(word.upper(), list(names), count, cutoff)]
 
