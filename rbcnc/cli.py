@@ -150,14 +150,15 @@ def _compile_failed(compiled) -> bool:
     return bool(compiled.errors)
 
 
-def _progress_run(compiled, scatter, seed, quiet):
+def _progress_run(compiled, scatter, seed, physics, quiet):
     """Run on the simulated machine, with a progress bar (block and source line) unless quiet."""
     from rbcnc import runs
 
     if quiet or compiled.errors:
-        return runs.execute(compiled, scatter, seed)
+        return runs.execute(compiled, scatter, seed, physics=physics)
     with _block_progress(compiled, "starting") as update:
-        return runs.execute(compiled, scatter, seed, lambda index, op, clock: update(index, op, f"machine {clock:6.1f} s"))
+        return runs.execute(compiled, scatter, seed, lambda index, op, clock: update(index, op, f"machine {clock:6.1f} s"),
+                            physics)
 
 
 @contextlib.contextmanager
@@ -231,7 +232,10 @@ def _render_outcome(outcome, verify: bool = False) -> None:
 _sim_options = [
     click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout."),
     click.option("--scatter", type=click.FloatRange(min=0, max=20), default=None, help="Piece-to-piece yield scatter, % (s.d.)."),
-    click.option("--seed", type=int, default=None, help="Seed for --scatter (default: a new piece each run)."),
+    click.option("--seed", type=int, default=None, help="Seed for --scatter: the same seed bends the same piece."),
+    click.option("--physics", type=click.Choice(["plant", "prior"]), default="plant", show_default=True,
+                 help="How the simulator forms the part: 'plant', its own physics (what a first real part would "
+                      "show); 'prior', the compiler's model (what the program intends)."),
 ]
 
 
@@ -255,7 +259,7 @@ def sim_options(func):
 @click.option("--reset-faults", is_flag=True, help="With --link: reset drive faults before enabling (logged in the journal).")
 @click.option("--verbose", is_flag=True, help="With --link: show the Modbus driver's own text on a failure.")
 @run_options
-def run(file, as_json, scatter, seed, learn, link_url, journal_path, resume, from_block, reset_faults, verbose,
+def run(file, as_json, scatter, seed, physics, learn, link_url, journal_path, resume, from_block, reset_faults, verbose,
         block_delete, max_iterations, curves, max_work, allow_paths):
     """Run a program on the simulated machine, or on drives with --link (checked first: a bad program never runs)."""
     from rbcnc import runs
@@ -270,7 +274,7 @@ def run(file, as_json, scatter, seed, learn, link_url, journal_path, resume, fro
     compiled = compile_file(file, options)
     if _compile_failed(compiled):
         sys.exit(EXIT_ERRORS)
-    outcome = _progress_run(compiled, scatter, seed, quiet=as_json)
+    outcome = _progress_run(compiled, scatter, seed, physics, quiet=as_json)
     recorded = None
     if learn and outcome.sim and outcome.sim.problem is None:
         from rbcnc.forming.materials import FormingError
@@ -300,7 +304,7 @@ def run(file, as_json, scatter, seed, learn, link_url, journal_path, resume, fro
 @sim_options
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False), default=None, help="FILE.png or FILE.svg: the part over its target.")
 @run_options
-def verify(file, as_json, scatter, seed, plot_file, block_delete, max_iterations, curves, max_work, allow_paths):
+def verify(file, as_json, scatter, seed, physics, plot_file, block_delete, max_iterations, curves, max_work, allow_paths):
     """Compile, simulate and judge every segment against TOLERANCE (exit 0 when all are within)."""
     from rbcnc import runs
     from rbcnc.interp.compile import compile_file
@@ -308,7 +312,7 @@ def verify(file, as_json, scatter, seed, plot_file, block_delete, max_iterations
     compiled = compile_file(file, _options(block_delete, max_iterations, curves, max_work, allow_paths))
     if _compile_failed(compiled):
         sys.exit(EXIT_ERRORS)
-    outcome = runs.execute(compiled, scatter, seed)
+    outcome = runs.execute(compiled, scatter, seed, physics=physics)
     if plot_file and outcome.sim is not None and outcome.sim.part is not None:
         try:
             runs.plot_part(outcome, plot_file)

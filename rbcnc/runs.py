@@ -74,7 +74,8 @@ class RunOutcome:
         return data
 
 
-def _workpiece(compiled: Compiled, scatter_pct: float | None, seed: int | None) -> tuple[Workpiece | None, float]:
+def _workpiece(compiled: Compiled, scatter_pct: float | None, seed: int | None,
+               physics: str = "plant") -> tuple[Workpiece | None, float]:
     setup = compiled.setup
     if setup is None or setup.material is None or setup.section is None or setup.stock_length is None:
         return None, 1.0
@@ -83,16 +84,17 @@ def _workpiece(compiled: Compiled, scatter_pct: float | None, seed: int | None) 
     if scatter_pct:
         factor = 1.0 + scatter_pct / 100.0 * random.Random(seed).gauss(0.0, 1.0)
         material = replace(material, yield_stress=material.yield_stress * factor)
-    return Workpiece(setup.stock_length, setup.section, material), factor
+    return Workpiece(setup.stock_length, setup.section, material, physics), factor
 
 
 def simulate(path: str, options: Options | None = None, scatter_pct: float | None = None, seed: int | None = None,
-             progress=None) -> RunOutcome:
+             progress=None, physics: str = "plant") -> RunOutcome:
     """Compile; if it passes the checker, run on the simulated machine and measure the part."""
-    return execute(compile_file(path, options), scatter_pct, seed, progress)
+    return execute(compile_file(path, options), scatter_pct, seed, progress, physics)
 
 
-def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | None = None, progress=None) -> RunOutcome:
+def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | None = None, progress=None,
+            physics: str = "plant") -> RunOutcome:
     """Run a compiled program on the simulated machine (nothing runs if it has errors)."""
     outcome = RunOutcome(compiled)
     if compiled.errors or compiled.setup is None:
@@ -101,7 +103,7 @@ def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | No
     if not compiled.ops:
         outcome.sim = SimResult()
         return outcome
-    piece, outcome.yield_factor = _workpiece(compiled, scatter_pct, seed)
+    piece, outcome.yield_factor = _workpiece(compiled, scatter_pct, seed, physics)
     machine = SimulatedMachine(compiled.setup.machine, piece)
     outcome.sim = machine.run(compiled.ops, progress)
     part = outcome.sim.part

@@ -50,7 +50,7 @@ def test_the_machine_refuses_an_unsafe_operation_and_stops():
 
 
 def test_z_frame_forms_to_its_radius_with_the_margins_as_straight_edges():
-    outcome = simulate(str(PROGRAMS / "z-frame.rbp"))
+    outcome = simulate(str(PROGRAMS / "z-frame.rbp"), physics="prior")  # what the compiler intends
     assert outcome.ok
     assert [s.kind for s in outcome.segments] == ["G71 E1", "G72", "G71 E2"]
     for segment in outcome.segments:
@@ -87,8 +87,8 @@ def test_scatter_moves_the_radius_reproducibly():
 
 
 @pytest.mark.parametrize("program", sorted(PROGRAMS.glob("*.rbp")), ids=lambda p: p.name)
-def test_every_example_program_verifies(program):
-    outcome = simulate(str(program))
+def test_every_example_program_verifies_on_the_compilers_own_physics(program):
+    outcome = simulate(str(program), physics="prior")
     assert outcome.compiled.errors == 0
     assert outcome.ok, [s.to_json() for s in outcome.segments]
 
@@ -121,12 +121,12 @@ def test_verify_fails_when_the_curve_is_wrong(tmp_path):
     )
     program = tmp_path / "p.rbp"
     program.write_text(HEAD + 'CURVE "wrong.yaml"\nG70\nG71 E1 R1000\nG72 R1000 Q2\nG71 E2 R1000\nM11\nG28\n')
-    proc = rbcnc("verify", "--json", program)
+    proc = rbcnc("verify", "--json", "--physics", "prior", program)
     assert proc.returncode == 1
     data = json.loads(proc.stdout)
     assert data["ok"] is False and all(s["error_pct"] < -0.5 for s in data["segments"])
     plot = tmp_path / "part.png"
-    proc = rbcnc("verify", "--plot", plot, program)
+    proc = rbcnc("verify", "--physics", "prior", "--plot", plot, program)
     assert proc.returncode == 1 and plot.read_bytes()[:4] == b"\x89PNG"
 
 
@@ -177,6 +177,49 @@ def test_inch_programs_bend_the_same_part(tmp_path):
         'G20\nMATERIAL "6063-T5"\nSECTION Z H=[40/25.4] B=[20/25.4] T=[2/25.4]\nSTOCK LENGTH=[1300/25.4]\n'
         "TOLERANCE 0.5\nG70\nG71 E1 R40\nG72 R40 Q2\nG71 E2 R40\nM11\nG28\n"
     )
-    a, b = simulate(str(metric)), simulate(str(inch))
+    a, b = simulate(str(metric), physics="prior"), simulate(str(inch), physics="prior")
     assert a.ok and b.ok
+    c, d = simulate(str(metric)), simulate(str(inch))
+    assert [s.radius for s in c.segments] == pytest.approx([s.radius for s in d.segments], rel=1e-9)
     assert [s.radius for s in a.segments] == pytest.approx([s.radius for s in b.segments], rel=1e-9)
+
+
+def test_the_plant_disagrees_with_the_prior_as_a_first_real_part_would():
+    """The simulator's plant (Swift hardening, the non-circular loaded shape, frame
+    compliance) is not the prior the compiler uses: a program compiled from the prior
+    alone errs on it by a few percent, tighter than meant, more so at larger radii
+    (where springback is a larger share of the curvature)."""
+    errors = {}
+    for program in ("z-frame.rbp", "three-radius-frame.rbp"):
+        plant = simulate(str(PROGRAMS / program))
+        prior = simulate(str(PROGRAMS / program), physics="prior")
+        assert all(abs(s.error_pct) < 0.05 for s in prior.segments if s.error_pct is not None)
+        for segment in plant.segments:
+            if segment.kind == "G72":
+                errors[(program, segment.target_radius)] = segment.error_pct
+    assert all(-20 < e < -1 for e in errors.values()), errors
+    three = [errors[("three-radius-frame.rbp", r)] for r in sorted(r for p, r in errors if p.startswith("three"))]
+    assert three == sorted(three, reverse=True)  # the error grows with the radius
+
+
+def test_the_plant_is_independent_of_the_test_plant_and_close_to_it():
+    """tests/plant.py is written apart (scipy, its own fibres and geometry); the product's
+    plant with the same assumptions lands within a few percent of it at the Z-frame's feeds."""
+    from rbcnc.forming.materials import material
+    from rbcnc.forming.plant import Plant
+    from rbcnc.forming.prior import Prior
+    from rbcnc.forming.sections import section
+
+    from .plant import Plant as TestPlant
+
+    z = section("Z", {"H": 40, "B": 20, "T": 2})
+    nominal = material("6063-T5")
+    product = Plant(PROFILE.rolls, z, nominal, PROFILE.side_roll_stiffness)
+    test = TestPlant(seed=0)
+    prior = Prior(PROFILE.rolls, z, nominal)
+    for radius in (900, 1400):
+        feed = prior.feed_for(radius)
+        ours = 1 / product.state(feed).finished_curvature
+        theirs = test.true_radius(feed)
+        assert ours != pytest.approx(radius, rel=0.01) and theirs != pytest.approx(radius, rel=0.01)
+        assert ours == pytest.approx(theirs, rel=0.12)

@@ -18,6 +18,10 @@ class Material:
     poisson: float
     yield_stress: float  # sigma_y, MPa
     hardening: float  # E_t, MPa
+    # the plant's (the simulator's) own material model, docs/forming.md "The plant"
+    swift_n: float = 0.1  # Swift hardening exponent
+    swift_e0: float = 0.005  # Swift prestrain
+    scatter_pct: float = 1.0  # piece-to-piece yield scatter, % (s.d.)
 
     @property
     def yield_strain(self) -> float:
@@ -33,7 +37,10 @@ def library() -> dict[str, Material]:
     found = {}
     for name, row in doc["materials"].items():
         name = str(name)
-        found[name.upper()] = Material(name, row["modulus"] * 1000.0, row["poisson"], row["yield"], row["hardening"])
+        plant = row.get("plant", {})
+        found[name.upper()] = Material(name, row["modulus"] * 1000.0, row["poisson"], row["yield"], row["hardening"],
+                                       plant.get("swift_n", 0.1), plant.get("swift_e0", 0.005),
+                                       plant.get("scatter_pct", 1.0))
     return found
 
 

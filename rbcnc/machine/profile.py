@@ -79,6 +79,7 @@ class MachineProfile:
     prebend_overlap: float = 20.0  # bending.prebend_overlap, mm a pre-bend drives past the side roll's reach
     max_cycle_time: float = 3600.0  # s: a program estimated to run longer gets W505
     straight_sagitta: float = 1.0  # verify.straight_sagitta, mm: an R0 segment is straight when it bows less
+    side_roll_stiffness: float = 20_000.0  # simulation.side_roll_stiffness, N/mm: the plant's frame compliance
 
     def limits(self, axis: str) -> AxisLimits:
         return self.axes[axis]
@@ -183,8 +184,9 @@ def _kind(value) -> str:
 
 _KEYS = {
     "": ("rbcnc-machine", "name", "description", "rolls", "position_accuracy", "axes", "clamp", "bending", "link",
-         "max_dwell", "max_cycle_time", "verify"),
+         "max_dwell", "max_cycle_time", "verify", "simulation"),
     "verify": ("straight_sagitta",),
+    "simulation": ("side_roll_stiffness",),
     "rolls": ("upper_diameter", "lower_diameter", "side_diameter", "side_inclination_deg", "side_x0"),
     "axes": AXES,
     "clamp": ("default_force", "feeding_minimum", "open_position"),
@@ -326,6 +328,8 @@ def build_profile(doc, path: str) -> MachineProfile:
         max_cycle_time=read.optional(doc, "max_cycle_time", "", 3600.0, positive=True),
         straight_sagitta=read.optional(_optional_table(read, doc, "verify"), "straight_sagitta", "verify", 1.0,
                                        positive=True),
+        side_roll_stiffness=read.optional(_optional_table(read, doc, "simulation"), "side_roll_stiffness",
+                                          "simulation", 20_000.0, positive=True),
     )
 
 

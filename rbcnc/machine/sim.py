@@ -28,6 +28,7 @@ from rbcnc import canon
 from rbcnc.canon import Op
 from rbcnc.forming.geometry import contact_distance, contact_radius, contour, loaded_radius
 from rbcnc.forming.materials import Material
+from rbcnc.forming.plant import plant_for
 from rbcnc.forming.sections import Section
 from rbcnc.forming.springback import bend, elastic_limit_curvature
 
@@ -46,6 +47,7 @@ class Workpiece:
     length: float
     section: Section
     material: Material  # as delivered (scatter already applied)
+    physics: str = "plant"  # "plant": the simulator's own physics (forming/plant.py); "prior": the compiler's
 
 
 @dataclass(slots=True)
@@ -164,7 +166,8 @@ class _Forming:
         self.rolls = profile.rolls
         count = max(3, int(round(piece.length / POINT_SPACING)) + 1)
         self.s = np.linspace(0.0, piece.length, count)
-        self.kappa = np.zeros(count)
+        self.kappa = np.zeros(count)  # the largest loaded curvature of the circle through pinch and side roll
+        self.feed = np.zeros(count)  # the side-roll feed that gave it
         self.prebend = {"X1": False, "X2": False}
 
     def _overhang(self, side: str, z):
@@ -207,10 +210,23 @@ class _Forming:
         curvature = np.where(engaged, 1.0 / radius, 0.0)
         current = self.kappa[mask]
         self.kappa[mask] = np.maximum(current, curvature)
+        self.feed[mask] = np.maximum(self.feed[mask], np.where(engaged, feed, 0.0))
         if (overhang >= reach).all():
             self.prebend[side] = False
 
     def part(self) -> FormedPart:
+        if self.piece.physics == "plant":
+            return self.part_from(plant_for(self.rolls, self.piece.section, self.piece.material,
+                                            self.profile.side_roll_stiffness).finished_for_feeds(self.feed))
+        return self._prior_part()
+
+    def part_from(self, finished) -> FormedPart:
+        """The part whose points have the finished curvatures ``finished``."""
+        x, y = contour(self.s, finished)
+        return FormedPart(self.s, self.kappa.copy(), finished, x, y)
+
+    def _prior_part(self) -> FormedPart:
+        """The part as the prior sees it: the circle's curvature, bilinear springback."""
         np = self.np
         section, material = self.piece.section, self.piece.material
         elastic = elastic_limit_curvature(section, material)
@@ -224,5 +240,4 @@ class _Forming:
             finished = np.array([bend(section, material, k).finished_curvature for k in grid])
             springback = np.interp(self.kappa, grid, finished, left=0.0)
         springback[self.kappa <= elastic] = 0.0
-        x, y = contour(self.s, springback)
-        return FormedPart(self.s, self.kappa.copy(), springback, x, y)
+        return self.part_from(springback)

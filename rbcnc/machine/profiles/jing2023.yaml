@@ -42,6 +42,10 @@ max_cycle_time: 3600.0         # s: a program estimated to run longer is warned 
 verify:
   straight_sagitta: 1.0        # mm: verify counts an R0 segment straight when it bows less (rbcnc choice)
 
+simulation:
+  side_roll_stiffness: 20000.0 # N/mm: how much the side roll's frame gives under the bending force,
+                               #   in the simulator's plant (rbcnc assumption, docs/forming.md "The plant")
+
 # Drive link register map (the default map of docs/drive-link.md).
 link:
   unit: 1
