@@ -223,3 +223,20 @@ def test_the_plant_is_independent_of_the_test_plant_and_close_to_it():
         theirs = test.true_radius(feed)
         assert ours != pytest.approx(radius, rel=0.01) and theirs != pytest.approx(radius, rel=0.01)
         assert ours == pytest.approx(theirs, rel=0.12)
+
+
+def test_the_learning_loop_closes_on_the_plant(tmp_path):
+    """Parts bent on the plant (with the material's scatter) and learnt: by the 4th the
+    three-radius frame verifies within ±0.5 % on every segment (bench/learning_loop.py)."""
+    from rbcnc import runs
+    from rbcnc.interp.interpreter import Options
+
+    program = tmp_path / "three.rbp"
+    program.write_text((PROGRAMS / "three-radius-frame.rbp").read_text())
+    options = Options(curves_dir=str(tmp_path / "curves"))
+    first = runs.simulate(str(program), options)
+    assert max(abs(s.error_pct) for s in first.segments) > 5  # the prior alone: a first real part is off
+    for part in range(4):
+        runs.learn(runs.simulate(str(program), options, scatter_pct=1.0, seed=1000 + part), options)
+    after = runs.simulate(str(program), options)
+    assert max(abs(s.error_pct) for s in after.segments) <= 0.5, [s.to_json() for s in after.segments]

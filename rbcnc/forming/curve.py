@@ -31,7 +31,8 @@ from .solve import root
 MODELS = ("default", "powerlaw")
 PRIOR, ONE_TRIAL, FIT = "prior", "one-trial", "fit"
 
-BANDWIDTH = 0.7  # kernel width, in ln R (a factor of 2 in radius)
+BANDWIDTH = 0.7  # kernel width, in ln R (a factor of 2 in radius), far from any trial
+MIN_BANDWIDTH = 0.15  # … and where a trial sits at the target
 SLOPE_RIDGE = 0.01  # penalty on the correction's slope (per unit ln R)
 
 
@@ -188,11 +189,15 @@ class Model:
         if len(points) == 1:
             return points[0][1]
         u0 = math.log(radius)
+        # the kernel narrows where trials sit near the target (a shop repeats its radii):
+        # twice the distance to the nearest trial, between MIN_BANDWIDTH and BANDWIDTH
+        nearest = min(abs(u - u0) for u, _ in points)
+        width = min(BANDWIDTH, max(MIN_BANDWIDTH, 2 * nearest))
         # weighted least squares for c0 + c1·(u − u0) with a ridge on c1
         s_w = s_wu = s_wuu = s_wr = s_wur = 0.0
         for u, r in points:
             x = u - u0
-            w = math.exp(-0.5 * (x / BANDWIDTH) ** 2) + 1e-6
+            w = math.exp(-0.5 * (x / width) ** 2) + 1e-6
             s_w += w
             s_wu += w * x
             s_wuu += w * x * x
