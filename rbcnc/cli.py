@@ -196,6 +196,8 @@ def _source_lines(path) -> list[str]:
 def _render_outcome(outcome, verify: bool = False) -> None:
     from rich.table import Table
 
+    from rbcnc.forming.reach import signed_pct
+
     console = _console()
     sim = outcome.sim
     if sim is None:
@@ -214,7 +216,7 @@ def _render_outcome(outcome, verify: bool = False) -> None:
     for seg in outcome.segments:
         target = "straight" if seg.target_radius == 0 else f"{seg.target_radius:.1f}"
         formed = "straight" if seg.radius is None else f"{seg.radius:.2f}"
-        error = "—" if seg.error_pct is None else f"{seg.error_pct:+.3f} %"
+        error = "—" if seg.error_pct is None else signed_pct(seg.error_pct)
         verdict = "[green]yes[/green]" if seg.ok else "[red]NO[/red]"
         table.add_row(str(seg.line), seg.kind, target, formed, error, verdict)
     console.print(table)
@@ -653,6 +655,7 @@ def curve_predict(path, radius, feed, as_json):
 def curve_show(path, as_json):
     """The curve's fit and its trials with residuals."""
     from rbcnc import curve_tools
+    from rbcnc.forming.reach import signed_pct
 
     shown = curve_tools.show(path)
     if as_json:
@@ -667,7 +670,7 @@ def curve_show(path, as_json):
     for index, row in enumerate(shown["trials"], 1):
         residual = row["residual_pct"]
         table.add_row(
-            str(index), f"{row['d']:.3f}", f"{row['R']:.1f}", "—" if residual is None else f"{residual:+.3f} %",
+            str(index), f"{row['d']:.3f}", f"{row['R']:.1f}", "—" if residual is None else signed_pct(residual),
             row.get("at") or "", row.get("program") or "", row.get("note") or "",
         )
     console = _console()

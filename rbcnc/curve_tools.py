@@ -12,6 +12,7 @@ from rbcnc.forming.curve import Curve, Model, Trial, fit_powerlaw, material_data
 from rbcnc.forming.geometry import check_feed
 from rbcnc.forming.materials import FormingError, Material, material
 from rbcnc.forming.prior import Prior
+from rbcnc.forming.reach import feed_within_reach
 from rbcnc.forming.sections import Section, parse_section, section
 from rbcnc.forming.store import create_curve, now_iso, read_curve, record_trial
 from rbcnc.machine.profile import ProfileError, load_profile
@@ -73,7 +74,7 @@ def fit_summary(model: Model) -> dict:
 def predict(path: str, radius: float | None = None, feed: float | None = None) -> dict:
     model = model_for(read_curve(path))
     if radius is not None:
-        found = model.feed_for(radius)
+        found = feed_within_reach(model, radius)
         low, high = model.prior.reachable()
         return {"d": found.value, "radius": radius, "regime": found.regime, "model": found.model, "trials": found.trials,
                 "explanation": found.describe(), "reachable": [low, high]}
@@ -104,12 +105,7 @@ def physical(machine: str, material_name: str, section_text: str, feed: float | 
     mat = material(material_name)
     prior = prior_for(machine, mat, parse_section(section_text))
     if radius is not None:
-        if not radius > 0 or not math.isfinite(radius):
-            raise FormingError(f"a radius must be positive, not {radius:g} mm")
-        low, high = prior.reachable()
-        if not low <= radius <= high:
-            raise FormingError(f"R{radius:g} is out of reach: this machine bends this section to {low:.1f} … {high:.4g} mm")
-        feed = prior.feed_for(radius)
+        feed = feed_within_reach(Model(Curve(machine, mat.name, {}), prior), radius).value
     if feed is None:
         raise FormingError("give a radius or a feed")
     result = prior.result(feed)

@@ -239,6 +239,7 @@ def plot_part(outcome: RunOutcome, out: str) -> str:
 
     from rbcnc import figures
     from rbcnc.forming.geometry import contour
+    from rbcnc.forming.reach import signed_pct
 
     figures.image_format(out)
     plt = figures.pyplot()
@@ -266,7 +267,7 @@ def plot_part(outcome: RunOutcome, out: str) -> str:
     ax_curv.plot(part.s, part.loaded_curvature * 1000, ":", color="C1", label="loaded")
     for judged in outcome.segments:
         label = "straight" if judged.target_radius == 0 else (
-            f"R{judged.radius:.1f} ({judged.error_pct:+.2f} %)" if judged.radius else "springs back")
+            f"R{judged.radius:.1f} ({signed_pct(judged.error_pct or 0.0, 2)})" if judged.radius else "springs back")
         ax_curv.annotate(label, ((judged.start + judged.end) / 2, 1000 / judged.target_radius if judged.target_radius else 0),
                          textcoords="offset points", xytext=(0, 8), ha="center", fontsize=8)
     ax_curv.set_xlabel("along the profile from the leading end (mm)")

@@ -109,7 +109,13 @@ def test_material_library_and_overrides():
 
 def test_prior_inverts_itself_and_knows_its_range():
     low, high = PRIOR_Z.reachable()
-    assert 150 < low < 300 and high > 1e5
+    assert 150 < low < 300 and 5_000 < high < 100_000
+    # the upper end: where ± the side rolls' accuracy moves the radius by the TOLERANCE
+    accuracy = PRIOR_Z.rolls.accuracy
+    feed = PRIOR_Z.feed_for(high)
+    spread = (PRIOR_Z.finished_radius(feed - accuracy) - PRIOR_Z.finished_radius(feed + accuracy)) / 2 / high
+    assert spread == pytest.approx(0.01, rel=1e-3)
+    assert PRIOR_Z.reachable(0.5)[1] < high < PRIOR_Z.reachable(2.0)[1]
     for radius in (low * 1.01, 900, 1000, 3000, 20_000):
         assert PRIOR_Z.finished_radius(PRIOR_Z.feed_for(radius)) == pytest.approx(radius, rel=1e-9)
     assert PRIOR_Z.finished_radius(1.0) is None  # elastic: springs back straight

@@ -69,10 +69,8 @@ class Prior:
         kappa = loaded_for_finished(self.section, self.material, 1 / radius)
         return feed_for_loaded_radius(1 / kappa, self.depth, self.rolls)
 
-    def reachable(self) -> tuple[float, float]:
-        """(smallest, largest) finished radius the machine can make and hold."""
-        smallest = self.finished_radius(self.max_feed())
-        largest = self.finished_radius(min(self.elastic_feed() + self.rolls.accuracy, self.max_feed()))
-        if smallest is None or largest is None:
-            raise FormingError("this section does not yield within the side-roll travel: it cannot be bent here")
-        return smallest, largest
+    def reachable(self, tolerance_pct: float = 1.0) -> tuple[float, float]:
+        """(smallest, largest) finished radius the machine can make and hold (forming/reach.py)."""
+        from .reach import reachable
+
+        return reachable(self, tolerance_pct)

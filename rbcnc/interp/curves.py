@@ -30,13 +30,13 @@ class CurveChoice:
     model: Model
     path: str | None  # None: the physical prior alone
     source: str  # "CURVE statement", "store", "prior"
-    _reach: tuple[float, float] | None = None
+    _reach: tuple[float, tuple[float, float]] | None = None
 
-    def reachable(self) -> tuple[float, float]:
-        """The prior's reachable finished radii, worked out once per compile."""
-        if self._reach is None:
-            self._reach = self.model.prior.reachable()
-        return self._reach
+    def reachable(self, tolerance_pct: float = 1.0) -> tuple[float, float]:
+        """The reachable finished radii to hold ``tolerance_pct``, worked out once per compile."""
+        if self._reach is None or self._reach[0] != tolerance_pct:
+            self._reach = (tolerance_pct, self.model.prior.reachable(tolerance_pct))
+        return self._reach[1]
 
     def describe(self) -> str:
         return self.path if self.path else "physical prior (no curve file)"

@@ -99,26 +99,16 @@ def plan_cycle(draft: Draft, code: int, col: int, words: WordMap) -> None:
 
 # ---------------------------------------------------------------------- helpers
 def _feed_for(draft: Draft, radius: float, rcol: int, what: str) -> tuple[float, Explanation]:
+    from rbcnc.forming.reach import feed_within_reach
+
     choice = draft.model(rcol)
+    tolerance = draft.setup.tolerance
     try:
-        low, high = choice.reachable()
+        prediction = feed_within_reach(choice.model, radius, tolerance, inch=draft.modal.scale != 1.0,
+                                       reach=choice.reachable(tolerance))
     except FormingError as exc:
-        raise BlockError("E510", rcol, str(exc)) from None
-    if not low <= radius <= high:
-        raise BlockError(
-            "E510",
-            rcol,
-            f"R{radius:g} is out of reach: {draft.machine.name} bends this section to R{low:.1f} … R{high:.6g}",
-            "below, the side rolls run out of travel (or the upper roll is too big); above, the part springs back straight",
-        )
-    try:
-        prediction = choice.model.feed_for(radius)
-    except FormingError as exc:
-        raise BlockError("E510", rcol, str(exc)) from None
+        raise BlockError("E510", rcol, str(exc), "a larger radius, a wider TOLERANCE, or another machine") from None
     feed = prediction.value
-    travel = draft.machine.rolls.travel
-    if not 0 < feed <= travel:
-        raise BlockError("E510", rcol, f"R{radius:g} needs a side-roll feed of {feed:.3f} mm, outside 0 … {travel:g} mm")
     return feed, Explanation(radius, feed, choice.describe(), prediction.regime, prediction.describe(), what)
 
 
