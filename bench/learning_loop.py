@@ -43,7 +43,7 @@ def main() -> None:
                 break
             scatter = check.compiled.setup.material.scatter_pct
             bent = runs.simulate(str(program), options, scatter_pct=scatter, seed=1000 + part)
-            runs.learn(bent, options)
+            runs.keep_record(bent, options, learn_radii=True)
         shown = "  ".join(f"{e:5.2f}" for e in row)
         within = next((i for i, e in enumerate(row) if e <= 0.5 and all(x <= 0.5 for x in row[i:])), None)
         print(f"  {name:<24} parts learnt 0…{args.parts}: {shown} %   within ±0.5 % from part {within}")

@@ -278,13 +278,12 @@ def run(file, as_json, scatter, seed, physics, learn, link_url, journal_path, re
         sys.exit(EXIT_ERRORS)
     outcome = _progress_run(compiled, scatter, seed, physics, quiet=as_json)
     recorded = None
-    if learn and outcome.sim and outcome.sim.problem is None:
-        from rbcnc.forming.materials import FormingError
+    from rbcnc.forming.materials import FormingError
 
-        try:
-            recorded = runs.learn(outcome, options)
-        except (OSError, FormingError) as exc:
-            _fail(f"the run is done but its radii could not be recorded: {exc}")
+    try:
+        _, recorded = runs.keep_record(outcome, options, learn)
+    except (OSError, FormingError, runs.RecordError) as exc:
+        _fail(f"the run is done but its record could not be written: {exc}")
     if as_json:
         data = outcome.to_json()
         if learn:
@@ -368,15 +367,18 @@ def dry_run(file, as_json, block_delete, max_iterations, curves, max_work, allow
 @click.argument("file", type=_file)
 @click.option("--radius", type=float, required=True, help="The radius measured on the part, mm.")
 @click.option("--line", "line_no", type=int, default=None, help="Line of the G72 it was measured on.")
-@click.option("--note", default=None)
+@click.option("--note", default=None, help="A note kept with the trial (who measured, with what).")
+@click.option("--run", "run_file", type=click.Path(dir_okay=False, exists=True), default=None,
+              help="The run record to take the feed from (default: the latest in PROGRAM.runs.jsonl).")
 @run_options
-def record(file, radius, line_no, note, block_delete, max_iterations, curves, max_work, allow_paths):
-    """Record a radius measured on the real machine for the G72 at --line."""
+def record(file, radius, line_no, note, run_file, block_delete, max_iterations, curves, max_work, allow_paths):
+    """Record a radius measured on a bent part, against the feed its run record says was bent."""
     from rbcnc import runs
     from rbcnc.forming.materials import FormingError
 
     try:
-        done = runs.record_measurement(file, radius, line_no, _options(block_delete, max_iterations, curves, max_work, allow_paths), note)
+        done = runs.record_measurement(file, radius, line_no, _options(block_delete, max_iterations, curves, max_work,
+                                                                       allow_paths), note, run_file)
     except (runs.RecordError, FormingError) as exc:
         _fail(str(exc))
     except OSError as exc:
@@ -429,8 +431,18 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
         written = journal_path if link.journal is not None else None
         _report_stop(exc, lines, written, as_json, verbose, linked.stop_advice(exc, program, url, written))
     elapsed = time.monotonic() - started
+    record_path = None
+    if program:  # what was bent, for `rbcnc record` (a homing run bends nothing)
+        from rbcnc import runrecords
+
+        try:
+            record_path = runrecords.append(program, runrecords.build(compiled, url, None, journal_path))
+        except OSError as exc:
+            console.print(f"the part is done, but its run record could not be written: {_escape(str(exc))}",
+                          soft_wrap=True)
     if as_json:
-        _print_json({"ok": True, "moves": len(compiled.ops), "first": plan.first, "wall_s": elapsed, "journal": journal_path})
+        _print_json({"ok": True, "moves": len(compiled.ops), "first": plan.first, "wall_s": elapsed, "journal": journal_path,
+                     "run_record": record_path})
     else:
         click.echo(f"done: operations {plan.first} … {len(compiled.ops) - 1} on {endpoint} in {elapsed:.1f} s"
                    + (f"; journal {journal_path}" if journal_path else ""))

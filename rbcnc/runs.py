@@ -48,6 +48,7 @@ class RunOutcome:
     segments: list[SegmentResult] = field(default_factory=list)
     tolerance: float = 1.0
     yield_factor: float = 1.0
+    physics: str = "plant"
 
     @property
     def ok(self) -> bool:
@@ -96,7 +97,7 @@ def simulate(path: str, options: Options | None = None, scatter_pct: float | Non
 def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | None = None, progress=None,
             physics: str = "plant") -> RunOutcome:
     """Run a compiled program on the simulated machine (nothing runs if it has errors)."""
-    outcome = RunOutcome(compiled)
+    outcome = RunOutcome(compiled, physics=physics)
     if compiled.errors or compiled.setup is None:
         return outcome
     outcome.tolerance = compiled.setup.tolerance
@@ -158,79 +159,100 @@ class Recorded:
                 "trials": [{"line": line, "d": feed, "R": radius} for line, feed, radius in self.trials]}
 
 
-def _curve_target(compiled: Compiled, options: Options | None) -> tuple[str, bool]:
-    """The curve file the program compiled with; a new store curve if it used the prior."""
-    from rbcnc.forming.curve import Curve, material_data
+def _curve_target(record: dict[str, Any], options: Options | None) -> tuple[str, bool]:
+    """The curve the run compiled with; a new store curve if it used the prior."""
+    from rbcnc.forming.curve import Curve
     from rbcnc.forming.store import create_curve, store_name
     from rbcnc.interp.curves import store_folder
 
-    choice = compiled.curve
-    if choice is not None and choice.path is not None:
-        return choice.path, False
-    setup = compiled.setup
-    if setup is None:
-        raise RecordError(f"{compiled.path} did not compile: nothing to record")
-    material, bent, _ = setup.piece()
-    folder = store_folder(setup.base_dir, options.curves_dir if options else None)
+    curve = record.get("curve")
+    if isinstance(curve, dict) and isinstance(curve.get("path"), str):
+        return curve["path"], False
+    machine, material, section = record.get("machine"), record.get("material"), record.get("section")
+    if not isinstance(machine, str) or not isinstance(material, str) or not isinstance(section, dict):
+        raise RecordError("the run record does not say which machine, material and section were bent")
+    base_dir = os.path.dirname(str(record.get("program")))
+    folder = store_folder(base_dir, options.curves_dir if options else None)
     os.makedirs(folder, exist_ok=True)
-    section = bent.to_json()
-    path = os.path.join(folder, store_name(setup.machine.name, material.name, section))
+    path = os.path.join(folder, store_name(machine, material, section))
     if not os.path.exists(path):
-        create_curve(path, Curve(setup.machine.name, material.name, section, "default", [], material_data(material)))
+        data = record.get("material_data") if isinstance(record.get("material_data"), dict) else None
+        create_curve(path, Curve(machine, material, section, "default", [], data))
         return path, True
     return path, False
 
 
-def learn(outcome: RunOutcome, options: Options | None = None) -> Recorded | None:
-    """Record each rolled segment's measured radius with the feed that made it (the paper's Fig. 20)."""
+def record_from_run(record: dict[str, Any], radii: dict[int, float], options: Options | None = None,
+                    note: str | None = None) -> Recorded:
+    """Record measured radii (by G72 line) against the feeds the run record says were bent."""
     from rbcnc.forming.curve import Trial
     from rbcnc.forming.store import now_iso, record_trial
 
-    rolled = [s for s in outcome.segments if s.kind == "G72" and s.target_radius > 0 and s.radius and s.feed]
-    if not rolled:
-        return None
-    path, created = _curve_target(outcome.compiled, options)
-    program = os.path.basename(outcome.compiled.path)
+    from . import runrecords
+
+    bent = {segment.line: segment for segment in runrecords.bent_segments(record)}
+    for line, radius in radii.items():
+        if line not in bent:
+            lines = ", ".join(str(n) for n in bent)
+            raise RecordError(f"no G72 with a radius at line {line} in the run of {record.get('program')}"
+                              + (f"; the G72 lines are {lines}" if lines else ""))
+        if not radius > 0 or not math.isfinite(radius):
+            raise RecordError(f"a measured radius must be positive, not {radius:g}")
+    target, created = _curve_target(record, options)
+    program = os.path.basename(str(record.get("program")))
     done: list[tuple[int, float, float]] = []
-    for segment in rolled:
-        if segment.feed is None or segment.radius is None:
-            continue
-        record_trial(path, Trial(segment.feed, segment.radius, now_iso(), program, f"simulated, line {segment.line}"))
-        done.append((segment.line, segment.feed, segment.radius))
-    return Recorded(path, created, done)
+    for line, radius in radii.items():
+        feed = bent[line].feed
+        record_trial(target, Trial(feed, radius, now_iso(), program, note or f"run {record.get('when')}, line {line}"))
+        done.append((line, feed, radius))
+    return Recorded(target, created, done)
+
+
+def learn(outcome: RunOutcome, record: dict[str, Any], options: Options | None = None) -> Recorded | None:
+    """Record each rolled segment's measured radius with the feed its run record says made it
+    (the paper's Fig. 20): the same path as ``rbcnc record``."""
+    radii = {s.line: s.radius for s in outcome.segments
+             if s.kind == "G72" and s.target_radius > 0 and s.radius and s.feed}
+    if not radii:
+        return None
+    return record_from_run(record, {line: r for line, r in radii.items() if r is not None}, options,
+                           f"simulated ({outcome.physics})")
 
 
 class RecordError(ValueError):
     """A measurement that cannot be recorded (the message says why)."""
 
 
-def record_measurement(path: str, radius: float, line: int | None = None, options: Options | None = None,
-                       note: str | None = None) -> Recorded:
-    """A radius measured on the real machine, for the G72 at ``line``: the feed
-    comes from compiling the program as it was run."""
-    from rbcnc.forming.curve import Trial
-    from rbcnc.forming.store import now_iso, record_trial
+def keep_record(outcome: RunOutcome, options: Options | None = None,
+                learn_radii: bool = False) -> tuple[str | None, Recorded | None]:
+    """After a simulated run that finished: append its run record, and with ``learn_radii``
+    record its measured radii through the same path as ``rbcnc record``."""
+    from . import runrecords
 
-    compiled = compile_file(path, options)
-    if compiled.errors:
-        raise RecordError(f"{path} does not pass the checker; fix it first (rbcnc check)")
-    rolled = [s for s in compiled.segments if s.kind == "G72" and s.target_radius > 0]
-    if line is not None:
-        rolled = [s for s in rolled if s.line == line]
-        if not rolled:
-            lines = ", ".join(str(s.line) for s in compiled.segments if s.kind == "G72" and s.target_radius > 0)
-            raise RecordError(f"no G72 with a radius at line {line} of {path}" + (f"; the G72 lines are {lines}" if lines else ""))
-    elif len(rolled) != 1:
-        lines = ", ".join(str(s.line) for s in rolled)
-        raise RecordError(f"{path} has {len(rolled)} G72 segments ({lines or 'none'}); say which with --line")
-    if not radius > 0 or not math.isfinite(radius):
-        raise RecordError(f"a measured radius must be positive, not {radius:g}")
-    segment = rolled[0]
-    if segment.feed is None:
-        raise RecordError(f"the G72 at line {segment.line} of {path} has no side-roll feed to record against")
-    target, created = _curve_target(compiled, options)
-    record_trial(target, Trial(segment.feed, radius, now_iso(), os.path.basename(path), note))
-    return Recorded(target, created, [(segment.line, segment.feed, radius)])
+    if outcome.sim is None or outcome.sim.problem is not None:
+        return None, None
+    record = runrecords.build(outcome.compiled, "sim", outcome.physics)
+    path = runrecords.append(outcome.compiled.path, record)
+    return path, learn(outcome, record, options) if learn_radii else None
+
+
+def record_measurement(path: str, radius: float, line: int | None = None, options: Options | None = None,
+                       note: str | None = None, run_file: str | None = None) -> Recorded:
+    """A radius measured on the part, for the G72 at ``line``: the feed comes from the
+    latest run record of the program (never from a fresh compile)."""
+    from . import runrecords
+
+    try:
+        record = runrecords.latest(path, run_file)
+        bent = runrecords.bent_segments(record)
+    except runrecords.RunRecordError as exc:
+        raise RecordError(str(exc)) from None
+    if line is None:
+        if len(bent) != 1:
+            lines = ", ".join(str(s.line) for s in bent)
+            raise RecordError(f"{path} bent {len(bent)} G72 segments ({lines or 'none'}); say which with --line")
+        line = bent[0].line
+    return record_from_run(record, {line: radius}, options, note)
 
 
 def plot_part(outcome: RunOutcome, out: str) -> str:

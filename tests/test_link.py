@@ -43,6 +43,11 @@ def test_clean_run_reaches_every_target_in_order(drives, tmp_path):
     for axis, target in final_targets(ops).items():
         assert state[axis]["actual"] == pytest.approx(target, abs=0.0011)
         assert state[axis]["statusword"] & 0x006F == 0x0027  # still operation enabled
+    # what was bent, for `rbcnc record`: the run record beside the program names the link and the feeds
+    (record,) = [json.loads(line) for line in program.with_suffix(".runs.jsonl").read_text().splitlines()]
+    assert record["where"] == sim.url and record["journal"] == str(tmp_path / "journal.jsonl")
+    assert json.loads(proc.stdout)["run_record"] == str(program.with_suffix(".runs.jsonl"))
+    assert [s["feed"] for s in record["segments"]] == [s.feed for s in compile_file(str(program)).segments]
 
 
 def test_fault_mid_move_stops_everything(drives, tmp_path):

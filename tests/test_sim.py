@@ -99,7 +99,8 @@ def rbcnc(*args, cwd=None):
 
 
 def test_run_json_and_dry_run_agree(tmp_path):
-    program = PROGRAMS / "z-frame.rbp"
+    program = tmp_path / "z-frame.rbp"  # a run writes its run record beside the program
+    program.write_text((PROGRAMS / "z-frame.rbp").read_text())
     run = rbcnc("run", "--json", "--curves", tmp_path, program)
     assert run.returncode == 0, run.stderr
     data = json.loads(run.stdout)
@@ -154,19 +155,30 @@ def test_learning_loop_on_the_simulator(tmp_path):
     assert rbcnc("verify", program).returncode == 0
 
 
-def test_record_a_measurement_from_the_real_machine(tmp_path):
+def test_record_takes_the_feed_from_the_run_record_never_from_a_fresh_compile(tmp_path):
     program = tmp_path / "three.rbp"
     program.write_text((PROGRAMS / "three-radius-frame.rbp").read_text())
+    never_run = rbcnc("record", program, "--radius", "1510", "--line", "14")
+    assert never_run.returncode == 1 and "no run record" in never_run.stderr and "run it first" in never_run.stderr
+    run = rbcnc("run", "--json", program)
+    assert run.returncode == 0, run.stderr
+    records = (tmp_path / "three.runs.jsonl").read_text().splitlines()
+    bent = {s["line"]: s["feed"] for s in json.loads(records[-1])["segments"] if s["kind"] == "G72"}
     ambiguous = rbcnc("record", program, "--radius", "1510")
     assert ambiguous.returncode == 1 and "--line" in ambiguous.stderr
     wrong = rbcnc("record", program, "--radius", "1510", "--line", "3")
     assert wrong.returncode == 1 and "the G72 lines are 13, 14, 15" in wrong.stderr
-    feed = [s for s in simulate(str(program)).compiled.segments if s.line == 14][0].feed  # as it was run
-    done = rbcnc("record", program, "--radius", "1510", "--line", "14", "--note", "tape")
-    assert done.returncode == 0, done.stderr
+    # two records in a row: the first changes the curve, the second is still stored against the feed that was bent
+    for radius in ("1510", "1505"):
+        done = rbcnc("record", program, "--radius", radius, "--line", "14", "--note", "tape")
+        assert done.returncode == 0, done.stderr
     curve = next((tmp_path / "curves").glob("*.yaml"))
-    trial = json.loads(rbcnc("curve", "show", "--json", curve).stdout)["trials"][0]
-    assert trial["R"] == 1510 and trial["d"] == pytest.approx(feed, abs=1e-6) and trial["note"] == "tape"
+    trials = json.loads(rbcnc("curve", "show", "--json", curve).stdout)["trials"]
+    assert [t["d"] for t in trials] == [pytest.approx(bent[14], abs=1e-6)] * 2 and trials[0]["note"] == "tape"
+    # the program changed since it was run: its feeds are not the run's
+    program.write_text(program.read_text().replace("R1500", "R1450"))
+    changed = rbcnc("record", program, "--radius", "1510", "--line", "14")
+    assert changed.returncode == 1 and "has changed since its last run" in changed.stderr
 
 
 def test_inch_programs_bend_the_same_part(tmp_path):
@@ -237,6 +249,6 @@ def test_the_learning_loop_closes_on_the_plant(tmp_path):
     first = runs.simulate(str(program), options)
     assert max(abs(s.error_pct) for s in first.segments) > 5  # the prior alone: a first real part is off
     for part in range(4):
-        runs.learn(runs.simulate(str(program), options, scatter_pct=1.0, seed=1000 + part), options)
+        runs.keep_record(runs.simulate(str(program), options, scatter_pct=1.0, seed=1000 + part), options, True)
     after = runs.simulate(str(program), options)
     assert max(abs(s.error_pct) for s in after.segments) <= 0.5, [s.to_json() for s in after.segments]

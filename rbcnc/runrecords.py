@@ -1,0 +1,150 @@
+"""Run records: what was bent, written by every run, read by ``record``.
+
+Every ``rbcnc run`` — on the simulated machine or on the drives — appends one
+JSON line to ``PROGRAM.runs.jsonl`` beside the program (one ``write``, then
+fsync): the program's SHA-256 and canon SHA-256, the machine, material and
+section, the curve it compiled with (path, SHA-256, number of trials) and, per
+bent segment, its line, kind, target radius and the side-roll feed that was
+commanded.  ``rbcnc record PROG --radius R`` takes the feed from the latest
+record of the program (or ``--run FILE``) — never from a fresh compile, which
+would give another feed as soon as the curve has learnt — and refuses when the
+program has changed since it was run.
+"""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass
+from typing import Any
+
+from rbcnc.interp.compile import Compiled
+
+FORMAT = 1
+MAX_BYTES = 16 * 1024 * 1024
+
+
+class RunRecordError(ValueError):
+    """A run record that cannot be used (the message says why and what to do)."""
+
+
+def path_for(program: str) -> str:
+    return os.path.splitext(os.path.abspath(program))[0] + ".runs.jsonl"
+
+
+def _sha256(path: str) -> str | None:
+    try:
+        with open(path, "rb") as handle:
+            return hashlib.sha256(handle.read()).hexdigest()
+    except OSError:
+        return None
+
+
+def build(compiled: Compiled, where: str, physics: str | None = None, journal: str | None = None) -> dict[str, Any]:
+    """The record of a run of ``compiled`` (``where``: "sim" or the link's URL)."""
+    from rbcnc.forming.curve import material_data
+    from rbcnc.machine.link.journal import canon_digest
+
+    setup = compiled.setup
+    if setup is None:
+        raise RunRecordError(f"{compiled.path} did not compile: nothing was run")
+    curve = compiled.curve
+    curve_data = None
+    if curve is not None and curve.path is not None:
+        curve_data = {"path": os.path.abspath(curve.path), "sha256": _sha256(curve.path),
+                      "trials": len(curve.model.trials)}
+    material = setup.material.name if setup.material is not None else None
+    section = setup.section.to_json() if setup.section is not None else None
+    return {
+        "rbcnc_run": FORMAT,
+        "when": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "program": os.path.abspath(compiled.path),
+        "sha256": _sha256(compiled.path),
+        "canon_sha256": canon_digest(compiled.ops),
+        "where": where,
+        "physics": physics,
+        "journal": journal,
+        "machine": setup.machine.name,
+        "material": material,
+        "section": section,
+        "material_data": material_data(setup.material) if setup.material is not None else None,
+        "curve": curve_data,
+        "segments": [{"line": s.line, "kind": s.kind, "target_radius": s.target_radius, "feed": s.feed,
+                      "passes": s.passes, "from": s.start, "to": s.end} for s in compiled.segments],
+    }
+
+
+def append(program: str, record: dict[str, Any]) -> str:
+    """Append ``record`` to the program's run records (whole, fsynced); returns the file."""
+    path = path_for(program)
+    data = (json.dumps(record, sort_keys=True) + "\n").encode()
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0), 0o644)
+    try:
+        written = os.write(fd, data)
+        if written != len(data):
+            raise OSError(28, "the run record was cut short (is the disk full?)")
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    return path
+
+
+@dataclass(frozen=True, slots=True)
+class Bent:
+    """A segment as the run record says it was bent."""
+
+    line: int
+    kind: str
+    target_radius: float
+    feed: float
+
+
+def latest(program: str, run_file: str | None = None) -> dict[str, Any]:
+    """The latest run record of ``program`` (from ``run_file``, default PROGRAM.runs.jsonl),
+    refused when the program has changed since."""
+    path = run_file or path_for(program)
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read(MAX_BYTES + 1)
+    except FileNotFoundError:
+        raise RunRecordError(f"{program} has no run record ({path} does not exist): run it first "
+                             "(rbcnc run, or run --link), then record what it bent") from None
+    except OSError as exc:
+        raise RunRecordError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    if len(data) > MAX_BYTES:
+        raise RunRecordError(f"{path}: larger than {MAX_BYTES} bytes: not a run record file")
+    want = os.path.abspath(program)
+    found = None
+    for number, line in enumerate(data.splitlines(), 1):
+        try:
+            record = json.loads(line)
+        except ValueError:
+            continue  # a line cut short by a crash: the ones before it stand
+        if not isinstance(record, dict) or record.get("rbcnc_run") != FORMAT:
+            raise RunRecordError(f"{path}:{number}: not an rbcnc run record")
+        if record.get("program") == want:
+            found = record
+    if found is None:
+        raise RunRecordError(f"{path} holds no run of {program}")
+    if found.get("sha256") != _sha256(program):
+        raise RunRecordError(f"{program} has changed since its last run ({found.get('when')}): the feeds that run "
+                             "bent are not this program's; run it again, then record")
+    return found
+
+
+def bent_segments(record: dict[str, Any]) -> list[Bent]:
+    """The G72 segments with a radius that the record says were bent, validated."""
+    found = []
+    for item in record.get("segments") or []:
+        if not isinstance(item, dict) or item.get("kind") != "G72":
+            continue
+        line, target, feed = item.get("line"), item.get("target_radius"), item.get("feed")
+        if not isinstance(line, int) or not isinstance(target, (int, float)) or not target > 0:
+            continue
+        if not isinstance(feed, (int, float)) or not math.isfinite(feed) or not feed > 0:
+            raise RunRecordError(f"the run record's segment at line {line} has no usable feed")
+        found.append(Bent(line, "G72", float(target), float(feed)))
+    return found
