@@ -26,9 +26,12 @@ def _options(block_delete: bool, max_iterations: int, curves: str | None, max_wo
 
 
 def _console(stderr: bool = False):
+    """rich's console; piped to a file or another program, tables are not wrapped to 80 columns."""
     from rich.console import Console
 
-    return Console(stderr=stderr, highlight=False)
+    stream = sys.stderr if stderr else sys.stdout
+    wide = None if stream.isatty() else 200
+    return Console(stderr=stderr, highlight=False, width=wide)
 
 
 def _exit_code(results, strict: bool) -> int:
@@ -196,7 +199,7 @@ def _source_lines(path) -> list[str]:
 def _render_outcome(outcome, verify: bool = False) -> None:
     from rich.table import Table
 
-    from rbcnc.forming.reach import signed_pct
+    from rbcnc.forming.reach import shop, signed_pct
 
     console = _console()
     sim = outcome.sim
@@ -210,20 +213,37 @@ def _render_outcome(outcome, verify: bool = False) -> None:
         console.print(f"[cyan]message[/cyan] (line {line}): {_escape(text)}", soft_wrap=True)
     for line, optional in sim.stops:
         console.print(f"[yellow]{'optional stop' if optional else 'program stop'}[/yellow] at line {line}: passed (simulated)", soft_wrap=True)
-    table = Table(title=f"{outcome.compiled.path}: simulated run", title_justify="left")
-    for column in ("line", "segment", "target R (mm)", "formed R (mm)", "error", f"within ±{outcome.tolerance:g} %"):
+    inch = outcome.inch
+    unit = "in" if inch else "mm"
+    scale = 1 / 25.4 if inch else 1.0
+    digits = 3 if inch else 1
+
+    def shown(value) -> str:
+        return "—" if value is None else shop(value * scale, digits)
+
+    table = Table(title=f"{outcome.compiled.path}: simulated run ({outcome.physics} physics)", title_justify="left")
+    for column in ("line", "segment", f"target R ({unit})", f"formed R ({unit})", "error", f"within ±{outcome.tolerance:g} %",
+                   "sweep °", f"chord ({unit})", f"rise ({unit})"):
         table.add_column(column, justify="right" if column not in ("segment",) else "left")
     for seg in outcome.segments:
-        target = "straight" if seg.target_radius == 0 else f"{seg.target_radius:.1f}"
-        formed = "straight" if seg.radius is None else f"{seg.radius:.2f}"
+        target = "straight" if seg.target_radius == 0 else shown(seg.target_radius)
+        formed = "straight" if seg.radius is None else shop(seg.radius * scale, digits + 1)
         error = "—" if seg.error_pct is None else signed_pct(seg.error_pct)
         verdict = "[green]yes[/green]" if seg.ok else "[red]NO[/red]"
-        table.add_row(str(seg.line), seg.kind, target, formed, error, verdict)
+        table.add_row(str(seg.line), seg.kind, target, formed, error, verdict, shop(seg.sweep_deg, 2), shown(seg.chord),
+                      shown(seg.rise))
     console.print(table)
     edges = outcome.straight_edges()
     console.print(f"cycle time      {sim.cycle_time:8.1f} s", soft_wrap=True)
     if edges:
-        console.print(f"straight edges  leading {edges[0]:.1f} mm, trailing {edges[1]:.1f} mm", soft_wrap=True)
+        console.print(f"straight edges  leading {shown(edges[0])} {unit}, trailing {shown(edges[1])} {unit}", soft_wrap=True)
+    if sim.part is not None:
+        part = sim.part.measures()
+        text = (f"the part       developed length {shown(part['developed_length'])} {unit}, chord end to end "
+                f"{shown(part['chord'])} {unit}, sweep {shop(part['sweep_deg'], 2)}°")
+        if part["ring_gap"] is not None:
+            text += f", ring gap {shown(part['ring_gap'])} {unit}"
+        console.print(text, soft_wrap=True)
     if outcome.yield_factor != 1.0:
         console.print(f"piece yield     {outcome.yield_factor * 100:.2f} % of nominal (scatter)", soft_wrap=True)
     if verify:

@@ -26,18 +26,31 @@ class SegmentResult:
     start: float
     end: float
     feed: float | None
+    sweep_deg: float = 0.0  # how far the formed segment turns
+    chord: float = 0.0  # between its ends
+    rise: float = 0.0  # its height over the chord (sagitta)
 
-    def to_json(self) -> dict:
+    def to_json(self, inch: bool = False) -> dict[str, Any]:
+        """Lengths in the program's unit (``unit`` says which); the feed in mm along the guide."""
+        scale = 1 / 25.4 if inch else 1.0
+
+        def shown(value: float | None) -> float | None:
+            return None if value is None else value * scale
+
         return {
             "line": self.line,
             "kind": self.kind,
-            "target_radius": self.target_radius,
-            "radius": self.radius,
+            "target_radius": shown(self.target_radius),
+            "radius": shown(self.radius),
             "error_pct": self.error_pct,
             "ok": self.ok,
-            "from_mm": self.start,
-            "to_mm": self.end,
-            "feed": self.feed,
+            "from": shown(self.start),
+            "to": shown(self.end),
+            "sweep_deg": self.sweep_deg,
+            "chord": shown(self.chord),
+            "rise": shown(self.rise),
+            "unit": "in" if inch else "mm",
+            "feed_mm": self.feed,
         }
 
 
@@ -51,6 +64,12 @@ class RunOutcome:
     physics: str = "plant"
 
     @property
+    def inch(self) -> bool:
+        """The program is written in inches (G20 when its STOCK was given)."""
+        setup = self.compiled.setup
+        return setup is not None and setup.inch
+
+    @property
     def ok(self) -> bool:
         return self.sim is not None and self.sim.problem is None and all(s.ok for s in self.segments)
 
@@ -61,10 +80,19 @@ class RunOutcome:
 
     def to_json(self, with_ok: bool = False) -> dict:
         edges = self.straight_edges()
+        inch = self.inch
+        scale = 1 / 25.4 if inch else 1.0
+        part = self.sim.part.measures() if self.sim is not None and self.sim.part is not None else None
+        if part is not None:
+            part = {key: (value * scale if key not in ("sweep_deg",) and value is not None else value)
+                    for key, value in part.items()}
         data: dict[str, Any] = {
+            "unit": "in" if inch else "mm",
+            "physics": self.physics,
             "cycle_time_s": self.sim.cycle_time if self.sim else None,
-            "segments": [s.to_json() for s in self.segments],
-            "straight_edges": {"leading": edges[0], "trailing": edges[1]} if edges else None,
+            "segments": [s.to_json(inch) for s in self.segments],
+            "part": part,
+            "straight_edges": {"leading": edges[0] * scale, "trailing": edges[1] * scale} if edges else None,
             "tolerance_pct": self.tolerance,
         }
         if self.sim is not None and self.sim.problem is not None:
@@ -115,19 +143,20 @@ def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | No
 
 
 def judge(segment, part, tolerance: float, straight_sagitta: float = 1.0) -> SegmentResult:
-    """A segment against its target; an R0 one is straight when it bows less than the
-    profile's ``verify.straight_sagitta`` (mm)."""
+    """A segment against its target, with its measures (sweep, chord, rise); an R0 one is
+    straight when it bows less than the profile's ``verify.straight_sagitta`` (mm)."""
     measured = part.radius_between(segment.start, segment.end)
+    measures = dict(sweep_deg=part.sweep_deg(segment.start, segment.end), chord=part.chord(segment.start, segment.end),
+                    rise=part.bow(segment.start, segment.end))
+    common = (segment.start, segment.end, segment.feed)
     if segment.target_radius == 0:
-        sagitta = part.bow(segment.start, segment.end)
         return SegmentResult(segment.line, segment.kind, 0.0, None if math.isinf(measured) else measured, None,
-                             sagitta <= straight_sagitta, segment.start, segment.end, segment.feed)
+                             measures["rise"] <= straight_sagitta, *common, **measures)
     if math.isinf(measured):
-        return SegmentResult(segment.line, segment.kind, segment.target_radius, None, None, False, segment.start,
-                             segment.end, segment.feed)
+        return SegmentResult(segment.line, segment.kind, segment.target_radius, None, None, False, *common, **measures)
     error = 100.0 * (measured - segment.target_radius) / segment.target_radius
     return SegmentResult(segment.line, segment.kind, segment.target_radius, measured, error, abs(error) <= tolerance,
-                         segment.start, segment.end, segment.feed)
+                         *common, **measures)
 
 
 def timeline(path: str, options: Options | None = None) -> tuple[Compiled, list[tuple[float, float]]]:

@@ -22,6 +22,8 @@ that fails any check leaves nothing behind.
 
 from __future__ import annotations
 
+import math
+
 from rbcnc import canon
 from rbcnc.forming.materials import FormingError
 
@@ -93,6 +95,16 @@ def plan_cycle(draft: Draft, code: int, col: int, words: WordMap) -> None:
                              "use fewer passes, or raise bending.max_passes in the machine profile")
         passes = int(passes_value)
     length = _positive(words, "L", code, "the length", scale)
+    if "A" in words:
+        sweep, acol = words["A"]
+        if length is not None:
+            raise BlockError("E415", acol, "G72 takes L (the length) or A (the sweep angle), not both",
+                             "give the one the drawing gives")
+        if radius == 0:
+            raise BlockError("E412", acol, "G72 R0 A…: a straight has no sweep angle", "give a straight its length, L")
+        if not 0 < sweep <= 360:
+            raise BlockError("E412", acol, f"G72 A{sweep:g}: the sweep angle is more than 0 and at most 360 degrees")
+        length = radius * scale * math.radians(sweep)  # the finished arc's length at the neutral axis
     _positive(words, "F", code, "the feed rate")
     _roll(draft, col, radius * scale, rcol, passes, length)
 

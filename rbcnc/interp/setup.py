@@ -39,6 +39,7 @@ class SetupState:
     stock_length: float | None = None
     curve_path: str | None = None
     tolerance: float = DEFAULT_TOLERANCE
+    inch: bool = False  # the program's unit: G20 in force when STOCK was given
     allow: tuple[str, ...] = ()  # more folders a program may name files in (--allow-path, RBCNC_PATH)
 
     @property
@@ -156,6 +157,7 @@ def apply(state: SetupState, statement: Setup, value: Evaluate, line: int, scale
         if not fields["LENGTH"] > 0:
             raise BlockError("E412", statement.items[0].col, f"LENGTH= must be positive, not {fields['LENGTH']:g}")
         state.stock_length = fields["LENGTH"] * scale
+        state.inch = scale != 1.0
     elif keyword == "CURVE":
         path = need_string('"curves/z40.yaml"')
         _, positional = _fields(statement, value, ())

@@ -65,6 +65,7 @@ CODES: dict[str, tuple[str, str]] = {
     "E412": (ERROR, "value out of range"),
     "E413": (ERROR, "unknown extended address"),
     "E414": (ERROR, "code needs a whole number"),
+    "E415": (ERROR, "words that exclude each other"),
     # E5xx: setup statements and cycles
     "E501": (ERROR, "setup statement given twice"),
     "E502": (ERROR, "setup statement after motion"),

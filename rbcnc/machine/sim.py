@@ -80,6 +80,38 @@ class FormedPart:
             return 0.0
         return float(np.max(np.abs((x - x[0]) * dy - (y - y[0]) * dx)) / chord)
 
+    # ------------------------------------------------------------------ part measures
+    def point(self, at: float) -> tuple[float, float]:
+        """The centre line's point at material coordinate ``at``."""
+        import numpy as np
+
+        return float(np.interp(at, self.s, self.x)), float(np.interp(at, self.s, self.y))
+
+    def heading(self, at: float) -> float:
+        """The centre line's direction at ``at``, radians (the integral of the curvature)."""
+        import numpy as np
+
+        theta = np.concatenate([[0.0], np.cumsum((self.curvature[1:] + self.curvature[:-1]) / 2 * np.diff(self.s))])
+        return float(np.interp(at, self.s, theta))
+
+    def sweep_deg(self, start: float, end: float) -> float:
+        """How far the centre line turns from ``start`` to ``end``, degrees."""
+        return math.degrees(abs(self.heading(end) - self.heading(start)))
+
+    def chord(self, start: float, end: float) -> float:
+        """The straight distance between the centre line's points at ``start`` and ``end``, mm."""
+        (x0, y0), (x1, y1) = self.point(start), self.point(end)
+        return math.hypot(x1 - x0, y1 - y0)
+
+    def measures(self) -> dict[str, Any]:
+        """The whole part as a shop checks it: developed length, end-to-end chord, total
+        sweep and, for a part that closes (a ring: 330° or more), the gap between its ends."""
+        start, end = float(self.s[0]), float(self.s[-1])
+        sweep = self.sweep_deg(start, end)
+        chord = self.chord(start, end)
+        return {"developed_length": end - start, "chord": chord, "sweep_deg": sweep,
+                "ring_gap": chord if sweep >= 330.0 else None}
+
     def radius_between(self, start: float, end: float, trim: float = 0.05) -> float:
         """Least-squares circle fit (Kåsa) to the points of start … end, its ends trimmed."""
         import numpy as np

@@ -1,0 +1,70 @@
+"""The formed part as a shop checks it: measures, the sweep angle, units, reach, forces, capability."""
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from rbcnc.runs import simulate
+
+from .golden import HERE
+
+PROGRAMS = HERE.parent.parent / "programs"
+HEAD = 'MATERIAL "6061-T6"\nSECTION CHANNEL H=30 B=15 T=2\nSTOCK LENGTH=1600\nTOLERANCE 0.5\n'
+
+
+def rbcnc(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "rbcnc.cli", *map(str, args)], capture_output=True, text=True,
+                          timeout=120, cwd=cwd)
+
+
+def test_a_sweep_angle_bends_the_arc_a_drawing_gives(tmp_path):
+    program = tmp_path / "arc.rbp"
+    program.write_text(HEAD + "G70\nG0 Z80\nG72 R900 A60 Q2\nM11\nG28\n")
+    outcome = simulate(str(program), physics="prior")
+    (arc,) = [s for s in outcome.segments if s.kind == "G72"]
+    assert arc.end - arc.start == pytest.approx(900 * math.radians(60))
+    assert arc.sweep_deg == pytest.approx(60, abs=0.2)
+    assert arc.chord == pytest.approx(2 * 900 * math.sin(math.radians(30)), rel=2e-3)
+    assert arc.rise == pytest.approx(900 * (1 - math.cos(math.radians(30))), rel=5e-3)
+    part = outcome.sim.part.measures()
+    assert part["developed_length"] == pytest.approx(1600) and part["ring_gap"] is None
+
+
+def test_a_ring_reports_its_gap_and_json_carries_the_measures():
+    data = json.loads(rbcnc("verify", "--json", "--physics", "prior", PROGRAMS / "ring.rbp").stdout)
+    part = data["part"]
+    assert part["sweep_deg"] > 330 and part["ring_gap"] == pytest.approx(part["chord"])
+    assert data["unit"] == "mm" and {"sweep_deg", "chord", "rise", "from", "to"} <= set(data["segments"][1])
+
+
+def test_an_inch_program_reports_in_inches(tmp_path):
+    inch = tmp_path / "in.rbp"
+    inch.write_text('G20\nMATERIAL "6063-T5"\nSECTION Z H=[40/25.4] B=[20/25.4] T=[2/25.4]\nSTOCK LENGTH=[1300/25.4]\n'
+                    "TOLERANCE 0.5\nG70\nG71 E1 R40\nG72 R40 Q2\nG71 E2 R40\nM11\nG28\n")
+    data = json.loads(rbcnc("verify", "--json", "--physics", "prior", inch).stdout)
+    assert data["unit"] == "in" and data["segments"][1]["unit"] == "in"
+    assert data["segments"][1]["target_radius"] == pytest.approx(40) and data["segments"][1]["radius"] == pytest.approx(40, rel=1e-4)
+    assert data["part"]["developed_length"] == pytest.approx(1300 / 25.4)
+    text = rbcnc("verify", "--physics", "prior", inch).stdout
+    assert "target R (in)" in text and "-0.000" not in text
+
+
+def test_reach_is_one_rule_in_shop_numbers(tmp_path):
+    curve = tmp_path / "c.yaml"
+    assert rbcnc("curve", "new", curve, "--material", "6063-T5", "--section", "Z H=40 B=20 T=2").returncode == 0
+    for radius in ("150", "10", "30000"):
+        proc = rbcnc("curve", "predict", curve, "--radius", radius)
+        assert proc.returncode == 1 and "out of reach" in proc.stderr and "R211 … R20 476" in proc.stderr, proc.stderr
+        assert "e+" not in proc.stderr
+    physical = rbcnc("forming", "feed", "--radius", "150", "--material", "6063-T5", "--section", "Z H=40 B=20 T=2")
+    assert physical.returncode == 1 and "R211 … R20 476" in physical.stderr
+    above = rbcnc("curve", "predict", curve, "--radius", "30000").stderr
+    assert "±0.01 mm" in above and "TOLERANCE" in above
+    program = tmp_path / "far.rbp"
+    program.write_text('MATERIAL "6063-T5"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH=1300\nTOLERANCE 0.5\nG70\nG72 R15000 L100\n')
+    check = json.loads(rbcnc("check", "--format", "json", program).stdout)
+    (e510,) = [d for d in check["files"][0]["diagnostics"] if d["code"] == "E510"]
+    assert "R211 … R9 620" in e510["message"]  # TOLERANCE 0.5: the side rolls hold less far
