@@ -139,7 +139,8 @@ def compile_command(file, fmt, explain, block_delete, max_iterations, curves, ma
         if explain and index in result.explanations:
             why = result.explanations[index]
             lines.append(
-                f"      ; {why.what}: R{why.radius:.6g} -> d {why.feed:.3f} mm  [{why.regime}] {why.fit}; curve: {why.curve}"
+                f"      ; {why.what}: R{why.radius:.6g} -> d {why.feed:.3f} mm  [{why.regime}] {why.fit}; curve: {why.curve}; "
+                f"side roll {why.side_roll_force_kn:.2f} kN, drive {why.drive_torque_nm:.0f} N·m"
             )
     click.echo("".join(line + "\n" for line in lines), nl=False)
 

@@ -68,3 +68,32 @@ def test_reach_is_one_rule_in_shop_numbers(tmp_path):
     check = json.loads(rbcnc("check", "--format", "json", program).stdout)
     (e510,) = [d for d in check["files"][0]["diagnostics"] if d["code"] == "E510"]
     assert "R211 … R9 620" in e510["message"]  # TOLERANCE 0.5: the side rolls hold less far
+
+
+def test_forces_follow_the_closed_forms_and_a_heavy_bend_is_over_capacity(tmp_path):
+    from rbcnc.forming.forces import forces
+    from rbcnc.forming.geometry import contact_distance, loaded_radius
+    from rbcnc.forming.materials import material
+    from rbcnc.forming.prior import Prior
+    from rbcnc.forming.sections import section
+    from rbcnc.machine.profile import load_profile
+
+    rolls = load_profile().rolls
+    bar = Prior(rolls, section("RECT", {"H": 50, "B": 10}), material("S355"))
+    elastic = bar.elastic_feed() * 0.5  # below first yield: M = E·I·κ, and no plastic work
+    load = forces(bar, elastic)
+    kappa = 1 / loaded_radius(elastic, 50, rolls)
+    assert load.moment == pytest.approx(210_000 * 10 * 50**3 / 12 * kappa, rel=1e-9)
+    assert load.side_roll_force == pytest.approx(load.moment / contact_distance(elastic, rolls), rel=1e-12)
+    assert load.drive_torque == pytest.approx(0, abs=1e-6)
+    # far into the plastic range the moment approaches the plastic moment σy·B·H²/4 (bilinear: a little more)
+    deep = forces(bar, bar.max_feed())
+    assert 1.0 < deep.moment / (355 * 10 * 50**2 / 4) < 1.2 and deep.drive_torque > 0
+    # S355 50 x 10 flat bar bent the hard way to R300: more than jing2023's side rolls push
+    program = tmp_path / "bar.rbp"
+    program.write_text('MATERIAL "S355"\nSECTION RECT H=50 B=10\nSTOCK LENGTH=2000\nG70\nG72 R300 L300\n')
+    check = json.loads(rbcnc("check", "--format", "json", program).stdout)
+    (e516,) = [d for d in check["files"][0]["diagnostics"] if d["code"] == "E516"]
+    assert (e516["line"], e516["column"]) == (5, 5) and "kN" in e516["message"] and "10 kN" in e516["message"]
+    explain = rbcnc("compile", "--explain", PROGRAMS / "z-frame.rbp").stdout
+    assert "side roll" in explain and "kN" in explain and "N·m" in explain

@@ -121,7 +121,20 @@ def _feed_for(draft: Draft, radius: float, rcol: int, what: str) -> tuple[float,
     except FormingError as exc:
         raise BlockError("E510", rcol, str(exc), "a larger radius, a wider TOLERANCE, or another machine") from None
     feed = prediction.value
-    return feed, Explanation(radius, feed, choice.describe(), prediction.regime, prediction.describe(), what)
+    from rbcnc.forming.forces import forces
+
+    load = forces(choice.model.prior, feed)
+    machine = draft.machine
+    if load.side_roll_force_kn > machine.side_roll_force_kn:
+        raise BlockError("E516", rcol, f"{what} needs a side-roll force of {load.side_roll_force_kn:.1f} kN; "
+                         f"{machine.name}'s side rolls give {machine.side_roll_force_kn:g} kN",
+                         "a larger radius, a lighter section, or a stronger machine (limits.side_roll_force_kN)")
+    if load.drive_torque > machine.drive_torque_nm:
+        raise BlockError("E516", rcol, f"{what} needs a drive torque of {load.drive_torque:.0f} N·m; "
+                         f"{machine.name}'s upper roll gives {machine.drive_torque_nm:g} N·m",
+                         "a larger radius, a lighter section, or a stronger machine (limits.drive_torque_Nm)")
+    return feed, Explanation(radius, feed, choice.describe(), prediction.regime, prediction.describe(), what,
+                             load.side_roll_force_kn, load.drive_torque)
 
 
 def _rolls_down(draft: Draft, col: int, origin: str) -> None:

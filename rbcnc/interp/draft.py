@@ -64,9 +64,12 @@ class Explanation:
     regime: str
     fit: str
     what: str
+    side_roll_force_kn: float = 0.0  # what the side roll pushes at this feed
+    drive_torque_nm: float = 0.0  # what the upper roll's drive gives
 
     def to_json(self) -> dict[str, Any]:
-        return {"radius": self.radius, "feed": self.feed, "curve": self.curve, "regime": self.regime, "fit": self.fit, "what": self.what}
+        return {"radius": self.radius, "feed": self.feed, "curve": self.curve, "regime": self.regime, "fit": self.fit,
+                "what": self.what, "side_roll_force_kN": self.side_roll_force_kn, "drive_torque_Nm": self.drive_torque_nm}
 
 
 WordMap = dict[str, tuple[float, int]]  # a block's words: letter -> (value, template column)

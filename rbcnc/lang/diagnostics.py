@@ -80,6 +80,7 @@ CODES: dict[str, tuple[str, str]] = {
     "E512": (ERROR, "rolling past the end of the stock"),
     "E513": (ERROR, "travel or rate limit"),
     "E514": (ERROR, "interlock"),
+    "E516": (ERROR, "force or torque beyond the machine's"),
     # E9xx: the tool itself
     "E900": (ERROR, "internal error"),
     # Wxxx: warnings

@@ -80,6 +80,8 @@ class MachineProfile:
     max_cycle_time: float = 3600.0  # s: a program estimated to run longer gets W505
     straight_sagitta: float = 1.0  # verify.straight_sagitta, mm: an R0 segment is straight when it bows less
     side_roll_stiffness: float = 20_000.0  # simulation.side_roll_stiffness, N/mm: the plant's frame compliance
+    side_roll_force_kn: float = 10.0  # limits.side_roll_force_kN: what a side roll's cylinder can push
+    drive_torque_nm: float = 500.0  # limits.drive_torque_Nm: what the upper roll's drive can give
 
     def limits(self, axis: str) -> AxisLimits:
         return self.axes[axis]
@@ -184,7 +186,8 @@ def _kind(value) -> str:
 
 _KEYS = {
     "": ("rbcnc-machine", "name", "description", "rolls", "position_accuracy", "axes", "clamp", "bending", "link",
-         "max_dwell", "max_cycle_time", "verify", "simulation"),
+         "max_dwell", "max_cycle_time", "verify", "simulation", "limits"),
+    "limits": ("side_roll_force_kN", "drive_torque_Nm"),
     "verify": ("straight_sagitta",),
     "simulation": ("side_roll_stiffness",),
     "rolls": ("upper_diameter", "lower_diameter", "side_diameter", "side_inclination_deg", "side_x0"),
@@ -330,6 +333,10 @@ def build_profile(doc, path: str) -> MachineProfile:
                                        positive=True),
         side_roll_stiffness=read.optional(_optional_table(read, doc, "simulation"), "side_roll_stiffness",
                                           "simulation", 20_000.0, positive=True),
+        side_roll_force_kn=read.optional(_optional_table(read, doc, "limits"), "side_roll_force_kN", "limits", 10.0,
+                                         positive=True),
+        drive_torque_nm=read.optional(_optional_table(read, doc, "limits"), "drive_torque_Nm", "limits", 500.0,
+                                      positive=True),
     )
 
 

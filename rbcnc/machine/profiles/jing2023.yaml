@@ -42,6 +42,12 @@ max_cycle_time: 3600.0         # s: a program estimated to run longer is warned 
 verify:
   straight_sagitta: 1.0        # mm: verify counts an R0 segment straight when it bows less (rbcnc choice)
 
+limits:                        # what the machine can give; a cycle that needs more is E516
+  side_roll_force_kN: 10.0     # per side roll (rbcnc assumption: the paper names servo electric
+                               #   cylinders but not their force; 10 kN bends its 40 mm aluminium
+                               #   profiles with a margin of about 5)
+  drive_torque_Nm: 500.0       # on the upper roll (rbcnc assumption, the same reasoning)
+
 simulation:
   side_roll_stiffness: 20000.0 # N/mm: how much the side roll's frame gives under the bending force,
                                #   in the simulator's plant (rbcnc assumption, docs/forming.md "The plant")
