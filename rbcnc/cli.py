@@ -324,9 +324,16 @@ def run(file, as_json, scatter, seed, physics, learn, link_url, journal_path, re
 @main.command()
 @click.argument("file", type=_file)
 @sim_options
-@click.option("--plot", "plot_file", type=click.Path(dir_okay=False), default=None, help="FILE.png or FILE.svg: the part over its target.")
+@click.option("--plot", "plot_file", type=click.Path(dir_okay=False), default=None,
+              help="FILE.png or FILE.svg: the part over its target (with --parts: the histograms of the errors).")
+@click.option("--parts", type=click.IntRange(min=2, max=1_000_000), default=None, metavar="N",
+              help="Simulate N parts, each with its own yield (--scatter, default the material's), and report "
+                   "per segment the mean and spread of the error, the share within TOLERANCE and Cpk.")
+@click.option("--min-cpk", "min_cpk", type=float, default=1.33, show_default=True,
+              help="With --parts: exit 0 only when every bent segment's Cpk is at least this.")
 @run_options
-def verify(file, as_json, scatter, seed, physics, plot_file, block_delete, max_iterations, curves, max_work, allow_paths):
+def verify(file, as_json, scatter, seed, physics, plot_file, parts, min_cpk, block_delete, max_iterations, curves,
+           max_work, allow_paths):
     """Compile, simulate and judge every segment against TOLERANCE (exit 0 when all are within)."""
     from rbcnc import runs
     from rbcnc.interp.compile import compile_file
@@ -334,6 +341,9 @@ def verify(file, as_json, scatter, seed, physics, plot_file, block_delete, max_i
     compiled = compile_file(file, _options(block_delete, max_iterations, curves, max_work, allow_paths))
     if _compile_failed(compiled):
         sys.exit(EXIT_ERRORS)
+    if parts is not None:
+        _verify_parts(compiled, parts, scatter, seed, physics, plot_file, min_cpk, as_json)
+        return
     outcome = runs.execute(compiled, scatter, seed, physics=physics)
     if plot_file and outcome.sim is not None and outcome.sim.part is not None:
         try:
@@ -347,6 +357,46 @@ def verify(file, as_json, scatter, seed, physics, plot_file, block_delete, max_i
         if plot_file:
             click.echo(f"wrote {plot_file}")
     sys.exit(EXIT_OK if outcome.ok else EXIT_ERRORS)
+
+
+def _verify_parts(compiled, parts, scatter, seed, physics, plot_file, min_cpk, as_json) -> None:
+    from rich.table import Table
+
+    from rbcnc import capability
+    from rbcnc.forming.reach import shop, signed_pct
+
+    try:
+        found = capability.simulate_parts(compiled, parts, scatter, seed, physics)
+    except capability.CapabilityError as exc:
+        _fail(str(exc))
+    if plot_file:
+        try:
+            capability.plot(found, plot_file, compiled.path)
+        except (OSError, ValueError) as exc:
+            _fail(str(exc))
+    capable = found.capable(min_cpk)
+    if as_json:
+        _print_json({**found.to_json(), "min_cpk": min_cpk, "ok": capable})
+    else:
+        console = _console()
+        table = Table(title=f"{compiled.path}: {found.parts} parts ({found.physics} physics, "
+                            f"{found.scatter_pct:g} % yield scatter)", title_justify="left")
+        for column in ("line", "segment", "target R", "mean error", "sd", f"within ±{found.tolerance:g} %", "Cpk"):
+            table.add_column(column, justify="left" if column == "segment" else "right")
+        for segment in found.segments:
+            row = segment.summary(found.tolerance)
+            table.add_row(str(segment.line), segment.kind,
+                          "straight" if segment.target_radius == 0 else shop(segment.target_radius, 1),
+                          "—" if row["mean_error_pct"] is None else signed_pct(row["mean_error_pct"]),
+                          "—" if row["sd_error_pct"] is None else f"{row['sd_error_pct']:.3f} %",
+                          f"{row['within_pct']:.1f} %", capability.describe(row["cpk"], 2))
+        console.print(table)
+        verdict = "[bold green]capable[/bold green]" if capable else "[bold red]NOT capable[/bold red]"
+        console.print(f"part yield {found.part_yield_pct:.1f} % (every segment within ±{found.tolerance:g} %); "
+                      f"{verdict}: Cpk ≥ {min_cpk:g} on every bent segment is the bar", soft_wrap=True)
+        if plot_file:
+            click.echo(f"wrote {plot_file}")
+    sys.exit(EXIT_OK if capable else EXIT_ERRORS)
 
 
 @main.command("dry-run")

@@ -97,3 +97,45 @@ def test_forces_follow_the_closed_forms_and_a_heavy_bend_is_over_capacity(tmp_pa
     assert (e516["line"], e516["column"]) == (5, 5) and "kN" in e516["message"] and "10 kN" in e516["message"]
     explain = rbcnc("compile", "--explain", PROGRAMS / "z-frame.rbp").stdout
     assert "side roll" in explain and "kN" in explain and "N·m" in explain
+
+
+def test_many_parts_agree_with_one_part_at_a_time():
+    """The vectorised N-part simulation gives each piece the radius a single run of that
+    piece (the same program, the same yield factor) gives."""
+    from rbcnc import capability, runs
+    from rbcnc.interp.compile import compile_file
+
+    compiled = compile_file(str(PROGRAMS / "z-frame.rbp"))
+    nominal = runs.execute(compiled)
+    pieces = [runs.execute(compiled, scatter_pct=2.0, seed=seed) for seed in (4, 5)]
+    factors = [1.0] + [piece.yield_factor for piece in pieces]
+    found = capability.simulate_parts(compiled, 0, factors=factors)
+    g72 = next(s for s in found.segments if s.kind == "G72")
+    assert g72.errors[0] == pytest.approx(nominal.segments[1].error_pct, abs=1e-6)
+    for error, piece in zip(g72.errors[1:], pieces):
+        assert error == pytest.approx(piece.segments[1].error_pct, abs=0.01)  # between the tabulated yields
+    order = sorted(range(3), key=lambda i: factors[i])
+    assert [g72.errors[i] for i in order] == sorted(g72.errors)  # more yield: more springback, a larger radius
+
+
+def test_capability_statistics_and_the_cli(tmp_path):
+    import numpy as np
+
+    from rbcnc.capability import SegmentCapability
+
+    errors = np.array([0.1, -0.1, 0.2, 0.0, -0.2])
+    summary = SegmentCapability(14, "G72", 1000.0, errors, np.abs(errors) <= 0.15).summary(0.5)
+    sd = float(np.std(errors, ddof=1))
+    assert summary["mean_error_pct"] == pytest.approx(0.0) and summary["sd_error_pct"] == pytest.approx(sd)
+    assert summary["cpk"] == pytest.approx(0.5 / (3 * sd)) and summary["within_pct"] == pytest.approx(60.0)
+    plot = tmp_path / "parts.svg"
+    proc = rbcnc("verify", "--parts", "200", "--seed", "3", "--physics", "prior", "--json", "--plot", plot,
+                 PROGRAMS / "z-frame.rbp")
+    data = json.loads(proc.stdout)
+    assert data["parts"] == 200 and data["scatter_pct"] == 1.0 and 0 <= data["part_yield_pct"] <= 100
+    assert proc.returncode == (0 if data["ok"] else 1) and plot.read_text().lstrip().startswith("<?xml")
+    again = json.loads(rbcnc("verify", "--parts", "200", "--seed", "3", "--physics", "prior", "--json",
+                             PROGRAMS / "z-frame.rbp").stdout)
+    assert again["segments"] == data["segments"]  # --seed: the same parts
+    plant = rbcnc("verify", "--parts", "50", "--seed", "3", PROGRAMS / "z-frame.rbp")
+    assert plant.returncode == 1 and "NOT capable" in plant.stdout and "Cpk" in plant.stdout

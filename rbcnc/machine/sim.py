@@ -158,6 +158,11 @@ class SimulatedMachine:
     def position(self) -> dict:
         return self.monitor.position
 
+    @property
+    def forming(self) -> _Forming | None:
+        """What the rolls did to each material point (None without a workpiece)."""
+        return self._forming
+
     def run(self, ops: list[Op], progress=None) -> SimResult:
         """Execute ``ops``; ``progress(index, op, elapsed_s)`` is told after each."""
         result = SimResult()
@@ -259,8 +264,12 @@ class _Forming:
 
     def _prior_part(self) -> FormedPart:
         """The part as the prior sees it: the circle's curvature, bilinear springback."""
+        return self.part_from(self.prior_curvature(self.piece.material))
+
+    def prior_curvature(self, material: Material):
+        """The finished curvature of every point with the prior's physics, for ``material``."""
         np = self.np
-        section, material = self.piece.section, self.piece.material
+        section = self.piece.section
         elastic = elastic_limit_curvature(section, material)
         values, where = np.unique(self.kappa, return_inverse=True)
         if len(values) <= 400:  # few distinct curvatures (the usual part): each exactly
@@ -272,4 +281,4 @@ class _Forming:
             finished = np.array([bend(section, material, k).finished_curvature for k in grid])
             springback = np.interp(self.kappa, grid, finished, left=0.0)
         springback[self.kappa <= elastic] = 0.0
-        return self.part_from(springback)
+        return springback
