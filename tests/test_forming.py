@@ -125,9 +125,18 @@ def test_prior_inverts_itself_and_knows_its_range():
         PRIOR_Z.feed_for(-5)
 
 
-def test_paper_data_lies_near_the_prior():
-    # Jing et al.: d = 18.40 mm gave R 1012.4 mm; the prior is within 5 %
-    assert PRIOR_Z.finished_radius(18.4) == pytest.approx(1012.4, rel=0.05)
+def test_the_prior_of_the_z_profile_is_its_geometry_and_springback():
+    """No measured pair is available as text from the paper (docs/forming.md, "Provenance"):
+    the reference is the closed forms themselves — the loaded radius from the roll geometry,
+    and unloading by M/EI of the section's moment at that curvature."""
+    from rbcnc.forming.geometry import loaded_radius
+
+    feed = 18.4  # an assumed feed in the middle of the travel
+    loaded = loaded_radius(feed, Z.depth, PRIOR_Z.rolls)
+    state = bend(Z, PRIOR_Z.material, 1 / loaded)
+    expected = 1 / (1 / loaded - state.moment / (PRIOR_Z.material.modulus * Z.inertia))
+    assert PRIOR_Z.finished_radius(feed) == pytest.approx(expected, rel=1e-12)
+    assert loaded < expected < 2 * loaded  # springback opens the bend, it does not undo it
 
 
 def _curve(model="default", trials=()):

@@ -36,7 +36,7 @@ def loaded_radius(d: float, depth: float, rolls: RollGeometry) -> float:
 
 
 def contact_radius(d, depth: float, rolls: RollGeometry):
-    """forming.md's formula for d > 0; ``d`` may be a number or a numpy array."""
+    """the contact formula (docs/forming.md) for d > 0; ``d`` may be a number or a numpy array."""
     a = rolls.alpha
     c = depth / 2 + rolls.side_diameter / 2
     x0 = rolls.x0

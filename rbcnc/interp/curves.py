@@ -1,4 +1,4 @@
-"""Which R–d curve a program compiles with (spec §4 CURVE).
+"""Which R–d curve a program compiles with (docs/language.md).
 
 The CURVE statement's file; else the store's curve for this machine, material
 and section (``--curves DIR``, ``RBCNC_CURVES``, or ``curves/`` beside the

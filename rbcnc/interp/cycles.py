@@ -1,4 +1,4 @@
-"""The bending cycles G70, G71, G72 (spec §8): checked, then compiled into canon moves.
+"""The bending cycles G70, G71, G72 (docs/language.md): checked, then compiled into canon moves.
 
 Process (docs/forming.md, "process model"): the profile takes its curvature at
 the pinch from the side roll on the exit side; Z is the material coordinate

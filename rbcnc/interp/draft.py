@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 
 @dataclass(slots=True)
 class Modal:
-    """The modal state (spec §7); lengths are held in mm."""
+    """The modal state (docs/language.md); lengths are held in mm."""
 
     scale: float = 1.0  # G21 mm; G20 inch -> 25.4
     incremental: bool = False  # G91

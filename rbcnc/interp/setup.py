@@ -1,4 +1,4 @@
-"""Setup statements (spec §4): what is bent, on what.
+"""Setup statements (docs/language.md): what is bent, on what.
 
 Each statement is read into :class:`SetupState` once; the machine, material and
 section are resolved through the machine profile and forming libraries so that

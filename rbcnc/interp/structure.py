@@ -3,7 +3,7 @@ before anything runs, as LinuxCNC does when it reads a file.
 
 The result is a table of jumps by block index, the subroutine table, and the
 diagnostics of unbalanced or mislabelled constructs (reported at the opening
-word, spec §6).  Iterative, so 20 000 unclosed words cost nothing special.
+word, docs/language.md).  Iterative, so 20 000 unclosed words cost nothing special.
 """
 
 from __future__ import annotations

@@ -43,7 +43,7 @@ class NumParam:
 class NamedParam:
     """``#<name>``; ``name`` is normalised (blanks removed, lower case)."""
 
-    name: str  # a leading "_" makes it global (spec §5)
+    name: str  # a leading "_" makes it global (docs/language.md)
     col: int
 
 

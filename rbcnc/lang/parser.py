@@ -141,7 +141,7 @@ _INF = float("inf")
 
 
 def _float(text: str) -> float:
-    """A number token's value; blanks inside it are insignificant (spec §2)."""
+    """A number token's value; blanks inside it are insignificant (docs/language.md)."""
     try:
         return float(text)
     except ValueError:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 HOLE = "$"
 
 # A number token the grammar would read (blanks inside it are insignificant,
-# spec §2), not followed by "=" (possessive, so that "12=" is not split into a
+# docs/language.md), not followed by "=" (possessive, so that "12=" is not split into a
 # lifted "1" and a kept "2=").
 _DIGITS = r"\d++(?:[ \t]*+\d++)*+"
 _NUMBER = rf"({_DIGITS}(?:[ \t]*+\.(?:[ \t]*+\d++)*+)?+|\.[ \t]*+{_DIGITS})(?![ \t]*=)"
