@@ -64,6 +64,30 @@ _run_options = [
 ]
 
 
+def _complete_materials(ctx, param, incomplete: str):
+    from rbcnc.listings import material_names
+
+    return [name for name in material_names() if name.upper().startswith(incomplete.upper())]
+
+
+def _complete_sections(ctx, param, incomplete: str):
+    from rbcnc.listings import SECTION_EXAMPLES
+
+    return [example[len("SECTION "):] for kind, example in SECTION_EXAMPLES.items()
+            if kind.startswith(incomplete.upper())]
+
+
+def _complete_machines(ctx, param, incomplete: str):
+    from rbcnc.listings import machine_names
+
+    return [name for name in machine_names() if name.startswith(incomplete.lower())]
+
+
+def _examples(*lines: str) -> str:
+    """A command's help ends with examples (verbatim: click's \\b); the tests run every one."""
+    return "\b\nExamples:\n" + "\n".join(f"  $ {line}" for line in lines)
+
+
 def run_options(func):
     for option in reversed(_run_options):
         func = option(func)
@@ -76,10 +100,11 @@ def main() -> None:
     """rbcnc: part programs for four-roll CNC profile bending machines."""
 
 
-@main.command()
+@main.command(short_help='Check part programs, as CI does.', epilog=_examples('rbcnc check programs/*.rbp', 'rbcnc check --format github programs/*.rbp', 'rbcnc check --strict programs/z-frame.rbp   # exits 1: a warning (no curve yet) fails under --strict'))
 @click.argument("files", nargs=-1, required=True, type=_file)
 @click.option(
-    "--format", "fmt", type=click.Choice(["text", "json", "junit", "github"]), default="text", show_default=True
+    "--format", "fmt", type=click.Choice(["text", "json", "junit", "github"]), default="text", show_default=True,
+    help="text for people; json for scripts; junit for CI test reports; github for pull-request annotations.",
 )
 @click.option("--strict", is_flag=True, help="Fail on warnings too.")
 @click.option("--max-diagnostics", "max_diagnostics", type=click.IntRange(min=0), default=200, show_default=True,
@@ -106,9 +131,10 @@ def check(files, fmt, strict, max_diagnostics, block_delete, max_iterations, cur
     sys.exit(_exit_code(results, strict))
 
 
-@main.command("compile")
+@main.command("compile", short_help='Compile a program to canonical axis moves.', epilog=_examples('rbcnc compile programs/z-frame.rbp', 'rbcnc compile --explain programs/three-radius-frame.rbp', 'rbcnc compile --format json programs/ring.rbp'))
 @click.argument("file", type=_file)
-@click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
+@click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True,
+              help="text: one operation per line (a stable, diffable trace); json: every field (docs/canon.md).")
 @click.option("--explain", is_flag=True, help="Say, for each move made from a radius, which curve, regime and fit gave its feed.")
 @run_options
 def compile_command(file, fmt, explain, block_delete, max_iterations, curves, max_work, allow_paths):
@@ -268,7 +294,7 @@ def sim_options(func):
     return func
 
 
-@main.command()
+@main.command(short_help='Run a program on the simulated machine or the drives.', epilog=_examples('rbcnc run programs/z-frame.rbp', 'rbcnc run --learn --scatter 1 --seed 7 programs/z-frame.rbp', 'rbcnc run programs/z-frame.rbp --link modbus://127.0.0.1:5020'))
 @click.argument("file", type=_file)
 @sim_options
 @click.option("--learn", is_flag=True, help="Record each rolled segment's measured radius into the program's curve.")
@@ -321,7 +347,7 @@ def run(file, as_json, scatter, seed, physics, learn, link_url, journal_path, re
     sys.exit(EXIT_OK if outcome.sim is not None and outcome.sim.problem is None else EXIT_ERRORS)
 
 
-@main.command()
+@main.command(short_help='Simulate a part and judge it against TOLERANCE.', epilog=_examples('rbcnc verify --physics prior programs/z-frame.rbp', 'rbcnc verify programs/z-frame.rbp   # exits 1: the plant is not the prior until the curve learns', 'rbcnc verify --parts 1000 --physics prior --plot parts.png programs/z-frame.rbp'))
 @click.argument("file", type=_file)
 @sim_options
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False), default=None,
@@ -399,9 +425,9 @@ def _verify_parts(compiled, parts, scatter, seed, physics, plot_file, min_cpk, a
     sys.exit(EXIT_OK if capable else EXIT_ERRORS)
 
 
-@main.command("dry-run")
+@main.command("dry-run", short_help='Show the axis moves as a timeline with times.', epilog=_examples('rbcnc dry-run programs/z-frame.rbp', 'rbcnc dry-run --json programs/z-frame.rbp'))
 @click.argument("file", type=_file)
-@click.option("--json", "as_json", is_flag=True)
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout.")
 @run_options
 def dry_run(file, as_json, block_delete, max_iterations, curves, max_work, allow_paths):
     """The axis moves as a timeline (no forming), with the estimated cycle time."""
@@ -434,7 +460,7 @@ def dry_run(file, as_json, block_delete, max_iterations, curves, max_work, allow
     console.print(f"estimated cycle time {total:.1f} s ({len(rows)} operations)", soft_wrap=True)
 
 
-@main.command()
+@main.command(short_help='Record a radius measured on a bent part.', epilog=_examples('rbcnc run programs/three-radius-frame.rbp', 'rbcnc record programs/three-radius-frame.rbp --line 14 --radius 1512.5 --note "tape, J.S."'))
 @click.argument("file", type=_file)
 @click.option("--radius", type=float, required=True, help="The radius measured on the part, mm.")
 @click.option("--line", "line_no", type=int, default=None, help="Line of the G72 it was measured on.")
@@ -531,9 +557,10 @@ def _report_stop(exc, lines, journal_path, as_json, verbose, advice) -> None:
         sys.exit(report.exit_code)
 
 
-@main.command()
+@main.command(short_help='Bring the drives to the start state (G28).', epilog=_examples('rbcnc home --link modbus://127.0.0.1:5020', 'rbcnc home --link modbus://127.0.0.1:5020 --journal home.jsonl --json'))
 @click.option("--link", "link_url", required=True, metavar="modbus://HOST:PORT[/UNIT]", help="The drive rack.")
-@click.option("--machine", default=DEFAULT_MACHINE, show_default=True, help="Machine profile name or YAML path.")
+@click.option("--machine", default=DEFAULT_MACHINE, show_default=True, shell_complete=_complete_machines,
+              help="Machine profile name or YAML path.")
 @click.option("--journal", "journal_path", type=click.Path(dir_okay=False), default=None,
               help="Journal of the homing run (default: none).")
 @click.option("--reset-faults", is_flag=True, help="Reset drive faults first (CiA 402 fault reset), logged in the journal.")
@@ -565,12 +592,12 @@ def home(link_url, machine, journal_path, reset_faults, as_json, verbose):
     _drive(compiled, plan, endpoint, link_url, None, journal_path, as_json, verbose)
 
 
-@main.group()
+@main.group(short_help="Read the drive link's run journals.", epilog=_examples('rbcnc run programs/z-frame.rbp --link modbus://127.0.0.1:5020 --journal z.jsonl', 'rbcnc journal show z.jsonl'))
 def journal() -> None:
     """Run journals of the drive link: what was sent and what the drives reached."""
 
 
-@journal.command("show")
+@journal.command("show", short_help='Print a run journal.', epilog=_examples('rbcnc run programs/z-frame.rbp --link modbus://127.0.0.1:5020 --journal z.jsonl', 'rbcnc journal show z.jsonl', 'rbcnc journal show --json z.jsonl'))
 @click.argument("path", type=_file)
 @click.option("--json", "as_json", is_flag=True, help="The events as JSON (with a note of a cut last line).")
 def journal_show(path, as_json):
@@ -594,13 +621,14 @@ def journal_show(path, as_json):
     report.render_journal(record, _console())
 
 
-@main.command("drive-sim")
-@click.option("--host", default="127.0.0.1", show_default=True)
-@click.option("--port", type=click.IntRange(1, 65535), default=5020, show_default=True)
+@main.command("drive-sim", short_help='Serve a simulated rack of CiA 402 drives.', epilog=_examples('rbcnc drive-sim --port 5020 --speedup 100   # runs until Ctrl-C', 'rbcnc drive-sim --port 5020 --fault X2:3:0x7500 --log drives.log   # runs until Ctrl-C'))
+@click.option("--host", default="127.0.0.1", show_default=True, help="Address to listen on (loopback by default).")
+@click.option("--port", type=click.IntRange(1, 65535), default=5020, show_default=True, help="Modbus TCP port to listen on.")
 @click.option("--speedup", type=click.FloatRange(min=0.001), default=1.0, show_default=True, help="Move K times faster than real time.")
 @click.option("--fault", "faults", multiple=True, metavar="AXIS:N[:CODE]", help="Fault AXIS during its Nth set-point (0: at power-up).")
 @click.option("--position-error", "offsets", multiple=True, metavar="AXIS:N:OFFSET", help="End AXIS's Nth set-point OFFSET off target.")
-@click.option("--machine", default=DEFAULT_MACHINE, show_default=True, help="Profile whose register map to serve.")
+@click.option("--machine", default=DEFAULT_MACHINE, show_default=True, shell_complete=_complete_machines,
+              help="Profile whose register map to serve.")
 @click.option("--strict-reads", is_flag=True, help="Refuse reads of registers that are not readable CiA 402 objects.")
 @click.option("--position", "positions", multiple=True, metavar="AXIS=VALUE", help="Start AXIS at VALUE (mm; kN for P).")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
@@ -668,17 +696,21 @@ def _print_json(data) -> None:
     click.echo(json.dumps(data, indent=2))
 
 
-@main.group()
+@main.group(short_help='Keep R–d curves: trials, fits, predictions.', epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc curve record z40.yaml --feed 19.3 --radius 1004', 'rbcnc curve predict z40.yaml --radius 1000'))
 def curve() -> None:
     """R–d curves: trials, fits and predictions (the adaptive loop)."""
 
 
-@curve.command("new")
+@curve.command("new", short_help='Start an empty curve file.', epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc curve new s355.yaml --material S355 --section "RECT H=10 B=50" --model powerlaw'))
 @click.argument("out", type=click.Path(dir_okay=False))
-@click.option("--machine", default=DEFAULT_MACHINE, show_default=True, help="Machine profile name or YAML path.")
-@click.option("--material", "material_name", required=True, help='Library material, e.g. "6063-T5".')
-@click.option("--section", "section_text", required=True, help='Section, e.g. "Z H=40 B=20 T=2".')
-@click.option("--model", type=click.Choice(["default", "powerlaw"]), default="default", show_default=True)
+@click.option("--machine", default=DEFAULT_MACHINE, show_default=True, shell_complete=_complete_machines,
+              help="Machine profile name or YAML path (rbcnc machines lists them).")
+@click.option("--material", "material_name", required=True, shell_complete=_complete_materials,
+              help='Library material, e.g. "6063-T5" (rbcnc materials lists them).')
+@click.option("--section", "section_text", required=True, shell_complete=_complete_sections,
+              help='Section, e.g. "Z H=40 B=20 T=2" (rbcnc sections lists the kinds).')
+@click.option("--model", type=click.Choice(["default", "powerlaw"]), default="default", show_default=True,
+              help="default: the prior's shape corrected by the trials; powerlaw: the paper's d = a·R^b.")
 @_forming_errors
 def curve_new(out, machine, material_name, section_text, model):
     """Start an empty curve file for one machine, material and section."""
@@ -688,12 +720,12 @@ def curve_new(out, machine, material_name, section_text, model):
     click.echo(f"created {out}: {made.machine}, {made.material}, {section_text} ({model} model)")
 
 
-@curve.command("record")
+@curve.command("record", short_help='Record a measured bend into a curve.', epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc curve record z40.yaml --feed 19.3 --radius 1004 --note "first part"'))
 @click.argument("path", type=_file)
 @click.option("--feed", type=float, required=True, help="Side-roll feed d of the bend, mm.")
 @click.option("--radius", type=float, required=True, help="Measured finished radius R, mm.")
 @click.option("--program", default=None, help="Program that made the bend.")
-@click.option("--note", default=None)
+@click.option("--note", default=None, help="A note kept with the trial (who measured, with what).")
 @_forming_errors
 def curve_record(path, feed, radius, program, note):
     """Record a measured bend and refit at once."""
@@ -710,11 +742,11 @@ def _render_fit(fit: dict, path: str) -> None:
     click.echo(text)
 
 
-@curve.command("predict")
+@curve.command("predict", short_help='Give the feed for a radius, or the radius for a feed.', epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc curve predict z40.yaml --radius 1000', 'rbcnc curve predict z40.yaml --radius 150   # exits 1: out of reach, the range is named'))
 @click.argument("path", type=_file)
 @click.option("--radius", type=float, default=None, help="Target finished radius, mm: gives the feed.")
 @click.option("--feed", type=float, default=None, help="Side-roll feed, mm: gives the radius.")
-@click.option("--json", "as_json", is_flag=True)
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout.")
 @_forming_errors
 def curve_predict(path, radius, feed, as_json):
     """Feed for a radius (--radius) or radius for a feed (--feed)."""
@@ -731,9 +763,9 @@ def curve_predict(path, radius, feed, as_json):
         click.echo(f"d = {feed:g} mm -> R{found['radius']:.1f}  [{found['regime']}: {found['explanation']}]")
 
 
-@curve.command("show")
+@curve.command("show", short_help="Show a curve's fit and trials.", epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc curve record z40.yaml --feed 19.3 --radius 1004', 'rbcnc curve show --json z40.yaml'))
 @click.argument("path", type=_file)
-@click.option("--json", "as_json", is_flag=True)
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout.")
 @_forming_errors
 def curve_show(path, as_json):
     """The curve's fit and its trials with residuals."""
@@ -761,7 +793,7 @@ def curve_show(path, as_json):
     _render_fit(shown["fit"], path)
 
 
-@curve.command("plot")
+@curve.command("plot", short_help='Plot a curve with its trials.', epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc curve record z40.yaml --feed 19.3 --radius 1004', 'rbcnc curve plot z40.yaml -o z40.svg'))
 @click.argument("path", type=_file)
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="FILE.png or FILE.svg")
 @_forming_errors
@@ -772,7 +804,7 @@ def curve_plot(path, output):
     click.echo(f"wrote {curve_tools.plot(path, output)}")
 
 
-@main.group()
+@main.group(short_help='Calculate geometry and springback, no curve.', epilog=_examples('rbcnc forming feed --radius 1000 --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc forming radius --feed 19.234 --material 6063-T5 --section "Z H=40 B=20 T=2" --json'))
 def forming() -> None:
     """The physical calculator: geometry and springback, without a curve."""
 
@@ -780,10 +812,13 @@ def forming() -> None:
 def _physical_options(func):
     for option in reversed(
         [
-            click.option("--machine", default=DEFAULT_MACHINE, show_default=True),
-            click.option("--material", "material_name", required=True),
-            click.option("--section", "section_text", required=True),
-            click.option("--json", "as_json", is_flag=True),
+            click.option("--machine", default=DEFAULT_MACHINE, show_default=True, shell_complete=_complete_machines,
+                         help="Machine profile name or YAML path (rbcnc machines lists them)."),
+            click.option("--material", "material_name", required=True, shell_complete=_complete_materials,
+                         help='Library material, e.g. "6063-T5" (rbcnc materials lists them).'),
+            click.option("--section", "section_text", required=True, shell_complete=_complete_sections,
+                         help='Section, e.g. "Z H=40 B=20 T=2" (rbcnc sections lists the kinds).'),
+            click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout."),
         ]
     ):
         func = option(func)
@@ -801,8 +836,8 @@ def _render_physical(found: dict, as_json: bool) -> None:
     click.echo(f"material        E {found['modulus_mpa']:g} MPa, yield {found['yield_mpa']:g} MPa, E_t {found['hardening_mpa']:g} MPa")
 
 
-@forming.command("radius")
-@click.option("--feed", type=float, required=True)
+@forming.command("radius", short_help='The finished radius a feed gives.', epilog=_examples('rbcnc forming radius --feed 19.234 --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc forming radius --feed 5 --material S355 --section "RECT H=10 B=50" --json'))
+@click.option("--feed", type=float, required=True, help="Side-roll feed d, mm along the guide.")
 @_physical_options
 @_forming_errors
 def forming_radius(feed, machine, material_name, section_text, as_json):
@@ -812,8 +847,8 @@ def forming_radius(feed, machine, material_name, section_text, as_json):
     _render_physical(curve_tools.physical(machine, material_name, section_text, feed=feed), as_json)
 
 
-@forming.command("feed")
-@click.option("--radius", type=float, required=True)
+@forming.command("feed", short_help='The feed a finished radius needs.', epilog=_examples('rbcnc forming feed --radius 1000 --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc forming feed --radius 150 --material 6063-T5 --section "Z H=40 B=20 T=2"   # exits 1: out of reach'))
+@click.option("--radius", type=float, required=True, help="Finished radius R, mm, at the neutral axis.")
 @_physical_options
 @_forming_errors
 def forming_feed(radius, machine, material_name, section_text, as_json):
@@ -821,6 +856,114 @@ def forming_feed(radius, machine, material_name, section_text, as_json):
     from rbcnc import curve_tools
 
     _render_physical(curve_tools.physical(machine, material_name, section_text, radius=radius), as_json)
+
+
+@main.command(short_help="List the material library, or show one material.",
+              epilog=_examples("rbcnc materials", "rbcnc materials S355", "rbcnc materials --json"))
+@click.argument("name", required=False, shell_complete=_complete_materials)
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout.")
+def materials(name, as_json):
+    """The materials rbcnc knows: Young's modulus, yield, hardening and where each value comes from;
+    with NAME, one material in detail (with the simulator's own plant data)."""
+    from rich.table import Table
+
+    from rbcnc import listings
+
+    try:
+        found = listings.materials(name)
+    except listings.UnknownName as exc:
+        _fail(str(exc))
+    if as_json:
+        _print_json(found if name is None else found[0])
+        return
+    console = _console()
+    if name is not None:
+        m = found[0]
+        console.print(f"[bold]{_escape(m['name'])}[/bold]", soft_wrap=True)
+        for label, value in (("Young's modulus", f"{m['modulus_gpa']:g} GPa"), ("yield (0.2 %)", f"{m['yield_mpa']:g} MPa"),
+                             ("hardening modulus", f"{m['hardening_mpa']:g} MPa (bilinear, the compiler's prior)"),
+                             ("Poisson's ratio", f"{m['poisson']:g}"),
+                             ("plant (simulator)", f"Swift n {m['plant']['swift_n']:g}, e0 {m['plant']['swift_e0']:g}, "
+                                                   f"yield scatter {m['plant']['scatter_pct']:g} %"),
+                             ("source", m["source"])):
+            console.print(f"  {label:<18} {_escape(value)}", soft_wrap=True)
+        console.print(f'  in a program:      MATERIAL "{m["name"]}"   (or with this batch\'s certificate: '
+                      f'MATERIAL "{m["name"]}" YIELD=…)', soft_wrap=True)
+        return
+    table = Table(title="the material library (MATERIAL \"name\" [YIELD=] [MODULUS=] [HARDENING=])", title_justify="left")
+    for column in ("name", "E (GPa)", "yield (MPa)", "hardening (MPa)", "source"):
+        table.add_column(column, justify="left" if column in ("name", "source") else "right")
+    for m in found:
+        table.add_row(m["name"], f"{m['modulus_gpa']:g}", f"{m['yield_mpa']:g}", f"{m['hardening_mpa']:g}", _escape(m["source"]))
+    console.print(table)
+
+
+@main.command(short_help="List the section kinds and their dimensions.",
+              epilog=_examples("rbcnc sections", "rbcnc sections --json"))
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout.")
+def sections(as_json):
+    """The section kinds, the dimensions each takes (mm; H is the depth in the bending plane)
+    and an example SECTION line."""
+    from rich.table import Table
+
+    from rbcnc import listings
+
+    found = listings.sections()
+    if as_json:
+        _print_json(found)
+        return
+    table = Table(title="section kinds", title_justify="left")
+    for column in ("kind", "dimensions", "example"):
+        table.add_column(column)
+    for row in found:
+        table.add_row(row["kind"], ", ".join(f"{d} {what}" for d, what in row["dimensions"].items()), row["example"])
+    _console().print(table)
+
+
+@main.command(short_help="List the installed machine profiles, or show one.",
+              epilog=_examples("rbcnc machines", "rbcnc machines jing2023", "rbcnc machines jing2023 --json"))
+@click.argument("name", required=False, shell_complete=_complete_machines)
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout.")
+def machines(name, as_json):
+    """The built-in machine profiles; with NAME, its rolls, travel and rates, limits, clamp and
+    link register map (every field: rbcnc help profile)."""
+    from rbcnc import listings
+
+    try:
+        found = listings.machines(name)
+    except listings.UnknownName as exc:
+        _fail(str(exc))
+    if as_json:
+        _print_json(found if name is None else found[0])
+        return
+    console = _console()
+    if name is None:
+        for m in found:
+            console.print(f"[bold]{_escape(m['name'])}[/bold]  {_escape(m['description'])}", soft_wrap=True)
+        console.print('in a program: MACHINE "name", or MACHINE "path/to/machine.yaml"', soft_wrap=True)
+        return
+    m = found[0]
+    console.print(f"[bold]{_escape(m['name'])}[/bold]  {_escape(m['description'])}\n  from {_escape(m['source'])}",
+                  soft_wrap=True)
+    for group in ("rolls", "limits", "clamp"):
+        console.print(f"  {group}: " + ", ".join(f"{k} {v:g}" for k, v in m[group].items()), soft_wrap=True)
+    for axis, lim in m["axes"].items():
+        console.print(f"  axis {axis:<2}  {lim['min']:g} … {lim['max']:g}, rate {lim['rate']:g}/s, "
+                      f"accel {lim['accel']:g}/s²", soft_wrap=True)
+    link = m["link"]
+    console.print(f"  link: unit {link['unit']}, {'high' if link['high_word_first'] else 'low'} word first, bases "
+                  + " ".join(f"{a}={b}" for a, b in link["bases"].items()), soft_wrap=True)
+
+
+@main.command("help", short_help="Show a reference: the language, codes, diagnostics, profile.",
+              epilog=_examples("rbcnc help", "rbcnc help codes", "rbcnc help diagnostics"))
+@click.argument("topic", required=False, type=click.Choice(["language", "codes", "diagnostics", "profile"]))
+def help_command(topic):
+    """A reference from rbcnc's own tables (the same ones the checker uses); the full texts
+    are docs/language.md, docs/diagnostics.md and docs/machine-profile.md."""
+    from rbcnc import listings
+
+    click.echo(listings.TOPICS[topic or "language"]())
 
 
 def entry() -> None:

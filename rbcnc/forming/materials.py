@@ -22,6 +22,7 @@ class Material:
     swift_n: float = 0.1  # Swift hardening exponent
     swift_e0: float = 0.005  # Swift prestrain
     scatter_pct: float = 1.0  # piece-to-piece yield scatter, % (s.d.)
+    source: str = ""  # where the values come from
 
     @property
     def yield_strain(self) -> float:
@@ -40,7 +41,7 @@ def library() -> dict[str, Material]:
         plant = row.get("plant", {})
         found[name.upper()] = Material(name, row["modulus"] * 1000.0, row["poisson"], row["yield"], row["hardening"],
                                        plant.get("swift_n", 0.1), plant.get("swift_e0", 0.005),
-                                       plant.get("scatter_pct", 1.0))
+                                       plant.get("scatter_pct", 1.0), str(row.get("source", "")))
     return found
 
 

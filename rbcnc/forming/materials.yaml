@@ -13,24 +13,31 @@
 #   assumptions from the nearest listed alloy, as are every e0 and every scatter.
 rbcnc-materials: 1
 materials:
-  6063-T5:     # Al-Mg-Si extrusion alloy (the paper's Z profile). ASM Handbook Vol. 2 / MatWeb: E 68.9 GPa, YS 145 MPa, UTS 186 MPa, elong. 12 %
-    {modulus: 68.9, poisson: 0.33, yield: 145.0, hardening: 350.0,
+  6063-T5:
+    {source: "Al-Mg-Si extrusion alloy (the paper's Z profile). ASM Handbook Vol. 2 / MatWeb: E 68.9 GPa, YS 145 MPa, UTS 186 MPa, elong. 12 %",
+     modulus: 68.9, poisson: 0.33, yield: 145.0, hardening: 350.0,
      plant: {swift_n: 0.08, swift_e0: 0.004, scatter_pct: 1.0}}
-  6061-T6:     # ASM Handbook Vol. 2 / MatWeb: E 68.9 GPa, YS 276 MPa, UTS 310 MPa, elong. 12 %
-    {modulus: 68.9, poisson: 0.33, yield: 276.0, hardening: 290.0,
+  6061-T6:
+    {source: "ASM Handbook Vol. 2 / MatWeb: E 68.9 GPa, YS 276 MPa, UTS 310 MPa, elong. 12 %",
+     modulus: 68.9, poisson: 0.33, yield: 276.0, hardening: 290.0,
      plant: {swift_n: 0.05, swift_e0: 0.004, scatter_pct: 1.0}}
-  2024-T3:     # ASM Handbook Vol. 2 / MatWeb: E 73.1 GPa, YS 345 MPa, UTS 483 MPa, elong. 18 %
-    {modulus: 73.1, poisson: 0.33, yield: 345.0, hardening: 790.0,
+  2024-T3:
+    {source: "ASM Handbook Vol. 2 / MatWeb: E 73.1 GPa, YS 345 MPa, UTS 483 MPa, elong. 18 %",
+     modulus: 73.1, poisson: 0.33, yield: 345.0, hardening: 790.0,
      plant: {swift_n: 0.16, swift_e0: 0.005, scatter_pct: 1.5}}
-  7075-T6:     # ASM Handbook Vol. 2 / MatWeb: E 71.7 GPa, YS 503 MPa, UTS 572 MPa, elong. 11 %
-    {modulus: 71.7, poisson: 0.33, yield: 503.0, hardening: 670.0,
+  7075-T6:
+    {source: "ASM Handbook Vol. 2 / MatWeb: E 71.7 GPa, YS 503 MPa, UTS 572 MPa, elong. 11 %",
+     modulus: 71.7, poisson: 0.33, yield: 503.0, hardening: 670.0,
      plant: {swift_n: 0.06, swift_e0: 0.004, scatter_pct: 1.5}}
-  Q235:        # GB/T 700-2006 carbon structural steel: ReH >= 235 MPa, Rm 370-500 MPa, A >= 26 %; E 206 GPa (GB 50017)
-    {modulus: 206.0, poisson: 0.30, yield: 235.0, hardening: 660.0,
+  Q235:
+    {source: "GB/T 700-2006 carbon structural steel: ReH >= 235 MPa, Rm 370-500 MPa, A >= 26 %; E 206 GPa (GB 50017)",
+     modulus: 206.0, poisson: 0.30, yield: 235.0, hardening: 660.0,
      plant: {swift_n: 0.22, swift_e0: 0.01, scatter_pct: 3.0}}
-  S355:        # EN 10025-2 S355JR: ReH >= 355 MPa, Rm 470-630 MPa, A >= 22 %; E 210 GPa (EN 1993-1-1)
-    {modulus: 210.0, poisson: 0.30, yield: 355.0, hardening: 675.0,
+  S355:
+    {source: "EN 10025-2 S355JR: ReH >= 355 MPa, Rm 470-630 MPa, A >= 22 %; E 210 GPa (EN 1993-1-1)",
+     modulus: 210.0, poisson: 0.30, yield: 355.0, hardening: 675.0,
      plant: {swift_n: 0.17, swift_e0: 0.01, scatter_pct: 3.0}}
-  304:         # ASTM A240 type 304 (annealed): YS >= 205 MPa (typ. 215), UTS >= 515 MPa (typ. 505-515), elong. 40 %; E 193 GPa
-    {modulus: 193.0, poisson: 0.29, yield: 215.0, hardening: 725.0,
+  304:
+    {source: "ASTM A240 type 304 (annealed): YS >= 205 MPa (typ. 215), UTS >= 515 MPa (typ. 505-515), elong. 40 %; E 193 GPa",
+     modulus: 193.0, poisson: 0.29, yield: 215.0, hardening: 725.0,
      plant: {swift_n: 0.45, swift_e0: 0.02, scatter_pct: 2.0}}

@@ -177,12 +177,23 @@ def _lock(path: str):
     return FileLock(os.path.realpath(path) + ".lock", timeout=LOCK_TIMEOUT)  # the target's, through a symlink
 
 
+def _what_is_there(path: str) -> str:
+    """What an existing file holds, in a word (never its content)."""
+    try:
+        curve = read_curve(path)
+    except FormingError:
+        return "it is empty" if os.path.isfile(path) and os.path.getsize(path) == 0 else "it is not a curve file"
+    count = len(curve.trials)
+    return f"a curve with {count} trial{'s' if count != 1 else ''} that would be lost" if count else "an empty curve"
+
+
 def create_curve(path: str, curve: Curve, overwrite: bool = False) -> None:
     text = render_curve(curve)
     parse_curve(text, path)  # what is written must read back
     with _lock(path):
         if os.path.exists(path) and not overwrite:
-            raise CurveFileError(f"{path} already exists; it holds trials that would be lost (use another name)")
+            raise CurveFileError(f"{path} already exists: {_what_is_there(path)}; rbcnc never overwrites a file "
+                                 "it did not make now (use another name, or remove it yourself)")
         write_atomic(path, text)
 
 
