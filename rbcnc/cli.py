@@ -969,7 +969,7 @@ def help_command(topic):
 def entry() -> None:
     """Console-script entry: a bug becomes an 'internal error' line, exit 3."""
     try:
-        main(standalone_mode=True)
+        main(standalone_mode=True, prog_name="rbcnc", complete_var="_RBCNC_COMPLETE")
     except SystemExit:
         raise
     except KeyboardInterrupt:
