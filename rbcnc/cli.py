@@ -7,6 +7,7 @@ Exit codes: 0 ok; 1 the program has errors (or warnings under --strict);
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 
 import click
@@ -347,7 +348,7 @@ def run(file, as_json, scatter, seed, physics, learn, link_url, journal_path, re
     sys.exit(EXIT_OK if outcome.sim is not None and outcome.sim.problem is None else EXIT_ERRORS)
 
 
-@main.command(short_help='Simulate a part and judge it against TOLERANCE.', epilog=_examples('rbcnc verify --physics prior programs/z-frame.rbp', 'rbcnc verify programs/z-frame.rbp   # exits 1: the plant is not the prior until the curve learns', 'rbcnc verify --parts 1000 --physics prior --plot parts.png programs/z-frame.rbp'))
+@main.command(short_help='Simulate a part and judge it against TOLERANCE.', epilog=_examples('rbcnc verify --physics prior programs/z-frame.rbp', 'rbcnc verify programs/z-frame.rbp   # exits 1: the plant is not the prior until the curve learns', 'rbcnc verify --parts 1000 --seed 1 --physics prior --plot parts.png programs/z-frame.rbp'))
 @click.argument("file", type=_file)
 @sim_options
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False), default=None,
@@ -357,9 +358,17 @@ def run(file, as_json, scatter, seed, physics, learn, link_url, journal_path, re
                    "per segment the mean and spread of the error, the share within TOLERANCE and Cpk.")
 @click.option("--min-cpk", "min_cpk", type=float, default=1.33, show_default=True,
               help="With --parts: exit 0 only when every bent segment's Cpk is at least this.")
+@click.option("--against", "drawing", type=_file, default=None, metavar="DRAWING.dxf",
+              help="Judge the simulated centre line against the drawing's (best rigid fit): max and RMS deviation.")
+@click.option("--layer", default=None, help="With --against: the drawing's layer that holds the part (default: all).")
+@click.option("--contour", type=click.Choice(["centre", "inner", "outer"]), default="centre", show_default=True,
+              help="With --against: what the drawing shows (a face is moved to the neutral axis).")
+@click.option("--max-deviation", "max_deviation", type=click.FloatRange(min=0, min_open=True), default=None,
+              metavar="MM", help="With --against: exit 1 beyond this (default: TOLERANCE of the part's size, the "
+                                 "diagonal of its bounding box).")
 @run_options
-def verify(file, as_json, scatter, seed, physics, plot_file, parts, min_cpk, block_delete, max_iterations, curves,
-           max_work, allow_paths):
+def verify(file, as_json, scatter, seed, physics, plot_file, parts, min_cpk, drawing, layer, contour, max_deviation,
+           block_delete, max_iterations, curves, max_work, allow_paths):
     """Compile, simulate and judge every segment against TOLERANCE (exit 0 when all are within)."""
     from rbcnc import runs
     from rbcnc.interp.compile import compile_file
@@ -369,6 +378,9 @@ def verify(file, as_json, scatter, seed, physics, plot_file, parts, min_cpk, blo
         sys.exit(EXIT_ERRORS)
     if parts is not None:
         _verify_parts(compiled, parts, scatter, seed, physics, plot_file, min_cpk, as_json)
+        return
+    if drawing is not None:
+        _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, seed, physics, plot_file, as_json)
         return
     outcome = runs.execute(compiled, scatter, seed, physics=physics)
     if plot_file and outcome.sim is not None and outcome.sim.part is not None:
@@ -423,6 +435,144 @@ def _verify_parts(compiled, parts, scatter, seed, physics, plot_file, min_cpk, a
         if plot_file:
             click.echo(f"wrote {plot_file}")
     sys.exit(EXIT_OK if capable else EXIT_ERRORS)
+
+
+def _drawing_segments(drawing, layer, contour, section, tolerance_mm=0.2):
+    """A drawing's segments, with a face moved to the neutral axis; DrawingError on a bad drawing."""
+    from rbcnc.drawing import part, reader
+
+    found = part.segments(reader.read(drawing, layer), tolerance_mm)
+    if contour == "centre":
+        return found
+    shift = section.centroid if contour == "inner" else -(section.depth - section.centroid)
+    return [part.Segment(s.kind, s.length / s.radius * (s.radius + shift), s.radius + shift, s.turn, s.handles, s.source)
+            if s.kind == "arc" else s for s in found]
+
+
+def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, seed, physics, plot_file, as_json):
+    from rich.table import Table
+
+    from rbcnc import runs
+    from rbcnc.drawing import compare
+    from rbcnc.drawing.reader import DrawingError
+
+    outcome = runs.execute(compiled, scatter, seed, physics=physics)
+    if outcome.sim is None or outcome.sim.part is None or outcome.sim.problem is not None:
+        _fail("the simulated machine did not finish the part: nothing to compare")
+    setup = compiled.setup
+    _, section, stock = setup.piece()
+    try:
+        segments = _drawing_segments(drawing, layer, contour, section)
+    except DrawingError as exc:
+        _fail(str(exc))
+    limit = max_deviation if max_deviation is not None else compare.default_limit(segments, setup.tolerance)
+    machine = setup.machine
+    found = compare.compare(outcome.sim.part, segments, stock, machine.leading_allowance, machine.trailing_allowance,
+                            limit)
+    if plot_file:
+        try:
+            compare.plot(found, plot_file, compiled.path)
+        except (OSError, ValueError) as exc:
+            _fail(str(exc))
+    if as_json:
+        _print_json({**found.to_json(), "physics": physics, "drawing": drawing})
+    else:
+        console = _console()
+        table = Table(title=f"{compiled.path} against {drawing} ({physics} physics)", title_justify="left")
+        for column in ("segment", "drawn", "entities", "max (mm)", "RMS (mm)"):
+            table.add_column(column, justify="right" if "mm" in column else "left")
+        for index, (segment, deviation) in enumerate(found.segments, 1):
+            drawn = "straight" if segment.kind == "straight" else f"R{segment.radius:.1f} {segment.sweep_deg:.2f}°"
+            table.add_row(str(index), f"{drawn}, {segment.length:.1f} mm", _escape(segment.source + " "
+                          + ",".join(segment.handles[:3])), f"{deviation.max_mm:.3f}", f"{deviation.rms_mm:.3f}")
+        console.print(table)
+        verdict = "[bold green]OK[/bold green]" if found.ok else "[bold red]FAIL[/bold red]"
+        console.print(f"{verdict}: max deviation {found.part.max_mm:.3f} mm, RMS {found.part.rms_mm:.3f} mm "
+                      f"(limit {found.limit_mm:.3f} mm)", soft_wrap=True)
+        if plot_file:
+            click.echo(f"wrote {plot_file}")
+    sys.exit(EXIT_OK if found.ok else EXIT_ERRORS)
+
+
+@main.command("import", short_help="Write a part program from a DXF drawing.",
+              epilog=_examples("rbcnc import programs/frame.dxf --material 6063-T5 --section \"Z H=40 B=20 T=2\"",
+                               "rbcnc import programs/frame.dxf --material 6063-T5 --section \"Z H=40 B=20 T=2\" "
+                               "-o frame.rbp",
+                               "rbcnc verify frame.rbp --physics prior --against programs/frame.dxf"))
+@click.argument("drawing", type=_file)
+@click.option("--material", "material_name", required=True, shell_complete=_complete_materials,
+              help='Library material, e.g. "6063-T5" (rbcnc materials lists them).')
+@click.option("--section", "section_text", required=True, shell_complete=_complete_sections,
+              help='Section, e.g. "Z H=40 B=20 T=2" (rbcnc sections lists the kinds).')
+@click.option("--machine", default=DEFAULT_MACHINE, show_default=True, shell_complete=_complete_machines,
+              help="Machine profile: its handling allowances and reach.")
+@click.option("--layer", default=None, help="The layer that holds the part (default: every layer).")
+@click.option("--tolerance-mm", "tolerance_mm", type=click.FloatRange(min=0.001), default=0.2, show_default=True,
+              help="How far the constant-radius stretches that replace a spline or ellipse may stray from it.")
+@click.option("--contour", type=click.Choice(["centre", "inner", "outer"]), default="centre", show_default=True,
+              help="What the drawing shows: the centre line, or a face of the profile (moved to the neutral axis).")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+              help="PART.rbp to write (default: the program on standard output).")
+def import_command(drawing, material_name, section_text, machine, layer, tolerance_mm, contour, output):
+    """Read a part's centre line from a DXF drawing (lines, arcs, polylines with bulges, splines,
+    ellipses) and write the program that bends it: one G72 per arc, R0 for the straights, pre-bends
+    of curved ends, STOCK from the developed length; the program is checked before it is written."""
+    from rbcnc.drawing import part, program, reader
+    from rbcnc.interp.compile import compile_source
+
+    try:
+        found = reader.read(drawing, layer)
+        imported = program.write(found, part.segments(found, tolerance_mm), material_name, section_text, machine,
+                                 contour, layer)
+    except reader.DrawingError as exc:
+        _fail(str(exc))
+    base = os.path.abspath(output) if output else os.path.join(os.path.dirname(os.path.abspath(drawing)), "import.rbp")
+    checked = compile_source(imported.text.encode(), base)
+    if checked.errors:
+        from rbcnc import report
+
+        report.render_text([checked], _console(stderr=True))
+        _fail(f"the program for {drawing} does not pass the checker (the comments name the drawing's entities): "
+              "nothing was written")
+    if output:
+        from rbcnc.atomicfile import write_atomic
+
+        try:
+            write_atomic(output, imported.text)
+        except OSError as exc:
+            _fail(f"cannot write {output}: {exc.strerror or exc}")
+        click.echo(f"wrote {output}: {len(imported.segments)} segment(s), developed length "
+                   f"{imported.developed_length:.1f} mm, stock {imported.stock_length:.1f} mm", err=True)
+    else:
+        click.echo(imported.text, nl=False)
+
+
+@main.command("export", short_help="Write the simulated part as DXF or SVG.",
+              epilog=_examples("rbcnc export programs/z-frame.rbp -o z-frame.dxf",
+                               "rbcnc export programs/ring.rbp --physics prior -o ring.svg"))
+@click.argument("file", type=_file)
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="PART.dxf (layers CENTRE, INNER, OUTER) or PART.svg.")
+@click.option("--physics", type=click.Choice(["plant", "prior"]), default="plant", show_default=True,
+              help="How the simulator forms the part (see verify).")
+@run_options
+def export(file, output, physics, block_delete, max_iterations, curves, max_work, allow_paths):
+    """The simulated part's centre line and its two faces, for the CAD user."""
+    from rbcnc import runs
+    from rbcnc.drawing import export as exporting
+    from rbcnc.interp.compile import compile_file
+
+    compiled = compile_file(file, _options(block_delete, max_iterations, curves, max_work, allow_paths))
+    if _compile_failed(compiled):
+        sys.exit(EXIT_ERRORS)
+    outcome = runs.execute(compiled, physics=physics)
+    if outcome.sim is None or outcome.sim.part is None or outcome.sim.problem is not None:
+        _fail("the simulated machine did not finish the part: nothing to export")
+    try:
+        exporting.write(outcome.sim.part, compiled.setup.piece()[1], output)
+    except (OSError, ValueError) as exc:
+        _fail(str(exc))
+    click.echo(f"wrote {output}")
 
 
 @main.command("dry-run", short_help='Show the axis moves as a timeline with times.', epilog=_examples('rbcnc dry-run programs/z-frame.rbp', 'rbcnc dry-run --json programs/z-frame.rbp'))

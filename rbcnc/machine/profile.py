@@ -82,6 +82,8 @@ class MachineProfile:
     side_roll_stiffness: float = 20_000.0  # simulation.side_roll_stiffness, N/mm: the plant's frame compliance
     side_roll_force_kn: float = 10.0  # limits.side_roll_force_kN: what a side roll's cylinder can push
     drive_torque_nm: float = 500.0  # limits.drive_torque_Nm: what the upper roll's drive can give
+    leading_allowance: float = 60.0  # handling.leading_allowance, mm of stock before a drawn part (import)
+    trailing_allowance: float = 60.0  # handling.trailing_allowance, mm after it
 
     def limits(self, axis: str) -> AxisLimits:
         return self.axes[axis]
@@ -186,8 +188,9 @@ def _kind(value) -> str:
 
 _KEYS = {
     "": ("rbcnc-machine", "name", "description", "rolls", "position_accuracy", "axes", "clamp", "bending", "link",
-         "max_dwell", "max_cycle_time", "verify", "simulation", "limits"),
+         "max_dwell", "max_cycle_time", "verify", "simulation", "limits", "handling"),
     "limits": ("side_roll_force_kN", "drive_torque_Nm"),
+    "handling": ("leading_allowance", "trailing_allowance"),
     "verify": ("straight_sagitta",),
     "simulation": ("side_roll_stiffness",),
     "rolls": ("upper_diameter", "lower_diameter", "side_diameter", "side_inclination_deg", "side_x0"),
@@ -337,7 +340,15 @@ def build_profile(doc, path: str) -> MachineProfile:
                                          positive=True),
         drive_torque_nm=read.optional(_optional_table(read, doc, "limits"), "drive_torque_Nm", "limits", 500.0,
                                       positive=True),
+        leading_allowance=_allowance(read, doc, "leading_allowance", bending),
+        trailing_allowance=_allowance(read, doc, "trailing_allowance", bending),
     )
+
+
+def _allowance(read: _Reader, doc: dict, key: str, bending: dict) -> float:
+    """A handling allowance: at least the shortest straight edge a pre-bend leaves (its default)."""
+    minimum = read.number(bending, "min_margin", "bending", low=0)
+    return read.optional(_optional_table(read, doc, "handling"), key, "handling", minimum, low=minimum)
 
 
 def _optional_table(read: _Reader, doc: dict, where: str) -> dict:

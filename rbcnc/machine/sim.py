@@ -37,7 +37,7 @@ from .profile import MachineProfile
 from .safety import Monitor, Problem
 
 STRAIGHT_CURVATURE = 1e-5  # 1/mm: flatter than R 100 m counts as straight
-POINT_SPACING = 1.0  # mm
+POINT_SPACING = 0.25  # mm: a curvature step at a segment boundary errs by κ·ds/2 in the angle
 
 
 @dataclass(slots=True)
@@ -57,6 +57,7 @@ class FormedPart:
     curvature: Any  # finished, after springback
     x: Any
     y: Any
+    theta: Any = None  # the heading along the part, worked out when first asked
 
     def straight_edges(self) -> tuple[float, float]:
         import numpy as np
@@ -91,8 +92,10 @@ class FormedPart:
         """The centre line's direction at ``at``, radians (the integral of the curvature)."""
         import numpy as np
 
-        theta = np.concatenate([[0.0], np.cumsum((self.curvature[1:] + self.curvature[:-1]) / 2 * np.diff(self.s))])
-        return float(np.interp(at, self.s, theta))
+        if self.theta is None:
+            self.theta = np.concatenate([[0.0], np.cumsum((self.curvature[1:] + self.curvature[:-1]) / 2
+                                                          * np.diff(self.s))])
+        return float(np.interp(at, self.s, self.theta))
 
     def sweep_deg(self, start: float, end: float) -> float:
         """How far the centre line turns from ``start`` to ``end``, degrees."""
@@ -233,10 +236,11 @@ class _Forming:
         d_from = position[side]
         d_to = op.target(side) if op.target(side) is not None else d_from
         low, high = min(z_from, z_to), max(z_from, z_to)
-        mask = (self.s >= low) & (self.s <= high)
-        if not mask.any():
-            return
+        # the points the pinch passes (s is sorted: a slice, not a mask over the whole profile)
+        mask = slice(int(np.searchsorted(self.s, low, "left")), int(np.searchsorted(self.s, high, "right")))
         s = self.s[mask]
+        if not len(s):
+            return
         feed = d_from + (d_to - d_from) * (s - z_from) / (z_to - z_from)
         overhang = self._overhang(side, s)
         reach = contact_distance(feed, self.rolls)

@@ -48,6 +48,10 @@ limits:                        # what the machine can give; a cycle that needs m
                                #   profiles with a margin of about 5)
   drive_torque_Nm: 500.0       # on the upper roll (rbcnc assumption, the same reasoning)
 
+handling:                      # mm of stock to hold a drawn part by, cut off after bending (rbcnc import)
+  leading_allowance: 60.0      #   at least bending.min_margin (rbcnc choice: that minimum)
+  trailing_allowance: 60.0
+
 simulation:
   side_roll_stiffness: 20000.0 # N/mm: how much the side roll's frame gives under the bending force,
                                #   in the simulator's plant (rbcnc assumption, docs/forming.md "The plant")

@@ -1,0 +1,169 @@
+"""From a chained centre line to the part's segments: straights and constant-radius arcs.
+
+Lines in a row become one straight, arcs on one circle one arc; a run of
+spline or ellipse points (variable curvature) becomes the fewest
+constant-radius stretches that keep the centre line within the tolerance of
+the drawing (greedy: each stretch as long as a circle through its points stays
+within it).  The machine bends one way: a part whose arcs turn both ways is a
+:class:`~rbcnc.drawing.reader.DrawingError` (turn the profile over between two
+programs); one whose arcs all turn right is mirrored.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .reader import Drawing, DrawingError, Piece
+
+STRAIGHT_RADIUS = 1e6  # mm: a fitted stretch flatter than this is straight
+
+
+@dataclass(frozen=True, slots=True)
+class Segment:
+    kind: str  # "straight" or "arc"
+    length: float  # mm along the centre line
+    radius: float  # mm (0 for a straight)
+    turn: int  # +1 left, -1 right, 0 straight
+    handles: tuple[str, ...]
+    source: str  # the DXF entity types
+
+    @property
+    def sweep_deg(self) -> float:
+        return math.degrees(self.length / self.radius) if self.radius else 0.0
+
+
+def segments(drawing: Drawing, tolerance_mm: float = 0.2) -> list[Segment]:
+    """The part's segments in chain order, their turns all left (+1) or straight."""
+    found: list[Segment] = []
+    run: list[Piece] = []
+
+    def flush_run() -> None:
+        if run:
+            found.extend(_fit_free(run, tolerance_mm))
+            run.clear()
+
+    for piece in drawing.pieces:
+        if piece.free:
+            run.append(piece)
+            continue
+        flush_run()
+        if piece.center is None:
+            segment = Segment("straight", piece.length, 0.0, 0, (piece.handle,), piece.kind)
+        else:
+            segment = Segment("arc", piece.length, piece.radius, 1 if piece.sweep > 0 else -1, (piece.handle,),
+                              piece.kind)
+        found.append(segment)
+    flush_run()
+    merged = _merge(found)
+    turns = {s.turn for s in merged if s.turn}
+    if turns == {-1}:
+        merged = [Segment(s.kind, s.length, s.radius, 1 if s.turn else 0, s.handles, s.source) for s in merged]
+    elif len(turns) == 2:
+        first_left = next(s for s in merged if s.turn == 1)
+        first_right = next(s for s in merged if s.turn == -1)
+        raise DrawingError(f"{drawing.path}: the part bends both ways ({first_left.source} {first_left.handles[0]} "
+                           f"turns left, {first_right.source} {first_right.handles[0]} right): a four-roll machine "
+                           "bends one way; split it into two programs and turn the profile over between them")
+    return merged
+
+
+def _merge(found: list[Segment]) -> list[Segment]:
+    out: list[Segment] = []
+    for segment in found:
+        if out:
+            last = out[-1]
+            same = last.kind == segment.kind == "straight" or (
+                last.kind == segment.kind == "arc" and last.turn == segment.turn
+                and abs(last.radius - segment.radius) <= 1e-6 * max(1.0, segment.radius))
+            if same:
+                handles = last.handles + tuple(h for h in segment.handles if h not in last.handles)
+                source = last.source if segment.source in last.source.split("+") else f"{last.source}+{segment.source}"
+                out[-1] = Segment(last.kind, last.length + segment.length, last.radius, last.turn, handles, source)
+                continue
+        out.append(segment)
+    return out
+
+
+def _fit_free(run: list[Piece], tolerance: float) -> list[Segment]:
+    """Constant-radius stretches through a variable-curvature run of points."""
+    points = [run[0].start] + [p.end for p in run]
+    handles = tuple(dict.fromkeys(p.handle for p in run))
+    source = "+".join(dict.fromkeys(p.kind for p in run))
+    out: list[Segment] = []
+    start = 0
+    last = len(points) - 1
+    while start < last:
+        low, high = start + 1, last
+        best = start + 1
+        while low <= high:  # the longest stretch from start that one circle (or a line) holds
+            middle = (low + high) // 2
+            if _deviation(points[start:middle + 1]) <= tolerance:
+                best, low = middle, middle + 1
+            else:
+                high = middle - 1
+        stretch = points[start:best + 1]
+        length = sum(math.dist(a, b) for a, b in zip(stretch, stretch[1:]))
+        radius, turn = _circle(stretch)
+        if radius is None or radius > STRAIGHT_RADIUS:
+            out.append(Segment("straight", length, 0.0, 0, handles, source))
+        else:
+            out.append(Segment("arc", length, radius, turn, handles, source))
+        start = best
+    return out
+
+
+def _circle(points: list[tuple[float, float]]) -> tuple[float | None, int]:
+    """The circle through the first, middle and last points: (radius, turn), None when collinear."""
+    a, b, c = points[0], points[len(points) // 2], points[-1]
+    cross = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    if len(points) < 3 or abs(cross) < 1e-12:
+        return None, 0
+    ab, bc, ca = math.dist(a, b), math.dist(b, c), math.dist(c, a)
+    return ab * bc * ca / (2 * abs(cross)), 1 if cross > 0 else -1
+
+
+def _deviation(points: list[tuple[float, float]]) -> float:
+    """How far the points lie from the circle (or line) through the first, middle and last."""
+    if len(points) < 3:
+        return 0.0
+    radius, _ = _circle(points)
+    a, c = points[0], points[-1]
+    if radius is None or radius > STRAIGHT_RADIUS:
+        chord = math.dist(a, c) or 1e-12
+        return max(abs((p[0] - a[0]) * (c[1] - a[1]) - (p[1] - a[1]) * (c[0] - a[0])) / chord for p in points)
+    b = points[len(points) // 2]
+    centre = _centre(a, b, c)
+    return max(abs(math.dist(p, centre) - radius) for p in points)
+
+
+def _centre(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float]) -> tuple[float, float]:
+    d = 2 * (a[0] * (b[1] - c[1]) + b[0] * (c[1] - a[1]) + c[0] * (a[1] - b[1]))
+    ux = ((a[0] ** 2 + a[1] ** 2) * (b[1] - c[1]) + (b[0] ** 2 + b[1] ** 2) * (c[1] - a[1])
+          + (c[0] ** 2 + c[1] ** 2) * (a[1] - b[1])) / d
+    uy = ((a[0] ** 2 + a[1] ** 2) * (c[0] - b[0]) + (b[0] ** 2 + b[1] ** 2) * (a[0] - c[0])
+          + (c[0] ** 2 + c[1] ** 2) * (b[0] - a[0])) / d
+    return (ux, uy)
+
+
+def centre_line(segments_: list[Segment], step: float = 1.0) -> tuple[list[float], list[tuple[float, float]]]:
+    """The segments' centre line from the origin along +x, turning left: (arc lengths, points)."""
+    s_values, points = [0.0], [(0.0, 0.0)]
+    x = y = heading = s = 0.0
+    for segment in segments_:
+        count = max(1, int(math.ceil(segment.length / step)))
+        ds = segment.length / count
+        kappa = 1.0 / segment.radius if segment.radius else 0.0
+        for _ in range(count):
+            if kappa:
+                new_heading = heading + kappa * ds
+                x += (math.sin(new_heading) - math.sin(heading)) / kappa
+                y -= (math.cos(new_heading) - math.cos(heading)) / kappa
+                heading = new_heading
+            else:
+                x += ds * math.cos(heading)
+                y += ds * math.sin(heading)
+            s += ds
+            s_values.append(s)
+            points.append((x, y))
+    return s_values, points

@@ -1,0 +1,114 @@
+"""A part program from a drawing's segments: what a CAM programmer would type.
+
+MATERIAL, SECTION, STOCK (the developed length plus the machine's handling
+allowance at each end), G70, a G71 pre-bend of each curved end, one G72 per
+arc (R with A, or L where a pre-bend has taken the start or the end of it), R0
+for the straights, M11, G28, M30 — each block with a comment that names the
+drawing's entities it came from.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from .part import Segment
+from .reader import Drawing, DrawingError
+
+
+@dataclass(frozen=True, slots=True)
+class Imported:
+    text: str
+    developed_length: float
+    stock_length: float
+    leading_allowance: float
+    segments: list[Segment]
+
+
+def _num(value: float) -> str:
+    text = f"{value:.3f}".rstrip("0").rstrip(".")
+    return "0" if text in ("-0", "") else text
+
+
+def write(drawing: Drawing, segments: list[Segment], material: str, section_text: str, machine: str = "jing2023",
+          contour: str = "centre", layer: str | None = None) -> Imported:
+    """The program's text for ``segments`` (raises DrawingError when the parts do not fit the machine)."""
+    from rbcnc.forming.materials import FormingError
+    from rbcnc.forming.materials import material as library_material
+    from rbcnc.forming.sections import parse_section
+    from rbcnc.machine.profile import ProfileError, load_profile
+
+    try:
+        library_material(material)
+        section = parse_section(section_text)
+        profile = load_profile(machine)
+    except (FormingError, ProfileError) as exc:
+        raise DrawingError(str(exc)) from None
+    if contour != "centre":
+        centroid = section.centroid
+        shift = centroid if contour == "inner" else -(section.depth - centroid)
+        adjusted = []
+        for s in segments:
+            if s.kind == "arc":
+                radius = s.radius + shift
+                if radius <= section.depth / 2:
+                    raise DrawingError(f"{drawing.path}: the arc of {s.source} {s.handles[0]} (R{_num(s.radius)} on the "
+                                       f"{contour} face) is tighter than the section itself")
+                adjusted.append(Segment(s.kind, s.length / s.radius * radius, radius, s.turn, s.handles, s.source))
+            else:
+                adjusted.append(s)
+        segments = adjusted
+    developed = sum(s.length for s in segments)
+    lead, trail = profile.leading_allowance, profile.trailing_allowance
+    stock = developed + lead + trail
+    span = profile.rolls.x0 + profile.prebend_overlap
+    name = os.path.basename(drawing.path)
+    lines = [
+        f"; imported by rbcnc from {name}" + (f", layer {layer}" if layer else "")
+        + f": {len(segments)} segment(s), developed length {_num(developed)} mm",
+        f"; drawing units: {drawing.units}" + ("" if drawing.scale == 1.0 else f", converted to mm (x{drawing.scale:g})"),
+        "; the drawing shows " + {"centre": "the centre line (the neutral axis)",
+                                  "inner": f"the inner face: radii moved {_num(section.centroid)} mm to the neutral axis",
+                                  "outer": f"the outer face: radii moved {_num(section.depth - section.centroid)} mm "
+                                           "to the neutral axis"}[contour],
+        f'MATERIAL "{material}"',
+        f"SECTION {section_text.strip()}",
+        f"STOCK LENGTH={_num(stock)}    (the part, plus {_num(lead)} mm at the leading end and {_num(trail)} mm "
+        "at the trailing end to hold it by)",
+    ]
+    if machine != "jing2023":
+        lines.insert(3, f'MACHINE "{machine}"')
+    lines.append("G70                  (centre and clamp)")
+    remaining = [s.length for s in segments]
+    first, last = segments[0], segments[-1]
+    lead_bend = first.kind == "arc" and first.length >= span
+    trail_bend = last.kind == "arc" and last.length >= span and (len(segments) > 1 or first.length >= 2 * span)
+    if lead_bend:
+        lines.append(f"G71 E1 R{_num(first.radius)} Q{_num(lead)}   (pre-bend the leading end: "
+                     f"{_where(first)})")
+        remaining[0] -= span
+    else:
+        lines.append(f"G0 Z{_num(lead)}            (the part's start at the pinch)")
+    if trail_bend:
+        remaining[-1] -= span
+    for index, (segment, length) in enumerate(zip(segments, remaining), 1):
+        if length <= 0.01:
+            continue
+        whole = abs(length - segment.length) < 1e-9
+        if segment.kind == "straight":
+            lines.append(f"G72 R0 L{_num(length)}          (segment {index}: straight, {_where(segment)})")
+        elif whole:
+            lines.append(f"G72 R{_num(segment.radius)} A{_num(segment.sweep_deg)}   (segment {index}: arc, "
+                         f"{_where(segment)})")
+        else:
+            lines.append(f"G72 R{_num(segment.radius)} L{_num(length)}   (segment {index}: arc, the rest after the "
+                         f"pre-bend, {_where(segment)})")
+    if trail_bend:
+        lines.append(f"G71 E2 R{_num(last.radius)} Q{_num(trail)}   (pre-bend the trailing end: {_where(last)})")
+    lines += ["M11", "G28", "M30"]
+    return Imported("\n".join(lines) + "\n", developed, stock, lead, segments)
+
+
+def _where(segment: Segment) -> str:
+    handles = ", ".join(segment.handles[:3]) + (" …" if len(segment.handles) > 3 else "")
+    return f"{segment.source} {handles}"

@@ -1,0 +1,311 @@
+"""A part's centre line from a DXF drawing (ezdxf), chained end to end.
+
+LINE, ARC, CIRCLE, LWPOLYLINE and POLYLINE (with bulges) become exact lines
+and arcs; SPLINE and ELLIPSE become fine polylines whose curvature varies (the
+program fits them with constant-radius stretches).  Pieces are chained end to
+end within ``SNAP`` (0.01 mm); a gap, a branch, an overlap, a corner, a 3D
+entity or a zero-length one is a :class:`DrawingError` naming the entity's
+handle and where, in drawing units converted to mm.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+SNAP = 0.01  # mm: ends closer than this are one point
+CORNER_DEG = 0.5  # a joint turning more than this is a corner, not a tangent
+MAX_BYTES = 64 * 1024 * 1024
+UNITS = {0: (1.0, "unitless (taken as mm)"), 1: (25.4, "inches"), 2: (304.8, "feet"), 4: (1.0, "mm"),
+         5: (10.0, "cm"), 6: (1000.0, "m"), 8: (0.0000254, "microinches"), 9: (0.0254, "mils")}
+
+
+class DrawingError(ValueError):
+    """A drawing rbcnc cannot take a centre line from (the message says where and why)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Piece:
+    """A line (``center`` None) or an arc from ``start`` to ``end``, in mm, along the chain."""
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    handle: str
+    kind: str  # the DXF entity type it came from
+    center: tuple[float, float] | None = None
+    radius: float = 0.0
+    ccw: bool = True  # an arc's direction from start to end
+    free: bool = False  # part of a spline/ellipse: variable curvature
+
+    @property
+    def length(self) -> float:
+        if self.center is None:
+            return math.dist(self.start, self.end)
+        return self.radius * abs(self.sweep)
+
+    @property
+    def sweep(self) -> float:
+        """Signed turning angle, radians (+: to the left)."""
+        if self.center is None:
+            return 0.0
+        a0 = math.atan2(self.start[1] - self.center[1], self.start[0] - self.center[0])
+        a1 = math.atan2(self.end[1] - self.center[1], self.end[0] - self.center[0])
+        turn = (a1 - a0) % (2 * math.pi) if self.ccw else -((a0 - a1) % (2 * math.pi))
+        if abs(turn) < 1e-12 and math.dist(self.start, self.end) < SNAP:
+            turn = 2 * math.pi if self.ccw else -2 * math.pi  # a full circle
+        return turn
+
+    def reversed(self) -> Piece:
+        return Piece(self.end, self.start, self.handle, self.kind, self.center, self.radius, not self.ccw, self.free)
+
+    def heading_at_start(self) -> float:
+        return self._heading(self.start, True)
+
+    def heading_at_end(self) -> float:
+        return self._heading(self.end, False)
+
+    def _heading(self, point: tuple[float, float], start: bool) -> float:
+        if self.center is None:
+            return math.atan2(self.end[1] - self.start[1], self.end[0] - self.start[0])
+        radial = math.atan2(point[1] - self.center[1], point[0] - self.center[0])
+        return radial + (math.pi / 2 if self.ccw else -math.pi / 2)
+
+    def points(self, step: float) -> list[tuple[float, float]]:
+        """Points along the piece at about ``step`` mm (both ends included)."""
+        count = max(1, int(math.ceil(self.length / step)))
+        if self.center is None:
+            return [(self.start[0] + (self.end[0] - self.start[0]) * i / count,
+                     self.start[1] + (self.end[1] - self.start[1]) * i / count) for i in range(count + 1)]
+        a0 = math.atan2(self.start[1] - self.center[1], self.start[0] - self.center[0])
+        sweep = self.sweep
+        return [(self.center[0] + self.radius * math.cos(a0 + sweep * i / count),
+                 self.center[1] + self.radius * math.sin(a0 + sweep * i / count)) for i in range(count + 1)]
+
+
+@dataclass(slots=True)
+class Drawing:
+    path: str
+    pieces: list[Piece]  # chained, in order, oriented along the chain
+    closed: bool
+    units: str
+    scale: float  # mm per drawing unit
+    layers: list[str] = field(default_factory=list)
+    ignored: list[str] = field(default_factory=list)  # what was not read, and why
+
+
+def _where(point: tuple[float, float]) -> str:
+    return f"({point[0]:.3f}, {point[1]:.3f})"
+
+
+def read(path: str, layer: str | None = None) -> Drawing:
+    """Read ``path`` and chain its centre line (all layers, or only ``layer``)."""
+    import ezdxf
+    from ezdxf import recover
+
+    try:
+        size = os.path.getsize(path)
+    except OSError as exc:
+        raise DrawingError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    if size > MAX_BYTES:
+        raise DrawingError(f"{path}: {size} bytes is more than a drawing of one part needs ({MAX_BYTES})")
+    try:
+        try:  # the strict reader is fast; recover mode reads what it refuses, and audits it
+            doc, auditor = ezdxf.readfile(path), None
+        except Exception:
+            doc, auditor = recover.readfile(path)
+    except ezdxf.DXFStructureError as exc:
+        raise DrawingError(f"{path}: is not a readable DXF drawing: its structure is broken{_near(exc)}") from None
+    except Exception as exc:  # ezdxf's readers raise many kinds on junk; none may reach the user as a traceback
+        raise DrawingError(f"{path}: is not a readable DXF drawing ({type(exc).__name__}{_near(exc)})") from None
+    if auditor is not None and auditor.has_errors:
+        raise DrawingError(f"{path}: the drawing has {len(auditor.errors)} error(s) ezdxf cannot repair "
+                           f"(the first: code {auditor.errors[0].code})")
+    with open(path, "rb") as handle:  # ezdxf fills a missing header with its own defaults (metres): only the file's counts
+        stated = b"$INSUNITS" in handle.read()
+    code = int(doc.header.get("$INSUNITS", 0) or 0) if stated else 0
+    scale, units = UNITS.get(code, (1.0, f"unit code {code} (taken as mm)"))
+    pieces: list[Piece] = []
+    ignored: list[str] = []
+    layers = sorted({e.dxf.layer for e in doc.modelspace()})
+    if layer is not None and layer not in layers:
+        from rbcnc.lang.suggest import did_you_mean
+
+        guess = did_you_mean(layer, layers)
+        raise DrawingError(f"{path}: no entity on layer {layer!r}; {guess + ' ' if guess else ''}"
+                           f"the layers are {', '.join(layers) or 'none'}")
+    for entity in doc.modelspace():
+        kind = entity.dxftype()
+        if layer is not None and entity.dxf.layer != layer:
+            ignored.append(f"{kind} {entity.dxf.handle} on layer {entity.dxf.layer}")
+            continue
+        if kind in ("TEXT", "MTEXT", "DIMENSION", "HATCH", "INSERT", "POINT", "VIEWPORT", "LEADER", "MLEADER"):
+            ignored.append(f"{kind} {entity.dxf.handle}")
+            continue
+        pieces.extend(_pieces(entity, scale, path))
+    if not pieces:
+        raise DrawingError(f"{path}: no LINE, ARC, CIRCLE, LWPOLYLINE, POLYLINE, SPLINE or ELLIPSE to take a centre line from"
+                           + (f" on layer {layer}" if layer else ""))
+    chained, closed = chain(pieces, path)
+    return Drawing(path, chained, closed, units, scale, layers, ignored)
+
+
+def _near(exc: Any) -> str:
+    """Where ezdxf stopped reading — never what it read (a file's content stays out of messages)."""
+    import re
+
+    found = re.search(r"line (\d+)", str(exc))
+    return f" near line {found.group(1)}" if found else ""
+
+
+def _flat(entity: Any, path: str) -> None:
+    """A part's centre line lies in the drawing's XY plane."""
+    extrusion = getattr(entity.dxf, "extrusion", None)
+    if extrusion is not None and (abs(extrusion[0]) > 1e-9 or abs(extrusion[1]) > 1e-9 or extrusion[2] < 0):
+        raise DrawingError(f"{path}: {entity.dxftype()} {entity.dxf.handle} is not in the XY plane (extrusion "
+                           f"{tuple(round(v, 3) for v in extrusion)}): flatten the drawing to 2D first")
+
+
+def _point(vec: Any, scale: float, entity: Any, path: str) -> tuple[float, float]:
+    if len(vec) > 2 and abs(vec[2]) > 1e-6:
+        raise DrawingError(f"{path}: {entity.dxftype()} {entity.dxf.handle} is 3D (z = {vec[2]:g} at "
+                           f"({vec[0]:.3f}, {vec[1]:.3f})): flatten the drawing to 2D first")
+    return (float(vec[0]) * scale, float(vec[1]) * scale)
+
+
+def _pieces(entity: Any, scale: float, path: str) -> list[Piece]:
+    from ezdxf.math import bulge_to_arc
+
+    kind = entity.dxftype()
+    handle = entity.dxf.handle
+    _flat(entity, path)
+    out: list[Piece] = []
+    if kind == "LINE":
+        out.append(Piece(_point(entity.dxf.start, scale, entity, path), _point(entity.dxf.end, scale, entity, path),
+                         handle, kind))
+    elif kind in ("ARC", "CIRCLE"):
+        center = _point(entity.dxf.center, scale, entity, path)
+        radius = float(entity.dxf.radius) * scale
+        start_deg = float(entity.dxf.start_angle) if kind == "ARC" else 0.0
+        end_deg = float(entity.dxf.end_angle) if kind == "ARC" else 360.0
+        a0, a1 = math.radians(start_deg), math.radians(end_deg)
+        start = (center[0] + radius * math.cos(a0), center[1] + radius * math.sin(a0))
+        end = (center[0] + radius * math.cos(a1), center[1] + radius * math.sin(a1))
+        out.append(Piece(start, end, handle, kind, center, radius, True))
+    elif kind in ("LWPOLYLINE", "POLYLINE"):
+        if kind == "POLYLINE" and not (entity.is_2d_polyline or entity.is_3d_polyline):
+            raise DrawingError(f"{path}: POLYLINE {handle} is a mesh or a polyface, not a line")
+        if kind == "LWPOLYLINE":
+            vertices = [(x, y, b) for x, y, _, _, b in entity.get_points("xyseb")]
+            closed = entity.closed
+        else:
+            vertices = []
+            for vertex in entity.vertices:
+                location = vertex.dxf.location
+                if abs(location[2]) > 1e-6:
+                    raise DrawingError(f"{path}: POLYLINE {handle} is 3D (z = {location[2]:g}): flatten it first")
+                vertices.append((location[0], location[1], vertex.dxf.get("bulge", 0.0)))
+            closed = entity.is_closed
+        if closed and vertices:
+            vertices.append((vertices[0][0], vertices[0][1], 0.0))
+        for (x0, y0, bulge), (x1, y1, _) in zip(vertices, vertices[1:]):
+            p0, p1 = (x0 * scale, y0 * scale), (x1 * scale, y1 * scale)
+            if abs(bulge) < 1e-12:
+                out.append(Piece(p0, p1, handle, kind))
+            else:
+                center, _, _, radius = bulge_to_arc(p0, p1, bulge)
+                out.append(Piece(p0, p1, handle, kind, (float(center[0]), float(center[1])), float(radius), bulge > 0))
+    elif kind in ("SPLINE", "ELLIPSE"):
+        points = [_point(v, scale, entity, path) for v in entity.flattening(0.002 / max(scale, 1e-9))]
+        for p0, p1 in zip(points, points[1:]):
+            if math.dist(p0, p1) > 1e-9:
+                out.append(Piece(p0, p1, handle, kind, free=True))
+    else:
+        return []
+    for piece in out:
+        if piece.length < SNAP and not (piece.center is not None and abs(piece.sweep) > 1.0):
+            raise DrawingError(f"{path}: {kind} {handle} at {_where(piece.start)} has zero length: delete it")
+    return out
+
+
+def chain(pieces: list[Piece], path: str) -> tuple[list[Piece], bool]:
+    """Order and orient the pieces into one chain; (pieces, closed)."""
+    def key(point: tuple[float, float]) -> tuple[int, int]:
+        return (round(point[0] / SNAP), round(point[1] / SNAP))
+
+    ends: dict[tuple[int, int], list[tuple[int, bool]]] = {}
+
+    def near(point: tuple[float, float]) -> tuple[int, int]:
+        k = key(point)
+        for dx in (-1, 0, 1):  # a point on a cell's edge may round either way
+            for dy in (-1, 0, 1):
+                other = (k[0] + dx, k[1] + dy)
+                if other in ends:
+                    return other
+        return k
+
+    seen_pairs: dict[tuple[tuple[int, int], tuple[int, int], int], str] = {}
+    for index, piece in enumerate(pieces):
+        a, b = near(piece.start), near(piece.end)
+        ends.setdefault(a, []).append((index, True))
+        ends.setdefault(b, []).append((index, False))
+        pair = (min(a, b), max(a, b), round(piece.length / SNAP))
+        if pair in seen_pairs and not piece.free:
+            raise DrawingError(f"{path}: {piece.kind} {piece.handle} and {seen_pairs[pair]} overlap from "
+                               f"{_where(piece.start)} to {_where(piece.end)}: keep one")
+        seen_pairs[pair] = f"{piece.kind} {piece.handle}"
+    for users in ends.values():
+        if len(users) > 2:
+            names = ", ".join(f"{pieces[i].kind} {pieces[i].handle}" for i, _ in users)
+            where = pieces[users[0][0]].start if users[0][1] else pieces[users[0][0]].end
+            raise DrawingError(f"{path}: the line branches at {_where(where)} ({names}): a part is one chain")
+    loose = [p for p, users in ends.items() if len(users) == 1]
+    closed = not loose
+    if len(loose) > 2:
+        points = []
+        for p in loose:
+            index, at_start = ends[p][0]
+            piece = pieces[index]
+            points.append((piece.start if at_start else piece.end, f"{piece.kind} {piece.handle}"))
+        gaps = []
+        for i, (pa, na) in enumerate(points):
+            j = min((j for j in range(len(points)) if j != i), key=lambda j: math.dist(pa, points[j][0]))
+            pb, nb = points[j]
+            if i < j:
+                gaps.append(f"{math.dist(pa, pb):.3f} mm between {na} at {_where(pa)} and {nb} at {_where(pb)}")
+        raise DrawingError(f"{path}: the line is not one chain: " + "; ".join(gaps[:4])
+                           + (" …" if len(gaps) > 4 else "") + " (ends closer than 0.01 mm join)")
+    start_key = loose[0] if loose else near(pieces[0].start)
+    # start an open chain at its leftmost end (a stable, readable choice)
+    if len(loose) == 2:
+        def coordinate(k: tuple[int, int]) -> tuple[float, float]:
+            index, at_start = ends[k][0]
+            point = pieces[index].start if at_start else pieces[index].end
+            return (point[0], point[1])
+        start_key = min(loose, key=coordinate)
+    ordered: list[Piece] = []
+    used = [False] * len(pieces)
+    current = start_key
+    for _ in range(len(pieces)):
+        nxt = next(((i, s) for i, s in ends[current] if not used[i]), None)
+        if nxt is None:
+            break
+        index, at_start = nxt
+        used[index] = True
+        piece = pieces[index] if at_start else pieces[index].reversed()
+        ordered.append(piece)
+        current = near(piece.end)
+    if not all(used):
+        missing = next(pieces[i] for i, u in enumerate(used) if not u)
+        raise DrawingError(f"{path}: the line is not one chain: {missing.kind} {missing.handle} at "
+                           f"{_where(missing.start)} is not connected to the rest")
+    for before, after in zip(ordered, ordered[1:] + ([ordered[0]] if closed else [])):
+        if before.free or after.free:
+            continue
+        turn = (after.heading_at_start() - before.heading_at_end() + math.pi) % (2 * math.pi) - math.pi
+        if abs(math.degrees(turn)) > CORNER_DEG:
+            raise DrawingError(f"{path}: a corner of {abs(math.degrees(turn)):.1f}° at {_where(before.end)} between "
+                               f"{before.kind} {before.handle} and {after.kind} {after.handle}: a bent profile has no "
+                               "corners (its arcs and straights meet tangentially)")
+    return ordered, closed

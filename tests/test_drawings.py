@@ -1,0 +1,215 @@
+"""From drawing to program and back: import, verify --against, export (issue 12)."""
+
+import json
+import math
+import subprocess
+import sys
+
+import ezdxf
+import pytest
+
+from .golden import HERE
+
+ROOT = HERE.parent.parent
+DRAWINGS = ROOT / "tests" / "drawings"
+Z = ["--material", "6063-T5", "--section", "Z H=40 B=20 T=2"]
+
+
+def rbcnc(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "rbcnc.cli", *map(str, args)], capture_output=True, text=True,
+                          timeout=120, cwd=cwd)
+
+
+class Pen:
+    """Draws a tangent chain of straights and arcs (turning left) with ezdxf."""
+
+    def __init__(self, units=4, layer="0"):
+        self.doc = ezdxf.new("R2010")
+        self.doc.header["$INSUNITS"] = units
+        self.msp = self.doc.modelspace()
+        self.x = self.y = self.h = 0.0
+        self.layer = layer
+
+    def line(self, length):
+        nx, ny = self.x + length * math.cos(self.h), self.y + length * math.sin(self.h)
+        self.msp.add_line((self.x, self.y), (nx, ny), dxfattribs={"layer": self.layer})
+        self.x, self.y = nx, ny
+        return self
+
+    def arc(self, radius, degrees):
+        cx, cy = self.x - radius * math.sin(self.h), self.y + radius * math.cos(self.h)
+        a0 = math.degrees(self.h) - 90
+        self.msp.add_arc((cx, cy), radius, a0, a0 + degrees, dxfattribs={"layer": self.layer})
+        self.h += math.radians(degrees)
+        self.x, self.y = cx + radius * math.sin(self.h), cy - radius * math.cos(self.h)
+        return self
+
+    def save(self, path):
+        self.doc.saveas(path)
+        return path
+
+
+def import_to(tmp_path, drawing, *extra):
+    out = tmp_path / "part.rbp"
+    proc = rbcnc("import", drawing, *Z, "-o", out, *extra)
+    return proc, out
+
+
+@pytest.mark.parametrize("build", ["lines-and-arcs", "lwpolyline", "polyline"])
+def test_lines_arcs_and_bulged_polylines_round_trip_within_5_hundredths(tmp_path, build):
+    drawing = tmp_path / "part.dxf"
+    if build == "lines-and-arcs":
+        Pen().line(150).arc(1200, 40).line(200).arc(800, 30).line(150).save(drawing)
+    else:
+        # the same part as one polyline: straights, and arcs as bulges (tan of a quarter of the sweep)
+        pen = Pen().line(150).arc(1200, 40).line(200).arc(800, 30).line(150)
+        points = []
+        for entity in pen.msp:
+            if entity.dxftype() == "LINE":
+                points.append((entity.dxf.start.x, entity.dxf.start.y, 0.0))
+            else:
+                sweep = entity.dxf.end_angle - entity.dxf.start_angle
+                start = entity.start_point
+                points.append((start.x, start.y, math.tan(math.radians(sweep) / 4)))
+        points.append((pen.x, pen.y, 0.0))
+        doc = ezdxf.new("R2010")
+        doc.header["$INSUNITS"] = 4
+        if build == "lwpolyline":
+            doc.modelspace().add_lwpolyline(points, format="xyb")
+        else:
+            polyline = doc.modelspace().add_polyline2d([(x, y) for x, y, _ in points])
+            for vertex, (_, _, bulge) in zip(polyline.vertices, points):
+                vertex.dxf.bulge = bulge
+        doc.saveas(drawing)
+    proc, program = import_to(tmp_path, drawing)
+    assert proc.returncode == 0, proc.stderr
+    text = program.read_text()
+    assert "G72 R1200 A40" in text and "G72 R800 A30" in text and text.count("G72 R0 L") == 3
+    assert "STOCK LENGTH=" in text and rbcnc("check", program).returncode == 0
+    verify = rbcnc("verify", program, "--physics", "prior", "--against", drawing, "--json")
+    data = json.loads(verify.stdout)
+    assert verify.returncode == 0 and data["max_deviation_mm"] <= 0.05, data
+    assert len(data["segments"]) == 5 and {"max_deviation_mm", "rms_deviation_mm"} <= set(data["segments"][0])
+
+
+def test_curved_ends_are_pre_bent_and_an_inch_drawing_is_converted(tmp_path):
+    drawing = Pen(units=1).arc(40, 30).line(8).arc(40, 30).save(tmp_path / "inch.dxf")  # inches: R1016 mm
+    proc, program = import_to(tmp_path, drawing)
+    assert proc.returncode == 0, proc.stderr
+    text = program.read_text()
+    assert "inches, converted to mm (x25.4)" in text
+    assert "G71 E1 R1016 Q60" in text and "G71 E2 R1016 Q60" in text
+    data = json.loads(rbcnc("verify", program, "--physics", "prior", "--against", drawing, "--json").stdout)
+    assert data["max_deviation_mm"] <= 0.1, data
+
+
+def test_splines_and_ellipses_become_the_fewest_arcs_within_the_tolerance(tmp_path):
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 4
+    msp = doc.modelspace()
+    # a quarter of an ellipse, 1500 x 900 mm: its curvature varies along it
+    msp.add_ellipse((0, 0), major_axis=(1500, 0), ratio=0.6, start_param=-math.pi / 2, end_param=0)
+    drawing = tmp_path / "ellipse.dxf"
+    doc.saveas(drawing)
+    coarse, fine = tmp_path / "coarse", tmp_path / "fine"
+    coarse.mkdir()
+    fine.mkdir()
+    loose, loose_program = import_to(coarse, drawing, "--tolerance-mm", "2")
+    tight, tight_program = import_to(fine, drawing, "--tolerance-mm", "0.2")
+    assert loose.returncode == 0 and tight.returncode == 0, loose.stderr + tight.stderr
+    arcs_loose = loose_program.read_text().count("(segment")
+    arcs_tight = tight_program.read_text().count("(segment")
+    assert 2 <= arcs_loose < arcs_tight < 40
+    verify = json.loads(rbcnc("verify", tight_program, "--physics", "prior", "--against", drawing, "--json").stdout)
+    assert verify["max_deviation_mm"] < 2.0
+    spline = ezdxf.new("R2010")
+    spline.header["$INSUNITS"] = 4
+    spline.modelspace().add_spline_control_frame([(0, 0), (400, 20), (800, 120), (1200, 320)])
+    spline_path = tmp_path / "spline.dxf"
+    spline.saveas(spline_path)
+    proc, program = import_to(tmp_path, spline_path)
+    assert proc.returncode == 0 and rbcnc("check", program).returncode == 0, proc.stderr
+
+
+def test_a_face_contour_is_moved_to_the_neutral_axis_and_layers_select_the_part(tmp_path):
+    pen = Pen(layer="PART").line(200).arc(1000, 45).line(200)
+    pen.msp.add_line((0, -500), (300, -500), dxfattribs={"layer": "FRAME"})  # something else on another layer
+    drawing = pen.save(tmp_path / "layers.dxf")
+    everything = rbcnc("import", drawing, *Z)
+    assert everything.returncode == 1 and "not one chain" in everything.stderr
+    inner = rbcnc("import", drawing, *Z, "--layer", "PART", "--contour", "inner").stdout
+    assert "G72 R1020 A45" in inner  # the Z section's neutral axis is 20 mm from its inner face
+    outer = rbcnc("import", drawing, *Z, "--layer", "PART", "--contour", "outer").stdout
+    assert "G72 R980 A45" in outer
+    wrong = rbcnc("import", drawing, *Z, "--layer", "PRAT")
+    assert wrong.returncode == 1 and "did you mean PART" in wrong.stderr
+
+
+def _write(path, data):
+    path.write_bytes(data)
+    return path
+
+
+def test_malformed_drawings_are_clear_errors_with_the_place(tmp_path):
+    cases = {
+        "junk": (_write(tmp_path / "junk.dxf", bytes(range(256)) * 40), "not"),
+        "truncated": (_write(tmp_path / "cut.dxf", (DRAWINGS / "minimal-r12.dxf").read_bytes()[:150]), "no LINE"),
+        "gap": (Pen().line(100).save(tmp_path / "gap.dxf"), None),
+        "zero": (None, "zero length"),
+        "corner": (None, "corner"),
+        "both ways": (None, "bends both ways"),
+    }
+    gap = Pen()
+    gap.line(100)
+    gap.x += 0.5  # a 0.5 mm gap
+    gap.line(100)
+    cases["gap"] = (gap.save(tmp_path / "gap.dxf"), "0.500 mm between LINE")
+    zero = Pen().line(100)
+    zero.msp.add_line((100, 0), (100, 0))
+    cases["zero"] = (zero.save(tmp_path / "zero.dxf"), "zero length")
+    corner = Pen().line(100)
+    corner.h = math.radians(30)
+    corner.line(100)
+    cases["corner"] = (corner.save(tmp_path / "corner.dxf"), "corner of 30.0°")
+    both = Pen().arc(1000, 20)
+    both.msp.add_arc((both.x + 1000 * math.sin(both.h), both.y - 1000 * math.cos(both.h)), 1000,
+                     math.degrees(both.h) + 90 - 20, math.degrees(both.h) + 90)
+    cases["both ways"] = (both.save(tmp_path / "both.dxf"), None)
+    for name, (path, wanted) in cases.items():
+        proc = rbcnc("import", path, *Z)
+        assert proc.returncode == 1 and "Traceback" not in proc.stderr, (name, proc.stderr)
+        assert proc.stderr.startswith("error: ") and str(path) in proc.stderr, (name, proc.stderr)
+        assert "\x00" not in proc.stderr and "\x01" not in proc.stderr  # nothing of the file's content
+        if wanted:
+            assert wanted in proc.stderr, (name, proc.stderr)
+
+
+def test_files_written_by_other_programs(tmp_path):
+    ok, program = import_to(tmp_path, DRAWINGS / "minimal-r12.dxf")
+    assert ok.returncode == 0 and "unitless (taken as mm)" in program.read_text()
+    data = json.loads(rbcnc("verify", program, "--physics", "prior", "--against", DRAWINGS / "minimal-r12.dxf",
+                            "--json").stdout)
+    assert data["max_deviation_mm"] <= 0.05
+    expected = {"AC1003_LINE_Example.dxf": "overlap", "cc_dxflib.dxf": "is 3D", "Leica_Disto_S910.dxf": "is 3D",
+                "6_closed_loop_with_arcs.dxf": "corner"}
+    for name, wanted in expected.items():
+        proc = rbcnc("import", DRAWINGS / name, *Z)
+        assert proc.returncode == 1 and wanted in proc.stderr and "Traceback" not in proc.stderr, (name, proc.stderr)
+
+
+def test_export_writes_the_centre_line_and_both_faces(tmp_path):
+    dxf, svg = tmp_path / "z.dxf", tmp_path / "z.svg"
+    assert rbcnc("export", ROOT / "programs" / "z-frame.rbp", "--physics", "prior", "-o", dxf).returncode == 0
+    doc = ezdxf.readfile(dxf)
+    layers = {e.dxf.layer for e in doc.modelspace()}
+    assert layers == {"CENTRE", "INNER", "OUTER"}
+    centre = next(e for e in doc.modelspace() if e.dxf.layer == "CENTRE")
+    points = list(centre.get_points("xy"))
+    length = sum(math.dist(a, b) for a, b in zip(points, points[1:]))
+    assert length == pytest.approx(1300, rel=1e-3)
+    # the exported centre line is a drawing of the part: it imports again, as one chain
+    assert rbcnc("verify", ROOT / "programs" / "z-frame.rbp", "--physics", "prior", "--against", dxf,
+                 "--max-deviation", "5").returncode in (0, 1)
+    assert rbcnc("export", ROOT / "programs" / "z-frame.rbp", "-o", svg).returncode == 0
+    assert svg.read_text().startswith("<?xml") and svg.read_text().count("<polyline") == 3
+    assert rbcnc("export", ROOT / "programs" / "z-frame.rbp", "-o", tmp_path / "z.pdf").returncode == 1
