@@ -7,7 +7,6 @@ import json
 import os
 import pathlib
 import pickle
-import resource
 import subprocess
 import sys
 import time
@@ -22,13 +21,26 @@ PROFILE = pathlib.Path(__file__).parent.parent / "rbcnc" / "machine" / "profiles
 
 
 def check(*args, cwd=None, env=None, timeout=60):
-    """`rbcnc check` in a subprocess: (process, seconds, peak RSS in MB of the children)."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    """`rbcnc check` in a subprocess: (process, seconds, its own peak RSS in MB).
+
+    The peak is measured by a small parent of its own (RUSAGE_CHILDREN of this test
+    process would be the largest child the whole suite has run so far)."""
     started = time.monotonic()
-    proc = subprocess.run(CLI + ["check", *map(str, args)], capture_output=True, text=True, timeout=timeout, cwd=cwd,
-                          env={**os.environ, **(env or {})})
-    peak = max(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, before) / 1024
+    proc = subprocess.run([sys.executable, "-c", _MEASURE, *CLI, "check", *map(str, args)], capture_output=True,
+                          text=True, timeout=timeout, cwd=cwd, env={**os.environ, **(env or {})})
+    lines = proc.stderr.splitlines()
+    peak = int(lines[-1].split("=", 1)[1]) / 1024 if lines and lines[-1].startswith("RBCNC_PEAK_KB=") else 0.0
+    proc.stderr = "\n".join(lines[:-1]) + ("\n" if len(lines) > 1 else "")
+    assert peak > 5, "the child's peak memory was not measured"
     return proc, time.monotonic() - started, peak
+
+
+_MEASURE = (
+    "import resource, subprocess, sys\n"
+    "code = subprocess.run(sys.argv[1:]).returncode\n"
+    "print(f'RBCNC_PEAK_KB={resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss}', file=sys.stderr)\n"
+    "sys.exit(code)\n"
+)
 
 
 def project(tmp_path) -> pathlib.Path:
