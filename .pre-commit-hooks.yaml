@@ -10,3 +10,9 @@
   language: python
   files: \.rbp$
   types: [file]
+- id: rbcnc-fmt
+  name: rbcnc fmt
+  description: keep .rbp part programs in rbcnc's canonical layout (fails and lists the files that would change)
+  entry: rbcnc fmt --check
+  language: python
+  files: \.rbp$

@@ -1008,6 +1008,47 @@ def forming_feed(radius, machine, material_name, section_text, as_json):
     _render_physical(curve_tools.physical(machine, material_name, section_text, radius=radius), as_json)
 
 
+@main.command("fmt", short_help="Format programs in the one canonical layout.",
+              epilog=_examples("rbcnc fmt --check programs/*.rbp", "rbcnc fmt --diff programs/z-frame.rbp",
+                               "rbcnc fmt programs/z-frame.rbp"))
+@click.argument("files", nargs=-1, required=True, type=_file)
+@click.option("--check", "check_only", is_flag=True, help="Change nothing; exit 1 and list the files that would change.")
+@click.option("--diff", "show_diff", is_flag=True, help="Change nothing; print what would change as a unified diff.")
+def fmt_command(files, check_only, show_diff):
+    """Rewrite programs in rbcnc's canonical layout (upper-case codes, words in execution order,
+    O-word bodies indented, trailing comments aligned); the canon they compile to never changes."""
+    import difflib
+
+    from rbcnc import fmt
+    from rbcnc.atomicfile import write_atomic
+
+    changed = []
+    for path in files:
+        try:
+            with open(path, "rb") as handle:
+                data = handle.read()
+        except OSError as exc:
+            _fail(f"cannot read {path}: {exc.strerror or exc}")
+        formatted = fmt.format_file(data)
+        if formatted is None:
+            click.echo(f"{path}: not UTF-8 text, left alone", err=True)
+            continue
+        original = data.decode("utf-8")
+        if formatted == original:
+            continue
+        changed.append(path)
+        if show_diff:
+            click.echo("".join(difflib.unified_diff(original.splitlines(True), formatted.splitlines(True),
+                                                    f"{path} (as it is)", f"{path} (formatted)")), nl=False)
+        elif not check_only:
+            write_atomic(path, formatted)
+    if check_only or show_diff:
+        for path in changed:
+            click.echo(f"would reformat {path}", err=True)
+        sys.exit(EXIT_ERRORS if changed else EXIT_OK)
+    click.echo(f"{len(changed)} file(s) reformatted, {len(files) - len(changed)} left as they were", err=True)
+
+
 @main.command(short_help="List the material library, or show one material.",
               epilog=_examples("rbcnc materials", "rbcnc materials S355", "rbcnc materials --json"))
 @click.argument("name", required=False, shell_complete=_complete_materials)
