@@ -1008,6 +1008,17 @@ def forming_feed(radius, machine, material_name, section_text, as_json):
     _render_physical(curve_tools.physical(machine, material_name, section_text, radius=radius), as_json)
 
 
+@main.command("lsp", short_help="Serve the language server over stdio for editors.",
+              epilog=_examples("rbcnc lsp   # runs until Ctrl-C, or until the editor closes it", "rbcnc lsp --help"))
+def lsp_command():
+    """A language server (LSP over stdio) for .rbp: the checker's diagnostics as you type, hover,
+    go to definition, symbols, completion, formatting and quick fixes. docs/editors.md says how to
+    use it from VS Code, Neovim and Helix."""
+    from rbcnc import lsp
+
+    lsp.main()
+
+
 @main.command("fmt", short_help="Format programs in the one canonical layout.",
               epilog=_examples("rbcnc fmt --check programs/*.rbp", "rbcnc fmt --diff programs/z-frame.rbp",
                                "rbcnc fmt programs/z-frame.rbp"))

@@ -85,7 +85,8 @@ def test_every_example_in_every_help_runs_and_exits_as_it_says(path, tmp_path, d
             matches = sorted(tmp_path.glob(arg)) if "*" in arg else []
             expanded.extend(str(m.relative_to(tmp_path)) for m in matches) if matches else expanded.append(arg)
         if "runs until Ctrl-C" in comment:
-            proc = subprocess.Popen([*CLI, *expanded], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            proc = subprocess.Popen([*CLI, *expanded], cwd=tmp_path, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE)
             time.sleep(1.5)
             assert proc.poll() is None, proc.stderr.read()
             proc.terminate()

@@ -1,0 +1,266 @@
+"""``rbcnc lsp``: a language server for .rbp over stdio (pygls + lsprotocol).
+
+The same checker as ``rbcnc check`` publishes diagnostics on open, change and
+save (the parser's per-shape cache makes re-checking a changed program cheap:
+only new line shapes are parsed); hover explains codes, the feed of a radius
+and setup data; go to definition and references follow O-word subroutines;
+document symbols list subroutines and cycles; completion offers codes, setup
+keywords, materials, section kinds and the program's named parameters;
+formatting is ``rbcnc fmt``; code actions apply a diagnostic's did-you-mean.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from typing import Any
+
+from lsprotocol import types as lsp
+
+NAME = "rbcnc"
+_WORD = re.compile(r"#<[^>]*>|O<[^>]*>|X[12]\s*=|[A-Za-z_][A-Za-z0-9_\-]*|[-+]?\d*\.?\d+")
+_MEAN = re.compile(r"did you mean ([^?]+)\?")
+
+
+def _path(uri: str) -> str:
+    from pygls.uris import to_fs_path
+
+    return to_fs_path(uri) or "untitled.rbp"
+
+
+def word_at(line: str, character: int) -> tuple[str, int, int] | None:
+    """The word under the cursor: (text, start, end) on the line."""
+    for match in _WORD.finditer(line):
+        if match.start() <= character <= match.end():
+            return match.group(0), match.start(), match.end()
+    return None
+
+
+def check(text: str, path: str) -> tuple[list[lsp.Diagnostic], Any]:
+    """The checker's diagnostics as LSP diagnostics (each over its word), and the compile."""
+    from rbcnc.interp.compile import compile_source
+
+    result = compile_source(text, path)
+    lines = text.split("\n")
+    found = []
+    for diag in result.diagnostics:
+        row = max(diag.line - 1, 0)
+        start = max(diag.column - 1, 0)
+        source = lines[row] if row < len(lines) else ""
+        word = word_at(source, start)
+        end = word[2] if word is not None and word[1] <= start else min(start + 1, max(len(source), start + 1))
+        message = diag.message + (f"\n{diag.hint}" if diag.hint else "")
+        found.append(lsp.Diagnostic(
+            range=lsp.Range(start=lsp.Position(line=row, character=start), end=lsp.Position(line=row, character=end)),
+            message=message, code=diag.code, source=NAME,
+            severity=lsp.DiagnosticSeverity.Error if diag.is_error else lsp.DiagnosticSeverity.Warning))
+    return found, result
+
+
+def hover_text(text: str, path: str, row: int, character: int, compiled: Any = None) -> str | None:
+    from rbcnc.interp.codes import CODES
+    from rbcnc.lang.diagnostics import CODES as DIAGNOSTICS
+
+    lines = text.split("\n")
+    if row >= len(lines):
+        return None
+    word = word_at(lines[row], character)
+    if word is None:
+        return None
+    token = word[0].upper().replace(" ", "")
+    code = re.fullmatch(r"([GM])0*(\d+)", token)
+    if code:
+        found = CODES.get((code.group(1), int(code.group(2))))
+        if found is not None:
+            words = " ".join(found.words) or "none"
+            return f"**{found.name}** ({found.group}): {found.meaning}\n\nwords: {words}"
+    if token in DIAGNOSTICS:
+        severity, title = DIAGNOSTICS[token]
+        return f"**{token}** ({severity}): {title}"
+    if token.startswith("R") and compiled is not None:
+        for index, why in sorted(compiled.explanations.items()):
+            op = compiled.ops[index]
+            if op.line == row + 1:
+                low, high = compiled.curve.reachable(compiled.setup.tolerance) if compiled.curve else (None, None)
+                reach = f"\n\nreachable: R{low:.0f} … R{high:.0f}" if low else ""
+                return (f"**{why.what}**: R{why.radius:g} → d {why.feed:.3f} mm [{why.regime}] {why.fit}\n\n"
+                        f"curve: {why.curve}; side roll {why.side_roll_force_kn:.2f} kN, drive "
+                        f"{why.drive_torque_nm:.0f} N·m{reach}")
+    if token in ("MATERIAL",) or lines[row].strip().upper().startswith("MATERIAL"):
+        name = re.search(r'"([^"]*)"', lines[row])
+        if name:
+            from rbcnc import listings
+
+            try:
+                (m,) = listings.materials(name.group(1))
+            except listings.UnknownName:
+                return None
+            return (f"**{m['name']}**: E {m['modulus_gpa']:g} GPa, yield {m['yield_mpa']:g} MPa, hardening "
+                    f"{m['hardening_mpa']:g} MPa\n\n{m['source']}")
+    return None
+
+
+def subroutines(text: str) -> dict[str, list[tuple[int, int, int, bool]]]:
+    """name -> [(line, start, end, is the definition)] of every O<name> word."""
+    found: dict[str, list[tuple[int, int, int, bool]]] = {}
+    for row, line in enumerate(text.split("\n")):
+        for match in re.finditer(r"O<([^>]*)>\s*(\w+)?", line, re.I):
+            name = "".join(match.group(1).split()).lower()
+            keyword = (match.group(2) or "").lower()
+            found.setdefault(name, []).append((row, match.start(), match.start() + len(match.group(0).split()[0]),
+                                               keyword == "sub"))
+    return found
+
+
+def completions(text: str) -> list[lsp.CompletionItem]:
+    from rbcnc import listings
+    from rbcnc.interp.codes import TABLE
+    from rbcnc.lang.parser import SETUP_KEYWORDS
+
+    items = [lsp.CompletionItem(label=code.name, kind=lsp.CompletionItemKind.Keyword, detail=code.meaning)
+             for code in TABLE]
+    items += [lsp.CompletionItem(label=k, kind=lsp.CompletionItemKind.Keyword, detail="setup statement")
+              for k in SETUP_KEYWORDS]
+    items += [lsp.CompletionItem(label=f'"{m}"', kind=lsp.CompletionItemKind.Value, detail="material")
+              for m in listings.material_names()]
+    items += [lsp.CompletionItem(label=s["example"][len("SECTION "):], kind=lsp.CompletionItemKind.Value,
+                                 detail="section") for s in listings.sections()]
+    names = dict.fromkeys(m.group(0) for m in re.finditer(r"#<[^>]*>", text))
+    items += [lsp.CompletionItem(label=n, kind=lsp.CompletionItemKind.Variable, detail="named parameter")
+              for n in names]
+    return items
+
+
+def build_server() -> Any:
+    from pygls.lsp.server import LanguageServer
+
+    server = LanguageServer(NAME, _version())
+    compiled: dict[str, Any] = {}
+
+    def publish(uri: str) -> None:
+        document = server.workspace.get_text_document(uri)
+        diagnostics, result = check(document.source, _path(uri))
+        compiled[uri] = result
+        server.text_document_publish_diagnostics(
+            lsp.PublishDiagnosticsParams(uri=uri, version=document.version, diagnostics=diagnostics))
+
+    @server.feature(lsp.TEXT_DOCUMENT_DID_OPEN)
+    def did_open(params: lsp.DidOpenTextDocumentParams) -> None:
+        publish(params.text_document.uri)
+
+    @server.feature(lsp.TEXT_DOCUMENT_DID_CHANGE)
+    def did_change(params: lsp.DidChangeTextDocumentParams) -> None:
+        publish(params.text_document.uri)
+
+    @server.feature(lsp.TEXT_DOCUMENT_DID_SAVE)
+    def did_save(params: lsp.DidSaveTextDocumentParams) -> None:
+        publish(params.text_document.uri)
+
+    @server.feature(lsp.TEXT_DOCUMENT_HOVER)
+    def hover(params: lsp.HoverParams) -> lsp.Hover | None:
+        uri = params.text_document.uri
+        document = server.workspace.get_text_document(uri)
+        text = hover_text(document.source, _path(uri), params.position.line, params.position.character,
+                          compiled.get(uri))
+        if text is None:
+            return None
+        return lsp.Hover(contents=lsp.MarkupContent(kind=lsp.MarkupKind.Markdown, value=text))
+
+    def _sub_at(params: Any) -> tuple[str, list[tuple[int, int, int, bool]]] | None:
+        document = server.workspace.get_text_document(params.text_document.uri)
+        lines = document.source.split("\n")
+        if params.position.line >= len(lines):
+            return None
+        word = word_at(lines[params.position.line], params.position.character)
+        if word is None or not word[0].upper().startswith("O<"):
+            return None
+        name = "".join(word[0][2:-1].split()).lower()
+        return name, subroutines(document.source).get(name, [])
+
+    @server.feature(lsp.TEXT_DOCUMENT_DEFINITION)
+    def definition(params: lsp.DefinitionParams) -> list[lsp.Location]:
+        found = _sub_at(params)
+        if found is None:
+            return []
+        return [lsp.Location(uri=params.text_document.uri, range=_range(row, a, b))
+                for row, a, b, is_def in found[1] if is_def]
+
+    @server.feature(lsp.TEXT_DOCUMENT_REFERENCES)
+    def references(params: lsp.ReferenceParams) -> list[lsp.Location]:
+        found = _sub_at(params)
+        if found is None:
+            return []
+        return [lsp.Location(uri=params.text_document.uri, range=_range(row, a, b)) for row, a, b, _ in found[1]]
+
+    @server.feature(lsp.TEXT_DOCUMENT_DOCUMENT_SYMBOL)
+    def symbols(params: lsp.DocumentSymbolParams) -> list[lsp.DocumentSymbol]:
+        document = server.workspace.get_text_document(params.text_document.uri)
+        out = []
+        for name, uses in subroutines(document.source).items():
+            for row, a, b, is_def in uses:
+                if is_def:
+                    out.append(lsp.DocumentSymbol(name=f"O<{name}>", kind=lsp.SymbolKind.Function,
+                                                  range=_range(row, a, b), selection_range=_range(row, a, b)))
+        for row, line in enumerate(document.source.split("\n")):
+            cycle = re.search(r"\bG\s*7\s*[012]\b[^(;]*", line, re.I)
+            if cycle:
+                out.append(lsp.DocumentSymbol(name=" ".join(cycle.group(0).split()).upper(), kind=lsp.SymbolKind.Event,
+                                              range=_range(row, cycle.start(), cycle.end()),
+                                              selection_range=_range(row, cycle.start(), cycle.end())))
+        return out
+
+    @server.feature(lsp.TEXT_DOCUMENT_COMPLETION)
+    def complete(params: lsp.CompletionParams) -> lsp.CompletionList:
+        document = server.workspace.get_text_document(params.text_document.uri)
+        return lsp.CompletionList(is_incomplete=False, items=completions(document.source))
+
+    @server.feature(lsp.TEXT_DOCUMENT_FORMATTING)
+    def formatting(params: lsp.DocumentFormattingParams) -> list[lsp.TextEdit]:
+        from rbcnc.fmt import format_text
+
+        document = server.workspace.get_text_document(params.text_document.uri)
+        source = document.source
+        formatted = format_text(source)
+        if formatted == source:
+            return []
+        rows = source.split("\n")
+        return [lsp.TextEdit(range=lsp.Range(start=lsp.Position(line=0, character=0),
+                                             end=lsp.Position(line=len(rows), character=0)), new_text=formatted)]
+
+    @server.feature(lsp.TEXT_DOCUMENT_CODE_ACTION)
+    def code_actions(params: lsp.CodeActionParams) -> list[lsp.CodeAction]:
+        actions = []
+        for diag in params.context.diagnostics:
+            mean = _MEAN.search(diag.message)
+            if not mean or diag.range.end.character - diag.range.start.character <= 1:
+                continue  # a fix needs the word it replaces
+            for choice in re.split(r", | or ", mean.group(1)):
+                actions.append(lsp.CodeAction(
+                    title=f"Change to {choice}", kind=lsp.CodeActionKind.QuickFix, diagnostics=[diag],
+                    edit=lsp.WorkspaceEdit(changes={params.text_document.uri: [
+                        lsp.TextEdit(range=diag.range, new_text=_replacement(choice))]})))
+        return actions
+
+    return server
+
+
+def _replacement(choice: str) -> str:
+    return choice[:-1] if choice.endswith("=") else choice
+
+
+def _range(row: int, start: int, end: int) -> lsp.Range:
+    return lsp.Range(start=lsp.Position(line=row, character=start), end=lsp.Position(line=row, character=end))
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("rbcnc")
+    except PackageNotFoundError:
+        return "0"
+
+
+def main() -> None:
+    os.environ.setdefault("RBCNC_LSP", "1")
+    build_server().start_io()

@@ -1,0 +1,80 @@
+"""rbcnc lsp through a real client over stdio (issue 13)."""
+
+import pathlib
+
+import pytest
+
+from .lspkit import Client
+
+ROOT = pathlib.Path(__file__).parent.parent
+
+
+@pytest.fixture
+def client(tmp_path):
+    c = Client().start(tmp_path)
+    yield c
+    c.stop()
+
+
+def test_diagnostics_on_open_and_change_with_ranges_codes_and_hints(client, tmp_path):
+    uri = f"file://{tmp_path}/p.rbp"
+    client.open(uri, "M10\nG73 Z10\n")
+    (diag,) = client.diagnostics(uri)
+    assert diag["code"] == "E403" and diag["severity"] == 1
+    assert diag["range"] == {"start": {"line": 1, "character": 0}, "end": {"line": 1, "character": 3}}
+    assert "did you mean G72" in diag["message"]
+    client.change(uri, "M10\nG0 Z10\n", 2)
+    assert client.diagnostics(uri, 2) == []
+
+
+def test_hover_definition_references_symbols_completion_formatting_and_fixes(client, tmp_path):
+    text = (ROOT / "programs" / "wave-frame.rbp").read_text()
+    uri = f"file://{tmp_path}/wave.rbp"
+    client.open(uri, text)
+    client.diagnostics(uri)
+    lines = text.split("\n")
+    g70 = next(i for i, line in enumerate(lines) if "G70" in line)
+    hover = client.request("textDocument/hover", {"textDocument": {"uri": uri},
+                                                  "position": {"line": g70, "character": lines[g70].index("G70") + 1}})
+    assert "centring" in hover["contents"]["value"]
+    call = next(i for i, line in enumerate(lines) if " call " in line)
+    at = {"textDocument": {"uri": uri}, "position": {"line": call, "character": lines[call].index("O<") + 2}}
+    (definition,) = client.request("textDocument/definition", at)
+    assert definition["range"]["start"]["line"] == next(i for i, line in enumerate(lines) if line.endswith("> sub"))
+    refs = client.request("textDocument/references", {**at, "context": {"includeDeclaration": True}})
+    assert len(refs) == 3  # sub, endsub, call
+    symbols = client.request("textDocument/documentSymbol", {"textDocument": {"uri": uri}})
+    names = [s["name"] for s in symbols]
+    assert "O<arc_then_straight>" in names and any(n.startswith("G72") for n in names)
+    items = client.request("textDocument/completion", {"textDocument": {"uri": uri}, "position": {"line": 0,
+                                                                                               "character": 0}})
+    labels = {i["label"] for i in (items["items"] if isinstance(items, dict) else items)}
+    assert {"G72", "MATERIAL", '"6063-T5"', "#<arcs>"} <= labels
+    messy = f"file://{tmp_path}/messy.rbp"
+    client.open(messy, "m10\ng0 z10\n")
+    client.diagnostics(messy)
+    (edit,) = client.request("textDocument/formatting", {"textDocument": {"uri": messy},
+                                                         "options": {"tabSize": 2, "insertSpaces": True}})
+    assert edit["newText"] == "M10\nG0 Z10\n"
+    typo = f"file://{tmp_path}/typo.rbp"
+    client.open(typo, "SECTON Z H=40 B=20 T=2\n")
+    (diag,) = client.diagnostics(typo)
+    actions = client.request("textDocument/codeAction", {"textDocument": {"uri": typo}, "range": diag["range"],
+                                                         "context": {"diagnostics": [diag]}})
+    (fix,) = actions
+    assert fix["title"] == "Change to SECTION"
+    assert fix["edit"]["changes"][typo][0]["newText"] == "SECTION"
+
+
+def test_the_textmate_grammar_reads_and_its_patterns_compile():
+    import json
+    import re
+
+    grammar = json.loads((ROOT / "editors" / "rbp.tmLanguage.json").read_text())
+    assert grammar["scopeName"] == "source.rbp"
+    patterns = list(grammar["patterns"]) + [p for r in grammar["repository"].values() for p in r.get("patterns", [])]
+    for pattern in patterns:
+        if "match" in pattern:
+            re.compile(pattern["match"])
+    code = next(p for p in grammar["patterns"] if p.get("name") == "keyword.other.cycle.rbp")
+    assert re.search(code["match"], "N40 G72 R#<r> Q3") and not re.search(code["match"], "G720")
