@@ -77,6 +77,24 @@ def hover_text(text: str, path: str, row: int, character: int, compiled: Any = N
     if token in DIAGNOSTICS:
         severity, title = DIAGNOSTICS[token]
         return f"**{token}** ({severity}): {title}"
+    if token.startswith("#<"):
+        name = "".join(token[2:-1].split()).lower()
+        sets = [(r, lines[r].strip()) for r, _, _, assigned in named_parameters(text).get(name, []) if assigned]
+        if not sets:
+            return f"**{token}** is never assigned in this program (reading it is E304 unless a caller sets it)"
+        before = [item for item in sets if item[0] <= row] or sets
+        shown = "\n".join(f"- line {r + 1}: `{t}`" for r, t in sets[:8])
+        return f"**{token}**: at this line, as last set at line {before[-1][0] + 1}\n\n{shown}"
+    if lines[row].strip().upper().startswith("SECTION"):
+        from rbcnc.forming.materials import FormingError
+        from rbcnc.forming.sections import parse_section
+
+        try:
+            section = parse_section(lines[row].strip()[len("SECTION"):].split("(")[0].split(";")[0])
+        except FormingError:
+            return None
+        return (f"**SECTION {section.describe()}**: area {section.area:.1f} mm², I {section.inertia:,.0f} mm⁴, "
+                f"neutral axis {section.centroid:.2f} mm from the inner face, depth {section.depth:g} mm")
     if token.startswith("R") and compiled is not None:
         for index, why in sorted(compiled.explanations.items()):
             op = compiled.ops[index]
@@ -109,6 +127,32 @@ def subroutines(text: str) -> dict[str, list[tuple[int, int, int, bool]]]:
             keyword = (match.group(2) or "").lower()
             found.setdefault(name, []).append((row, match.start(), match.start() + len(match.group(0).split()[0]),
                                                keyword == "sub"))
+    return found
+
+
+def named_parameters(text: str) -> dict[str, list[tuple[int, int, int, bool]]]:
+    """name -> [(line, start, end, is an assignment to it)] of every #<name>."""
+    found: dict[str, list[tuple[int, int, int, bool]]] = {}
+    for row, line in enumerate(text.split("\n")):
+        code = re.sub(r"\([^)]*\)|;.*$", lambda m: " " * len(m.group(0)), line)
+        for match in re.finditer(r"#\s*<([^>]*)>(\s*=)?", code):
+            name = "".join(match.group(1).split()).lower()
+            assigned = match.group(2) is not None and re.fullmatch(r"\s*(/\s*)?(N\s*\d+\s*)?",
+                                                                    code[: match.start()]) is not None
+            end = match.start() + len(match.group(0).rstrip("= \t"))
+            found.setdefault(name, []).append((row, match.start(), end, assigned))
+    return found
+
+
+def labels(text: str) -> dict[str, list[tuple[int, int, int, bool]]]:
+    """A numbered O-word label -> its words; the opening word (if/while/do/repeat) is the definition."""
+    found: dict[str, list[tuple[int, int, int, bool]]] = {}
+    for row, line in enumerate(text.split("\n")):
+        for match in re.finditer(r"\bO\s*(\d+)\s*(\w+)?", line, re.I):
+            keyword = (match.group(2) or "").lower()
+            found.setdefault(match.group(1), []).append(
+                (row, match.start(), match.start() + len(match.group(0).split()[0]),
+                 keyword in ("if", "while", "do", "repeat", "sub")))
     return found
 
 
@@ -167,15 +211,26 @@ def build_server() -> Any:
         return lsp.Hover(contents=lsp.MarkupContent(kind=lsp.MarkupKind.Markdown, value=text))
 
     def _sub_at(params: Any) -> tuple[str, list[tuple[int, int, int, bool]]] | None:
+        """The symbol under the cursor — a subroutine, a numbered label, a named parameter — and its uses."""
         document = server.workspace.get_text_document(params.text_document.uri)
         lines = document.source.split("\n")
         if params.position.line >= len(lines):
             return None
-        word = word_at(lines[params.position.line], params.position.character)
-        if word is None or not word[0].upper().startswith("O<"):
+        line = lines[params.position.line]
+        word = word_at(line, params.position.character)
+        if word is None:
             return None
-        name = "".join(word[0][2:-1].split()).lower()
-        return name, subroutines(document.source).get(name, [])
+        token = word[0]
+        if token.upper().startswith("O<"):
+            name = "".join(token[2:-1].split()).lower()
+            return name, subroutines(document.source).get(name, [])
+        if token.startswith("#<"):
+            name = "".join(token[2:-1].split()).lower()
+            return name, named_parameters(document.source).get(name, [])
+        label = re.fullmatch(r"O\s*(\d+)", token, re.I)
+        if label:
+            return label.group(1), labels(document.source).get(label.group(1), [])
+        return None
 
     @server.feature(lsp.TEXT_DOCUMENT_DEFINITION)
     def definition(params: lsp.DefinitionParams) -> list[lsp.Location]:
@@ -227,10 +282,35 @@ def build_server() -> Any:
         return [lsp.TextEdit(range=lsp.Range(start=lsp.Position(line=0, character=0),
                                              end=lsp.Position(line=len(rows), character=0)), new_text=formatted)]
 
+    @server.feature(lsp.TEXT_DOCUMENT_RANGE_FORMATTING)
+    def range_formatting(params: lsp.DocumentRangeFormattingParams) -> list[lsp.TextEdit]:
+        """The lines of the range in the canonical layout (indentation and alignment from the whole program)."""
+        from rbcnc.fmt import format_text
+
+        document = server.workspace.get_text_document(params.text_document.uri)
+        rows = document.source.split("\n")
+        formatted = format_text(document.source).split("\n")
+        if len(formatted) != len(rows):
+            return []
+        first, last = params.range.start.line, min(params.range.end.line, len(rows) - 1)
+        return [lsp.TextEdit(range=lsp.Range(start=lsp.Position(line=row, character=0),
+                                             end=lsp.Position(line=row, character=len(rows[row]))),
+                             new_text=formatted[row]) for row in range(first, last + 1) if formatted[row] != rows[row]]
+
     @server.feature(lsp.TEXT_DOCUMENT_CODE_ACTION)
     def code_actions(params: lsp.CodeActionParams) -> list[lsp.CodeAction]:
         actions = []
+        document = server.workspace.get_text_document(params.text_document.uri)
+        rows = document.source.split("\n")
         for diag in params.context.diagnostics:
+            if diag.code == "E409" and diag.range.start.line < len(rows):  # G1 with no feed rate: give it one
+                row = diag.range.start.line
+                code_end = len(re.split(r"\(|;", rows[row])[0].rstrip())
+                actions.append(lsp.CodeAction(
+                    title="Give this G1 a feed rate (F1000 mm/min)", kind=lsp.CodeActionKind.QuickFix,
+                    diagnostics=[diag], edit=lsp.WorkspaceEdit(changes={params.text_document.uri: [lsp.TextEdit(
+                        range=_range(row, code_end, code_end), new_text=" F1000")]})))
+                continue
             mean = _MEAN.search(diag.message)
             if not mean or diag.range.end.character - diag.range.start.character <= 1:
                 continue  # a fix needs the word it replaces

@@ -78,3 +78,46 @@ def test_the_textmate_grammar_reads_and_its_patterns_compile():
             re.compile(pattern["match"])
     code = next(p for p in grammar["patterns"] if p.get("name") == "keyword.other.cycle.rbp")
     assert re.search(code["match"], "N40 G72 R#<r> Q3") and not re.search(code["match"], "G720")
+
+
+def test_parameters_and_labels_are_symbols_too_and_the_other_fixes(client, tmp_path):
+    uri = f"file://{tmp_path}/p.rbp"
+    text = "#<r> = 400\nO100 if [#<r> GT 2]\n  G0 Z#<R>\nO100 endif\nm10\nG1 Z10\n"
+    client.open(uri, text)
+    diagnostics = client.diagnostics(uri)
+    at = {"textDocument": {"uri": uri}, "position": {"line": 2, "character": 7}}
+    (definition,) = client.request("textDocument/definition", at)
+    assert definition["range"]["start"] == {"line": 0, "character": 0}
+    refs = client.request("textDocument/references", {**at, "context": {"includeDeclaration": True}})
+    assert sorted(r["range"]["start"]["line"] for r in refs) == [0, 1, 2]
+    label = {"textDocument": {"uri": uri}, "position": {"line": 3, "character": 1}}
+    (opening,) = client.request("textDocument/definition", label)
+    assert opening["range"]["start"]["line"] == 1
+    (e409,) = [d for d in diagnostics if d["code"] == "E409"]
+    (fix,) = client.request("textDocument/codeAction", {"textDocument": {"uri": uri}, "range": e409["range"],
+                                                        "context": {"diagnostics": [e409]}})
+    assert fix["edit"]["changes"][uri][0]["newText"] == " F1000"
+    edits = client.request("textDocument/rangeFormatting", {
+        "textDocument": {"uri": uri}, "options": {"tabSize": 2, "insertSpaces": True},
+        "range": {"start": {"line": 4, "character": 0}, "end": {"line": 4, "character": 3}}})
+    assert [e["newText"] for e in edits] == ["M10"]
+
+
+def test_hover_on_parameters_sections_and_radii(client, tmp_path):
+    text = (ROOT / "programs" / "z-frame.rbp").read_text()
+    uri = f"file://{tmp_path}/z.rbp"
+    client.open(uri, text)
+    client.diagnostics(uri)
+    lines = text.split("\n")
+
+    def hover(row, column):
+        found = client.request("textDocument/hover", {"textDocument": {"uri": uri},
+                                                      "position": {"line": row, "character": column}})
+        return found["contents"]["value"] if found else ""
+
+    r_use = next(i for i, line in enumerate(lines) if "G72 R#<r>" in line)
+    assert "as last set at line" in hover(r_use, lines[r_use].index("#<r>") + 2)
+    section = next(i for i, line in enumerate(lines) if line.startswith("SECTION"))
+    assert "neutral axis" in hover(section, 9)
+    radius = hover(r_use, lines[r_use].index("R#<r>"))
+    assert "d " in radius and "mm" in radius and "reachable" in radius
