@@ -105,12 +105,12 @@ def hover_text(text: str, path: str, row: int, character: int, compiled: Any = N
                         f"curve: {why.curve}; side roll {why.side_roll_force_kn:.2f} kN, drive "
                         f"{why.drive_torque_nm:.0f} N·m{reach}")
     if token in ("MATERIAL",) or lines[row].strip().upper().startswith("MATERIAL"):
-        name = re.search(r'"([^"]*)"', lines[row])
-        if name:
+        quoted = re.search(r'"([^"]*)"', lines[row])
+        if quoted:
             from rbcnc import listings
 
             try:
-                (m,) = listings.materials(name.group(1))
+                (m,) = listings.materials(quoted.group(1))
             except listings.UnknownName:
                 return None
             return (f"**{m['name']}**: E {m['modulus_gpa']:g} GPa, yield {m['yield_mpa']:g} MPa, hardening "
