@@ -876,12 +876,19 @@ def curve_new(out, machine, material_name, section_text, model):
 @click.option("--radius", type=float, required=True, help="Measured finished radius R, mm.")
 @click.option("--program", default=None, help="Program that made the bend.")
 @click.option("--note", default=None, help="A note kept with the trial (who measured, with what).")
+@click.option("--force", is_flag=True, help="Keep this bend in the fit even if it looks far off the rest.")
 @_forming_errors
-def curve_record(path, feed, radius, program, note):
-    """Record a measured bend and refit at once."""
+def curve_record(path, feed, radius, program, note, force):
+    """Record a measured bend and refit at once. A bend far off the rest is kept in the file but
+    left out of the fit (with a warning), unless --force."""
     from rbcnc import curve_tools
 
-    model = curve_tools.record(path, feed, radius, program, note)
+    model = curve_tools.record(path, feed, radius, program, note, force)
+    newest = len(model.curve.trials) - 1
+    if newest in model.outliers:
+        click.echo(f"warning: this bend (d {feed:g} mm, R {radius:g} mm) looks wrong: {model.outliers[newest]}; it is "
+                   "kept in the file and left out of the fit (check the measurement; --force keeps such a bend in "
+                   "the fit)", err=True)
     _render_fit(curve_tools.fit_summary(model), path)
 
 
@@ -936,7 +943,8 @@ def curve_show(path, as_json):
         residual = row["residual_pct"]
         table.add_row(
             str(index), f"{row['d']:.3f}", f"{row['R']:.1f}", "—" if residual is None else signed_pct(residual),
-            row.get("at") or "", row.get("program") or "", row.get("note") or "",
+            row.get("at") or "", row.get("program") or "", _escape(row.get("note") or "")
+            + (f" [yellow]LEFT OUT of the fit: {_escape(row['left_out'])}[/yellow]" if row.get("left_out") else ""),
         )
     console = _console()
     console.print(table)

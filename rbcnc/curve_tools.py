@@ -55,11 +55,12 @@ def new_curve(out: str, machine: str, material_name: str, section_text: str, mod
     return curve
 
 
-def record(path: str, feed: float, radius: float, program: str | None = None, note: str | None = None) -> Model:
+def record(path: str, feed: float, radius: float, program: str | None = None, note: str | None = None,
+           force: bool = False) -> Model:
     curve = read_curve(path)
     model = model_for(curve)
     check_feed(feed, model.prior.rolls)
-    updated = record_trial(path, Trial(feed, radius, now_iso(), program, note), curve.key())
+    updated = record_trial(path, Trial(feed, radius, now_iso(), program, note, force), curve.key())
     return model_for(updated)
 
 
@@ -96,7 +97,8 @@ def show(path: str) -> dict:
         "section": curve.section,
         "fit": fit_summary(model),
         "trials": [
-            {**t.to_yaml(), "residual_pct": None if math.isnan(r) else r} for t, r in zip(curve.trials, residuals)
+            {**t.to_yaml(), "residual_pct": None if math.isnan(r) else r, "left_out": model.outliers.get(i)}
+            for i, (t, r) in enumerate(zip(curve.trials, residuals))
         ],
     }
 

@@ -43,13 +43,16 @@ class Trial:
     at: str | None = None  # ISO 8601 time
     program: str | None = None
     note: str | None = None
+    force: bool = False  # kept in the fit even when it looks wrong (curve record --force)
 
     def to_yaml(self) -> dict:
-        row = {"d": round(self.d, 6), "R": round(self.R, 6)}
+        row: dict = {"d": round(self.d, 6), "R": round(self.R, 6)}
         for key in ("at", "program", "note"):
             value = getattr(self, key)
             if value is not None:
                 row[key] = value
+        if self.force:
+            row["force"] = True
         return row
 
 
@@ -147,6 +150,39 @@ def identity(machine: str, material: str, section: dict) -> tuple:
     return (machine.lower(), material.upper(), str(section.get("kind", "")).upper(), dims)
 
 
+OUTLIER_FLOOR = 0.25  # a trial's feed more than e^0.25 (28 %) off what the others say is suspect …
+OUTLIER_MADS = 4.0  # … and more than this many robust deviations off
+FAR_OFF = math.log(2.0)  # with one or two trials: a feed twice or half what the physics says
+
+
+def find_outliers(trials: list[Trial], prior: Prior) -> dict[int, str]:
+    """index -> why, for the trials that look wrong against the rest (and the prior)."""
+    found: dict[int, str] = {}
+    placed: list[tuple[int, float]] = []
+    for index, trial in enumerate(trials):
+        try:
+            placed.append((index, math.log(trial.d / prior.feed_for(trial.R))))
+        except (FormingError, ValueError):
+            if not trial.force:
+                found[index] = (f"R{trial.R:g} is not a radius this section bends at any feed on this machine "
+                                "(a typo, or feed and radius swapped?)")
+    if len(placed) >= 3:
+        values = sorted(c for _, c in placed)
+        middle = values[len(values) // 2] if len(values) % 2 else (values[len(values) // 2 - 1] + values[len(values) // 2]) / 2
+        spread = sorted(abs(c - middle) for c in values)
+        mad = spread[len(spread) // 2]
+        limit = max(OUTLIER_MADS * 1.4826 * mad, OUTLIER_FLOOR)
+        for index, c in placed:
+            if abs(c - middle) > limit and not trials[index].force:
+                found[index] = (f"its feed is {100 * math.expm1(c - middle):+.0f} % off what the other trials say "
+                                "for its radius")
+    else:
+        for index, c in placed:
+            if abs(c) > FAR_OFF and not trials[index].force:
+                found[index] = f"its feed is {100 * math.expm1(c):+.0f} % off what the physics says for its radius"
+    return found
+
+
 class Model:
     """Predictions from a curve's trials and its physical prior."""
 
@@ -155,7 +191,10 @@ class Model:
             raise FormingError(f"unknown curve model {curve.model!r}; the models are {', '.join(MODELS)}")
         self.curve = curve
         self.prior = prior
-        self.trials = list(curve.trials)
+        # a trial far off the rest (a typo, a radius 10x off, feed and radius swapped) is kept in the
+        # file, flagged and left out of the fit, unless it was recorded with --force
+        self.outliers = find_outliers(curve.trials, prior)
+        self.trials = [t for i, t in enumerate(curve.trials) if i not in self.outliers]
         self.power = fit_powerlaw(self.trials) if curve.model == "powerlaw" else None
         self._corrections: list[tuple[float, float]] | None = None
 
@@ -258,9 +297,9 @@ class Model:
         return Prediction(math.exp(u), regime, model, n, at.detail)
 
     def residuals(self) -> list[float]:
-        """Per trial, (R_model(d) − R) / R in percent, with the current fit."""
+        """Per trial of the file (outliers too), (R_model(d) − R) / R in percent, with the current fit."""
         out = []
-        for trial in self.trials:
+        for trial in self.curve.trials:
             try:
                 out.append(100 * (self.radius_for(trial.d).value - trial.R) / trial.R)
             except FormingError:

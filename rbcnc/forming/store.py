@@ -25,7 +25,7 @@ FORMAT = 1
 LOCK_TIMEOUT = 60.0  # s
 MAX_CURVE_BYTES = 16 * 1024 * 1024
 KEYS = ("rbcnc-curve", "machine", "material", "section", "model", "prior", "n_trials", "trials_sha256", "trials", "fit")
-TRIAL_KEYS = ("d", "R", "at", "program", "note")
+TRIAL_KEYS = ("d", "R", "at", "program", "note", "force")
 
 
 class CurveFileError(FormingError):
@@ -50,8 +50,15 @@ def trials_digest(trials) -> str:
     import hashlib
     import json
 
-    rows = [[float(round(t.d, 6)), float(round(t.R, 6)), t.at, t.program, t.note] for t in trials]  # as the file holds them
+    rows = [[float(round(t.d, 6)), float(round(t.R, 6)), t.at, t.program, t.note] + ([True] if t.force else [])
+            for t in trials]  # as the file holds them
     return hashlib.sha256(json.dumps(rows, separators=(",", ":")).encode()).hexdigest()
+
+
+def _flag(value, where: str, path: str) -> bool:
+    if not isinstance(value, bool):
+        raise CurveFileError(f"{path}: {where} must be true or false")
+    return value
 
 
 def parse_curve(text: str | bytes, path: str = "<curve>", max_feed: float | None = None) -> Curve:
@@ -106,6 +113,7 @@ def parse_curve(text: str | bytes, path: str = "<curve>", max_feed: float | None
                 None if at is None else str(at),
                 None if row.get("program") is None else str(row["program"]),
                 None if row.get("note") is None else str(row["note"]),
+                _flag(row.get("force", False), f"trial {index} force", path),
             )
         )
     prior = doc.get("prior")

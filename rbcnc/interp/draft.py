@@ -156,6 +156,11 @@ class Draft:
         (``col``: the R word, where a curve that cannot be used is reported)."""
         if self.curve is None:
             self.curve = self._choose(col)
+            if self.curve.model.outliers:
+                count = len(self.curve.model.outliers)
+                self.warn(BlockError(
+                    "W506", col, f"curve {self.curve.path} has {count} trial(s) left out of the fit: they look far off "
+                    "the rest", "check those measurements with `rbcnc curve show`; `curve record --force` keeps one in"))
             if self.curve.path is None:
                 material, section, _ = self.setup.piece()
                 self.warn(BlockError(

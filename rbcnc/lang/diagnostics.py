@@ -89,6 +89,7 @@ CODES: dict[str, tuple[str, str]] = {
     "W503": (WARNING, "segments overlap"),
     "W504": (WARNING, "a G72's default span does not meet the G71 E2"),
     "W505": (WARNING, "cycle time past the machine's limit"),
+    "W506": (WARNING, "curve trials left out of the fit"),
 }
 
 

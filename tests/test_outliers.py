@@ -1,0 +1,71 @@
+"""A bad measurement is flagged, kept in the file and left out of the fit (issue 16, part 3)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from rbcnc.forming.curve import Curve, Model, Trial
+from rbcnc.forming.materials import material
+from rbcnc.forming.prior import Prior
+from rbcnc.forming.sections import section
+from rbcnc.machine.profile import load_profile
+
+Z = section("Z", {"H": 40, "B": 20, "T": 2})
+PRIOR = Prior(load_profile().rolls, Z, material("6063-T5"))
+
+
+def good(radius, bias=-0.02):
+    """A plausible bend: the machine needed a little less feed than the prior says."""
+    return Trial(PRIOR.feed_for(radius) * (1 + bias), radius)
+
+
+def model(trials):
+    return Model(Curve("jing2023", "6063-T5", Z.to_json(), "default", trials), PRIOR)
+
+
+@pytest.mark.parametrize("bad, why", [
+    (Trial(PRIOR.feed_for(1200), 12000.0), "off what the other trials say"),  # the radius 10x off
+    (Trial(19.0, 1000.0 / 1.9 * 1.9 + 900), "off what the other trials say"),  # a typo: 1900 for 1000
+    (Trial(1000.0 / 60, 19.2), "not a radius this section bends"),  # feed and radius swapped
+])
+def test_a_bad_trial_is_left_out_of_the_fit(bad, why):
+    trials = [good(900), good(1400), good(2400, -0.03), bad]
+    found = model(trials)
+    assert list(found.outliers) == [3] and why in found.outliers[3]
+    clean = model(trials[:3])
+    assert found.feed_for(1200).value == pytest.approx(clean.feed_for(1200).value, rel=1e-12)
+    forced = model(trials[:3] + [Trial(bad.d, bad.R, force=True)])
+    assert forced.outliers == {} or 3 not in forced.outliers
+
+
+def test_good_scattered_trials_are_all_kept():
+    trials = [good(r, b) for r, b in ((900, -0.02), (1000, -0.025), (1400, -0.03), (2000, -0.04), (2400, -0.05))]
+    assert model(trials).outliers == {}
+
+
+def rbcnc(*args):
+    return subprocess.run([sys.executable, "-m", "rbcnc.cli", *map(str, args)], capture_output=True, text=True,
+                          timeout=60)
+
+
+def test_record_warns_keeps_the_bend_and_force_keeps_it_in(tmp_path):
+    curve = tmp_path / "z.yaml"
+    rbcnc("curve", "new", curve, "--material", "6063-T5", "--section", "Z H=40 B=20 T=2")
+    for radius in (900, 1400, 2400):
+        assert rbcnc("curve", "record", curve, "--feed", f"{good(radius).d:.4f}", "--radius", radius).returncode == 0
+    typo = rbcnc("curve", "record", curve, "--feed", f"{PRIOR.feed_for(1200):.4f}", "--radius", "12000")
+    assert typo.returncode == 0 and "looks wrong" in typo.stderr and "--force" in typo.stderr
+    shown = json.loads(rbcnc("curve", "show", "--json", curve).stdout)
+    assert len(shown["trials"]) == 4 and shown["trials"][3]["left_out"] and shown["fit"]["n"] == 3
+    forced = rbcnc("curve", "record", curve, "--feed", f"{PRIOR.feed_for(1300):.4f}", "--radius", "13000", "--force")
+    assert "looks wrong" not in forced.stderr
+    shown = json.loads(rbcnc("curve", "show", "--json", curve).stdout)
+    assert shown["trials"][4]["force"] is True and not shown["trials"][4]["left_out"]
+    program = tmp_path / "p.rbp"
+    program.write_text(f'MATERIAL "6063-T5"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH=1300\nCURVE "{curve.name}"\n'
+                       "G70\nG72 R1200 L300\n")
+    (tmp_path / "pyproject.toml").write_text("")
+    check = json.loads(rbcnc("check", "--format", "json", program).stdout)
+    assert "W506" in [d["code"] for d in check["files"][0]["diagnostics"]]
