@@ -104,13 +104,16 @@ class RunOutcome:
 
 
 def _workpiece(compiled: Compiled, scatter_pct: float | None, seed: int | None,
-               physics: str = "plant") -> tuple[Workpiece | None, float]:
+               physics: str = "plant", piece_yield: float | None = None) -> tuple[Workpiece | None, float]:
     setup = compiled.setup
     if setup is None or setup.material is None or setup.section is None or setup.stock_length is None:
         return None, 1.0
     material = setup.material
     factor = 1.0
-    if scatter_pct:
+    if piece_yield is not None:  # the batch as delivered, whatever the program says of it
+        factor = piece_yield / material.yield_stress
+        material = replace(material, yield_stress=piece_yield)
+    elif scatter_pct:
         factor = 1.0 + scatter_pct / 100.0 * random.Random(seed).gauss(0.0, 1.0)
         material = replace(material, yield_stress=material.yield_stress * factor)
     return Workpiece(setup.stock_length, setup.section, material, physics), factor
@@ -123,7 +126,7 @@ def simulate(path: str, options: Options | None = None, scatter_pct: float | Non
 
 
 def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | None = None, progress=None,
-            physics: str = "plant") -> RunOutcome:
+            physics: str = "plant", piece_yield: float | None = None) -> RunOutcome:
     """Run a compiled program on the simulated machine (nothing runs if it has errors)."""
     outcome = RunOutcome(compiled, physics=physics)
     if compiled.errors or compiled.setup is None:
@@ -132,7 +135,7 @@ def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | No
     if not compiled.ops:
         outcome.sim = SimResult()
         return outcome
-    piece, outcome.yield_factor = _workpiece(compiled, scatter_pct, seed, physics)
+    piece, outcome.yield_factor = _workpiece(compiled, scatter_pct, seed, physics, piece_yield)
     machine = SimulatedMachine(compiled.setup.machine, piece)
     outcome.sim = machine.run(compiled.ops, progress)
     part = outcome.sim.part
