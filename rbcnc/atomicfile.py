@@ -24,7 +24,10 @@ def write_atomic(path: str, data: str | bytes) -> None:
         before = os.stat(target)
     except FileNotFoundError:
         before = None
-    handle = tempfile.NamedTemporaryFile("wb", dir=folder, prefix=".~", suffix=".tmp", delete=False)
+    try:
+        handle = tempfile.NamedTemporaryFile("wb", dir=folder, prefix=".~", suffix=".tmp", delete=False)
+    except OSError as exc:  # name the file the user asked for, not the temporary one
+        raise OSError(exc.errno, exc.strerror, path) from None
     try:
         with handle:
             handle.write(data.encode("utf-8") if isinstance(data, str) else data)

@@ -387,7 +387,7 @@ def verify(file, as_json, scatter, seed, physics, plot_file, parts, min_cpk, dra
         try:
             runs.plot_part(outcome, plot_file)
         except (OSError, ValueError) as exc:
-            _fail(str(exc))
+            _fail(_why(exc, plot_file))
     if as_json:
         _print_json(outcome.to_json(with_ok=True))
     else:
@@ -411,7 +411,7 @@ def _verify_parts(compiled, parts, scatter, seed, physics, plot_file, min_cpk, a
         try:
             capability.plot(found, plot_file, compiled.path)
         except (OSError, ValueError) as exc:
-            _fail(str(exc))
+            _fail(_why(exc, plot_file))
     capable = found.capable(min_cpk)
     if as_json:
         _print_json({**found.to_json(), "min_cpk": min_cpk, "ok": capable})
@@ -473,7 +473,7 @@ def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, s
         try:
             compare.plot(found, plot_file, compiled.path)
         except (OSError, ValueError) as exc:
-            _fail(str(exc))
+            _fail(_why(exc, plot_file))
     if as_json:
         _print_json({**found.to_json(), "physics": physics, "drawing": drawing})
     else:
@@ -571,7 +571,7 @@ def export(file, output, physics, block_delete, max_iterations, curves, max_work
     try:
         exporting.write(outcome.sim.part, compiled.setup.piece()[1], output)
     except (OSError, ValueError) as exc:
-        _fail(str(exc))
+        _fail(_why(exc, output))
     click.echo(f"wrote {output}")
 
 
@@ -812,6 +812,13 @@ def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads, posit
 def _fail(message: str, code: int = EXIT_ERRORS):
     _console(stderr=True).print(f"[bold red]error:[/bold red] {_escape(message)}", soft_wrap=True)
     sys.exit(code)
+
+
+def _why(exc: Exception, path: str) -> str:
+    """What went wrong writing ``path``, without the temporary file's name."""
+    if isinstance(exc, OSError):
+        return f"cannot write {path}: {exc.strerror or exc}"
+    return str(exc)
 
 
 def _escape(text: str) -> str:
