@@ -59,28 +59,32 @@ def main() -> None:
     args = parser.parse_args()
     prior = Prior(load_profile().rolls, section("Z", {"H": 40, "B": 20, "T": 2}), material("6063-T5"))
     started = time.perf_counter()
+    models = ("powerlaw", "default", "physics")
     table = {}
-    for model in ("powerlaw", "default"):
+    for model in models:
         runs = [run(model, seed, args.trials, prior) for seed in range(args.sequences)]
         table[model] = [sum(r[k] for r in runs) / len(runs) for k in range(args.trials)]
         late = [e for r in runs for e in r[3:]]
         table[model + "_late"] = sum(late) / len(late)
         table[model + "_worst"] = max(late)
+        early = [e for r in runs for e in r[1:10]]
+        table[model + "_early"] = sum(early) / len(early)
     print(f"adaptive loop on the plant: {args.sequences} sequences x {args.trials} trials, targets 900-3000 mm")
-    print(f"{'trial':>5} {'powerlaw %':>11} {'default %':>10}")
+    print(f"{'trial':>5} " + " ".join(f"{m + ' %':>11}" for m in models))
     for k in range(args.trials):
-        print(f"{k + 1:>5} {table['powerlaw'][k]:>11.3f} {table['default'][k]:>10.3f}")
-    for model in ("powerlaw", "default"):
-        print(f"{model:>9}: mean from trial 4 on {table[model + '_late']:.3f} %, worst {table[model + '_worst']:.3f} %")
+        print(f"{k + 1:>5} " + " ".join(f"{table[m][k]:>11.3f}" for m in models))
+    for model in models:
+        print(f"{model:>9}: mean from trial 4 on {table[model + '_late']:.3f} %, worst {table[model + '_worst']:.3f} %, "
+              f"bends 2-10 {table[model + '_early']:.3f} %")
     if not args.no_variants:
         print("robustness: the same loop on plant variants (6 sequences each), mean from trial 4 on")
-        print(f"{'variant':<28} {'powerlaw %':>11} {'default %':>10}")
+        print(f"{'variant':<28} " + " ".join(f"{m + ' %':>11}" for m in models))
         for name, variant in VARIANTS.items():
             means = []
-            for model in ("powerlaw", "default"):
+            for model in models:
                 late = [e for seed in range(6) for e in run(model, seed, args.trials, prior, variant)[3:]]
                 means.append(sum(late) / len(late))
-            print(f"{name:<28} {means[0]:>11.3f} {means[1]:>10.3f}")
+            print(f"{name:<28} " + " ".join(f"{m:>11.3f}" for m in means))
     print(f"({time.perf_counter() - started:.1f} s)")
 
 

@@ -866,8 +866,9 @@ def curve() -> None:
               help='Library material, e.g. "6063-T5" (rbcnc materials lists them).')
 @click.option("--section", "section_text", required=True, shell_complete=_complete_sections,
               help='Section, e.g. "Z H=40 B=20 T=2" (rbcnc sections lists the kinds).')
-@click.option("--model", type=click.Choice(["default", "powerlaw"]), default="default", show_default=True,
-              help="default: the prior's shape corrected by the trials; powerlaw: the paper's d = a·R^b.")
+@click.option("--model", type=click.Choice(["default", "powerlaw", "physics"]), default="default", show_default=True,
+              help="default: the prior's shape corrected by the trials; powerlaw: the paper's d = a·R^b; physics: the "
+                   "material's yield and hardening and the machine's feed scale fitted to the trials.")
 @_forming_errors
 def curve_new(out, machine, material_name, section_text, model):
     """Start an empty curve file for one machine, material and section."""
@@ -923,6 +924,9 @@ def curve_predict(path, radius, feed, as_json):
         _print_json(found)
     elif radius is not None:
         click.echo(f"R{radius:g} -> d = {found['d']:.3f} mm  [{found['regime']}: {found['explanation']}]")
+        click.echo(f"  expect R{radius:g} ± {found['spread_mm']:.1f} mm (1 σ: {found['spread']['fit_basis']}, and the "
+                   f"material's {found['spread']['material_scatter_pct']:g} % yield scatter), {found['regime']}, "
+                   f"{found['trials']} trial(s)")
     else:
         click.echo(f"d = {feed:g} mm -> R{found['radius']:.1f}  [{found['regime']}: {found['explanation']}]")
 

@@ -1,6 +1,7 @@
 """A bad measurement is flagged, kept in the file and left out of the fit (issue 16, part 3)."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -69,3 +70,37 @@ def test_record_warns_keeps_the_bend_and_force_keeps_it_in(tmp_path):
     (tmp_path / "pyproject.toml").write_text("")
     check = json.loads(rbcnc("check", "--format", "json", program).stdout)
     assert "W506" in [d["code"] for d in check["files"][0]["diagnostics"]]
+
+
+def test_the_physics_model_reads_one_bend_as_mostly_the_yield_and_knows_its_uncertainty():
+    from rbcnc.forming.physics_fit import fit
+
+    # a batch 12 % stronger than the library says, and nothing else: one bend at R1000
+    strong = Prior(PRIOR.rolls, Z, material("6063-T5", yield_stress=145 * 1.12))
+    bend = [Trial(strong.feed_for(1000), 1000.0)]
+    one = fit(bend, PRIOR)
+    assert math.exp(one.params[0]) > 1.005  # the bend is read partly as the yield …
+    assert one.describe()["yield_sd_pct"] < 10.0  # … and taught something: narrower than the prior's 10 %
+    # far from the bend, a fitted material extrapolates better than the prior scaled through the bend
+    scaled = model(bend)
+    for radius in (2500, 4000):
+        assert abs(one.feed_for(radius) / strong.feed_for(radius) - 1) < abs(
+            scaled.feed_for(radius).value / strong.feed_for(radius) - 1)
+    # bends at several radii of that batch: the yield is found, and the feeds come right
+    many = fit([Trial(strong.feed_for(r), float(r)) for r in (900, 1300, 1800, 2600)], PRIOR)
+    assert math.exp(many.params[0]) == pytest.approx(1.12, rel=0.03)
+    for radius in (1000, 2000):
+        assert many.feed_for(radius) == pytest.approx(strong.feed_for(radius), rel=0.003)
+    assert many.sd_ln_feed(1500, PRIOR) < one.sd_ln_feed(1500, PRIOR)
+
+
+def test_curve_predict_gives_the_radius_spread(tmp_path):
+    curve = tmp_path / "p.yaml"
+    rbcnc("curve", "new", curve, "--material", "6063-T5", "--section", "Z H=40 B=20 T=2", "--model", "physics")
+    first = json.loads(rbcnc("curve", "predict", curve, "--radius", "1000", "--json").stdout)
+    assert first["regime"] == "prior" and first["spread_mm"] == pytest.approx(50, rel=0.05)
+    rbcnc("curve", "record", curve, "--feed", f"{PRIOR.feed_for(1000) * 0.985:.4f}", "--radius", "1000")
+    after = json.loads(rbcnc("curve", "predict", curve, "--radius", "1000", "--json").stdout)
+    assert after["spread_mm"] < first["spread_mm"] / 3 and after["spread"]["material_mm"] > 0
+    text = rbcnc("curve", "predict", curve, "--radius", "1000").stdout
+    assert "expect R1000 ±" in text and "yield ×" in text

@@ -28,11 +28,12 @@ from .materials import FormingError
 from .prior import Prior
 from .solve import root
 
-MODELS = ("default", "powerlaw")
+MODELS = ("default", "powerlaw", "physics")
 PRIOR, ONE_TRIAL, FIT = "prior", "one-trial", "fit"
 
 BANDWIDTH = 0.7  # kernel width, in ln R (a factor of 2 in radius), far from any trial
 MIN_BANDWIDTH = 0.15  # … and where a trial sits at the target
+DENSE = 4  # the physics model adds the local correction from this many trials on
 SLOPE_RIDGE = 0.01  # penalty on the correction's slope (per unit ln R)
 
 
@@ -65,7 +66,11 @@ class PowerFit:
     residuals: tuple[float, ...]  # ln d − ln d_fit per trial
 
     def feed(self, radius: float) -> float:
-        return self.a * radius**self.b
+        try:
+            return self.a * radius**self.b
+        except OverflowError:
+            raise FormingError(f"the power law d = {self.a:.4g}·R^{self.b:.4g} cannot give a feed for R{radius:g}: "
+                               "its trials disagree too much") from None
 
     def radius(self, feed: float) -> float:
         return (feed / self.a) ** (1 / self.b)
@@ -74,13 +79,20 @@ class PowerFit:
         return {"a": float(f"{self.a:.8g}"), "b": float(f"{self.b:.8g}"), "r2": float(f"{self.r2:.8g}"), "n": self.n}
 
 
+MIN_SPREAD = math.log(1.05)  # the radii a power law needs: at least 5 % apart
+
+
 def fit_powerlaw(trials: list[Trial]) -> PowerFit | None:
-    """d = a·R^b by least squares in log space; None below two distinct radii."""
-    if len(trials) < 2 or len({t.R for t in trials}) < 2:
+    """d = a·R^b by least squares in log space; None below two radii at least 5 % apart (closer ones
+    cannot tell an exponent: two bends at R1823 and R1824 would give one of thousands)."""
+    if len(trials) < 2:
+        return None
+    radii = [t.R for t in trials]
+    if math.log(max(radii) / min(radii)) < MIN_SPREAD:
         return None
     import numpy as np
 
-    u = np.log([t.R for t in trials])
+    u = np.log(radii)
     v = np.log([t.d for t in trials])
     design = np.column_stack([np.ones_like(u), u])
     (ln_a, b), *_ = np.linalg.lstsq(design, v, rcond=None)
@@ -102,6 +114,14 @@ class Prediction:
     def describe(self) -> str:
         if self.regime == PRIOR:
             return "physical prior (no trials)"
+        if self.model == "physics" and "yield_factor" in self.detail:
+            d = self.detail
+            text = (f"material and machine fitted to {self.trials} trial(s): yield ×{d['yield_factor']:.3f} "
+                    f"(±{d['yield_sd_pct']:.1f} %), hardening ×{d['hardening_factor']:.2f} (±{d['hardening_sd_pct']:.0f} %), "
+                    f"feed ×{d['feed scale_factor']:.4f} (±{d['feed scale_sd_pct']:.1f} %)")
+            if "correction_pct" in d:
+                text += f", local correction {d['correction_pct']:+.3f} %"
+            return text
         if self.regime == ONE_TRIAL:
             return "physical prior scaled through the one trial"
         if self.model == "powerlaw":
@@ -196,6 +216,11 @@ class Model:
         self.outliers = find_outliers(curve.trials, prior)
         self.trials = [t for i, t in enumerate(curve.trials) if i not in self.outliers]
         self.power = fit_powerlaw(self.trials) if curve.model == "powerlaw" else None
+        self.physics = None
+        if curve.model == "physics" and self.trials:
+            from .physics_fit import fit
+
+            self.physics = fit(self.trials, prior)
         self._corrections: list[tuple[float, float]] | None = None
 
     @property
@@ -212,9 +237,10 @@ class Model:
         """(ln R, ln(d / d_prior(R))) of every trial."""
         if self._corrections is None:
             found = []
+            base = self.physics.feed_for if self.physics is not None else self.prior.feed_for
             for trial in self.trials:
                 try:
-                    found.append((math.log(trial.R), math.log(trial.d / self.prior.feed_for(trial.R))))
+                    found.append((math.log(trial.R), math.log(trial.d / base(trial.R))))
                 except (FormingError, ValueError):
                     continue  # a trial the prior cannot place (beyond its range) teaches nothing here
             self._corrections = found
@@ -262,6 +288,15 @@ class Model:
         n = len(self.trials)
         if regime == FIT and self.power is not None:
             return Prediction(self.power.feed(radius), regime, model, n, self._detail())
+        if self.physics is not None:
+            fitted = self.physics.feed_for(radius)
+            detail = {"prior_feed": self.prior.feed_for(radius), **self.physics.describe(),
+                      "sd_ln_feed": self.physics.sd_ln_feed(radius, self.prior)}
+            if n >= DENSE:  # the local correction on top, once trials are dense
+                r = self.correction(radius)
+                detail["correction_pct"] = 100 * math.expm1(r)
+                fitted *= math.exp(r)
+            return Prediction(fitted, regime, model, n, detail)
         prior_feed = self.prior.feed_for(radius)
         if regime == PRIOR:
             return Prediction(prior_feed, regime, model, n, {"prior_feed": prior_feed})
