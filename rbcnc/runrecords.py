@@ -1,8 +1,8 @@
 """Run records: what was bent, written by every run, read by ``record``.
 
 Every ``rbcnc run`` — on the simulated machine or on the drives — appends one
-JSON line to ``PROGRAM.runs.jsonl`` beside the program (one ``write``, then
-fsync): the program's SHA-256 and canon SHA-256, the machine, material and
+JSON line to ``PROGRAM.runs.jsonl`` beside the program (whole and fsynced; a
+line a crash cut short is ended first): the program's SHA-256 and canon SHA-256, the machine, material and
 section, the curve it compiled with (path, SHA-256, number of trials) and, per
 bent segment, its line, kind, target radius and the side-roll feed that was
 commanded.  ``rbcnc record PROG --radius R`` takes the feed from the latest
@@ -79,16 +79,10 @@ def build(compiled: Compiled, where: str, physics: str | None = None, journal: s
 
 def append(program: str, record: dict[str, Any]) -> str:
     """Append ``record`` to the program's run records (whole, fsynced); returns the file."""
+    from rbcnc.machine.link.journal import append_line
+
     path = path_for(program)
-    data = (json.dumps(record, sort_keys=True) + "\n").encode()
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0), 0o644)
-    try:
-        written = os.write(fd, data)
-        if written != len(data):
-            raise OSError(28, "the run record was cut short (is the disk full?)")
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+    append_line(path, (json.dumps(record, sort_keys=True) + "\n").encode())
     return path
 
 

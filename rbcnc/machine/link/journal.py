@@ -57,6 +57,26 @@ def _plain(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
+def _cut(fd: int) -> bool:
+    """The file's last line was cut short (a run died mid-write): end it before appending."""
+    size = os.fstat(fd).st_size
+    return bool(size) and os.pread(fd, 1, size - 1) != b"\n"
+
+
+def append_line(path: str, line: bytes) -> None:
+    """Append one whole line to a JSON-lines file (created if missing), fsynced; a cut last
+    line is ended first, so the new one stands on its own."""
+    fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0), 0o644)
+    try:
+        data = (b"\n" if _cut(fd) else b"") + line
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def is_journal(path: str) -> bool:
     """True when the file's first line is an rbcnc journal's start line."""
     try:
@@ -120,8 +140,7 @@ class Journal:
         except OSError as exc:
             raise JournalError(f"cannot reopen the journal {path}: {_plain(exc)}") from None
         journal = cls(path, fd)
-        size = os.fstat(fd).st_size
-        if size and os.pread(fd, 1, size - 1) != b"\n":
+        if _cut(fd):
             journal._put(b"\n")
         return journal
 
