@@ -441,12 +441,7 @@ def _drawing_segments(drawing, layer, contour, section, tolerance_mm=0.2):
     """A drawing's segments, with a face moved to the neutral axis; DrawingError on a bad drawing."""
     from rbcnc.drawing import part, reader
 
-    found = part.segments(reader.read(drawing, layer), tolerance_mm)
-    if contour == "centre":
-        return found
-    shift = section.centroid if contour == "inner" else -(section.depth - section.centroid)
-    return [part.Segment(s.kind, s.length / s.radius * (s.radius + shift), s.radius + shift, s.turn, s.handles, s.source)
-            if s.kind == "arc" else s for s in found]
+    return part.on_neutral_axis(part.segments(reader.read(drawing, layer), tolerance_mm), section, contour, drawing)
 
 
 def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, seed, physics, plot_file, as_json):
@@ -1079,6 +1074,20 @@ def fmt_command(files, check_only, show_diff):
     click.echo(f"{len(changed)} file(s) reformatted, {len(files) - len(changed)} left as they were", err=True)
 
 
+def _listing(fetch, name, as_json):
+    """A listing's rows (one row with NAME); printed as JSON (and None returned) with --json."""
+    from rbcnc import listings
+
+    try:
+        found = fetch(name)
+    except listings.UnknownName as exc:
+        _fail(str(exc))
+    if as_json:
+        _print_json(found if name is None else found[0])
+        return None
+    return found
+
+
 @main.command(short_help="List the material library, or show one material.",
               epilog=_examples("rbcnc materials", "rbcnc materials S355", "rbcnc materials --json"))
 @click.argument("name", required=False, shell_complete=_complete_materials)
@@ -1090,12 +1099,8 @@ def materials(name, as_json):
 
     from rbcnc import listings
 
-    try:
-        found = listings.materials(name)
-    except listings.UnknownName as exc:
-        _fail(str(exc))
-    if as_json:
-        _print_json(found if name is None else found[0])
+    found = _listing(listings.materials, name, as_json)
+    if found is None:
         return
     console = _console()
     if name is not None:
@@ -1150,12 +1155,8 @@ def machines(name, as_json):
     link register map (every field: rbcnc help profile)."""
     from rbcnc import listings
 
-    try:
-        found = listings.machines(name)
-    except listings.UnknownName as exc:
-        _fail(str(exc))
-    if as_json:
-        _print_json(found if name is None else found[0])
+    found = _listing(listings.machines, name, as_json)
+    if found is None:
         return
     console = _console()
     if name is None:

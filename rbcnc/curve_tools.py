@@ -104,9 +104,9 @@ def radius_spread(model: Model, radius: float, found) -> dict:
                                                               yield_stress=prior.material.yield_stress * (1 + scatter)))
         scattered_r = softer.finished_radius(feed)
         material_mm = abs(scattered_r - nominal_r) if nominal_r and scattered_r else 0.0
-        step = 0.01 * feed  # d ln R / d ln d, from the prior
+        # d ln R / d ln d, from the prior
         upper, lower = prior.finished_radius(feed * 1.01), prior.finished_radius(feed * 0.99)
-        slope = abs(math.log(upper / lower)) / (2 * 0.01) if upper and lower and step else 1.0
+        slope = abs(math.log(upper / lower)) / (2 * 0.01) if upper and lower else 1.0
     except FormingError:
         material_mm, slope = 0.0, 1.0
     if model.physics is not None:

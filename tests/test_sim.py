@@ -252,3 +252,42 @@ def test_the_learning_loop_closes_on_the_plant(tmp_path):
         runs.keep_record(runs.simulate(str(program), options, scatter_pct=1.0, seed=1000 + part), options, True)
     after = runs.simulate(str(program), options)
     assert max(abs(s.error_pct) for s in after.segments) <= 0.5, [s.to_json() for s in after.segments]
+
+
+def test_the_cycle_time_estimate_is_the_sum_of_the_operations_times():
+    """motion.cycle_time inlines the common kinds for speed: it must give op_duration's times."""
+    from rbcnc.interp.compile import compile_file
+    from rbcnc.machine.motion import cycle_time, op_duration, start_position
+
+    for program in sorted(PROGRAMS.glob("*.rbp")):
+        ops = compile_file(str(program)).ops
+        position, total = start_position(PROFILE), 0.0
+        for op in ops:
+            total += op_duration(op, position, PROFILE)
+            for axis, value in op.axes:
+                position[axis] = value
+            if op.kind == "end":
+                break
+        assert cycle_time(ops, PROFILE) == pytest.approx(total, rel=1e-12), program.name
+
+
+def test_a_run_record_cut_short_by_a_crash_does_not_swallow_the_next(tmp_path):
+    from rbcnc import runrecords, runs
+
+    program = tmp_path / "z.rbp"
+    program.write_text((PROGRAMS / "z-frame.rbp").read_text())
+    runs.keep_record(runs.simulate(str(program)))
+    with open(runrecords.path_for(str(program)), "ab") as handle:
+        handle.write(b'{"rbcnc_run": 1, "program": "cut')  # the process died mid-line
+    runs.keep_record(runs.simulate(str(program)))
+    import json as _json
+
+    lines = pathlib.Path(runrecords.path_for(str(program))).read_text().splitlines()
+    whole = []
+    for line in lines:
+        try:
+            whole.append(_json.loads(line))
+        except ValueError:
+            pass
+    assert len(lines) == 3 and len(whole) == 2  # the second run's record stands on a line of its own
+    assert runrecords.bent_segments(runrecords.latest(str(program)))

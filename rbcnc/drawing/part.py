@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from .reader import Drawing, DrawingError, Piece
 
@@ -66,6 +67,26 @@ def segments(drawing: Drawing, tolerance_mm: float = 0.2) -> list[Segment]:
                            f"turns left, {first_right.source} {first_right.handles[0]} right): a four-roll machine "
                            "bends one way; split it into two programs and turn the profile over between them")
     return merged
+
+
+def on_neutral_axis(found: list[Segment], section: Any, contour: str, path: str) -> list[Segment]:
+    """The segments of the centre line when the drawing shows a face (``contour`` inner or
+    outer): each arc's radius moved by the neutral axis' distance from that face, its
+    length following its sweep; straights stay."""
+    if contour == "centre":
+        return found
+    shift = section.centroid if contour == "inner" else -(section.depth - section.centroid)
+    adjusted = []
+    for s in found:
+        if s.kind != "arc":
+            adjusted.append(s)
+            continue
+        radius = s.radius + shift
+        if radius <= section.depth / 2:
+            raise DrawingError(f"{path}: the arc of {s.source} {s.handles[0]} (R{s.radius:g} on the {contour} face) "
+                               "is tighter than the section itself")
+        adjusted.append(Segment(s.kind, s.length / s.radius * radius, radius, s.turn, s.handles, s.source))
+    return adjusted
 
 
 def _merge(found: list[Segment]) -> list[Segment]:

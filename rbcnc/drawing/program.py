@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from .part import Segment
+from .part import Segment, on_neutral_axis
 from .reader import Drawing, DrawingError
 
 
@@ -44,20 +44,7 @@ def write(drawing: Drawing, segments: list[Segment], material: str, section_text
         profile = load_profile(machine)
     except (FormingError, ProfileError) as exc:
         raise DrawingError(str(exc)) from None
-    if contour != "centre":
-        centroid = section.centroid
-        shift = centroid if contour == "inner" else -(section.depth - centroid)
-        adjusted = []
-        for s in segments:
-            if s.kind == "arc":
-                radius = s.radius + shift
-                if radius <= section.depth / 2:
-                    raise DrawingError(f"{drawing.path}: the arc of {s.source} {s.handles[0]} (R{_num(s.radius)} on the "
-                                       f"{contour} face) is tighter than the section itself")
-                adjusted.append(Segment(s.kind, s.length / s.radius * radius, radius, s.turn, s.handles, s.source))
-            else:
-                adjusted.append(s)
-        segments = adjusted
+    segments = on_neutral_axis(segments, section, contour, drawing.path)
     developed = sum(s.length for s in segments)
     lead, trail = profile.leading_allowance, profile.trailing_allowance
     stock = developed + lead + trail

@@ -187,10 +187,10 @@ def find_outliers(trials: list[Trial], prior: Prior) -> dict[int, str]:
                 found[index] = (f"R{trial.R:g} is not a radius this section bends at any feed on this machine "
                                 "(a typo, or feed and radius swapped?)")
     if len(placed) >= 3:
-        values = sorted(c for _, c in placed)
-        middle = values[len(values) // 2] if len(values) % 2 else (values[len(values) // 2 - 1] + values[len(values) // 2]) / 2
-        spread = sorted(abs(c - middle) for c in values)
-        mad = spread[len(spread) // 2]
+        import statistics
+
+        middle = statistics.median(c for _, c in placed)
+        mad = statistics.median_high(abs(c - middle) for _, c in placed)
         limit = max(OUTLIER_MADS * 1.4826 * mad, OUTLIER_FLOOR)
         for index, c in placed:
             if abs(c - middle) > limit and not trials[index].force:
