@@ -17,7 +17,6 @@ from rbcnc.canon import Op
 from rbcnc.lang.diagnostics import Diagnostic
 from rbcnc.lang.parser import Program, parse_program
 
-from .draft import Explanation, Segment
 from .interpreter import Interpreter, Options, interpret
 from .setup import SetupState
 
@@ -25,6 +24,7 @@ if TYPE_CHECKING:  # (the curve and profile modules are imported only by program
     from rbcnc.machine.profile import MachineProfile
 
     from .curves import CurveChoice
+    from .records import Explanation, Segment
 
 MAX_SAFETY = 200  # safety diagnostics per file (the first problem of a line is the one that matters)
 

@@ -27,8 +27,9 @@ import math
 from rbcnc import canon
 from rbcnc.forming.materials import FormingError
 
-from .draft import Draft, Explanation, Segment, Span, WordMap
+from .draft import Draft, Span, WordMap
 from .errors import BlockError
+from .records import Explanation, Segment
 
 
 def _positive(words: WordMap, letter: str, code: int, what: str, scale: float = 1.0) -> float | None:

@@ -26,7 +26,7 @@ from rbcnc.lang.suggest import did_you_mean
 
 from . import setup as setup_statements
 from .codes import AXIS_WORDS, G_CODES, INCH, LENGTH_AXES, M_CODES, TABLE, Code, owners
-from .draft import Draft, Explanation, Modal, Segment, Span, WordMap, sequence_number
+from .draft import Draft, Modal, Span, WordMap, sequence_number
 from .errors import BlockError
 from .expressions import Evaluator, numbered_index
 from .params import Parameters
@@ -37,6 +37,7 @@ if TYPE_CHECKING:  # (curves and cycles are imported by the first cycle: start-u
     from rbcnc.machine.profile import MachineProfile
 
     from .curves import CurveChoice
+    from .records import Explanation, Segment
 
 MAX_CALL_DEPTH = 64
 MAX_DIAGNOSTICS = 10_000  # kept per run (text output prints the first 200 per file)
