@@ -165,12 +165,19 @@ def physical(machine: str, material_name: str, section_text: str, feed: float | 
 
 
 def plot(path: str, out: str) -> str:
-    """The R–d curve with its trials and fit, and the residuals (the paper's Figs. 17, 18)."""
+    """The R–d curve with its trials and fit, and the residuals (the paper's Figs. 17, 18), as ``out``."""
+    from rbcnc import figures
+
+    figures.image_format(out)  # before any work
+    return figures.save(curve_figure(path), out, dpi=120)
+
+
+def curve_figure(path: str):
+    """The picture of :func:`plot` (a matplotlib figure)."""
     import numpy as np
 
     from rbcnc import figures
 
-    figures.image_format(out)  # before any work
     plt = figures.pyplot()
     curve = read_curve(path)
     model = model_for(curve)
@@ -201,4 +208,4 @@ def plot(path: str, out: str) -> str:
     ax_res.set_title("residuals")
     ax_res.grid(True, alpha=0.3)
     fig.tight_layout()
-    return figures.save(fig, out, dpi=120)
+    return fig

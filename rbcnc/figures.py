@@ -26,18 +26,22 @@ def pyplot():
     return plt
 
 
-def save(fig, out: str, dpi: int = 110) -> str:
-    """Write ``fig`` to ``out`` whole or not at all (temporary file, then rename)."""
+def render(fig, ext: str = "svg", dpi: int = 110) -> bytes:
+    """``fig`` as PNG or SVG bytes (the figure is closed)."""
     import io
 
-    from rbcnc.atomicfile import write_atomic
-
     plt = pyplot()
-    ext = image_format(out)
     buffer = io.BytesIO()
     try:
         fig.savefig(buffer, format=ext, dpi=dpi)
     finally:
         plt.close(fig)
-    write_atomic(out, buffer.getvalue())
+    return buffer.getvalue()
+
+
+def save(fig, out: str, dpi: int = 110) -> str:
+    """Write ``fig`` to ``out`` whole or not at all (temporary file, then rename)."""
+    from rbcnc.atomicfile import write_atomic
+
+    write_atomic(out, render(fig, image_format(out), dpi))
     return out

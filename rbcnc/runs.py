@@ -235,9 +235,15 @@ def record_from_run(record: dict[str, Any], radii: dict[int, float], options: Op
     done: list[tuple[int, float, float]] = []
     for line, radius in radii.items():
         feed = bent[line].feed
-        record_trial(target, Trial(feed, radius, now_iso(), program, note or f"run {record.get('when')}, line {line}"))
+        record_trial(target, Trial(feed, radius, now_iso(), program, run_note(record, line, note)))
         done.append((line, feed, radius))
     return Recorded(target, created, done)
+
+
+def run_note(record: dict[str, Any], line: int, note: str | None = None) -> str:
+    """A trial's note: the run (its record's time) and the G72 line it measures, then the operator's own note,
+    so the history of parts finds each run's measurements."""
+    return f"run {record.get('when')}, line {line}" + (f": {note}" if note else "")
 
 
 def learn(outcome: RunOutcome, record: dict[str, Any], options: Options | None = None) -> Recorded | None:
@@ -288,14 +294,21 @@ def record_measurement(path: str, radius: float, line: int | None = None, option
 
 
 def plot_part(outcome: RunOutcome, out: str) -> str:
-    """The formed part over the target contour, and the curvature along the length."""
+    """The formed part over the target contour, and the curvature along the length, as ``out`` (PNG/SVG)."""
+    from rbcnc import figures
+
+    figures.image_format(out)
+    return figures.save(part_figure(outcome), out)
+
+
+def part_figure(outcome: RunOutcome):
+    """The picture of :func:`plot_part` (a matplotlib figure)."""
     import numpy as np
 
     from rbcnc import figures
     from rbcnc.forming.geometry import contour
     from rbcnc.forming.reach import signed_pct
 
-    figures.image_format(out)
     plt = figures.pyplot()
     part = outcome.sim.part if outcome.sim is not None else None
     if part is None:
@@ -329,4 +342,4 @@ def plot_part(outcome: RunOutcome, out: str) -> str:
     ax_curv.legend()
     ax_curv.grid(True, alpha=0.3)
     fig.tight_layout()
-    return figures.save(fig, out)
+    return fig

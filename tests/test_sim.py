@@ -174,7 +174,7 @@ def test_record_takes_the_feed_from_the_run_record_never_from_a_fresh_compile(tm
         assert done.returncode == 0, done.stderr
     curve = next((tmp_path / "curves").glob("*.yaml"))
     trials = json.loads(rbcnc("curve", "show", "--json", curve).stdout)["trials"]
-    assert [t["d"] for t in trials] == [pytest.approx(bent[14], abs=1e-6)] * 2 and trials[0]["note"] == "tape"
+    assert [t["d"] for t in trials] == [pytest.approx(bent[14], abs=1e-6)] * 2 and trials[0]["note"].endswith(", line 14: tape")
     # the program changed since it was run: its feeds are not the run's
     program.write_text(program.read_text().replace("R1500", "R1450"))
     changed = rbcnc("record", program, "--radius", "1510", "--line", "14")

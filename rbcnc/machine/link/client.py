@@ -28,6 +28,7 @@ import math
 import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from rbcnc import canon
@@ -116,6 +117,28 @@ class DriveLink:
         self.index: int | None = None
         self.op: Op | None = None
         self.start_status: dict[str, AxisStatus] = {}
+        self.stop_requested: str | None = None  # set from another thread (request_stop)
+        self.observer: Callable[[dict[str, AxisStatus]], None] | None = None  # on every poll: a console's live axes
+
+    def request_stop(self, reason: str = "stopped by the operator") -> None:
+        """Stop from another thread (the console's Stop button): the run leaves
+        through the one stop path at its next poll, at most ``timing.poll`` later."""
+        self.stop_requested = reason
+
+    def check_drives(self) -> dict[str, AxisStatus]:
+        """One poll as every wait does it (for a hold at an M0): the drives read
+        and watched, the observer told, a requested stop taken."""
+        status = self.status()
+        self._polled(status)
+        return status
+
+    def _polled(self, status: dict[str, AxisStatus], watch: bool = True) -> None:
+        if self.observer is not None:
+            self.observer(status)
+        if watch:
+            self._watch(status)
+        if self.stop_requested is not None and self.running:
+            raise LinkError(self.stop_requested)
 
     # ------------------------------------------------------------------ status
     @property
@@ -179,8 +202,7 @@ class DriveLink:
         deadline = time.monotonic() + timeout
         while True:
             status = self.status()
-            if watch:
-                self._watch(status)
+            self._polled(status, watch)
             if test(status):
                 return status
             if time.monotonic() > deadline:
@@ -437,7 +459,7 @@ class DriveLink:
         elif op.kind == canon.DWELL:
             end = time.monotonic() + (op.seconds or 0.0)
             while time.monotonic() < end:
-                self._watch(self.status())
+                self.check_drives()
                 time.sleep(min(0.05, max(0.0, end - time.monotonic())))
         elif op.kind == canon.STOP:
             if op.optional:
@@ -529,6 +551,8 @@ class DriveLink:
         for index in range(plan.first, len(ops)):
             op = ops[index]
             self.index, self.op = index, op
+            if self.stop_requested is not None:
+                raise LinkError(self.stop_requested)
             problems = monitor.problems(op)
             if problems:
                 raise LinkError(f"refused: {problems[0].message}", problems[0].axis)

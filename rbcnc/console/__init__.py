@@ -1,0 +1,1 @@
+"""The operator console (``rbcnc serve``): a web page at the machine, on Starlette."""

@@ -1,0 +1,513 @@
+"""The console's web application (Starlette): pages, actions and the live run.
+
+Pages are rendered on the server (Jinja2, autoescaped: a program's text is
+shown, never interpreted); the one script, ``console.js``, follows the live
+run over Server-Sent Events and works the Continue and Stop buttons.  Every
+asset ships in the package — nothing comes from a CDN.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any
+from urllib.parse import quote
+
+from starlette.applications import Starlette
+from starlette.middleware import Middleware
+from starlette.requests import Request
+from starlette.responses import HTMLResponse, JSONResponse, RedirectResponse, Response, StreamingResponse
+from starlette.routing import Mount, Route
+from starlette.staticfiles import StaticFiles
+
+from rbcnc.interp.interpreter import Options
+
+from .folder import MAX_PROGRAM_BYTES, NotInFolder, ProgramFolder, inside, is_inside
+from .security import Gate, GateMiddleware
+from .session import RunBusy, RunManager
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+EVENTS_PER_SECOND = 20
+
+
+@dataclass
+class Settings:
+    programs: str
+    curves: str
+    link: str | None = None  # modbus://HOST:PORT[/UNIT]; None: the simulated machine
+    token: str = ""
+    loopback: bool = True
+    token_given: bool = False
+    allowed_hosts: tuple[str, ...] | None = ("localhost", "127.0.0.1", "[::1]", "::1")
+    port: int = 8080
+    physics: str = "plant"
+    speedup: float = 1.0
+    options: Options = field(default_factory=Options)
+
+
+def create_app(settings: Settings) -> Starlette:
+    """The console for ``settings`` (also what the tests drive through an HTTP client)."""
+    from jinja2 import Environment, FileSystemLoader, select_autoescape
+
+    options = Options(curves_dir=os.path.realpath(settings.curves), max_work=settings.options.max_work,
+                      max_iterations=settings.options.max_iterations)
+    folder = ProgramFolder(settings.programs, settings.curves, options)
+    manager = RunManager(options, settings.physics, settings.speedup)
+    env = Environment(loader=FileSystemLoader(os.path.join(HERE, "templates")), autoescape=select_autoescape(["html"]))
+    env.filters["mm"] = lambda value, digits=1: "—" if value is None else _shop(value, digits)
+    env.filters["pct"] = lambda value: "—" if value is None else _signed(value)
+    gate = Gate(settings.token, settings.loopback and not settings.token_given, settings.allowed_hosts,
+                f"rbcnc_token_{settings.port}")
+
+    def page(request: Request, template: str, status: int = 200, **context: Any) -> HTMLResponse:
+        body = env.get_template(template).render(
+            request=request, token=settings.token, run=manager.current, where=_where(settings), **context)
+        return HTMLResponse(body, status_code=status)
+
+    def missing(request: Request, what: str) -> HTMLResponse:
+        return page(request, "error.html", 404, title="Not found", message=f"{what} is not in the console's folders.")
+
+    def refused(request: Request, message: str, status: int = 409, **more: Any) -> HTMLResponse:
+        return page(request, "error.html", status, title="Refused", message=message, **more)
+
+    def program_or_404(request: Request):
+        name = request.path_params["name"]
+        try:
+            return name, folder.path(name)
+        except NotInFolder:
+            return name, None
+
+    # ------------------------------------------------------------------ pages
+    async def programs(request: Request) -> Response:
+        checked = await asyncio.to_thread(folder.check_all)
+        return page(request, "programs.html", checked=checked, folder=settings.programs)
+
+    async def program(request: Request) -> Response:
+        name, path = program_or_404(request)
+        if path is None:
+            return missing(request, name)
+        checked = await asyncio.to_thread(folder.check, name)
+        compiled = checked.compiled
+        lines = _source(path)
+        marks: dict[int, list] = {}
+        for diagnostic in compiled.diagnostics:
+            marks.setdefault(diagnostic.line, []).append(diagnostic)
+        journal = _journal_summary(path)
+        return page(request, "program.html", name=name, checked=checked, lines=lines, marks=marks,
+                    radii=_radii(compiled), journal=journal, link=settings.link)
+
+    async def verify_plot(request: Request) -> Response:
+        name, path = program_or_404(request)
+        if path is None:
+            return missing(request, name)
+        checked = await asyncio.to_thread(folder.check, name)
+        if checked.errors:
+            return refused(request, f"{name} does not pass the checker: nothing to verify", 422)
+        svg = await asyncio.to_thread(_verify_svg, checked.compiled, settings.physics)
+        if svg is None:
+            return refused(request, f"{name}: the simulated machine stopped before the part was finished", 422)
+        return Response(svg, media_type="image/svg+xml", headers={"Cache-Control": "no-store"})
+
+    async def verify(request: Request) -> Response:
+        name, path = program_or_404(request)
+        if path is None:
+            return missing(request, name)
+        checked = await asyncio.to_thread(folder.check, name)
+        if checked.errors:
+            return refused(request, f"{name} does not pass the checker: nothing to verify", 422)
+        outcome = await asyncio.to_thread(_simulate, checked.compiled, settings.physics)
+        return page(request, "verify.html", name=name, outcome=outcome, physics=settings.physics)
+
+    async def history(request: Request) -> Response:
+        name, path = program_or_404(request)
+        if path is None:
+            return missing(request, name)
+        rows = await asyncio.to_thread(_history, path, folder.curves)
+        return page(request, "history.html", name=name, rows=rows)
+
+    async def journal_page(request: Request) -> Response:
+        name, path = program_or_404(request)
+        if path is None:
+            return missing(request, name)
+        return page(request, "journal.html", name=name, journal=_journal_summary(path, events=True),
+                    link=settings.link)
+
+    async def curve_page(request: Request) -> Response:
+        name = request.path_params["name"]
+        try:
+            curve_path = inside(folder.curves, name, ".yaml")
+        except NotInFolder:
+            return missing(request, name)
+        from rbcnc import curve_tools
+        from rbcnc.forming.materials import FormingError
+
+        try:
+            shown = await asyncio.to_thread(curve_tools.show, curve_path)
+        except FormingError as exc:
+            return refused(request, str(exc), 422)
+        nxt = None
+        program_name = request.query_params.get("program")
+        if program_name:
+            try:
+                nxt = _radii((await asyncio.to_thread(folder.check, program_name)).compiled)
+            except NotInFolder:
+                program_name = None
+        return page(request, "curve.html", name=name, curve=shown, next_feeds=nxt, program=program_name)
+
+    async def curve_plot(request: Request) -> Response:
+        name = request.path_params["name"]
+        try:
+            curve_path = inside(folder.curves, name, ".yaml")
+        except NotInFolder:
+            return missing(request, name)
+        from rbcnc import curve_tools, figures
+
+        svg = await asyncio.to_thread(lambda: figures.render(curve_tools.curve_figure(curve_path), "svg"))
+        return Response(svg, media_type="image/svg+xml", headers={"Cache-Control": "no-store"})
+
+    async def run_page(request: Request) -> Response:
+        current = manager.current
+        return page(request, "run.html", current=current, state=current.snapshot() if current else None,
+                    link=settings.link)
+
+    async def run_state(request: Request) -> Response:
+        current = manager.current
+        return JSONResponse(current.snapshot() if current else {"state": "idle"})
+
+    async def run_events(request: Request) -> Response:
+        current = manager.current
+        if current is None:
+            return JSONResponse({"state": "idle"}, status_code=404)
+
+        async def stream():
+            seen = -1
+            while True:
+                version = await asyncio.to_thread(current.wait_change, seen, 1.0)
+                if version != seen:
+                    seen = version
+                    yield f"data: {json.dumps(current.snapshot())}\n\n"
+                    if not current.active:
+                        yield "event: end\ndata: {}\n\n"
+                        return
+                else:
+                    yield ": still here\n\n"  # keeps proxies from closing an idle stream
+                if await request.is_disconnected():
+                    return
+                await asyncio.sleep(1.0 / EVENTS_PER_SECOND)
+
+        return StreamingResponse(stream(), media_type="text/event-stream",
+                                 headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"})
+
+    # ------------------------------------------------------------------ actions
+    async def start_run(request: Request) -> Response:
+        name, path = program_or_404(request)
+        if path is None:
+            return missing(request, name)
+        form = await request.form()
+        target = form.get("on", "sim")
+        checked = await asyncio.to_thread(folder.check, name)
+        if checked.errors:
+            return refused(request, f"{name} does not pass the checker ({checked.errors} errors): it does not run", 422)
+        try:
+            if target == "link":
+                if settings.link is None:
+                    return refused(request, "this console has no drive link (start it with --link URL)", 400)
+                await asyncio.to_thread(manager.start_link, name, path, settings.link, None,
+                                        form.get("reset_faults") == "1")
+            else:
+                manager.start_sim(name, checked.compiled)
+        except RunBusy as exc:
+            return refused(request, str(exc))
+        except Exception as exc:  # noqa: BLE001 - linked.SetupError: the start was refused, nothing sent
+            from rbcnc import linked
+
+            if isinstance(exc, linked.SetupError):
+                return refused(request, str(exc), 422)
+            raise
+        return RedirectResponse("/run", status_code=303)
+
+    async def resume(request: Request) -> Response:
+        name, path = program_or_404(request)
+        if path is None:
+            return missing(request, name)
+        if settings.link is None:
+            return refused(request, "this console has no drive link (start it with --link URL)", 400)
+        form = await request.form()
+        from rbcnc import linked
+
+        journal = linked.default_journal(path)
+        if not os.path.exists(journal):
+            return refused(request, f"{name} has no journal to resume from", 404)
+        try:
+            await asyncio.to_thread(manager.start_link, name, path, settings.link, journal,
+                                    form.get("reset_faults") == "1")
+        except RunBusy as exc:
+            return refused(request, str(exc))
+        except linked.SetupError as exc:
+            return refused(request, str(exc), 422)
+        return RedirectResponse("/run", status_code=303)
+
+    async def press_continue(request: Request) -> Response:
+        current = manager.current
+        if current is None or not current.press_continue():
+            return JSONResponse({"ok": False, "why": "no run is holding at an M0"}, status_code=409)
+        return JSONResponse({"ok": True})
+
+    async def press_stop(request: Request) -> Response:
+        current = manager.current
+        if current is None or not await asyncio.to_thread(current.press_stop):
+            return JSONResponse({"ok": False, "why": "nothing is running"}, status_code=409)
+        return JSONResponse({"ok": True})
+
+    async def record(request: Request) -> Response:
+        current = manager.current
+        if current is None or current.state != "done" or current.record is None:
+            return refused(request, "no finished part to record: run one first")
+        form = await request.form()
+        radii: dict[int, float] = {}
+        for key, value in form.items():
+            if key.startswith("r") and key[1:].isdigit() and isinstance(value, str) and value.strip():
+                try:
+                    radius = float(value.replace(",", "."))
+                except ValueError:
+                    return refused(request, f"line {key[1:]}: {value[:40]!r} is not a radius in mm", 422)
+                if not (math.isfinite(radius) and radius > 0):
+                    return refused(request, f"line {key[1:]}: a measured radius is a positive number of mm", 422)
+                radii[int(key[1:])] = radius
+        if not radii:
+            return refused(request, "enter at least one measured radius", 422)
+        note = form.get("note")
+        note = note.strip()[:200] if isinstance(note, str) and note.strip() else None
+        target = _curve_of(current.record, current.path, options)
+        if target is not None and not is_inside(folder.curves, target):
+            return refused(request, f"the program's curve {os.path.basename(target)} is outside the console's curves "
+                                    "folder: record it with rbcnc record", 422)
+        from rbcnc import runs
+        from rbcnc.forming.materials import FormingError
+
+        try:
+            done = await asyncio.to_thread(runs.record_from_run, current.record, radii, options, note)
+        except (runs.RecordError, FormingError) as exc:
+            return refused(request, str(exc), 422)
+        current.record = None  # recorded once; a second press would count the part twice
+        curve = os.path.basename(done.curve_path)
+        return RedirectResponse(f"/curves/{quote(curve)}?program={quote(current.program)}", status_code=303)
+
+    async def upload(request: Request) -> Response:
+        form = await request.form(max_files=1, max_fields=4, max_part_size=MAX_PROGRAM_BYTES + 1)
+        item = form.get("program")
+        if item is None or isinstance(item, str):
+            return refused(request, "choose a .rbp file to upload", 422)
+        name = os.path.basename((item.filename or "").replace("\\", "/"))
+        data = await item.read(MAX_PROGRAM_BYTES + 1)
+        if len(data) > MAX_PROGRAM_BYTES:
+            return refused(request, f"{name}: larger than {MAX_PROGRAM_BYTES // 1024} KiB: not kept", 413)
+        try:
+            path = inside(folder.root, name, ".rbp", must_exist=False)
+        except NotInFolder:
+            return refused(request, "a program's name is letters, digits, '.', '-', '_' or spaces, ending in .rbp", 422)
+        if os.path.lexists(path) and form.get("replace") != "1":
+            return refused(request, f"{name} is already in the folder: tick Replace to replace it", 409)
+        current = manager.current
+        if current is not None and current.active and current.program == name:
+            return refused(request, f"{name} is running: it cannot be replaced now")
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError:
+            return refused(request, f"{name} is not UTF-8 text: not kept", 422)
+        from rbcnc.interp.compile import compile_source
+
+        compiled = await asyncio.to_thread(compile_source, data, path, options)
+        if compiled.errors:
+            return page(request, "error.html", 422, title="Not kept",
+                        message=f"{name} does not pass the checker ({compiled.errors} errors): it was not kept.",
+                        diagnostics=compiled.diagnostics[:50])
+        from rbcnc.atomicfile import write_atomic
+
+        try:
+            await asyncio.to_thread(write_atomic, path, data)
+        except OSError as exc:
+            return refused(request, f"{name} could not be written: {exc.strerror or exc}", 500)
+        return RedirectResponse(f"/programs/{quote(name)}", status_code=303)
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app):
+        yield
+        await asyncio.to_thread(manager.shutdown, "the console was shut down")
+
+    routes = [
+        Route("/", programs),
+        Route("/programs/{name}", program),
+        Route("/programs/{name}/verify", verify),
+        Route("/programs/{name}/verify.svg", verify_plot),
+        Route("/programs/{name}/history", history),
+        Route("/programs/{name}/journal", journal_page),
+        Route("/programs/{name}/run", start_run, methods=["POST"]),
+        Route("/programs/{name}/resume", resume, methods=["POST"]),
+        Route("/curves/{name}", curve_page),
+        Route("/curves/{name}/plot.svg", curve_plot),
+        Route("/run", run_page),
+        Route("/run/state", run_state),
+        Route("/run/events", run_events),
+        Route("/run/continue", press_continue, methods=["POST"]),
+        Route("/run/stop", press_stop, methods=["POST"]),
+        Route("/run/record", record, methods=["POST"]),
+        Route("/upload", upload, methods=["POST"]),
+        Mount("/static", StaticFiles(directory=os.path.join(HERE, "static")), name="static"),
+    ]
+    app = Starlette(routes=routes, middleware=[Middleware(GateMiddleware, gate=gate)], lifespan=lifespan)
+    app.state.manager = manager
+    app.state.folder = folder
+    return app
+
+
+# ---------------------------------------------------------------------- helpers
+def _where(settings: Settings) -> str:
+    return f"drives at {settings.link}" if settings.link else "the simulated machine"
+
+
+def _shop(value: float, digits: int) -> str:
+    from rbcnc.forming.reach import shop
+
+    return shop(value, digits)
+
+
+def _signed(value: float) -> str:
+    from rbcnc.forming.reach import signed_pct
+
+    return signed_pct(value, 2)
+
+
+def _source(path: str) -> list[str]:
+    try:
+        with open(path, encoding="utf-8", errors="replace") as handle:
+            return handle.read(MAX_PROGRAM_BYTES * 2).splitlines()
+    except OSError:
+        return []
+
+
+def _radii(compiled) -> list[dict[str, Any]]:
+    """Each radius the program rolls: its line, feed, regime and forces (compile --explain's)."""
+    rows, seen = [], set()
+    for index, why in sorted(compiled.explanations.items()):
+        op = compiled.ops[index]
+        key = (op.line, round(why.radius, 6), round(why.feed, 6))
+        if key in seen:
+            continue
+        seen.add(key)
+        rows.append({"line": op.line, "what": why.what, "radius": why.radius, "feed": why.feed, "regime": why.regime,
+                     "fit": why.fit, "curve": why.curve, "force": why.side_roll_force_kn, "torque": why.drive_torque_nm})
+    return rows
+
+
+def _simulate(compiled, physics: str):
+    from rbcnc import runs
+
+    return runs.execute(compiled, physics=physics)
+
+
+def _verify_svg(compiled, physics: str) -> bytes | None:
+    from rbcnc import figures, runs
+
+    outcome = _simulate(compiled, physics)
+    if outcome.sim is None or outcome.sim.part is None or outcome.sim.problem is not None:
+        return None
+    return figures.render(runs.part_figure(outcome), "svg")
+
+
+def _curve_of(record: dict[str, Any], program: str, options: Options) -> str | None:
+    """The curve a record of ``record`` would go to (None: a new one in the store)."""
+    curve = record.get("curve")
+    if isinstance(curve, dict) and isinstance(curve.get("path"), str):
+        return curve["path"]
+    from rbcnc.forming.store import store_name
+    from rbcnc.interp.curves import store_folder
+
+    machine, material, section = record.get("machine"), record.get("material"), record.get("section")
+    if not isinstance(machine, str) or not isinstance(material, str) or not isinstance(section, dict):
+        return None
+    return os.path.join(store_folder(os.path.dirname(program), options.curves_dir),
+                        store_name(machine, material, section))
+
+
+def _history(path: str, curves: str) -> list[dict[str, Any]]:
+    """The program's parts, newest first: each run record with the radii measured on it."""
+    from rbcnc import runrecords
+    from rbcnc.forming.store import read_curve
+
+    records = []
+    try:
+        with open(runrecords.path_for(path), "rb") as handle:
+            data = handle.read(runrecords.MAX_BYTES)
+    except OSError:
+        return []
+    want = os.path.abspath(path)
+    for raw in data.splitlines():
+        try:
+            record = json.loads(raw)
+        except ValueError:
+            continue
+        if isinstance(record, dict) and record.get("rbcnc_run") == runrecords.FORMAT and record.get("program") == want:
+            records.append(record)
+    trials: dict[str, list] = {}
+    for record in records:
+        curve = record.get("curve")
+        curve_path = curve.get("path") if isinstance(curve, dict) else None
+        for candidate in filter(None, [curve_path]):
+            if candidate not in trials and is_inside(curves, candidate):
+                try:
+                    trials[candidate] = list(read_curve(candidate).trials)
+                except Exception:  # noqa: BLE001 - a damaged curve: the history still shows the runs
+                    trials[candidate] = []
+    store_trials = []
+    try:
+        for entry in sorted(os.listdir(curves)):
+            candidate = os.path.join(curves, entry)
+            if entry.endswith(".yaml") and candidate not in trials and is_inside(curves, candidate):
+                try:
+                    store_trials.extend(read_curve(candidate).trials)
+                except Exception:  # noqa: BLE001
+                    continue
+    except OSError:
+        pass
+    everything = [t for found in trials.values() for t in found] + store_trials
+    rows = []
+    for record in reversed(records[-200:]):
+        prefix = f"run {record.get('when')}, line "
+        segments = []
+        for item in record.get("segments") or []:
+            if not isinstance(item, dict) or item.get("kind") != "G72" or not item.get("target_radius"):
+                continue
+            line = item.get("line")
+            mark = f"{prefix}{line}"
+            measured = [t for t in everything if (t.note or "").startswith(mark) and (t.note or "")[len(mark):][:1] in ("", ":")]
+            radius = measured[-1].R if measured else None
+            target = float(item["target_radius"])
+            segments.append({"line": line, "target": target, "feed": item.get("feed"), "measured": radius,
+                             "error": None if radius is None else 100.0 * (radius - target) / target})
+        rows.append({"when": record.get("when"), "where": record.get("where"), "physics": record.get("physics"),
+                     "segments": segments})
+    return rows
+
+
+def _journal_summary(path: str, events: bool = False) -> dict[str, Any] | None:
+    """The program's last drive-link journal: how far it got, why it stopped, whether it can be resumed."""
+    from rbcnc import linked
+    from rbcnc.machine.link import journal as journals
+
+    journal = linked.default_journal(path)
+    if not os.path.exists(journal):
+        return None
+    try:
+        record = journals.read(journal)
+    except journals.JournalError as exc:
+        return {"error": str(exc), "ended": True}
+    stopped = [e for e in record.events if e.get("event") == "stopped"]
+    return {"path": os.path.basename(journal), "ended": record.ended(), "next": record.next_index(),
+            "done": len(record.done_indices()), "moves": record.start.get("moves"),
+            "stopped": stopped[-1] if stopped else None, "cut": record.cut_line,
+            "events": record.events[-200:] if events else []}

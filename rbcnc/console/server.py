@@ -1,0 +1,52 @@
+"""``rbcnc serve``: the console on uvicorn, stopped safely.
+
+A signal to the console (Ctrl-C, SIGTERM) first stops a run — on the drives
+through the link's one stop path — and only then lets uvicorn close its
+connections (a live page's event stream would otherwise hold the shutdown).
+"""
+
+from __future__ import annotations
+
+import os
+
+from .app import Settings, create_app
+from .security import is_loopback, new_token
+
+
+def settings_for(host: str, port: int, programs: str, curves: str | None, link: str | None, token: str | None,
+                 physics: str = "plant", speedup: float = 1.0) -> Settings:
+    from rbcnc.interp.curves import store_folder
+
+    loopback = is_loopback(host)
+    curves_dir = curves or store_folder(os.path.abspath(programs), None)
+    allowed = ("localhost", "127.0.0.1", "[::1]", "::1") if loopback else None
+    return Settings(programs=os.path.abspath(programs), curves=os.path.abspath(curves_dir), link=link,
+                    token=token or new_token(), loopback=loopback, token_given=token is not None,
+                    allowed_hosts=allowed, port=port, physics=physics, speedup=speedup)
+
+
+def url_of(settings: Settings, host: str) -> str:
+    shown = f"[{host}]" if ":" in host else host
+    base = f"http://{shown}:{settings.port}/"
+    return base if settings.loopback and not settings.token_given else f"{base}?token={settings.token}"
+
+
+def serve(settings: Settings, host: str, say) -> None:
+    import uvicorn
+
+    app = create_app(settings)
+    manager = app.state.manager
+
+    class Server(uvicorn.Server):
+        def handle_exit(self, sig, frame) -> None:
+            current = manager.current
+            if current is not None and current.active:
+                current.press_stop(f"the console was shut down (signal {sig})")
+            super().handle_exit(sig, frame)
+
+    config = uvicorn.Config(app, host=host, port=settings.port, log_level="warning", access_log=False,
+                            timeout_graceful_shutdown=5, lifespan="on")
+    server = Server(config)
+    say(f"rbcnc console on {url_of(settings, host)}  (programs {settings.programs}, curves {settings.curves}; "
+        f"{'drives at ' + settings.link if settings.link else 'the simulated machine'}; Ctrl-C stops it)")
+    server.run()

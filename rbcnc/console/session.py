@@ -1,0 +1,315 @@
+"""One run at a time at the machine, on the simulated machine or the drives.
+
+A run lives in its own thread; the pages read its state and wait for its
+changes (``version``).  The simulated machine forms the part first (it is
+deterministic) and then plays its timeline back at ``speedup`` × real time,
+so the operator sees the blocks, the axes and the M0 holds as the machine
+would do them; a stopped simulated run keeps no run record.  On the drives,
+progress comes from the link's own polls, Stop goes through the link's one
+stop path (:meth:`DriveLink.request_stop`), and an M0 holds with the drives
+watched until Continue.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from rbcnc import canon
+from rbcnc.canon import AXES, Op
+from rbcnc.interp.compile import Compiled
+from rbcnc.interp.interpreter import Options
+
+TICK = 0.05  # seconds between progress updates of a simulated run (20 a second)
+ACTIVE = ("starting", "running", "m0", "stopping")
+
+
+class RunBusy(RuntimeError):
+    """A second Run while one is under way (the message says which)."""
+
+
+@dataclass
+class ConsoleRun:
+    """What the pages show of a run, and the handles to continue or stop it."""
+
+    number: int
+    program: str  # its name in the programs folder
+    path: str
+    where: str  # "sim" or the link's URL
+    total: int
+    lines: list[str]
+    resumed: bool = False
+    state: str = "starting"  # starting, running, m0, stopping, done, stopped, failed
+    index: int | None = None
+    line: int | None = None
+    positions: dict[str, float] = field(default_factory=dict)
+    messages: list[tuple[int, str]] = field(default_factory=list)
+    report: str | None = None  # why it stopped or failed
+    next_step: str | None = None
+    segments: list[dict[str, Any]] = field(default_factory=list)  # the simulated part's, when done
+    record: dict[str, Any] | None = None  # the run record, when done
+    record_path: str | None = None
+    journal_path: str | None = None
+    started: float = field(default_factory=time.time)
+    finished: float | None = None
+    version: int = 0
+    updates: int = 0  # progress updates published (the bench counts them)
+    _changed: threading.Condition = field(default_factory=threading.Condition, repr=False)
+    _continue: threading.Event = field(default_factory=threading.Event, repr=False)
+    _stop: threading.Event = field(default_factory=threading.Event, repr=False)
+    link: Any = field(default=None, repr=False)
+    thread: threading.Thread | None = field(default=None, repr=False)
+
+    # ------------------------------------------------------------------ state
+    @property
+    def active(self) -> bool:
+        return self.state in ACTIVE
+
+    def _publish(self, **changes: Any) -> None:
+        with self._changed:
+            for name, value in changes.items():
+                setattr(self, name, value)
+            self.version += 1
+            self._changed.notify_all()
+
+    def wait_change(self, seen: int, timeout: float) -> int:
+        """Block until the version passes ``seen`` (or ``timeout``); the version now."""
+        with self._changed:
+            if self.version == seen:
+                self._changed.wait(timeout)
+            return self.version
+
+    def snapshot(self) -> dict[str, Any]:
+        """The run as JSON (the live page's events and ``/run/state``)."""
+        with self._changed:
+            text = self.lines[self.line - 1].strip() if self.line and 0 < self.line <= len(self.lines) else ""
+            return {"run": self.number, "program": self.program, "where": self.where, "state": self.state,
+                    "index": self.index, "total": self.total, "line": self.line, "source": text[:200],
+                    "positions": dict(self.positions), "messages": [list(m) for m in self.messages[-5:]],
+                    "report": self.report, "next_step": self.next_step, "version": self.version,
+                    "journal": self.journal_path, "record": self.record_path,
+                    "elapsed_s": (self.finished or time.time()) - self.started}
+
+    def at(self, index: int, op: Op, positions: dict[str, float] | None = None) -> None:
+        changes: dict[str, Any] = {"index": index, "line": op.line}
+        if positions is not None:
+            changes["positions"] = positions
+        if self.state == "starting":
+            changes["state"] = "running"
+        self.updates += 1
+        self._publish(**changes)
+
+    def say(self, text: str) -> None:
+        with self._changed:
+            self.messages.append((self.line or 0, text))
+            del self.messages[:-50]
+        self._publish()
+
+    # ------------------------------------------------------------------ the operator
+    def press_continue(self) -> bool:
+        if self.state != "m0":
+            return False
+        self._continue.set()
+        return True
+
+    def press_stop(self, reason: str = "stopped by the operator at the console") -> bool:
+        if not self.active:
+            return False
+        self._stop.set()
+        if self.link is not None:
+            self.link.request_stop(reason)
+        self._publish(state="stopping")
+        return True
+
+    def hold(self, line: int, poll=None) -> bool:
+        """An M0: hold until Continue (True) or Stop (False); ``poll`` is called while holding
+        (on the drives: one watched read, so a fault at the hold still stops the run)."""
+        self._continue.clear()
+        self._publish(state="m0", line=line)
+        while not self._continue.wait(0.1):
+            if self._stop.is_set():
+                return False
+            if poll is not None:
+                poll()
+        if self._stop.is_set():
+            return False
+        self._publish(state="running")
+        return True
+
+    def end(self, state: str, report: str | None = None, next_step: str | None = None) -> None:
+        self._publish(state=state, report=report, next_step=next_step, finished=time.time())
+
+
+class RunManager:
+    """The console's one run: refuses a second, keeps the last for its result page."""
+
+    def __init__(self, options: Options, physics: str = "plant", speedup: float = 1.0) -> None:
+        self.options = options
+        self.physics = physics
+        self.speedup = speedup
+        self.current: ConsoleRun | None = None
+        self._lock = threading.Lock()
+        self._count = 0
+
+    def _claim(self, program: str, path: str, where: str, total: int, resumed: bool = False) -> ConsoleRun:
+        with self._lock:
+            current = self.current
+            if current is not None and current.active:
+                where_now = "the simulated machine" if current.where == "sim" else current.where
+                at = f", line {current.line}" if current.line else ""
+                raise RunBusy(f"{current.program} is running on {where_now} ({current.state}{at}): "
+                              "stop it or let it finish first")
+            self._count += 1
+            self.current = ConsoleRun(self._count, program, path, where, total, _lines(path), resumed)
+            return self.current
+
+    def _start(self, run: ConsoleRun, target, *args: Any) -> ConsoleRun:
+        run.thread = threading.Thread(target=_guarded, args=(run, target, *args), name=f"rbcnc-run-{run.number}",
+                                      daemon=False)
+        run.thread.start()
+        return run
+
+    def start_sim(self, program: str, compiled: Compiled) -> ConsoleRun:
+        run = self._claim(program, compiled.path, "sim", len(compiled.ops))
+        return self._start(run, self._play, compiled)
+
+    def start_link(self, program: str, path: str, url: str, resume: str | None = None,
+                   reset_faults: bool = False) -> ConsoleRun:
+        from rbcnc import linked
+
+        run = self._claim(program, path, url, 0, resumed=resume is not None)
+        try:
+            prepared = linked.prepare(path, url, self.options, None, resume, None, reset_faults)
+        except linked.SetupError as exc:
+            run.end("failed", str(exc))
+            raise
+        run.total = len(prepared.compiled.ops)
+        run.journal_path = prepared.journal_path
+        return self._start(run, self._drive, prepared, url)
+
+    def shutdown(self, reason: str) -> None:
+        """Stop whatever runs (the drives through the link's stop path) and wait for it."""
+        run = self.current
+        if run is None:
+            return
+        run.press_stop(reason)
+        if run.thread is not None:
+            run.thread.join(30)
+
+    # ------------------------------------------------------------------ the simulated machine
+    def _play(self, run: ConsoleRun, compiled: Compiled) -> None:
+        from rbcnc import runs
+        from rbcnc.machine.safety import Monitor
+
+        outcome = runs.execute(compiled, physics=self.physics)
+        sim = outcome.sim
+        if sim is None or compiled.setup is None:
+            run.end("failed", "the program did not pass the checker: nothing ran")
+            return
+        monitor = Monitor(compiled.setup.machine)
+        run._publish(state="running", positions=dict(monitor.position))
+        ended = sim.completed if sim.problem is not None else len(compiled.ops)
+        for index, op in enumerate(compiled.ops[:ended]):
+            start = dict(monitor.position)
+            run.at(index, op, start)
+            if op.kind == canon.STOP and not op.optional:
+                if not run.hold(op.line):
+                    run.end("stopped", f"stopped by the operator at the M0 on line {op.line}")
+                    return
+            elif op.kind == canon.STOP:
+                run.say(f"optional stop (M1) at line {op.line}: passed")
+            elif op.kind == canon.MESSAGE:
+                run.say(f"message (line {op.line}): {op.message}")
+            seconds = sim.durations[index] if index < len(sim.durations) else 0.0
+            if not self._move(run, op, start, seconds):
+                run.end("stopped", f"stopped by the operator at operation {index} (line {op.line}); "
+                                   "the simulated part is not finished")
+                return
+            monitor.apply(op)
+        if sim.problem is not None:
+            failed = sim.failed_op
+            run.end("failed", f"the simulated machine stopped at line {failed.line if failed else '?'}: "
+                              f"{sim.problem.code} {sim.problem.message}")
+            return
+        run._publish(positions=dict(monitor.position))
+        path, _ = runs.keep_record(outcome, self.options)
+        from rbcnc import runrecords
+
+        record = runrecords.latest(compiled.path) if path else None
+        run.segments = [s.to_json() for s in outcome.segments]
+        run.record, run.record_path = record, path
+        run.end("done")
+
+    def _move(self, run: ConsoleRun, op: Op, start: dict[str, float], seconds: float) -> bool:
+        """Play one operation's motion back; False when Stop was pressed."""
+        targets = dict(op.axes)
+        if not targets or seconds <= 0:
+            return not run._stop.is_set()
+        began = time.monotonic()
+        while True:
+            if run._stop.is_set():
+                return False
+            share = min(1.0, (time.monotonic() - began) * self.speedup / seconds)
+            run.at(run.index or 0, op, {axis: start[axis] + share * (targets.get(axis, start[axis]) - start[axis])
+                                        for axis in AXES})
+            if share >= 1.0:
+                return True
+            time.sleep(min(TICK, max(0.0, (1.0 - share) * seconds / self.speedup)))
+
+    # ------------------------------------------------------------------ the drives
+    def _drive(self, run: ConsoleRun, prepared, url: str) -> None:
+        from rbcnc import linked, runrecords
+        from rbcnc.machine.link.client import DriveLink, LinkError, parse_url
+
+        compiled = prepared.compiled
+        link = DriveLink(compiled.setup.machine, parse_url(url), interactive=True, say=run.say, handle_signals=False)
+        link.confirm = lambda: run.hold(link.op.line if link.op else 0, link.check_drives)
+        last = [0.0]
+
+        def observe(status) -> None:  # the link's polls, at most 20 updates a second
+            now = time.monotonic()
+            if now - last[0] >= TICK and link.op is not None:
+                last[0] = now
+                run.at(link.index or 0, link.op, {axis: status[axis].actual for axis in AXES})
+
+        link.observer = observe
+        run.link = link
+        if run._stop.is_set():
+            link.request_stop("stopped by the operator at the console")
+        try:
+            link.run(compiled.ops, prepared.plan, lambda index, op: run.at(index, op))
+        except LinkError as exc:
+            advice = linked.stop_advice(exc, run.program, url, prepared.journal_path if link.journal else None)
+            report = linked.stop_report(exc, run.lines, prepared.journal_path if link.journal else None, None)
+            run.end("stopped" if exc.sent or link.wrote else "failed", report.text,
+                    "Resume finishes the part from its journal" if advice and "--resume" in advice else advice)
+            return
+        try:
+            record = runrecords.build(compiled, url, None, prepared.journal_path)
+            run.record_path = runrecords.append(compiled.path, record)
+            run.record = record
+        except OSError as exc:
+            run.end("done", f"the part is done, but its run record could not be written: {exc.strerror or exc}")
+            return
+        run.end("done")
+
+
+def _guarded(run: ConsoleRun, target, *args: Any) -> None:
+    """A run's thread: whatever happens, the run ends with a state the pages can show."""
+    try:
+        target(run, *args)
+    except BaseException as exc:  # noqa: BLE001 - a bug must not leave the run "running"
+        if run.active:
+            run.end("failed", f"internal error: {type(exc).__name__}: {exc} (this is a bug; please report it)")
+        if not isinstance(exc, Exception):
+            raise
+
+
+def _lines(path: str) -> list[str]:
+    try:
+        with open(path, encoding="utf-8", errors="replace") as handle:
+            return handle.read(2 * 1024 * 1024).splitlines()
+    except OSError:
+        return []

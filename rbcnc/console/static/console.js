@@ -1,0 +1,57 @@
+// rbcnc console: follow the live run (Server-Sent Events) and work Continue and Stop.
+// Plain JavaScript, no build step, nothing from a CDN.
+"use strict";
+
+function post(url) {
+  return fetch(url, { method: "POST", credentials: "same-origin", headers: { "X-Requested-With": "rbcnc-console" } })
+    .then(function (response) { return response.json(); });
+}
+
+function show(id, visible) {
+  var element = document.getElementById(id);
+  if (element) { element.hidden = !visible; }
+}
+
+function text(id, value) {
+  var element = document.getElementById(id);
+  if (element) { element.textContent = value; }
+}
+
+function follow() {
+  var live = document.getElementById("live");
+  if (!live || live.dataset.active !== "yes" || !window.EventSource) { return; }
+  var source = new EventSource("/run/events");
+  source.onmessage = function (event) {
+    var state = JSON.parse(event.data);
+    text("state", state.state);
+    document.getElementById("state").className = "badge " + state.state;
+    text("index", state.index === null ? "—" : state.index);
+    text("total", state.total);
+    text("line", state.line || "—");
+    text("source", state.source || "");
+    var fill = document.getElementById("fill");
+    if (fill && state.total) { fill.style.width = Math.round(((state.index || 0) + 1) * 100 / state.total) + "%"; }
+    ["Z", "X1", "X2", "U", "P"].forEach(function (axis) {
+      if (axis in state.positions) { text("pos-" + axis, state.positions[axis].toFixed(2)); }
+    });
+    show("continue", state.state === "m0");
+    show("hold", state.state === "m0");
+    live.dataset.version = state.version;
+  };
+  source.addEventListener("end", function () {
+    source.close();
+    window.location.reload();  // the finished run's page: its result, the measurement form or the stop report
+  });
+}
+
+document.addEventListener("DOMContentLoaded", function () {
+  var cont = document.getElementById("continue");
+  if (cont) {
+    cont.addEventListener("click", function () { cont.disabled = true; post("/run/continue").finally(function () { cont.disabled = false; }); });
+  }
+  var stop = document.getElementById("stop");
+  if (stop) {
+    stop.addEventListener("click", function () { post("/run/stop"); });
+  }
+  follow();
+});
