@@ -19,6 +19,20 @@ EXIT_OK, EXIT_ERRORS, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 _file = click.Path(exists=True, dir_okay=False, readable=True)
 
 
+class _CurveRef(click.ParamType):
+    """A curve file that exists, or a curve in the database store (postgresql://USER@HOST:PORT/DB#NAME)."""
+
+    name = "CURVE"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, str) and value.startswith(("postgresql://", "postgres://")):
+            return value
+        return _file.convert(value, param, ctx)
+
+
+_curve_ref = _CurveRef()
+
+
 def _options(block_delete: bool, max_iterations: int, curves: str | None, max_work: int, allow_paths):
     from rbcnc.interp.interpreter import Options
 
@@ -56,7 +70,8 @@ _run_options = [
         "--curves",
         type=click.Path(file_okay=False),
         default=None,
-        help="Curve store folder (default: $RBCNC_CURVES, else curves/ beside the program).",
+        help="The curve store: a folder, or postgresql://USER@HOST:PORT/DB (default: $RBCNC_CURVES, else curves/ "
+             "beside the program).",
     ),
     click.option("--max-work", "max_work", type=click.IntRange(min=1), default=5_000_000, show_default=True,
                  help="Most work one run may do: expression nodes, blocks and operations, all told."),
@@ -874,7 +889,7 @@ def curve_new(out, machine, material_name, section_text, model):
 
 
 @curve.command("record", short_help='Record a measured bend into a curve.', epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc curve record z40.yaml --feed 19.3 --radius 1004 --note "first part"'))
-@click.argument("path", type=_file)
+@click.argument("path", type=_curve_ref)
 @click.option("--feed", type=float, required=True, help="Side-roll feed d of the bend, mm.")
 @click.option("--radius", type=float, required=True, help="Measured finished radius R, mm.")
 @click.option("--program", default=None, help="Program that made the bend.")
@@ -903,7 +918,7 @@ def _render_fit(fit: dict, path: str) -> None:
 
 
 @curve.command("predict", short_help='Give the feed for a radius, or the radius for a feed.', epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc curve predict z40.yaml --radius 1000', 'rbcnc curve predict z40.yaml --radius 150   # exits 1: out of reach, the range is named'))
-@click.argument("path", type=_file)
+@click.argument("path", type=_curve_ref)
 @click.option("--radius", type=float, default=None, help="Target finished radius, mm: gives the feed.")
 @click.option("--feed", type=float, default=None, help="Side-roll feed, mm: gives the radius.")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout.")
@@ -927,7 +942,7 @@ def curve_predict(path, radius, feed, as_json):
 
 
 @curve.command("show", short_help="Show a curve's fit and trials.", epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc curve record z40.yaml --feed 19.3 --radius 1004', 'rbcnc curve show --json z40.yaml'))
-@click.argument("path", type=_file)
+@click.argument("path", type=_curve_ref)
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout.")
 @_forming_errors
 def curve_show(path, as_json):
@@ -958,7 +973,7 @@ def curve_show(path, as_json):
 
 
 @curve.command("plot", short_help='Plot a curve with its trials.', epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc curve record z40.yaml --feed 19.3 --radius 1004', 'rbcnc curve plot z40.yaml -o z40.svg'))
-@click.argument("path", type=_file)
+@click.argument("path", type=_curve_ref)
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="FILE.png or FILE.svg")
 @_forming_errors
 def curve_plot(path, output):
@@ -966,6 +981,96 @@ def curve_plot(path, output):
     from rbcnc import curve_tools
 
     click.echo(f"wrote {curve_tools.plot(path, output)}")
+
+
+@curve.command("push", short_help="Copy a curve file into the database store.",
+               epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"',
+                                'rbcnc curve push z40.yaml postgresql://press4@db.shop:5432/rbcnc#z40',
+                                'rbcnc curve push z40.yaml postgresql://press4@127.0.0.1:1/rbcnc#z40   # exits 1: '
+                                'nothing listens there'))
+@click.argument("path", type=_file)
+@click.argument("target", metavar="URL#NAME")
+@_forming_errors
+def curve_push(path, target):
+    """Copy a curve file, every trial as it is, into the database store as a new curve NAME
+    (an existing name, or a curve of the same machine, material and section, is refused)."""
+    from rbcnc import curve_tools
+
+    done = curve_tools.push(path, target)
+    click.echo(f"pushed {path} ({len(done.trials)} trial(s)) to {target}")
+
+
+@curve.command("pull", short_help="Copy a curve from the database store into a file.",
+               epilog=_examples('rbcnc curve new postgresql://press4@db.shop:5432/rbcnc#z40 --material 6063-T5 '
+                                '--section "Z H=40 B=20 T=2"',
+                                'rbcnc curve pull postgresql://press4@db.shop:5432/rbcnc#z40 z40.yaml'))
+@click.argument("source", metavar="URL#NAME")
+@click.argument("out", type=click.Path(dir_okay=False))
+@_forming_errors
+def curve_pull(source, out):
+    """Write a curve of the database store into a new curve file (an existing file is never overwritten)."""
+    from rbcnc import curve_tools
+
+    done = curve_tools.pull(source, out)
+    click.echo(f"pulled {source} ({len(done.trials)} trial(s)) into {out}")
+
+
+@curve.command("history", short_help="Who changed a curve's fit when, and what each trial did to a feed.",
+               epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"',
+                                'rbcnc curve record z40.yaml --feed 19.3 --radius 1004',
+                                'rbcnc curve history z40.yaml --radius 1000'))
+@click.argument("path", type=_curve_ref)
+@click.option("--radius", type=float, default=None, help="The radius to follow (default: the trials' median).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout.")
+@_forming_errors
+def curve_history(path, radius, as_json):
+    """Every trial in the order it was recorded — when, by whom and where (the database store keeps the user,
+    host and role; a file keeps what its trials say), from which program — and the feed the curve gave for
+    --radius before and after it."""
+    from rich.table import Table
+
+    from rbcnc import curve_tools
+
+    found = curve_tools.history(path, radius)
+    if as_json:
+        _print_json(found)
+        return
+    table = Table(title=f"{path}: the feed for R{found['radius']:g}, trial by trial", title_justify="left")
+    for column in ("#", "recorded", "by", "d (mm)", "R (mm)", "program", "feed after", "change", "regime"):
+        table.add_column(column, justify="right" if column in ("#", "d (mm)", "R (mm)", "feed after", "change") else "left")
+    table.add_row("", "", "", "", "", "(prior)", f"{found['prior_feed']:.3f}", "", "prior")
+    for row in found["trials"]:
+        who = "@".join(filter(None, [row.get("user"), row.get("host")])) or "—"
+        table.add_row(str(row["seq"]), _escape(str(row.get("recorded") or "—")), _escape(who), f"{row['d']:.3f}",
+                      f"{row['R']:.1f}", _escape(row.get("program") or ""), f"{row['feed_after']:.3f}",
+                      f"{row['change_mm']:+.3f}", row["regime"] + (" (left out)" if row.get("left_out") else ""))
+    _console().print(table)
+
+
+@main.group(short_help="Set up the database curve store.", epilog=_examples(
+    "rbcnc db upgrade postgresql://rbcnc_admin@db.shop:5432/rbcnc",
+    "rbcnc db upgrade postgresql://rbcnc_admin@127.0.0.1:1/rbcnc   # exits 1: nothing listens there"))
+def db() -> None:
+    """The PostgreSQL curve store's schema, owned by rbcnc (docs/fleet.md)."""
+
+
+@db.command("upgrade", short_help="Bring a database to rbcnc's schema.", epilog=_examples(
+    "rbcnc db upgrade postgresql://rbcnc_admin@db.shop:5432/rbcnc",
+    "rbcnc db upgrade postgresql://rbcnc_admin@db.shop:5432/rbcnc   # again: up to date, nothing done"))
+@click.argument("url", metavar="postgresql://USER@HOST:PORT/DB")
+@_forming_errors
+def db_upgrade(url):
+    """Create rbcnc's tables in an empty database, or bring an earlier version to this rbcnc's: versioned, each
+    step in its own transaction, idempotent (running it again does nothing), one upgrade at a time. The password
+    comes from PGPASSWORD or ~/.pgpass."""
+    from rbcnc.forming import pgstore
+
+    start, end = pgstore.upgrade(url)
+    where = pgstore.parse(url).store
+    if start == end:
+        click.echo(f"{where}: schema version {end}, up to date")
+    else:
+        click.echo(f"{where}: schema version {start} -> {end}")
 
 
 @main.group(short_help='Calculate geometry and springback, no curve.', epilog=_examples('rbcnc forming feed --radius 1000 --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc forming radius --feed 19.234 --material 6063-T5 --section "Z H=40 B=20 T=2" --json'))

@@ -7,6 +7,7 @@ The glue between a curve file (forming), the machine profile it names
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 from rbcnc.forming.curve import Curve, Model, Trial, fit_powerlaw, material_data, prior_material
 from rbcnc.forming.geometry import check_feed
@@ -203,9 +204,71 @@ def curve_figure(path: str):
     ax_res.axhline(0, color="grey", lw=0.8)
     if curve.trials:
         ax_res.bar(range(1, len(residuals) + 1), [0 if math.isnan(r) else r for r in residuals], color="C3")
+    finite = [abs(r) for r in residuals if not math.isnan(r)]
+    limit = max([0.5, *finite]) * 1.2  # a residual of nothing is drawn as nothing, not scaled up to fill the axes
+    ax_res.set_ylim(-limit, limit)
     ax_res.set_xlabel("trial")
     ax_res.set_ylabel("residual (R_model − R) / R (%)")
     ax_res.set_title("residuals")
     ax_res.grid(True, alpha=0.3)
     fig.tight_layout()
     return fig
+
+
+def push(path: str, target: str) -> Curve:
+    """A curve file into the database store as a new curve, every trial as it is."""
+    from rbcnc.forming import pgstore
+    from rbcnc.forming.store import is_database
+
+    if not is_database(target):
+        raise pgstore.StoreError(f"push goes to the database store: postgresql://USER@HOST:PORT/DB#NAME, not {target!r}")
+    curve = read_curve(path)
+    create_curve(target, curve)
+    return curve
+
+
+def pull(source: str, out: str) -> Curve:
+    """A curve of the database store into a new curve file (the file's format, the same trials)."""
+    from rbcnc.forming import pgstore
+    from rbcnc.forming.store import is_database
+
+    if not is_database(source):
+        raise pgstore.StoreError(f"pull comes from the database store: postgresql://USER@HOST:PORT/DB#NAME, not {source!r}")
+    curve = read_curve(source)
+    create_curve(out, curve)
+    return curve
+
+
+def history(path: str, radius: float | None = None) -> dict:
+    """Each trial in recorded order with who recorded it (the database store says; a file's trials say what
+    they hold) and the feed the curve gave for ``radius`` after it."""
+    import statistics
+
+    from rbcnc.forming.store import is_database
+
+    curve = read_curve(path)
+    rows: list[dict] = []
+    if is_database(path):
+        from rbcnc.forming import pgstore
+
+        for item in pgstore.history(path):
+            rows.append({**item, "recorded": item["recorded_at"]})
+    else:
+        for seq, trial in enumerate(curve.trials, 1):
+            rows.append({"seq": seq, **trial.to_yaml(), "recorded": trial.at, "user": None, "host": None})
+    if radius is None:
+        radius = statistics.median([t.R for t in curve.trials]) if curve.trials else 1000.0
+    if not (radius > 0 and math.isfinite(radius)):
+        raise FormingError(f"--radius must be a positive number of mm, not {radius:g}")
+    base = replace(curve, trials=[])
+    before = model_for(base).feed_for(radius).value
+    changes: list[dict] = []
+    out = {"curve": path, "radius": radius, "prior_feed": before, "trials": changes}
+    for index, row in enumerate(rows):
+        model = model_for(replace(curve, trials=curve.trials[: index + 1]))
+        found = model.feed_for(radius)
+        changes.append({**{k: v for k, v in row.items() if k != "run_record" or v is not None},
+                              "feed_after": found.value, "change_mm": found.value - before, "regime": model.regime,
+                              "left_out": model.outliers.get(index)})
+        before = found.value
+    return out

@@ -54,7 +54,10 @@ def build(compiled: Compiled, where: str, physics: str | None = None, journal: s
     curve = compiled.curve
     curve_data = None
     if curve is not None and curve.path is not None:
-        curve_data = {"path": os.path.abspath(curve.path), "sha256": _sha256(curve.path),
+        from rbcnc.forming.store import is_database
+
+        where = curve.path if is_database(curve.path) else os.path.abspath(curve.path)
+        curve_data = {"path": where, "sha256": None if is_database(curve.path) else _sha256(curve.path),
                       "trials": len(curve.model.trials)}
     material = setup.material.name if setup.material is not None else None
     section = setup.section.to_json() if setup.section is not None else None

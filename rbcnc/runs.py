@@ -194,7 +194,7 @@ class Recorded:
 def _curve_target(record: dict[str, Any], options: Options | None) -> tuple[str, bool]:
     """The curve the run compiled with; a new store curve if it used the prior."""
     from rbcnc.forming.curve import Curve
-    from rbcnc.forming.store import create_curve, store_name
+    from rbcnc.forming.store import create_curve, find_in_store, is_database, store_curve
     from rbcnc.interp.curves import store_folder
 
     curve = record.get("curve")
@@ -205,8 +205,16 @@ def _curve_target(record: dict[str, Any], options: Options | None) -> tuple[str,
         raise RecordError("the run record does not say which machine, material and section were bent")
     base_dir = os.path.dirname(str(record.get("program")))
     folder = store_folder(base_dir, options.curves_dir if options else None)
+    if is_database(folder):  # found by identity, as the compile looked for it; else a new one
+        found = find_in_store(folder, machine, material, section)
+        if found is not None:
+            return found, False
+        path = store_curve(folder, machine, material, section)
+        data = record.get("material_data") if isinstance(record.get("material_data"), dict) else None
+        create_curve(path, Curve(machine, material, section, "default", [], data))
+        return path, True
     os.makedirs(folder, exist_ok=True)
-    path = os.path.join(folder, store_name(machine, material, section))
+    path = store_curve(folder, machine, material, section)
     if not os.path.exists(path):
         data = record.get("material_data") if isinstance(record.get("material_data"), dict) else None
         create_curve(path, Curve(machine, material, section, "default", [], data))
@@ -235,7 +243,9 @@ def record_from_run(record: dict[str, Any], radii: dict[int, float], options: Op
     done: list[tuple[int, float, float]] = []
     for line, radius in radii.items():
         feed = bent[line].feed
-        record_trial(target, Trial(feed, radius, now_iso(), program, run_note(record, line, note)))
+        run = {"when": record.get("when"), "program": record.get("program"), "sha256": record.get("sha256"),
+               "where": record.get("where"), "line": line}
+        record_trial(target, Trial(feed, radius, now_iso(), program, run_note(record, line, note)), run=run)
         done.append((line, feed, radius))
     return Recorded(target, created, done)
 

@@ -29,7 +29,7 @@ def shop_folder(tmp_path, with_m0=False) -> pathlib.Path:
     return folder
 
 
-def client(folder, link=None, host="127.0.0.1", token=None, speedup=1000.0, physics="plant"):
+def client(folder, link=None, host="127.0.0.1", token=None, speedup=1000.0, physics="plant", curves=None):
     """A TestClient of the console on ``folder`` (the Host ``testserver`` allowed as if it were loopback)."""
     from starlette.testclient import TestClient
 
@@ -37,10 +37,20 @@ def client(folder, link=None, host="127.0.0.1", token=None, speedup=1000.0, phys
     from rbcnc.console.server import settings_for
 
     warnings.filterwarnings("ignore", message=".*httpx.*")
-    settings = settings_for(host, 8080, str(folder), None, link, token, physics, speedup)
+    settings = settings_for(host, 8080, str(folder), curves, link, token, physics, speedup)
     if settings.allowed_hosts is not None:
         settings.allowed_hosts = (*settings.allowed_hosts, "testserver")
     return TestClient(create_app(settings)), settings
+
+
+def listed(http, timeout=30.0):
+    """The program list once every program in it is checked."""
+    deadline = time.monotonic() + timeout
+    while True:
+        page = http.get("/")
+        if 'data-pending="no"' in page.text or time.monotonic() > deadline:
+            return page
+        time.sleep(0.02)
 
 
 def post(http, url, data=None, files=None, origin=ORIGIN, **kwargs):
@@ -74,8 +84,10 @@ class Served:
         while True:
             try:
                 urllib.request.urlopen(self.url + "/run/state", timeout=2).read()
+                self.ready = time.perf_counter()
                 break
             except urllib.error.HTTPError:
+                self.ready = time.perf_counter()
                 break  # it answers (a console that wants its token)
             except OSError:
                 if time.monotonic() > deadline or self.proc.poll() is not None:

@@ -69,7 +69,7 @@ def _examples(path):
 @pytest.mark.parametrize("path", [p for p, _ in commands() if p], ids=lambda p: " ".join(p))
 def test_every_example_in_every_help_runs_and_exits_as_it_says(path, tmp_path, drives):
     shutil.copytree(ROOT / "programs", tmp_path / "programs")
-    sim = None
+    sim = database = None
     examples = _examples(path)
     assert len(examples) >= 2, examples
     for command, comment in examples:
@@ -77,6 +77,11 @@ def test_every_example_in_every_help_runs_and_exits_as_it_says(path, tmp_path, d
         if "modbus://127.0.0.1:5020" in command:
             sim = sim or drives(speedup=1000)
             command = command.replace("modbus://127.0.0.1:5020", sim.url)
+        env = None
+        if "@db.shop:5432/rbcnc" in command:  # the shop's database store: a real server of the tests' own
+            database = database or _database(upgraded=path[0] != "db")
+            command = re.sub(r"postgresql://\w+@db\.shop:5432/rbcnc", database, command)
+            env = {"PGPASSWORD": _role_password()}
         args = shlex.split(command)[1:]
         if args[:1] == ["drive-sim"]:
             args = [a if a != "5020" else str(_free_port()) for a in args]
@@ -93,8 +98,33 @@ def test_every_example_in_every_help_runs_and_exits_as_it_says(path, tmp_path, d
             proc.wait(10)
             continue
         want = int(re.search(r"exits (\d+)", comment).group(1)) if "exits" in comment else 0
-        proc = rbcnc(*expanded, cwd=tmp_path)
+        proc = rbcnc(*expanded, cwd=tmp_path, env=env)
         assert proc.returncode == want, f"$ {command}\n{proc.stdout}\n{proc.stderr}"
+
+
+def _database(upgraded=True):
+    """An empty database on a PostgreSQL server started once for these tests."""
+    from .pgkit import Server, binaries
+
+    if binaries() is None and not os.environ.get("RBCNC_CI"):
+        pytest.skip("no PostgreSQL server binaries on this machine")
+    server = getattr(_database, "server", None)
+    if server is None:
+        server = _database.server = Server()
+        import atexit
+
+        atexit.register(server.stop)
+    url = server.database()
+    if upgraded:
+        done = rbcnc("db", "upgrade", url, env={"PGPASSWORD": _role_password()})
+        assert done.returncode == 0, done.stderr
+    return url
+
+
+def _role_password():
+    from .pgkit import ROLE_PASSWORD
+
+    return ROLE_PASSWORD
 
 
 def _free_port():

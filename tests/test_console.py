@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from .consolekit import Served, client, post, shop_folder, wait_state
+from .consolekit import Served, client, listed, post, shop_folder, wait_state
 from .linkkit import PROGRAMS
 
 BAD = "%\nMATERIAL \"6063-T5\"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH=1300\nG21 G90\nG70 P8\nG72 R1000 Q3 X1=5\nM30\n%\n"
@@ -26,8 +26,9 @@ def test_the_program_list_shows_each_programs_check(tmp_path):
     (folder / "notes.txt").write_text("not a program")
     http, _ = client(folder)
     with http:
-        page = http.get("/")
-    assert page.status_code == 200
+        first = http.get("/")
+        page = listed(http)
+    assert first.status_code == 200 and page.status_code == 200
     rows = re.findall(r'<tr class="(\w+)">\s*<td><a class="program" href="/programs/([^"]+)">', page.text)
     assert dict((name, status) for status, name in rows) == {
         "angle-arc.rbp": "warnings", "bad.rbp": "errors", "ring.rbp": "warnings", "three-radius-frame.rbp": "warnings",
@@ -376,3 +377,14 @@ def test_serve_refuses_bad_options(tmp_path):
                            cwd=tmp_path)
     assert both.returncode == 2 and "choose one" in both.stderr
     assert short.returncode == 2 and "16 characters" in short.stderr
+
+
+def test_the_console_doc_lists_every_serve_option():
+    import pathlib
+
+    from rbcnc.cli import main
+
+    doc = (pathlib.Path(__file__).parent.parent / "docs" / "console.md").read_text()
+    table = set(re.findall(r"^\| `(--[a-z-]+)[^`]*`", doc, re.M)) | set(re.findall(r"^\| `--sim` / `(--link)", doc, re.M))
+    options = {opt for param in main.commands["serve"].params for opt in param.opts if opt.startswith("--")} - {"--help"}
+    assert table == options

@@ -26,7 +26,7 @@ from starlette.staticfiles import StaticFiles
 
 from rbcnc.interp.interpreter import Options
 
-from .folder import MAX_PROGRAM_BYTES, NotInFolder, ProgramFolder, inside, is_inside
+from .folder import MAX_PROGRAM_BYTES, NotInFolder, ProgramFolder, inside
 from .security import Gate, GateMiddleware
 from .session import RunBusy, RunManager
 
@@ -53,9 +53,10 @@ def create_app(settings: Settings) -> Starlette:
     """The console for ``settings`` (also what the tests drive through an HTTP client)."""
     from jinja2 import Environment, FileSystemLoader, select_autoescape
 
-    options = Options(curves_dir=os.path.realpath(settings.curves), max_work=settings.options.max_work,
+    folder = ProgramFolder(settings.programs, settings.curves)
+    options = Options(curves_dir=folder.curves, max_work=settings.options.max_work,
                       max_iterations=settings.options.max_iterations)
-    folder = ProgramFolder(settings.programs, settings.curves, options)
+    folder.options = options
     manager = RunManager(options, settings.physics, settings.speedup)
     env = Environment(loader=FileSystemLoader(os.path.join(HERE, "templates")), autoescape=select_autoescape(["html"]))
     env.filters["mm"] = lambda value, digits=1: "—" if value is None else _shop(value, digits)
@@ -83,8 +84,8 @@ def create_app(settings: Settings) -> Starlette:
 
     # ------------------------------------------------------------------ pages
     async def programs(request: Request) -> Response:
-        checked = await asyncio.to_thread(folder.check_all)
-        return page(request, "programs.html", checked=checked, folder=settings.programs)
+        rows, pending = folder.listing()
+        return page(request, "programs.html", rows=rows, pending=pending, folder=settings.programs)
 
     async def program(request: Request) -> Response:
         name, path = program_or_404(request)
@@ -126,7 +127,7 @@ def create_app(settings: Settings) -> Starlette:
         name, path = program_or_404(request)
         if path is None:
             return missing(request, name)
-        rows = await asyncio.to_thread(_history, path, folder.curves)
+        rows = await asyncio.to_thread(_history, path, folder.store)
         return page(request, "history.html", name=name, rows=rows)
 
     async def journal_page(request: Request) -> Response:
@@ -139,14 +140,17 @@ def create_app(settings: Settings) -> Starlette:
     async def curve_page(request: Request) -> Response:
         name = request.path_params["name"]
         try:
-            curve_path = inside(folder.curves, name, ".yaml")
+            curve_path = folder.store.ref(name)
         except NotInFolder:
             return missing(request, name)
         from rbcnc import curve_tools
         from rbcnc.forming.materials import FormingError
+        from rbcnc.forming.pgstore import NoSuchCurve
 
         try:
             shown = await asyncio.to_thread(curve_tools.show, curve_path)
+        except NoSuchCurve:
+            return missing(request, name)
         except FormingError as exc:
             return refused(request, str(exc), 422)
         nxt = None
@@ -161,10 +165,16 @@ def create_app(settings: Settings) -> Starlette:
     async def curve_plot(request: Request) -> Response:
         name = request.path_params["name"]
         try:
-            curve_path = inside(folder.curves, name, ".yaml")
+            curve_path = folder.store.ref(name)
         except NotInFolder:
             return missing(request, name)
         from rbcnc import curve_tools, figures
+        from rbcnc.forming.materials import FormingError
+
+        try:
+            await asyncio.to_thread(curve_tools.show, curve_path)
+        except FormingError:
+            return missing(request, name)
 
         svg = await asyncio.to_thread(lambda: figures.render(curve_tools.curve_figure(curve_path), "svg"))
         return Response(svg, media_type="image/svg+xml", headers={"Cache-Control": "no-store"})
@@ -283,9 +293,9 @@ def create_app(settings: Settings) -> Starlette:
         note = form.get("note")
         note = note.strip()[:200] if isinstance(note, str) and note.strip() else None
         target = _curve_of(current.record, current.path, options)
-        if target is not None and not is_inside(folder.curves, target):
-            return refused(request, f"the program's curve {os.path.basename(target)} is outside the console's curves "
-                                    "folder: record it with rbcnc record", 422)
+        if target is not None and folder.store.name_of(target) is None:
+            return refused(request, f"the program's curve {os.path.basename(target)} is outside the console's curve "
+                                    "store: record it with rbcnc record", 422)
         from rbcnc import runs
         from rbcnc.forming.materials import FormingError
 
@@ -294,7 +304,7 @@ def create_app(settings: Settings) -> Starlette:
         except (runs.RecordError, FormingError) as exc:
             return refused(request, str(exc), 422)
         current.record = None  # recorded once; a second press would count the part twice
-        curve = os.path.basename(done.curve_path)
+        curve = folder.store.name_of(done.curve_path) or os.path.basename(done.curve_path)
         return RedirectResponse(f"/curves/{quote(curve)}?program={quote(current.program)}", status_code=303)
 
     async def upload(request: Request) -> Response:
@@ -336,6 +346,8 @@ def create_app(settings: Settings) -> Starlette:
 
     @contextlib.asynccontextmanager
     async def lifespan(app):
+        # check the folder once in the background, so the first list is already known
+        folder.check_later(folder.names())
         yield
         await asyncio.to_thread(manager.shutdown, "the console was shut down")
 
@@ -420,24 +432,22 @@ def _verify_svg(compiled, physics: str) -> bytes | None:
 
 
 def _curve_of(record: dict[str, Any], program: str, options: Options) -> str | None:
-    """The curve a record of ``record`` would go to (None: a new one in the store)."""
+    """The curve a record of ``record`` would go to (None: the run record names none)."""
     curve = record.get("curve")
     if isinstance(curve, dict) and isinstance(curve.get("path"), str):
         return curve["path"]
-    from rbcnc.forming.store import store_name
+    from rbcnc.forming.store import store_curve
     from rbcnc.interp.curves import store_folder
 
     machine, material, section = record.get("machine"), record.get("material"), record.get("section")
     if not isinstance(machine, str) or not isinstance(material, str) or not isinstance(section, dict):
         return None
-    return os.path.join(store_folder(os.path.dirname(program), options.curves_dir),
-                        store_name(machine, material, section))
+    return store_curve(store_folder(os.path.dirname(program), options.curves_dir), machine, material, section)
 
 
-def _history(path: str, curves: str) -> list[dict[str, Any]]:
+def _history(path: str, store) -> list[dict[str, Any]]:
     """The program's parts, newest first: each run record with the radii measured on it."""
     from rbcnc import runrecords
-    from rbcnc.forming.store import read_curve
 
     records = []
     try:
@@ -453,28 +463,7 @@ def _history(path: str, curves: str) -> list[dict[str, Any]]:
             continue
         if isinstance(record, dict) and record.get("rbcnc_run") == runrecords.FORMAT and record.get("program") == want:
             records.append(record)
-    trials: dict[str, list] = {}
-    for record in records:
-        curve = record.get("curve")
-        curve_path = curve.get("path") if isinstance(curve, dict) else None
-        for candidate in filter(None, [curve_path]):
-            if candidate not in trials and is_inside(curves, candidate):
-                try:
-                    trials[candidate] = list(read_curve(candidate).trials)
-                except Exception:  # noqa: BLE001 - a damaged curve: the history still shows the runs
-                    trials[candidate] = []
-    store_trials = []
-    try:
-        for entry in sorted(os.listdir(curves)):
-            candidate = os.path.join(curves, entry)
-            if entry.endswith(".yaml") and candidate not in trials and is_inside(curves, candidate):
-                try:
-                    store_trials.extend(read_curve(candidate).trials)
-                except Exception:  # noqa: BLE001
-                    continue
-    except OSError:
-        pass
-    everything = [t for found in trials.values() for t in found] + store_trials
+    everything = store.all_trials() if records else []
     rows = []
     for record in reversed(records[-200:]):
         prefix = f"run {record.get('when')}, line "

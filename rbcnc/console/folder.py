@@ -45,6 +45,81 @@ def is_inside(folder: str, path: str) -> bool:
     return os.path.realpath(path).startswith(root + os.sep)
 
 
+class CurveStore:
+    """The console's curve store: a folder (names are its ``*.yaml`` files) or the database store
+    (names are its curves' names); nothing outside it is shown or recorded into."""
+
+    def __init__(self, where: str) -> None:
+        from rbcnc.forming.store import is_database
+
+        self.database = is_database(where)
+        if self.database:
+            from rbcnc.forming import pgstore
+
+            self.where = pgstore.parse(where).store
+        else:
+            self.where = os.path.realpath(where)
+
+    def ref(self, name: str) -> str:
+        """The curve called ``name`` in the store; NotInFolder for anything else."""
+        if not self.database:
+            return inside(self.where, name, ".yaml")
+        from rbcnc.forming import pgstore
+
+        if not name or len(name) > pgstore.NAME_LIMIT or any(ord(c) < 32 for c in name):
+            raise NotInFolder(name)
+        return f"{self.where}#{name}"
+
+    def name_of(self, ref: str | None) -> str | None:
+        """The store's name for ``ref``, None when ``ref`` is not in this store."""
+        if ref is None:
+            return None
+        if self.database:
+            return ref[len(self.where) + 1:] if ref.startswith(self.where + "#") else None
+        return os.path.basename(ref) if is_inside(self.where, ref) else None
+
+    def revision(self) -> object:
+        """Changes whenever a curve of the store changes (a check against it may then differ)."""
+        if self.database:
+            from rbcnc.forming import pgstore
+
+            try:
+                return pgstore.revision(self.where)
+            except Exception:  # noqa: BLE001 - the check itself will say what is wrong with the store
+                return None
+        try:
+            return os.stat(self.where).st_mtime_ns  # a recorded curve is renamed in: the folder changes
+        except OSError:
+            return None
+
+    def all_trials(self) -> list:
+        """Every trial of every curve in the store (for the history of parts)."""
+        from rbcnc.forming.materials import FormingError
+        from rbcnc.forming.store import read_curve
+
+        refs: list[str] = []
+        if self.database:
+            from rbcnc.forming import pgstore
+
+            try:
+                refs = [f"{self.where}#{name}" for name in pgstore.names(self.where)]
+            except FormingError:
+                return []
+        else:
+            try:
+                refs = [os.path.join(self.where, entry) for entry in sorted(os.listdir(self.where))
+                        if entry.endswith(".yaml") and is_inside(self.where, os.path.join(self.where, entry))]
+            except OSError:
+                return []
+        found = []
+        for ref in refs:
+            try:
+                found.extend(read_curve(ref).trials)
+            except FormingError:
+                continue  # a damaged curve: the history still shows the runs
+        return found
+
+
 @dataclass(slots=True)
 class Checked:
     """A program's check, as the list and the program page show it."""
@@ -65,36 +140,48 @@ class ProgramFolder:
 
     def __init__(self, programs: str, curves: str, options: Options | None = None) -> None:
         self.root = os.path.realpath(programs)
-        self.curves = os.path.realpath(curves)
+        self.store = CurveStore(curves)
+        self.curves = self.store.where
         self.options = options or Options(curves_dir=self.curves)
         self._cache: dict[str, tuple[tuple, Checked]] = {}
         self._lock = threading.Lock()
+        self._worker: threading.Thread | None = None
+
+    def _entries(self) -> dict[str, os.stat_result]:
+        """The folder's programs (``*.rbp`` files, links into the folder included) with their status:
+        one directory scan, a path resolved only for a link."""
+        found: dict[str, os.stat_result] = {}
+        try:
+            scan = os.scandir(self.root)
+        except OSError:
+            return found
+        with scan:
+            for entry in scan:
+                name = entry.name
+                if not name.endswith(".rbp") or not NAME.fullmatch(name) or ".." in name or name.endswith(" "):
+                    continue
+                try:
+                    if entry.is_symlink():
+                        inside(self.root, name, ".rbp")
+                        found[name] = os.stat(entry.path)
+                    elif entry.is_file(follow_symlinks=False):
+                        found[name] = entry.stat(follow_symlinks=False)
+                except (NotInFolder, OSError):
+                    continue
+        return found
 
     def names(self) -> list[str]:
-        """The folder's programs (``*.rbp`` files, links into the folder included), by name."""
-        try:
-            entries = os.listdir(self.root)
-        except OSError:
-            return []
-        found = []
-        for name in entries:
-            try:
-                inside(self.root, name, ".rbp")
-            except NotInFolder:
-                continue
-            found.append(name)
-        return sorted(found, key=str.lower)
+        return sorted(self._entries(), key=str.lower)
 
     def path(self, name: str) -> str:
         return inside(self.root, name, ".rbp")
 
-    def _key(self, path: str) -> tuple:
-        info = os.stat(path)
-        try:
-            store = os.stat(self.curves).st_mtime_ns  # a recorded curve is renamed in: the folder changes
-        except OSError:
-            store = None
-        return (info.st_mtime_ns, info.st_size, info.st_ino, store)
+    def _store(self) -> object:
+        return self.store.revision()
+
+    def _key(self, path: str, info: os.stat_result | None = None, store: object = False) -> tuple:
+        info = info or os.stat(path)
+        return (info.st_mtime_ns, info.st_size, info.st_ino, self._store() if store is False else store)
 
     def check(self, name: str) -> Checked:
         """The program checked as ``rbcnc check`` does (cached until it or the curve store changes)."""
@@ -115,6 +202,36 @@ class ProgramFolder:
         with self._lock:
             self._cache[name] = (key, checked)
         return checked
+
+    def listing(self) -> tuple[list[tuple[str, Checked | None]], bool]:
+        """Every program with its check where it is still true (the program and the store unchanged),
+        at once; the rest are checked in the background (one worker), and the second value says so."""
+        entries = self._entries()
+        store = self._store()
+        rows: list[tuple[str, Checked | None]] = []
+        with self._lock:
+            for name in sorted(entries, key=str.lower):
+                cached = self._cache.get(name)
+                fresh = cached is not None and cached[0] == self._key("", entries[name], store)
+                rows.append((name, cached[1] if cached is not None and fresh else None))
+        pending = [name for name, checked in rows if checked is None]
+        if pending:
+            self.check_later(pending)
+        return rows, bool(pending)
+
+    def check_later(self, names: list[str]) -> None:
+        with self._lock:
+            if self._worker is not None and self._worker.is_alive():
+                return
+            self._worker = threading.Thread(target=self._check_names, args=(names,), name="rbcnc-check", daemon=True)
+            self._worker.start()
+
+    def _check_names(self, names: list[str]) -> None:
+        for name in names:
+            try:
+                self.check(name)
+            except (NotInFolder, OSError):
+                continue
 
     def check_all(self) -> list[Checked]:
         found = []

@@ -15,12 +15,15 @@ from .security import is_loopback, new_token
 
 def settings_for(host: str, port: int, programs: str, curves: str | None, link: str | None, token: str | None,
                  physics: str = "plant", speedup: float = 1.0) -> Settings:
+    from rbcnc.forming.store import is_database
     from rbcnc.interp.curves import store_folder
 
     loopback = is_loopback(host)
     curves_dir = curves or store_folder(os.path.abspath(programs), None)
+    if not is_database(curves_dir):
+        curves_dir = os.path.abspath(curves_dir)
     allowed = ("localhost", "127.0.0.1", "[::1]", "::1") if loopback else None
-    return Settings(programs=os.path.abspath(programs), curves=os.path.abspath(curves_dir), link=link,
+    return Settings(programs=os.path.abspath(programs), curves=curves_dir, link=link,
                     token=token or new_token(), loopback=loopback, token_given=token is not None,
                     allowed_hosts=allowed, port=port, physics=physics, speedup=speedup)
 

@@ -63,7 +63,7 @@ def _flag(value, where: str, path: str) -> bool:
 
 def parse_curve(text: str | bytes, path: str = "<curve>", max_feed: float | None = None) -> Curve:
     """A curve file's document, validated (``max_feed``: the machine's side-roll travel, when known)."""
-    from rbcnc.safeyaml import YamlError, load, unknown_keys
+    from rbcnc.safeyaml import YamlError, load
 
     try:
         doc = load(text, path, MAX_CURVE_BYTES)
@@ -71,6 +71,13 @@ def parse_curve(text: str | bytes, path: str = "<curve>", max_feed: float | None
         raise CurveFileError(f"{exc}; is the file truncated?" if "not valid YAML" in str(exc) else str(exc)) from None
     if not isinstance(doc, dict):
         raise CurveFileError(f"{path}: a curve file is a YAML mapping (is it empty or truncated?)")
+    return curve_from_doc(doc, path, max_feed)
+
+
+def curve_from_doc(doc: dict, path: str = "<curve>", max_feed: float | None = None) -> Curve:
+    """A curve document (a file's, or a database store's rows), validated."""
+    from rbcnc.safeyaml import unknown_keys
+
     if doc.get("rbcnc-curve") != FORMAT:
         raise CurveFileError(f"{path}: field 'rbcnc-curve' must be {FORMAT} (the curve format version)")
     problem = unknown_keys(doc, KEYS, "")
@@ -168,7 +175,16 @@ def render_curve(curve: Curve) -> str:
     return "\n".join(lines) + "\n"
 
 
+def is_database(where: str | None) -> bool:
+    """``where`` names the PostgreSQL store (``postgresql://…``) rather than a file or folder."""
+    return isinstance(where, str) and where.startswith(("postgresql://", "postgres://"))
+
+
 def read_curve(path: str, max_feed: float | None = None) -> Curve:
+    if is_database(path):
+        from . import pgstore
+
+        return pgstore.read(path, max_feed)
     try:
         with open(path, "rb") as handle:
             data = handle.read(MAX_CURVE_BYTES + 1)
@@ -196,6 +212,10 @@ def _what_is_there(path: str) -> str:
 
 
 def create_curve(path: str, curve: Curve, overwrite: bool = False) -> None:
+    if is_database(path):
+        from . import pgstore
+
+        return pgstore.create(path, curve)
     text = render_curve(curve)
     parse_curve(text, path)  # what is written must read back
     with _lock(path):
@@ -205,10 +225,15 @@ def create_curve(path: str, curve: Curve, overwrite: bool = False) -> None:
         write_atomic(path, text)
 
 
-def record_trial(path: str, trial: Trial, expect: tuple | None = None) -> Curve:
-    """Add one measured bend to the curve at ``path`` (locked read-modify-write)."""
+def record_trial(path: str, trial: Trial, expect: tuple | None = None, run: dict | None = None) -> Curve:
+    """Add one measured bend to the curve at ``path`` (locked read-modify-write; in the database
+    store one transaction, with ``run``, the run record it measures)."""
     if not trial.d > 0 or not trial.R > 0 or not math.isfinite(trial.d) or not math.isfinite(trial.R):
         raise FormingError(f"a trial needs a positive feed and radius, not d={trial.d:g} R={trial.R:g}")
+    if is_database(path):
+        from . import pgstore
+
+        return pgstore.record(path, trial, expect, run)
     with _lock(path):
         curve = read_curve(path)
         if expect is not None and curve.key() != expect:
@@ -234,8 +259,22 @@ def store_name(machine: str, material: str, section: dict) -> str:
     return f"{_slug(machine)}_{_slug(material)}_{_slug(str(section.get('kind')))}-{_slug(dims)}.yaml"
 
 
+def store_curve(store: str, machine: str, material: str, section: dict) -> str:
+    """Where the store keeps a new curve of this machine, material and section."""
+    name = store_name(machine, material, section)
+    if is_database(store):
+        from . import pgstore
+
+        return pgstore.parse(store).curve(name.removesuffix(".yaml")).shown
+    return os.path.join(store, name)
+
+
 def find_in_store(folder: str, machine: str, material: str, section: dict) -> str | None:
     """The store's curve for this machine, material and section, if there is one."""
+    if is_database(folder):
+        from . import pgstore
+
+        return pgstore.find(folder, machine, material, section)
     if not os.path.isdir(folder):
         return None
     named = os.path.join(folder, store_name(machine, material, section))

@@ -62,7 +62,13 @@ def choose(setup: SetupState, curves_dir: str | None, col: int) -> CurveChoice:
     material, section, _ = setup.piece()
     path, source = setup.curve_path, "CURVE statement"
     if path is None:
-        path, source = find_in_store(store_folder(setup.base_dir, curves_dir), machine.name, material.name, section.to_json()), "store"
+        try:
+            path = find_in_store(store_folder(setup.base_dir, curves_dir), machine.name, material.name,
+                                 section.to_json())
+        except FormingError as exc:  # the database store cannot be reached: an error, never the prior
+            raise BlockError("E508", col, str(exc), "check the store's address, the server and the credentials "
+                             "(PGPASSWORD or ~/.pgpass)") from None
+        source = "store"
     if path is None:
         curve = Curve(machine.name, material.name, section.to_json())
         return CurveChoice(Model(curve, Prior(machine.rolls, section, material)), None, "prior")

@@ -54,4 +54,11 @@ document.addEventListener("DOMContentLoaded", function () {
     stop.addEventListener("click", function () { post("/run/stop"); });
   }
   follow();
+  var list = document.getElementById("programs");
+  if (list && list.dataset.pending === "yes") {  // some programs are still being checked: look again soon
+    setTimeout(function () {
+      var chosen = document.querySelector("form.upload input[type=file]");
+      if (!chosen || !chosen.value) { window.location.reload(); }
+    }, 700);
+  }
 });

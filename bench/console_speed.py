@@ -1,0 +1,112 @@
+"""Benchmark: the operator console (`rbcnc serve`, a real uvicorn server on loopback).
+
+1. The program list of a 50-program folder (target <= 200 ms): the first list of a
+   folder nobody has checked yet (every program compiled), then the list as the
+   operator sees it (checked once, re-checked when a program or the curve store
+   changes), then the list after one program changed.
+2. Live progress during a run on the simulated machine (target >= 10 updates/s):
+   the Server-Sent Events a page receives, counted with the axis positions that
+   changed between them.
+
+Run: python bench/console_speed.py [--programs 50] [--lists 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import http.cookiejar
+import json
+import pathlib
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+import urllib.request
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def folder_of(count: int) -> pathlib.Path:
+    """``count`` programs: the examples with their radii varied, so no two compile alike."""
+    folder = pathlib.Path(tempfile.mkdtemp()) / "programs"
+    folder.mkdir()
+    examples = sorted((ROOT / "programs").glob("*.rbp"))
+    for number in range(count):
+        source = examples[number % len(examples)]
+        text = source.read_text().replace("#<r> = 1000", f"#<r> = {900 + 7 * number}")
+        (folder / f"{number:02d}-{source.name}").write_text(text)
+    return folder
+
+
+def timed(opener, url: str) -> tuple[float, bytes]:
+    started = time.perf_counter()
+    with opener.open(url) as response:
+        body = response.read()
+    return time.perf_counter() - started, body
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--programs", type=int, default=50)
+    parser.add_argument("--lists", type=int, default=20)
+    args = parser.parse_args()
+    from tests.consolekit import Served
+
+    folder = folder_of(args.programs)
+    opener = urllib.request.build_opener(urllib.request.HTTPCookieProcessor(http.cookiejar.CookieJar()))
+
+    # a folder nobody has checked: the console's own check at start-up is not waited for
+    served = Served(folder, speedup=20)
+    try:
+        first, body = timed(opener, served.url + "/")
+        assert body.count(b'class="program"') == args.programs, "not every program listed"
+        pending = body.count("checking…".encode())
+        while b'data-pending="yes"' in body:
+            time.sleep(0.02)
+            _, body = timed(opener, served.url + "/")
+        all_checked = time.perf_counter() - served.ready
+        lists = sorted(timed(opener, served.url + "/")[0] for _ in range(args.lists))
+        changed_file = next(folder.glob("*.rbp"))
+        changed_file.write_text(changed_file.read_text() + "\n")
+        one_changed, _ = timed(opener, served.url + "/")
+        print(f"program list, {args.programs} programs (target <= 200 ms):")
+        print(f"  first list (nothing checked yet)   {first * 1000:7.1f} ms ({pending} still being checked)")
+        print(f"  every program checked              {all_checked * 1000:7.1f} ms after the server answered")
+        print(f"  the list (checked, unchanged)      {statistics.median(lists) * 1000:7.1f} ms median, "
+              f"{lists[int(0.95 * (len(lists) - 1))] * 1000:.1f} ms p95 over {args.lists}")
+        print(f"  the list after one program changed {one_changed * 1000:6.1f} ms")
+
+        program = next(folder.glob("*z-frame.rbp")).name
+        opener.open(served.url + "/")  # the page hands over the cookie
+        request = urllib.request.Request(f"{served.url}/programs/{program}/run", data=b"on=sim", method="POST",
+                                         headers={"Origin": served.url})
+        opener.open(request).read()
+        events, moved, last = [], 0, None
+        with opener.open(served.url + "/run/events") as stream:
+            started = time.perf_counter()
+            for raw in stream:
+                line = raw.decode().strip()
+                if line.startswith("event: end"):
+                    break
+                if line.startswith("data: ") and line != "data: {}":
+                    state = json.loads(line[6:])
+                    events.append((time.perf_counter(), state))
+                    if last is not None and state["positions"] != last:
+                        moved += 1
+                    last = state["positions"]
+            wall = time.perf_counter() - started
+        running = [t for t, s in events if s["state"] == "running"]
+        span = running[-1] - running[0] if len(running) > 1 else wall
+        gaps = sorted(b - a for a, b in zip(running, running[1:]))
+        print(f"live progress on the simulated machine (target >= 10 updates/s), {program} at 20x:")
+        print(f"  {len(events)} events in {wall:.2f} s; while running {len(running) / span:.1f} updates/s, "
+              f"{moved} with the axes moved; longest gap {gaps[-1] * 1000:.0f} ms, median {statistics.median(gaps) * 1000:.0f} ms")
+    finally:
+        served.stop()
+        shutil.rmtree(folder.parent, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
