@@ -180,9 +180,12 @@ def compile_command(file, fmt, explain, block_delete, max_iterations, curves, ma
         lines.append(format_op(op))
         if explain and index in result.explanations:
             why = result.explanations[index]
+            spread = why.spread()
+            expect = "" if spread is None else (f"; expect R{why.radius:.6g} ± {spread['spread_mm']:.1f} mm "
+                                                f"(1 σ: {spread['spread']['fit_basis']} and the yield scatter)")
             lines.append(
                 f"      ; {why.what}: R{why.radius:.6g} -> d {why.feed:.3f} mm  [{why.regime}] {why.fit}; curve: {why.curve}; "
-                f"side roll {why.side_roll_force_kn:.2f} kN, drive {why.drive_torque_nm:.0f} N·m"
+                f"side roll {why.side_roll_force_kn:.2f} kN, drive {why.drive_torque_nm:.0f} N·m{expect}"
             )
     click.echo("".join(line + "\n" for line in lines), nl=False)
 

@@ -19,6 +19,17 @@ def cells(html, table_id):
     return [re.sub(r"<[^>]+>", "", row).split("\n") for row in re.findall(r"<tr[^>]*>(.*?)</tr>", table.group(0), re.S)]
 
 
+def feeds(html, table_id):
+    """(line, what, R, feed) of each body row of a radii table."""
+    table = re.search(rf'<table[^>]*id="{table_id}".*?</table>', html, re.S).group(0)
+    found = []
+    for row in re.findall(r"<tr[^>]*>(.*?)</tr>", table, re.S):
+        texts = [re.sub(r"<[^>]+>", "", cell).strip() for cell in re.findall(r"<td[^>]*>(.*?)</td>", row, re.S)]
+        if len(texts) >= 4:
+            found.append(tuple(texts[:4]))
+    return found
+
+
 # ---------------------------------------------------------------------- pages
 def test_the_program_list_shows_each_programs_check(tmp_path):
     folder = shop_folder(tmp_path)
@@ -69,7 +80,7 @@ def test_run_measure_record_and_the_next_part_gets_new_feeds(tmp_path):
     folder = shop_folder(tmp_path)
     http, _ = client(folder)
     with http:
-        before = {row[0]: row for row in cells(http.get("/programs/z-frame.rbp").text, "radii")}
+        before = feeds(http.get("/programs/z-frame.rbp").text, "radii")
         started = post(http, "/programs/z-frame.rbp/run", {"on": "sim"})
         assert started.status_code == 303 and started.headers["location"] == "/run"
         done = wait_state(http, ("done", "failed", "stopped"))
@@ -88,8 +99,9 @@ def test_run_measure_record_and_the_next_part_gets_new_feeds(tmp_path):
     trials = cells(curve.text, "trials")
     assert len(trials) == 2 and "1 012.50" in trials[1][0] + "".join(trials[1])
     assert "line 14: tape, J.S." in curve.text
-    nxt = {row[0]: row for row in cells(curve.text, "next-feeds")}
-    assert nxt and nxt != before  # the curve learnt: the next part's feeds differ
+    nxt = feeds(curve.text, "next-feeds")
+    assert [row[:3] for row in nxt] == [row[:3] for row in before] and len(nxt) == 5  # the same radii …
+    assert all(new[3] != old[3] for new, old in zip(nxt, before))  # … each with the feed the curve learnt
     assert again.status_code == 409  # recorded once: the same part is not counted twice
     rows = cells(history.text, "history")
     assert any("1 012.50" in "".join(row) and "+1.25 %" in "".join(row) for row in rows)

@@ -314,3 +314,14 @@ def test_the_roles_of_docs_fleet_md_can_do_what_it_says(store, server):
     assert shown.returncode == 0 and "1004" in shown.stdout
     assert refused.returncode == 1 and "may not" in refused.stderr and "Traceback" not in refused.stderr
     assert [h["role"] for h in history] == ["press4"]
+
+
+def test_a_program_cannot_name_a_database_curve(store, tmp_path):
+    """A program is untrusted: its CURVE names a file only, so a program never makes rbcnc connect anywhere."""
+    new_z40(f"{store}#z40")
+    program = tmp_path / "z.rbp"
+    text = (PROGRAMS / "z-frame.rbp").read_text()
+    program.write_text(text.replace("TOLERANCE 0.5", f'TOLERANCE 0.5\nCURVE "{store}#z40"'))
+    checked = rbcnc("check", program)
+    assert checked.returncode == 1 and "E508" in checked.stdout + checked.stderr
+    assert "Traceback" not in checked.stderr

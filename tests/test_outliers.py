@@ -2,6 +2,7 @@
 
 import json
 import math
+import pathlib
 import subprocess
 import sys
 
@@ -104,3 +105,29 @@ def test_curve_predict_gives_the_radius_spread(tmp_path):
     assert after["spread_mm"] < first["spread_mm"] / 3 and after["spread"]["material_mm"] > 0
     text = rbcnc("curve", "predict", curve, "--radius", "1000").stdout
     assert "expect R1000 ±" in text and "yield ×" in text
+
+
+def test_compile_explain_gives_the_radius_spread_to_expect(tmp_path):
+    """Issue 16, part 2: every feed from a radius comes with its prediction interval."""
+    program = tmp_path / "z.rbp"
+    program.write_text(open(pathlib.Path(__file__).parent.parent / "programs" / "z-frame.rbp").read())
+    cli = [sys.executable, "-m", "rbcnc.cli"]
+    bare = subprocess.run([*cli, "compile", "--explain", str(program)], capture_output=True, text=True)
+    curves = tmp_path / "curves"
+    curves.mkdir()
+    curve = curves / "z40.yaml"
+    subprocess.run([*cli, "curve", "new", str(curve), "--material", "6063-T5", "--section", "Z H=40 B=20 T=2"],
+                   check=True, capture_output=True)
+    for radius in (900, 1400, 2400):
+        trial = good(radius)
+        subprocess.run([*cli, "curve", "record", str(curve), "--feed", f"{trial.d:.4f}", "--radius", str(radius)],
+                       check=True, capture_output=True)
+    fitted = subprocess.run([*cli, "compile", "--explain", str(program)], capture_output=True, text=True)
+    data = json.loads(subprocess.run([*cli, "compile", "--explain", "--format", "json", str(program)],
+                                     capture_output=True, text=True).stdout)
+    assert "expect R1000 ± 50.0 mm (1 σ: the prior alone" in bare.stdout
+    line = next(x for x in fitted.stdout.splitlines() if "pass 3/3" in x)
+    spread = float(line.split("expect R1000 ± ")[1].split(" mm")[0])
+    assert 0.5 < spread < 10 and "the trials' residuals" in line  # the fit knows far better than the prior
+    explained = [m["explain"] for m in data["moves"] if "explain" in m]
+    assert explained and all(e["spread_mm"] > 0 and e["spread"]["material_scatter_pct"] > 0 for e in explained)

@@ -411,8 +411,10 @@ def _radii(compiled) -> list[dict[str, Any]]:
         if key in seen:
             continue
         seen.add(key)
+        spread = why.spread()
         rows.append({"line": op.line, "what": why.what, "radius": why.radius, "feed": why.feed, "regime": why.regime,
-                     "fit": why.fit, "curve": why.curve, "force": why.side_roll_force_kn, "torque": why.drive_torque_nm})
+                     "fit": why.fit, "curve": why.curve, "force": why.side_roll_force_kn, "torque": why.drive_torque_nm,
+                     "spread": None if spread is None else spread["spread_mm"]})
     return rows
 
 

@@ -135,7 +135,7 @@ def _feed_for(draft: Draft, radius: float, rcol: int, what: str) -> tuple[float,
                          f"{machine.name}'s upper roll gives {machine.drive_torque_nm:g} N·m",
                          "a larger radius, a lighter section, or a stronger machine (limits.drive_torque_Nm)")
     return feed, Explanation(radius, feed, choice.describe(), prediction.regime, prediction.describe(), what,
-                             load.side_roll_force_kn, load.drive_torque)
+                             load.side_roll_force_kn, load.drive_torque, choice.model, prediction)
 
 
 def _rolls_down(draft: Draft, col: int, origin: str) -> None:
