@@ -79,33 +79,49 @@ def main() -> None:
         print(f"  the list after one program changed {one_changed * 1000:6.1f} ms")
 
         program = next(folder.glob("*z-frame.rbp")).name
-        opener.open(served.url + "/")  # the page hands over the cookie
-        request = urllib.request.Request(f"{served.url}/programs/{program}/run", data=b"on=sim", method="POST",
-                                         headers={"Origin": served.url})
-        opener.open(request).read()
-        events, moved, last = [], 0, None
-        with opener.open(served.url + "/run/events") as stream:
-            started = time.perf_counter()
-            for raw in stream:
-                line = raw.decode().strip()
-                if line.startswith("event: end"):
-                    break
-                if line.startswith("data: ") and line != "data: {}":
-                    state = json.loads(line[6:])
-                    events.append((time.perf_counter(), state))
-                    if last is not None and state["positions"] != last:
-                        moved += 1
-                    last = state["positions"]
-            wall = time.perf_counter() - started
-        running = [t for t, s in events if s["state"] == "running"]
-        span = running[-1] - running[0] if len(running) > 1 else wall
-        gaps = sorted(b - a for a, b in zip(running, running[1:]))
-        print(f"live progress on the simulated machine (target >= 10 updates/s), {program} at 20x:")
-        print(f"  {len(events)} events in {wall:.2f} s; while running {len(running) / span:.1f} updates/s, "
-              f"{moved} with the axes moved; longest gap {gaps[-1] * 1000:.0f} ms, median {statistics.median(gaps) * 1000:.0f} ms")
+        progress(opener, served, program, "sim", f"on the simulated machine, {program} at 20x")
     finally:
         served.stop()
+    from tests.linkkit import DriveSim
+
+    drives = DriveSim(speedup=20)
+    served = Served(folder, "--link", drives.url)
+    try:
+        opener = urllib.request.build_opener(urllib.request.HTTPCookieProcessor(http.cookiejar.CookieJar()))
+        progress(opener, served, program, "link", f"on the drives (drive-sim at 20x over Modbus TCP), {program}")
+    finally:
+        served.stop()
+        drives.stop()
         shutil.rmtree(folder.parent, ignore_errors=True)
+
+
+def progress(opener, served, program: str, where: str, what: str) -> None:
+    """Run ``program`` and count the Server-Sent Events a page receives while it runs."""
+    opener.open(served.url + "/")  # the page hands over the cookie
+    request = urllib.request.Request(f"{served.url}/programs/{program}/run", data=f"on={where}".encode(),
+                                     method="POST", headers={"Origin": served.url})
+    opener.open(request).read()
+    events, moved, last = [], 0, None
+    with opener.open(served.url + "/run/events") as stream:
+        started = time.perf_counter()
+        for raw in stream:
+            line = raw.decode().strip()
+            if line.startswith("event: end"):
+                break
+            if line.startswith("data: ") and line != "data: {}":
+                state = json.loads(line[6:])
+                events.append((time.perf_counter(), state))
+                if last is not None and state["positions"] != last:
+                    moved += 1
+                last = state["positions"]
+        wall = time.perf_counter() - started
+    assert events[-1][1]["state"] == "done", events[-1][1]
+    running = [t for t, s in events if s["state"] == "running"]
+    span = running[-1] - running[0] if len(running) > 1 else wall
+    gaps = sorted(b - a for a, b in zip(running, running[1:]))
+    print(f"live progress {what} (target >= 10 updates/s):")
+    print(f"  {len(events)} events in {wall:.2f} s; while running {len(running) / span:.1f} updates/s, "
+          f"{moved} with the axes moved; longest gap {gaps[-1] * 1000:.0f} ms, median {statistics.median(gaps) * 1000:.0f} ms")
 
 
 if __name__ == "__main__":

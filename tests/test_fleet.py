@@ -325,3 +325,27 @@ def test_a_program_cannot_name_a_database_curve(store, tmp_path):
     checked = rbcnc("check", program)
     assert checked.returncode == 1 and "E508" in checked.stdout + checked.stderr
     assert "Traceback" not in checked.stderr
+
+
+def test_one_round_of_queries_per_compile_not_per_pass(store, monkeypatch, tmp_path):
+    """A three-radius frame (nine passes and pre-bends, each a feed from the curve) asks the store once."""
+    import psycopg
+
+    from rbcnc.interp.compile import compile_file
+    from rbcnc.interp.interpreter import Options
+
+    program = tmp_path / "three.rbp"
+    program.write_text((PROGRAMS / "three-radius-frame.rbp").read_text())
+    assert rbcnc("run", "--learn", program, "--curves", store).returncode == 0  # the store holds its curve
+    executed = []
+    real = psycopg.Cursor.execute
+
+    def counting(self, query, params=None, **kwargs):
+        executed.append(query)
+        return real(self, query, params, **kwargs)
+
+    monkeypatch.setattr(psycopg.Cursor, "execute", counting)
+    compiled = compile_file(str(program), Options(curves_dir=store))
+    assert not compiled.errors and len(compiled.explanations) >= 9
+    assert all(e.regime == "fit" and e.curve.startswith(store) for e in compiled.explanations.values())
+    assert len(executed) <= 4, executed  # the schema version (2), the curve, its trials
