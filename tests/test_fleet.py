@@ -349,3 +349,18 @@ def test_one_round_of_queries_per_compile_not_per_pass(store, monkeypatch, tmp_p
     assert not compiled.errors and len(compiled.explanations) >= 9
     assert all(e.regime == "fit" and e.curve.startswith(store) for e in compiled.explanations.values())
     assert len(executed) <= 4, executed  # the schema version (2), the curve, its trials
+
+
+def test_a_connection_the_server_closed_is_replaced(store, server, monkeypatch):
+    """A long-lived process (the console) keeps its connection; when the server drops it, the next use reconnects."""
+    from rbcnc.forming import pgstore
+    from rbcnc.forming.curve import Trial
+
+    new_z40(f"{store}#z40")
+    pgstore.read(f"{store}#z40")
+    database = store.rsplit("/", 1)[1]
+    with server.admin.cursor() as cur:
+        cur.execute("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = %s AND pid <> "
+                    "pg_backend_pid()", (database,))
+    pgstore.record(f"{store}#z40", Trial(19.3, 1004.0))
+    assert [t.R for t in pgstore.read(f"{store}#z40").trials] == [1004.0]

@@ -124,7 +124,16 @@ def connect(where: Location):
     key = where.curve("") if where.name else where
     found = _connections.get(key)
     if found is not None and not found.closed:
-        return found
+        try:  # a long-lived process (the console, the language server): the server may have closed it since
+            found.execute("SELECT 1")
+            found.rollback()
+            return found
+        except psycopg.Error:
+            _connections.pop(key, None)
+            try:
+                found.close()
+            except psycopg.Error:
+                pass
     try:
         conn = psycopg.connect(**where.conninfo(), autocommit=False)
     except psycopg.OperationalError as exc:
