@@ -180,25 +180,23 @@ def curve_figure(path: str):
 
 def push(path: str, target: str) -> Curve:
     """A curve file into the database store as a new curve, every trial as it is."""
-    from rbcnc.forming import pgstore
-    from rbcnc.forming.store import is_database
-
-    if not is_database(target):
-        raise pgstore.StoreError(f"push goes to the database store: postgresql://USER@HOST:PORT/DB#NAME, not {target!r}")
-    curve = read_curve(path)
-    create_curve(target, curve)
-    return curve
+    return _copy(path, target, target, "push goes to")
 
 
 def pull(source: str, out: str) -> Curve:
     """A curve of the database store into a new curve file (the file's format, the same trials)."""
+    return _copy(source, out, source, "pull comes from")
+
+
+def _copy(source: str, target: str, database: str, direction: str) -> Curve:
+    """``source`` into a new ``target`` (never over an existing one); ``database`` must name the database store."""
     from rbcnc.forming import pgstore
     from rbcnc.forming.store import is_database
 
-    if not is_database(source):
-        raise pgstore.StoreError(f"pull comes from the database store: postgresql://USER@HOST:PORT/DB#NAME, not {source!r}")
+    if not is_database(database):
+        raise pgstore.StoreError(f"{direction} the database store: postgresql://USER@HOST:PORT/DB#NAME, not {database!r}")
     curve = read_curve(source)
-    create_curve(out, curve)
+    create_curve(target, curve)
     return curve
 
 

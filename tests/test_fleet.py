@@ -346,9 +346,10 @@ def test_one_round_of_queries_per_compile_not_per_pass(store, monkeypatch, tmp_p
 
     monkeypatch.setattr(psycopg.Cursor, "execute", counting)
     compiled = compile_file(str(program), Options(curves_dir=store))
-    assert not compiled.errors and len(compiled.explanations) >= 9
+    assert not compiled.errors and len(compiled.explanations) >= 9, compiled.diagnostics
     assert all(e.regime == "fit" and e.curve.startswith(store) for e in compiled.explanations.values())
-    assert len(executed) <= 4, executed  # the schema version (2), the curve, its trials
+    pinged = executed[:1] == ["SELECT 1"]  # a connection this process made before is checked first
+    assert len(executed) - pinged <= 4, executed  # the schema version (2), the curve, its trials
 
 
 def test_a_connection_the_server_closed_is_replaced(store, server, monkeypatch):

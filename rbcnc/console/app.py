@@ -137,22 +137,25 @@ def create_app(settings: Settings) -> Starlette:
         return page(request, "journal.html", name=name, journal=_journal_summary(path, events=True),
                     link=settings.link)
 
-    async def curve_page(request: Request) -> Response:
-        name = request.path_params["name"]
-        try:
-            curve_path = folder.store.ref(name)
-        except NotInFolder:
-            return missing(request, name)
+    async def shown_curve(request: Request) -> tuple[str, dict | Response, str | None]:
+        """The curve a URL names, as ``curve show`` gives it (or the page that says why not)."""
         from rbcnc import curve_tools
         from rbcnc.forming.materials import FormingError
         from rbcnc.forming.pgstore import NoSuchCurve
 
+        name = request.path_params["name"]
         try:
-            shown = await asyncio.to_thread(curve_tools.show, curve_path)
-        except NoSuchCurve:
-            return missing(request, name)
+            ref = folder.store.ref(name)
+            return name, await asyncio.to_thread(curve_tools.show, ref), ref
+        except (NotInFolder, NoSuchCurve):
+            return name, missing(request, name), None
         except FormingError as exc:
-            return refused(request, str(exc), 422)
+            return name, refused(request, str(exc), 422), None
+
+    async def curve_page(request: Request) -> Response:
+        name, shown, _ = await shown_curve(request)
+        if isinstance(shown, Response):
+            return shown
         nxt = None
         program_name = request.query_params.get("program")
         if program_name:
@@ -163,20 +166,12 @@ def create_app(settings: Settings) -> Starlette:
         return page(request, "curve.html", name=name, curve=shown, next_feeds=nxt, program=program_name)
 
     async def curve_plot(request: Request) -> Response:
-        name = request.path_params["name"]
-        try:
-            curve_path = folder.store.ref(name)
-        except NotInFolder:
-            return missing(request, name)
         from rbcnc import curve_tools, figures
-        from rbcnc.forming.materials import FormingError
 
-        try:
-            await asyncio.to_thread(curve_tools.show, curve_path)
-        except FormingError:
-            return missing(request, name)
-
-        svg = await asyncio.to_thread(lambda: figures.render(curve_tools.curve_figure(curve_path), "svg"))
+        _, shown, ref = await shown_curve(request)
+        if isinstance(shown, Response) or ref is None:
+            return shown if isinstance(shown, Response) else missing(request, "the curve")
+        svg = await asyncio.to_thread(lambda: figures.render(curve_tools.curve_figure(ref), "svg"))
         return Response(svg, media_type="image/svg+xml", headers={"Cache-Control": "no-store"})
 
     async def run_page(request: Request) -> Response:

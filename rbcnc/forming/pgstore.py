@@ -335,14 +335,20 @@ def read(ref: str, max_feed: float | None = None) -> Curve:
     if fetched is not None:
         return _curve(fetched[0], fetched[1], where, max_feed)
     with _Transaction(where) as cur:
-        _ready(cur, where)
-        cur.execute(f"SELECT {_CURVE_COLUMNS} FROM rbcnc_curves WHERE name = %s", (where.name,))
-        row = cur.fetchone()
-        if row is None:
-            raise NoSuchCurve(f"curve {where.name} is not in the store {where.store}")
-        cur.execute(f"SELECT {_TRIAL_COLUMNS} FROM rbcnc_trials WHERE curve_id = %s ORDER BY seq", (row[0],))
-        trials = cur.fetchall()
+        row, trials = _fetch(cur, where)
     return _curve(row, trials, where, max_feed)
+
+
+def _fetch(cur, where: Location, lock: bool = False) -> tuple:
+    """The named curve's row and its trials (``lock``: the row locked until the transaction ends)."""
+    _ready(cur, where)
+    cur.execute(f"SELECT {_CURVE_COLUMNS} FROM rbcnc_curves WHERE name = %s" + (" FOR UPDATE" if lock else ""),
+                (where.name,))
+    row = cur.fetchone()
+    if row is None:
+        raise NoSuchCurve(f"curve {where.name} is not in the store {where.store}")
+    cur.execute(f"SELECT {_TRIAL_COLUMNS} FROM rbcnc_trials WHERE curve_id = %s ORDER BY seq", (row[0],))
+    return row, cur.fetchall()
 
 
 def _who() -> tuple[str, str]:
@@ -389,13 +395,7 @@ def record(ref: str, trial: Trial, expect: tuple | None = None, run: dict | None
     where = _named(ref)
     user, host = _who()
     with _Transaction(where) as cur:
-        _ready(cur, where)
-        cur.execute(f"SELECT {_CURVE_COLUMNS} FROM rbcnc_curves WHERE name = %s FOR UPDATE", (where.name,))
-        row = cur.fetchone()
-        if row is None:
-            raise NoSuchCurve(f"curve {where.name} is not in the store {where.store}")
-        cur.execute(f"SELECT {_TRIAL_COLUMNS} FROM rbcnc_trials WHERE curve_id = %s ORDER BY seq", (row[0],))
-        trials = cur.fetchall()
+        row, trials = _fetch(cur, where, lock=True)
         curve = _curve(row, trials, where, None)
         if expect is not None and curve.key() != expect:
             from .store import describe

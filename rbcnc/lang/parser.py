@@ -10,6 +10,7 @@ and is the reference that the shape cache is tested against.
 from __future__ import annotations
 
 import re
+import threading
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -156,12 +157,13 @@ def _floats(texts: Iterable[str]) -> tuple[float, ...]:
 
 
 @lru_cache(maxsize=2)
-def _parser(shaped: bool) -> tuple[Any, _Builder]:
-    """The LALR parser (from the tables shipped in the package); ``shaped`` lets NUMBER also match a hole."""
+def _parser(shaped: bool) -> tuple[Any, _Builder, threading.Lock]:
+    """The LALR parser (from the tables shipped in the package); ``shaped`` lets NUMBER also match a hole.
+    Its builder holds the shape being parsed, so one thread parses with it at a time (the lock)."""
     from . import tables
 
     builder = _Builder()
-    return tables.load(shaped, builder), builder
+    return tables.load(shaped, builder), builder, threading.Lock()
 
 
 @dataclass(slots=True)
@@ -292,12 +294,13 @@ def parse_shape(text: str, shaped: bool = True) -> Template | SyntaxProblem:
         problem = _nesting_problem(text)
         if problem is not None:
             return problem
-    parser, builder = _parser(shaped)
-    builder.text = text
-    try:
-        return cast("Template | SyntaxProblem", parser.parse(text))
-    except UnexpectedInput as exc:
-        return _problem(exc, text)
+    parser, builder, lock = _parser(shaped)
+    with lock:  # the console and the language server compile in threads
+        builder.text = text
+        try:
+            return cast("Template | SyntaxProblem", parser.parse(text))
+        except UnexpectedInput as exc:
+            return _problem(exc, text)
 
 
 def _nesting_problem(text: str) -> SyntaxProblem | None:
