@@ -387,8 +387,16 @@ def test_serve_refuses_bad_options(tmp_path):
                           capture_output=True, text=True, cwd=tmp_path)
     short = subprocess.run([sys.executable, "-m", "rbcnc.cli", "serve", "--token", "abc"], capture_output=True, text=True,
                            cwd=tmp_path)
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        busy = subprocess.run([sys.executable, "-m", "rbcnc.cli", "serve", "--port", str(taken.getsockname()[1])],
+                              capture_output=True, text=True, cwd=tmp_path, timeout=30)
     assert both.returncode == 2 and "choose one" in both.stderr
     assert short.returncode == 2 and "16 characters" in short.stderr
+    assert busy.returncode == 1 and "Address already in use" in busy.stderr and "rbcnc console on" not in busy.stderr
 
 
 def test_the_console_doc_lists_every_serve_option():

@@ -50,6 +50,24 @@ def serve(settings: Settings, host: str, say) -> None:
     config = uvicorn.Config(app, host=host, port=settings.port, log_level="warning", access_log=False,
                             timeout_graceful_shutdown=5, lifespan="on")
     server = Server(config)
+    listening = _bind(host, settings.port)  # before the URL is printed: a port in use is said as such
     say(f"rbcnc console on {url_of(settings, host)}  (programs {settings.programs}, curves {settings.curves}; "
         f"{'drives at ' + settings.link if settings.link else 'the simulated machine'}; Ctrl-C stops it)")
-    server.run()
+    server.run(sockets=[listening])
+
+
+def _bind(host: str, port: int):
+    """The listening socket (OSError, with its reason, when the address cannot be had)."""
+    import socket
+
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind((host.strip("[]"), port))
+        sock.listen(128)
+    except OSError:
+        sock.close()
+        raise
+    sock.set_inheritable(True)
+    return sock
