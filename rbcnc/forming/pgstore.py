@@ -137,7 +137,7 @@ def connect(where: Location):
     try:
         conn = psycopg.connect(**where.conninfo(), autocommit=False)
     except psycopg.OperationalError as exc:
-        raise StoreError(f"cannot reach the curve store at {where.host}:{where.port} (database {where.database}): "
+        raise StoreError(f"cannot connect to the curve store at {where.host}:{where.port} (database {where.database}): "
                          f"{_reason(exc)}") from None
     _connections[key] = conn
     return conn
