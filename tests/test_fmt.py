@@ -22,7 +22,8 @@ PROGRAMS = sorted((ROOT / "programs").glob("*.rbp")) + list(OK) + list(BAD)
 
 def meaning(text: str, path: str):
     result = compile_source(text, path)
-    return trace(result.ops), [(d.code, d.line) for d in result.diagnostics]
+    # the diagnostics on each line (their order within a line follows the columns, which formatting moves)
+    return trace(result.ops), sorted((d.line, d.code) for d in result.diagnostics)
 
 
 @pytest.mark.parametrize("path", PROGRAMS, ids=lambda p: f"{p.parent.name}/{p.name}")
