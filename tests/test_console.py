@@ -408,3 +408,21 @@ def test_the_console_doc_lists_every_serve_option():
     table = set(re.findall(r"^\| `(--[a-z-]+)[^`]*`", doc, re.M)) | set(re.findall(r"^\| `--sim` / `(--link)", doc, re.M))
     options = {opt for param in main.commands["serve"].params for opt in param.opts if opt.startswith("--")} - {"--help"}
     assert table == options
+
+
+def test_a_simulated_runs_record_is_of_the_program_as_it_started(tmp_path):
+    import hashlib
+
+    folder = shop_folder(tmp_path)
+    program = folder / "z-frame.rbp"
+    started_with = hashlib.sha256(program.read_bytes()).hexdigest()
+    http, _ = client(folder, speedup=40)
+    with http:
+        http.get("/")
+        post(http, "/programs/z-frame.rbp/run", {"on": "sim"})
+        wait_state(http, ("running",))
+        program.write_text(program.read_text().replace("#<r> = 1000", "#<r> = 1200"))  # edited while it runs
+        wait_state(http, ("done",))
+    record = json.loads((folder / "z-frame.runs.jsonl").read_text().splitlines()[-1])
+    assert record["sha256"] == started_with
+    assert {s["target_radius"] for s in record["segments"] if s["kind"] == "G72"} == {1000.0}

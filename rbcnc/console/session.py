@@ -200,7 +200,7 @@ class RunManager:
 
     # ------------------------------------------------------------------ the simulated machine
     def _play(self, run: ConsoleRun, compiled: Compiled) -> None:
-        from rbcnc import runs
+        from rbcnc import runrecords, runs
         from rbcnc.machine.safety import Monitor
 
         outcome = runs.execute(compiled, physics=self.physics)
@@ -208,6 +208,7 @@ class RunManager:
         if sim is None or compiled.setup is None:
             run.end("failed", "the program did not pass the checker: nothing ran")
             return
+        record = runrecords.build(compiled, "sim", self.physics)  # now: the program as it was checked
         monitor = Monitor(compiled.setup.machine)
         run._publish(state="running", positions=dict(monitor.position))
         ended = sim.completed if sim.problem is not None else len(compiled.ops)
@@ -234,10 +235,11 @@ class RunManager:
                               f"{sim.problem.code} {sim.problem.message}")
             return
         run._publish(positions=dict(monitor.position))
-        path, _ = runs.keep_record(outcome, self.options)
-        from rbcnc import runrecords
-
-        record = runrecords.latest(compiled.path) if path else None
+        try:
+            path = runrecords.append(compiled.path, record)
+        except OSError as exc:
+            run.end("done", f"the part is done, but its run record could not be written: {exc.strerror or exc}")
+            return
         run.segments = [s.to_json() for s in outcome.segments]
         run.record, run.record_path = record, path
         run.end("done")
