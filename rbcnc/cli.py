@@ -680,6 +680,11 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
     link = DriveLink(compiled.setup.machine, endpoint, interactive=sys.stdin.isatty() and not as_json,
                      confirm=lambda: click.confirm("continue?", default=True),
                      say=lambda text: console.print(_escape(text), soft_wrap=True))
+    record = None
+    if program:  # what is bent, for `rbcnc record` (a homing run bends nothing): the program as it was checked
+        from rbcnc import runrecords
+
+        record = runrecords.build(compiled, url, None, journal_path)
     started = time.monotonic()
     try:
         if as_json:
@@ -692,11 +697,11 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
         _report_stop(exc, lines, written, as_json, verbose, linked.stop_advice(exc, program, url, written))
     elapsed = time.monotonic() - started
     record_path = None
-    if program:  # what was bent, for `rbcnc record` (a homing run bends nothing)
+    if record is not None:
         from rbcnc import runrecords
 
         try:
-            record_path = runrecords.append(program, runrecords.build(compiled, url, None, journal_path))
+            record_path = runrecords.append(program, record)
         except OSError as exc:
             console.print(f"the part is done, but its run record could not be written: {_escape(str(exc))}",
                           soft_wrap=True)

@@ -278,6 +278,7 @@ class RunManager:
 
         link.observer = observe
         run.link = link
+        record = runrecords.build(compiled, url, None, prepared.journal_path)  # the program as it was checked
         if run._stop.is_set():
             link.request_stop("stopped by the operator at the console")
         try:
@@ -289,7 +290,6 @@ class RunManager:
                     "Resume finishes the part from its journal" if advice and "--resume" in advice else advice)
             return
         try:
-            record = runrecords.build(compiled, url, None, prepared.journal_path)
             run.record_path = runrecords.append(compiled.path, record)
             run.record = record
         except OSError as exc:
