@@ -55,6 +55,7 @@ def test_a_program_page_shows_source_diagnostics_in_place_cycle_time_and_feeds(t
     with http:
         good = http.get("/programs/z-frame.rbp")
         bad = http.get("/programs/bad.rbp")
+        unverifiable = [http.get("/programs/bad.rbp/verify"), http.get("/programs/bad.rbp/verify.svg")]
     assert good.status_code == 200
     assert re.search(r'id="cycle-time">\d+\.\d s<', good.text)
     radii = cells(good.text, "radii")
@@ -63,6 +64,7 @@ def test_a_program_page_shows_source_diagnostics_in_place_cycle_time_and_feeds(t
     line = re.search(r'<li id="L7" class="has-error">(.*?)</li>', bad.text, re.S)
     assert line and "G72 R1000 Q3" in line.group(1) and 'class="diag error"' in line.group(1)
     assert 'id="run-sim" disabled' in bad.text
+    assert all(page.status_code == 422 and "does not pass the checker" in page.text for page in unverifiable)
 
 
 def test_verify_page_and_its_svg_plot(tmp_path):

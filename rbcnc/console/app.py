@@ -101,25 +101,29 @@ def create_app(settings: Settings) -> Starlette:
         return page(request, "program.html", name=name, checked=checked, lines=lines, marks=marks,
                     radii=_radii(compiled), journal=journal, link=settings.link)
 
-    async def verify_plot(request: Request) -> Response:
+    async def verifiable(request: Request):
+        """The program a verify URL names, checked (or the page that says why it cannot be verified)."""
         name, path = program_or_404(request)
         if path is None:
-            return missing(request, name)
+            return name, missing(request, name)
         checked = await asyncio.to_thread(folder.check, name)
         if checked.errors:
-            return refused(request, f"{name} does not pass the checker: nothing to verify", 422)
+            return name, refused(request, f"{name} does not pass the checker: nothing to verify", 422)
+        return name, checked
+
+    async def verify_plot(request: Request) -> Response:
+        name, checked = await verifiable(request)
+        if isinstance(checked, Response):
+            return checked
         svg = await asyncio.to_thread(_verify_svg, checked.compiled, settings.physics)
         if svg is None:
             return refused(request, f"{name}: the simulated machine stopped before the part was finished", 422)
         return Response(svg, media_type="image/svg+xml", headers={"Cache-Control": "no-store"})
 
     async def verify(request: Request) -> Response:
-        name, path = program_or_404(request)
-        if path is None:
-            return missing(request, name)
-        checked = await asyncio.to_thread(folder.check, name)
-        if checked.errors:
-            return refused(request, f"{name} does not pass the checker: nothing to verify", 422)
+        name, checked = await verifiable(request)
+        if isinstance(checked, Response):
+            return checked
         outcome = await asyncio.to_thread(_simulate, checked.compiled, settings.physics)
         return page(request, "verify.html", name=name, outcome=outcome, physics=settings.physics)
 
