@@ -205,21 +205,15 @@ def _curve_target(record: dict[str, Any], options: Options | None) -> tuple[str,
         raise RecordError("the run record does not say which machine, material and section were bent")
     base_dir = os.path.dirname(str(record.get("program")))
     folder = store_folder(base_dir, options.curves_dir if options else None)
-    if is_database(folder):  # found by identity, as the compile looked for it; else a new one
-        found = find_in_store(folder, machine, material, section)
-        if found is not None:
-            return found, False
-        path = store_curve(folder, machine, material, section)
-        data = record.get("material_data") if isinstance(record.get("material_data"), dict) else None
-        create_curve(path, Curve(machine, material, section, "default", [], data))
-        return path, True
-    os.makedirs(folder, exist_ok=True)
+    found = find_in_store(folder, machine, material, section)  # another record may have made it since the run
+    if found is not None:
+        return found, False
+    if not is_database(folder):
+        os.makedirs(folder, exist_ok=True)
     path = store_curve(folder, machine, material, section)
-    if not os.path.exists(path):
-        data = record.get("material_data") if isinstance(record.get("material_data"), dict) else None
-        create_curve(path, Curve(machine, material, section, "default", [], data))
-        return path, True
-    return path, False
+    data = record.get("material_data") if isinstance(record.get("material_data"), dict) else None
+    create_curve(path, Curve(machine, material, section, "default", [], data))
+    return path, True
 
 
 def record_from_run(record: dict[str, Any], radii: dict[int, float], options: Options | None = None,

@@ -26,8 +26,8 @@ from starlette.staticfiles import StaticFiles
 
 from rbcnc.interp.interpreter import Options
 
-from .folder import MAX_PROGRAM_BYTES, NotInFolder, ProgramFolder, inside
-from .security import Gate, GateMiddleware
+from .folder import MAX_PROGRAM_BYTES, NotInFolder, ProgramFolder, inside, source_lines
+from .security import LOOPBACK_NAMES, Gate, GateMiddleware
 from .session import RunBusy, RunManager
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -42,7 +42,7 @@ class Settings:
     token: str = ""
     loopback: bool = True
     token_given: bool = False
-    allowed_hosts: tuple[str, ...] | None = ("localhost", "127.0.0.1", "[::1]", "::1")
+    allowed_hosts: tuple[str, ...] | None = LOOPBACK_NAMES
     port: int = 8080
     physics: str = "plant"
     speedup: float = 1.0
@@ -93,7 +93,7 @@ def create_app(settings: Settings) -> Starlette:
             return missing(request, name)
         checked = await asyncio.to_thread(folder.check, name)
         compiled = checked.compiled
-        lines = _source(path)
+        lines = source_lines(path)
         marks: dict[int, list] = {}
         for diagnostic in compiled.diagnostics:
             marks.setdefault(diagnostic.line, []).append(diagnostic)
@@ -291,8 +291,11 @@ def create_app(settings: Settings) -> Starlette:
             return refused(request, "enter at least one measured radius", 422)
         note = form.get("note")
         note = note.strip()[:200] if isinstance(note, str) and note.strip() else None
-        target = _curve_of(current.record, current.path, options)
-        if target is not None and folder.store.name_of(target) is None:
+        # a run that used the prior records into a new curve of the console's own store; one that used a
+        # curve records into it, which must be in that store too
+        curve = current.record.get("curve")
+        target = curve.get("path") if isinstance(curve, dict) else None
+        if isinstance(target, str) and folder.store.name_of(target) is None:
             return refused(request, f"the program's curve {os.path.basename(target)} is outside the console's curve "
                                     "store: record it with rbcnc record", 422)
         from rbcnc import runs
@@ -393,14 +396,6 @@ def _signed(value: float) -> str:
     return signed_pct(value, 2)
 
 
-def _source(path: str) -> list[str]:
-    try:
-        with open(path, encoding="utf-8", errors="replace") as handle:
-            return handle.read(MAX_PROGRAM_BYTES * 2).splitlines()
-    except OSError:
-        return []
-
-
 def _radii(compiled) -> list[dict[str, Any]]:
     """Each radius the program rolls: its line, feed, regime and forces (compile --explain's)."""
     rows, seen = [], set()
@@ -430,20 +425,6 @@ def _verify_svg(compiled, physics: str) -> bytes | None:
     if outcome.sim is None or outcome.sim.part is None or outcome.sim.problem is not None:
         return None
     return figures.render(runs.part_figure(outcome), "svg")
-
-
-def _curve_of(record: dict[str, Any], program: str, options: Options) -> str | None:
-    """The curve a record of ``record`` would go to (None: the run record names none)."""
-    curve = record.get("curve")
-    if isinstance(curve, dict) and isinstance(curve.get("path"), str):
-        return curve["path"]
-    from rbcnc.forming.store import store_curve
-    from rbcnc.interp.curves import store_folder
-
-    machine, material, section = record.get("machine"), record.get("material"), record.get("section")
-    if not isinstance(machine, str) or not isinstance(material, str) or not isinstance(section, dict):
-        return None
-    return store_curve(store_folder(os.path.dirname(program), options.curves_dir), machine, material, section)
 
 
 def _history(path: str, store) -> list[dict[str, Any]]:

@@ -179,16 +179,16 @@ class ProgramFolder:
     def _store(self) -> object:
         return self.store.revision()
 
-    def _key(self, path: str, info: os.stat_result | None = None, store: object = False) -> tuple:
-        info = info or os.stat(path)
-        return (info.st_mtime_ns, info.st_size, info.st_ino, self._store() if store is False else store)
+    @staticmethod
+    def _key(info: os.stat_result, store: object) -> tuple:
+        return (info.st_mtime_ns, info.st_size, info.st_ino, store)
 
     def check(self, name: str) -> Checked:
         """The program checked as ``rbcnc check`` does (cached until it or the curve store changes)."""
         from rbcnc.machine.motion import cycle_time
 
         path = self.path(name)
-        key = self._key(path)
+        key = self._key(os.stat(path), self._store())
         with self._lock:
             cached = self._cache.get(name)
         if cached is not None and cached[0] == key:
@@ -212,7 +212,7 @@ class ProgramFolder:
         with self._lock:
             for name in sorted(entries, key=str.lower):
                 cached = self._cache.get(name)
-                fresh = cached is not None and cached[0] == self._key("", entries[name], store)
+                fresh = cached is not None and cached[0] == self._key(entries[name], store)
                 rows.append((name, cached[1] if cached is not None and fresh else None))
         pending = [name for name, checked in rows if checked is None]
         if pending:
@@ -233,11 +233,11 @@ class ProgramFolder:
             except (NotInFolder, OSError):
                 continue
 
-    def check_all(self) -> list[Checked]:
-        found = []
-        for name in self.names():
-            try:
-                found.append(self.check(name))
-            except (NotInFolder, OSError):
-                continue  # removed while listing
-        return found
+
+def source_lines(path: str) -> list[str]:
+    """A program's lines as the pages show them (undecodable bytes replaced; at most 2 MiB read)."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as handle:
+            return handle.read(2 * MAX_PROGRAM_BYTES).splitlines()
+    except OSError:
+        return []

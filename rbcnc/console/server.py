@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 
 from .app import Settings, create_app
-from .security import is_loopback, new_token
+from .security import LOOPBACK_NAMES, is_loopback, new_token
 
 
 def settings_for(host: str, port: int, programs: str, curves: str | None, link: str | None, token: str | None,
@@ -22,7 +22,7 @@ def settings_for(host: str, port: int, programs: str, curves: str | None, link: 
     curves_dir = curves or store_folder(os.path.abspath(programs), None)
     if not is_database(curves_dir):
         curves_dir = os.path.abspath(curves_dir)
-    allowed = ("localhost", "127.0.0.1", "[::1]", "::1") if loopback else None
+    allowed = LOOPBACK_NAMES if loopback else None
     return Settings(programs=os.path.abspath(programs), curves=curves_dir, link=link,
                     token=token or new_token(), loopback=loopback, token_given=token is not None,
                     allowed_hosts=allowed, port=port, physics=physics, speedup=speedup)

@@ -22,6 +22,8 @@ from rbcnc.canon import AXES, Op
 from rbcnc.interp.compile import Compiled
 from rbcnc.interp.interpreter import Options
 
+from .folder import source_lines
+
 TICK = 0.05  # seconds between progress updates of a simulated run (20 a second)
 ACTIVE = ("starting", "running", "m0", "stopping")
 
@@ -55,7 +57,6 @@ class ConsoleRun:
     started: float = field(default_factory=time.time)
     finished: float | None = None
     version: int = 0
-    updates: int = 0  # progress updates published (the bench counts them)
     _changed: threading.Condition = field(default_factory=threading.Condition, repr=False)
     _continue: threading.Event = field(default_factory=threading.Event, repr=False)
     _stop: threading.Event = field(default_factory=threading.Event, repr=False)
@@ -98,7 +99,6 @@ class ConsoleRun:
             changes["positions"] = positions
         if self.state == "starting":
             changes["state"] = "running"
-        self.updates += 1
         self._publish(**changes)
 
     def say(self, text: str) -> None:
@@ -162,7 +162,7 @@ class RunManager:
                 raise RunBusy(f"{current.program} is running on {where_now} ({current.state}{at}): "
                               "stop it or let it finish first")
             self._count += 1
-            self.current = ConsoleRun(self._count, program, path, where, total, _lines(path), resumed)
+            self.current = ConsoleRun(self._count, program, path, where, total, source_lines(path), resumed)
             return self.current
 
     def _start(self, run: ConsoleRun, target, *args: Any) -> ConsoleRun:
@@ -307,11 +307,3 @@ def _guarded(run: ConsoleRun, target, *args: Any) -> None:
             run.end("failed", f"internal error: {type(exc).__name__}: {exc} (this is a bug; please report it)")
         if not isinstance(exc, Exception):
             raise
-
-
-def _lines(path: str) -> list[str]:
-    try:
-        with open(path, encoding="utf-8", errors="replace") as handle:
-            return handle.read(2 * 1024 * 1024).splitlines()
-    except OSError:
-        return []

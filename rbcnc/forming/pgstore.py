@@ -117,11 +117,16 @@ def _reason(exc: Exception) -> str:
     return lines[-1] if lines else type(exc).__name__
 
 
+def _store_key(where: Location) -> Location:
+    """The store a location is in (its connection is the store's, whichever curve is named)."""
+    return where.curve("") if where.name else where
+
+
 def connect(where: Location):
     """A connection to the store (one per process and store, reused), or StoreError naming the host and why."""
     import psycopg
 
-    key = where.curve("") if where.name else where
+    key = _store_key(where)
     found = _connections.get(key)
     if found is not None and not found.closed:
         try:  # a long-lived process (the console, the language server): the server may have closed it since
@@ -186,7 +191,7 @@ class _Transaction:
             raise _failed(self.where, exc) from None
 
     def _drop(self) -> None:
-        _connections.pop(self.where.curve("") if self.where.name else self.where, None)
+        _connections.pop(_store_key(self.where), None)
         try:
             self.conn.close()
         except Exception:  # noqa: BLE001 - it is gone either way
@@ -359,7 +364,7 @@ def _who() -> tuple[str, str]:
     return user, socket.gethostname()
 
 
-def create(ref: str, curve: Curve, overwrite: bool = False) -> None:
+def create(ref: str, curve: Curve) -> None:
     """A new curve (with the trials it holds, as a push does); an existing name or identity is refused."""
     where = _named(ref)
     user, host = _who()
