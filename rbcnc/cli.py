@@ -698,8 +698,6 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
     elapsed = time.monotonic() - started
     record_path = None
     if record is not None:
-        from rbcnc import runrecords
-
         try:
             record_path = runrecords.append(program, record)
         except OSError as exc:
