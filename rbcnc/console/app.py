@@ -111,11 +111,20 @@ def create_app(settings: Settings) -> Starlette:
             return name, refused(request, f"{name} does not pass the checker: nothing to verify", 422)
         return name, checked
 
+    verified: dict[str, tuple[Any, Any]] = {}  # program -> (its check, the simulated part of that check)
+
+    def simulated(name: str, checked):
+        """The verify page and its plot simulate a check once (again when the program or the store changes)."""
+        found = verified.get(name)
+        if found is None or found[0] is not checked:
+            found = verified[name] = (checked, _simulate(checked.compiled, settings.physics))
+        return found[1]
+
     async def verify_plot(request: Request) -> Response:
         name, checked = await verifiable(request)
         if isinstance(checked, Response):
             return checked
-        svg = await asyncio.to_thread(_verify_svg, checked.compiled, settings.physics)
+        svg = await asyncio.to_thread(lambda: _verify_svg(simulated(name, checked)))
         if svg is None:
             return refused(request, f"{name}: the simulated machine stopped before the part was finished", 422)
         return Response(svg, media_type="image/svg+xml", headers={"Cache-Control": "no-store"})
@@ -124,7 +133,7 @@ def create_app(settings: Settings) -> Starlette:
         name, checked = await verifiable(request)
         if isinstance(checked, Response):
             return checked
-        outcome = await asyncio.to_thread(_simulate, checked.compiled, settings.physics)
+        outcome = await asyncio.to_thread(simulated, name, checked)
         return page(request, "verify.html", name=name, outcome=outcome, physics=settings.physics)
 
     async def history(request: Request) -> Response:
@@ -418,10 +427,9 @@ def _simulate(compiled, physics: str):
     return runs.execute(compiled, physics=physics)
 
 
-def _verify_svg(compiled, physics: str) -> bytes | None:
+def _verify_svg(outcome) -> bytes | None:
     from rbcnc import figures, runs
 
-    outcome = _simulate(compiled, physics)
     if outcome.sim is None or outcome.sim.part is None or outcome.sim.problem is not None:
         return None
     return figures.render(runs.part_figure(outcome), "svg")
