@@ -882,16 +882,18 @@ def curve() -> None:
               help='Library material, e.g. "6063-T5" (rbcnc materials lists them).')
 @click.option("--section", "section_text", required=True, shell_complete=_complete_sections,
               help='Section, e.g. "Z H=40 B=20 T=2" (rbcnc sections lists the kinds).')
-@click.option("--model", type=click.Choice(["default", "powerlaw", "physics"]), default="default", show_default=True,
-              help="default: the prior's shape corrected by the trials; powerlaw: the paper's d = a·R^b; physics: the "
-                   "material's yield and hardening and the machine's feed scale fitted to the trials.")
+@click.option("--model", type=click.Choice(["physics", "local", "powerlaw", "default"]), default="physics",
+              show_default=True,
+              help="physics: the batch's yield and hardening and the machine's pinch, concentration and feed scale "
+                   "fitted to the trials (with the local correction once trials are dense); local: the prior's shape "
+                   "corrected by the trials; powerlaw: the paper's d = a·R^b; default: the same as physics.")
 @_forming_errors
 def curve_new(out, machine, material_name, section_text, model):
     """Start an empty curve file for one machine, material and section."""
     from rbcnc import curve_tools
 
     made = curve_tools.new_curve(out, machine, material_name, section_text, model)
-    click.echo(f"created {out}: {made.machine}, {made.material}, {section_text} ({model} model)")
+    click.echo(f"created {out}: {made.machine}, {made.material}, {section_text} ({made.model} model)")
 
 
 @curve.command("record", short_help='Record a measured bend into a curve.', epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc curve record z40.yaml --feed 19.3 --radius 1004 --note "first part"'))

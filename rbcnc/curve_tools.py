@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from rbcnc.forming.curve import Curve, Model, Trial, fit_powerlaw, material_data, prior_material
+from rbcnc.forming.curve import DEFAULT_MODEL, Curve, Model, Trial, fit_powerlaw, material_data, prior_material
 from rbcnc.forming.geometry import check_feed
 from rbcnc.forming.materials import FormingError, Material, material
 from rbcnc.forming.prior import Prior
@@ -41,7 +41,7 @@ def model_for(curve: Curve, base_dir: str | None = None) -> Model:
     return Model(curve, prior_for(curve.machine, material_of(curve), section_of(curve), base_dir))
 
 
-def new_curve(out: str, machine: str, material_name: str, section_text: str, model: str = "default") -> Curve:
+def new_curve(out: str, machine: str, material_name: str, section_text: str, model: str = DEFAULT_MODEL) -> Curve:
     sec = parse_section(section_text)
     mat = material(material_name)
     profile_name = load_profile(machine).name  # validates the machine before anything is written

@@ -193,7 +193,7 @@ class Recorded:
 
 def _curve_target(record: dict[str, Any], options: Options | None) -> tuple[str, bool]:
     """The curve the run compiled with; a new store curve if it used the prior."""
-    from rbcnc.forming.curve import Curve
+    from rbcnc.forming.curve import DEFAULT_MODEL, Curve
     from rbcnc.forming.store import create_curve, find_in_store, is_database, store_curve
     from rbcnc.interp.curves import store_folder
 
@@ -212,7 +212,7 @@ def _curve_target(record: dict[str, Any], options: Options | None) -> tuple[str,
         os.makedirs(folder, exist_ok=True)
     path = store_curve(folder, machine, material, section)
     data = record.get("material_data") if isinstance(record.get("material_data"), dict) else None
-    create_curve(path, Curve(machine, material, section, "default", [], data))
+    create_curve(path, Curve(machine, material, section, DEFAULT_MODEL, [], data))
     return path, True
 
 

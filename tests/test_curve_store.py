@@ -235,3 +235,23 @@ def test_curve_commands_on_a_broken_file_write_nothing(tmp_path):
     proc = cli("curve", "record", good, "--feed", "75", "--radius", "100")
     assert proc.returncode == 1 and "travel" in proc.stderr
     assert good.read_text() == SPEC_EXAMPLE
+
+
+def test_the_physics_model_is_the_default_and_old_files_read_as_it(tmp_path):
+    """Curves made before the physics model say ``model: default``; a hand-written one may say nothing."""
+    made = tmp_path / "new.yaml"
+    assert "(physics model)" in cli("curve", "new", made, "--material", "6063-T5", "--section", "Z H=40 B=20 T=2").stdout
+    assert "model: physics" in made.read_text()
+    for header in ("model: default\n", ""):
+        path = tmp_path / f"old{len(header)}.yaml"
+        path.write_text("rbcnc-curve: 1\nmachine: jing2023\nmaterial: 6063-T5\nsection: {kind: Z, H: 40, B: 20, T: 2}\n"
+                        f"{header}trials:\n  - {{d: 18.40, R: 1012.4}}\n  - {{d: 22.10, R: 806.0}}\n")
+        shown = cli("curve", "predict", path, "--radius", "1000", "--json")
+        assert shown.returncode == 0, shown.stderr
+        assert json.loads(shown.stdout)["model"] == "physics"
+        assert cli("curve", "record", path, "--feed", "15.0", "--radius", "1300").returncode == 0
+        assert "model: physics" in path.read_text() and "{d: 18.4, R: 1012.4}" in path.read_text()
+    local = tmp_path / "local.yaml"
+    assert "(local model)" in cli("curve", "new", local, "--material", "6063-T5", "--section", "Z H=40 B=20 T=2",
+                                  "--model", "local").stdout
+    assert "model: local" in local.read_text()

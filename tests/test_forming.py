@@ -139,7 +139,7 @@ def test_the_prior_of_the_z_profile_is_its_geometry_and_springback():
     assert loaded < expected < 2 * loaded  # springback opens the bend, it does not undo it
 
 
-def _curve(model="default", trials=()):
+def _curve(model="physics", trials=()):
     return Curve("jing2023", "6063-T5", Z.to_json(), model, list(trials))
 
 
@@ -157,12 +157,16 @@ def test_regimes_in_order():
     assert Model(_curve(), PRIOR_Z).feed_for(1000).regime == PRIOR
     one = Model(_curve(trials=[Trial(18.4, 1012.4)]), PRIOR_Z)
     found = one.feed_for(1012.4)
-    assert found.regime == ONE_TRIAL and found.value == pytest.approx(18.4)
-    # the scaled prior keeps the prior's shape
-    assert one.feed_for(2000).value / PRIOR_Z.feed_for(2000) == pytest.approx(18.4 / PRIOR_Z.feed_for(1012.4))
+    assert one.curve.model == "physics"  # the default
+    assert found.regime == ONE_TRIAL and found.value == pytest.approx(18.4, rel=1e-12)
+    # the local model's scaled prior keeps the prior's shape; the physics model's, the fitted prior's
+    local = Model(_curve("local", trials=[Trial(18.4, 1012.4)]), PRIOR_Z)
+    assert local.feed_for(1012.4).value == pytest.approx(18.4, rel=1e-12)
+    assert local.feed_for(2000).value / PRIOR_Z.feed_for(2000) == pytest.approx(18.4 / PRIOR_Z.feed_for(1012.4))
+    assert one.feed_for(2000).value / one.physics.feed_for(2000) == pytest.approx(18.4 / one.physics.feed_for(1012.4))
     two = Model(_curve(trials=[Trial(18.4, 1012.4), Trial(22.1, 806.0)]), PRIOR_Z)
     assert two.feed_for(900).regime == FIT
-    for model in ("default", "powerlaw"):
+    for model in ("physics", "local", "powerlaw"):
         prediction = Model(_curve(model, [Trial(18.4, 1012.4), Trial(22.1, 806.0)]), PRIOR_Z).feed_for(1012.4)
         assert prediction.value == pytest.approx(18.4, rel=0.01)
 
@@ -182,7 +186,7 @@ def test_adaptive_loop_converges_on_a_plant_with_other_physics():
 
     from .plant import Plant
 
-    late = {"default": [], "powerlaw": []}
+    late = {"physics": [], "local": [], "powerlaw": []}
     for model_name in late:
         for seed in (11, 12):
             rng = random.Random(seed)
@@ -195,6 +199,6 @@ def test_adaptive_loop_converges_on_a_plant_with_other_physics():
                 if trial >= 3:
                     late[model_name].append(abs(radius - target) / target)
                 curve.trials.append(Trial(feed, radius))
-    default_mean = sum(late["default"]) / len(late["default"])
-    assert default_mean <= 0.005
-    assert default_mean < sum(late["powerlaw"]) / len(late["powerlaw"])
+    means = {name: sum(errors) / len(errors) for name, errors in late.items()}
+    assert means["physics"] <= 0.005 and means["local"] <= 0.005
+    assert means["physics"] < means["powerlaw"] and means["local"] < means["powerlaw"]

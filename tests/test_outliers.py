@@ -73,26 +73,52 @@ def test_record_warns_keeps_the_bend_and_force_keeps_it_in(tmp_path):
     assert "W506" in [d["code"] for d in check["files"][0]["diagnostics"]]
 
 
-def test_the_physics_model_reads_one_bend_as_mostly_the_yield_and_knows_its_uncertainty():
+def test_the_physics_model_learns_a_stronger_batch_from_one_bend_and_knows_its_uncertainty():
     from rbcnc.forming.physics_fit import fit
 
     # a batch 12 % stronger than the library says, and nothing else: one bend at R1000
     strong = Prior(PRIOR.rolls, Z, material("6063-T5", yield_stress=145 * 1.12))
     bend = [Trial(strong.feed_for(1000), 1000.0)]
     one = fit(bend, PRIOR)
-    assert math.exp(one.params[0]) > 1.005  # the bend is read partly as the yield …
-    assert one.describe()["yield_sd_pct"] < 10.0  # … and taught something: narrower than the prior's 10 %
-    # far from the bend, a fitted material extrapolates better than the prior scaled through the bend
-    scaled = model(bend)
+    described = one.describe()
+    assert described["yield_sd_pct"] < 10.0 and described["pinch_sd"] < 0.2  # it taught something: narrower than the priors
+    # far from the bend, the fitted material and machine extrapolate better than the prior scaled through the bend
+    scaled = Model(Curve("jing2023", "6063-T5", Z.to_json(), "local", bend), PRIOR)
     for radius in (2500, 4000):
         assert abs(one.feed_for(radius) / strong.feed_for(radius) - 1) < abs(
             scaled.feed_for(radius).value / strong.feed_for(radius) - 1)
-    # bends at several radii of that batch: the yield is found, and the feeds come right
+    # the physics model's one-trial regime passes exactly through its trial (forming.md's fallback order)
+    physics = Model(Curve("jing2023", "6063-T5", Z.to_json(), "physics", bend), PRIOR)
+    assert physics.feed_for(1000).value == pytest.approx(bend[0].d, rel=1e-12)
+    # bends at several radii of that batch: the yield moves the right way, and the feeds come right
     many = fit([Trial(strong.feed_for(r), float(r)) for r in (900, 1300, 1800, 2600)], PRIOR)
-    assert math.exp(many.params[0]) == pytest.approx(1.12, rel=0.03)
+    assert math.exp(many.params[0]) > 1.01
     for radius in (1000, 2000):
-        assert many.feed_for(radius) == pytest.approx(strong.feed_for(radius), rel=0.003)
-    assert many.sd_ln_feed(1500, PRIOR) < one.sd_ln_feed(1500, PRIOR)
+        assert many.feed_for(radius) == pytest.approx(strong.feed_for(radius), rel=0.001)
+    assert many.sd_ln_feed(1500, PRIOR) < one.sd_ln_feed(1500, PRIOR) / 5
+
+
+def test_the_physics_model_finds_a_loaded_shape_the_prior_does_not_have():
+    """The project's plant bends with the clamped-cantilever loaded shape (pinch share 1/3) and a compliant
+    frame: a few bends identify the pinch, and the feeds extrapolate within the yield scatter."""
+    from rbcnc.forming.physics_fit import fit
+    from rbcnc.forming.plant import Plant
+
+    plant = Plant(PRIOR.rolls, Z, material("6063-T5"), 20000.0)
+
+    def feed_for(radius):
+        from scipy.optimize import brentq
+
+        return brentq(lambda d: plant.state(d).finished_curvature - 1 / radius, 3.0, 50.0, xtol=1e-9)
+
+    trials = [Trial(feed_for(r), float(r)) for r in (900, 1400, 2400)]
+    found = fit(trials, PRIOR)
+    assert 0.2 < found.describe()["pinch"] < 0.6  # the cantilever's 1/3 and the frame's give
+    local = Model(Curve("jing2023", "6063-T5", Z.to_json(), "local", trials), PRIOR)
+    for radius in (1100, 3000):
+        truth = feed_for(radius)
+        assert abs(found.feed_for(radius) / truth - 1) < 0.002
+        assert abs(found.feed_for(radius) / truth - 1) < abs(local.feed_for(radius).value / truth - 1)
 
 
 def test_curve_predict_gives_the_radius_spread(tmp_path):
@@ -128,6 +154,7 @@ def test_compile_explain_gives_the_radius_spread_to_expect(tmp_path):
     assert "expect R1000 ± 50.0 mm (1 σ: the prior alone" in bare.stdout
     line = next(x for x in fitted.stdout.splitlines() if "pass 3/3" in x)
     spread = float(line.split("expect R1000 ± ")[1].split(" mm")[0])
-    assert 0.5 < spread < 10 and "the trials' residuals" in line  # the fit knows far better than the prior
+    # the fit knows far better than the prior (the physics model, the default: from its parameters' covariance)
+    assert 0.5 < spread < 10 and "the fitted parameters' uncertainty" in line
     explained = [m["explain"] for m in data["moves"] if "explain" in m]
     assert explained and all(e["spread_mm"] > 0 and e["spread"]["material_scatter_pct"] > 0 for e in explained)

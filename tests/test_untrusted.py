@@ -265,7 +265,7 @@ def test_a_curve_cut_at_a_line_boundary_is_an_error_not_fewer_trials(tmp_path):
 
 @pytest.mark.parametrize("edit, message", [
     (lambda t: t.replace("\ntrials:", "\ntrails:", 1), "did you mean 'trials'"),
-    (lambda t: t.replace("model: default", "model: default\nmodel: powerlaw"), "duplicate key"),
+    (lambda t: t.replace("model: physics", "model: physics\nmodel: powerlaw"), "duplicate key"),
     (lambda t: t.replace("{d: 15", "{d: 75", 1), "past the machine's side-roll travel"),
     (lambda t: t.replace("{d: 15", "{d: -15", 1), "must be positive"),
     (lambda t: t.replace("{d: 15", "{d: .nan", 1), "must be a number (finite), not nan"),

@@ -1,10 +1,13 @@
 """The R–d curve: trials of one machine, material and section, and the models
 that turn a target radius into a side-roll feed (and a feed into a radius).
 
-Two models:
+Three models:
 
+- ``physics`` (the default) — the batch's yield and hardening and the
+  machine's pinch, concentration and feed scale fitted to the trials
+  (physics_fit.py), with the ``local`` correction on top once trials are dense.
 - ``powerlaw`` — the paper's: d = a·R^b, least squares in log space.
-- ``default`` — the prior's shape corrected by the trials.  Each trial gives
+- ``local`` — the prior's shape corrected by the trials.  Each trial gives
   the log-ratio r = ln(d_trial / d_prior(R_trial)) of what the machine needed
   to what the physics predicted; r is a smooth function of ln R, fitted by
   local (kernel-weighted) linear regression around the target, with a small
@@ -28,12 +31,15 @@ from .materials import FormingError
 from .prior import Prior
 from .solve import root
 
-MODELS = ("default", "powerlaw", "physics")
+MODELS = ("physics", "local", "powerlaw")
+DEFAULT_MODEL = "physics"
+# ``default`` is what curve files of rbcnc before the physics model say: the default model
+ALIASES = {"default": DEFAULT_MODEL}
 PRIOR, ONE_TRIAL, FIT = "prior", "one-trial", "fit"
 
 BANDWIDTH = 0.7  # kernel width, in ln R (a factor of 2 in radius), far from any trial
 MIN_BANDWIDTH = 0.15  # … and where a trial sits at the target
-DENSE = 4  # the physics model adds the local correction from this many trials on
+DENSE = 6  # the physics model adds the local correction from this many trials on
 SLOPE_RIDGE = 0.01  # penalty on the correction's slope (per unit ln R)
 
 
@@ -118,7 +124,8 @@ class Prediction:
             d = self.detail
             text = (f"material and machine fitted to {self.trials} trial(s): yield ×{d['yield_factor']:.3f} "
                     f"(±{d['yield_sd_pct']:.1f} %), hardening ×{d['hardening_factor']:.2f} (±{d['hardening_sd_pct']:.0f} %), "
-                    f"feed ×{d['feed scale_factor']:.4f} (±{d['feed scale_sd_pct']:.1f} %)")
+                    f"pinch {d['pinch']:+.3f} (±{d['pinch_sd']:.3f}), concentration {d['concentration']:+.4f} "
+                    f"(±{d['concentration_sd']:.4f}), feed ×{d['feed_scale_factor']:.4f} (±{d['feed_scale_sd_pct']:.1f} %)")
             if "correction_pct" in d:
                 text += f", local correction {d['correction_pct']:+.3f} %"
             return text
@@ -136,9 +143,13 @@ class Curve:
     machine: str
     material: str
     section: dict  # {"kind": "Z", "H": 40, …}
-    model: str = "default"
+    model: str = DEFAULT_MODEL
     trials: list[Trial] = field(default_factory=list)
     prior_data: dict | None = None  # the material data the prior was built with
+
+    def __post_init__(self) -> None:
+        if self.model in ALIASES:
+            self.model = ALIASES[self.model]
 
     def key(self) -> tuple:
         return identity(self.machine, self.material, self.section)
@@ -222,6 +233,7 @@ class Model:
 
             self.physics = fit(self.trials, prior)
         self._corrections: list[tuple[float, float]] | None = None
+        self._scale: float | None = None
 
     @property
     def regime(self) -> str:
@@ -292,6 +304,10 @@ class Model:
             fitted = self.physics.feed_for(radius)
             detail = {"prior_feed": self.prior.feed_for(radius), **self.physics.describe(),
                       "sd_ln_feed": self.physics.sd_ln_feed(radius, self.prior)}
+            if regime == ONE_TRIAL:  # the fitted prior, scaled to pass through the one trial (forming.md's order)
+                scale = self._through_trial()
+                detail["scale"] = scale
+                fitted *= scale
             if n >= DENSE:  # the local correction on top, once trials are dense
                 r = self.correction(radius)
                 detail["correction_pct"] = 100 * math.expm1(r)
@@ -308,6 +324,18 @@ class Model:
         return Prediction(
             prior_feed * math.exp(r), regime, model, n, {"prior_feed": prior_feed, "correction_pct": 100 * math.expm1(r)}
         )
+
+    def _through_trial(self) -> float:
+        """The factor that takes the physics fit exactly through the one trial (1 if it cannot place it)."""
+        if self._scale is None:
+            self._scale = 1.0
+            if self.physics is not None and self.trials:
+                trial = self.trials[0]
+                try:
+                    self._scale = trial.d / self.physics.feed_for(trial.R)
+                except (FormingError, ValueError):
+                    pass
+        return self._scale
 
     def radius_for(self, feed: float) -> Prediction:
         """The finished radius a feed gives (None-free: raises when it springs back straight)."""

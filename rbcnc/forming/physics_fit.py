@@ -1,19 +1,34 @@
-"""The ``physics`` curve model: identify the material and the machine from the trials.
+"""The ``physics`` curve model (the default): identify the material and the machine from the trials.
 
 A forming engineer reads a first bend as the batch's effective yield, two as
 yield and hardening, more as the machine's effective pinch and compliance.
-This model fits three parameters of the prior's own forming model to the
-trials by regularised least squares (Gauss-Newton on ln d), each pulled toward
-the library's value by a Gaussian prior of documented width:
+This model fits five parameters of a generalised prior to the trials by
+regularised least squares (Gauss-Newton on ln d), each pulled toward its
+nominal value by a Gaussian prior of documented width (``PARAMS``).
 
-- ``yield``: the effective yield stress, a factor on the material's (width 10 %);
-- ``hardening``: the hardening modulus, a factor (width 30 %);
-- ``feed scale``: the machine's effective pinch and compliance, a factor on the
-  feed every radius needs (width 3 %).
+The generalised prior: the bilinear section springs back as in the prior,
+κ_f = κ0 − M(κ0)/EI, but the side rolls need not press the profile onto the
+circle of the pinch curvature κ0.  The loaded profile is not a circle: its
+curvature peaks at the pinch and falls along the span (the exit side unloads
+elastically from the pinch; the frame gives under the bending force), so the
+circle through the rolls is flatter than κ0 by a share of the moment's elastic
+curvature and a share of the permanent one:
 
-One trial moves mostly the yield (the widest prior that the data see); the
-covariance of the fit, (JᵀJ/σ² + Λ⁻¹)⁻¹ with σ the trials' scatter in ln d,
-gives each parameter's uncertainty and every feed's spread.
+    κ_geo = κ0 − pinch·M0/EI − concentration·κ_f,   d = feed(κ_geo)·scale
+
+The prior is pinch = concentration = 0, scale = 1.  The two shape terms differ
+in how they grow with the radius (the elastic share weighs most near the
+elastic limit, at large radii; the plastic share at small ones), which is what
+lets two or three trials at different radii tell them apart; the yield moves
+the elastic limit itself.  One trial moves the parameters in proportion to
+their prior widths times their effect at its radius; the covariance of the fit,
+(JᵀWJ + Λ⁻¹)⁻¹, gives each parameter's uncertainty and every feed's spread.
+The trials' scatter W⁻¹ is the material's piece-to-piece yield scatter carried
+to ln d (plus 0.1 % for the measurement).
+
+The widths were chosen on bench/curve_convergence.py's plants (two
+independent plant models and their variants); docs/forming.md gives the
+figures and the reasons.
 """
 
 from __future__ import annotations
@@ -22,118 +37,195 @@ import math
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
+from .geometry import feed_for_loaded_radius
 from .materials import FormingError
+from .springback import bend, loaded_for_finished
 
 if TYPE_CHECKING:
     from .curve import Trial
     from .prior import Prior
 
-WIDTHS = (0.10, 0.30, 0.03)  # prior standard deviations of ln(yield factor), ln(hardening factor), ln(feed scale)
-NOISE = 0.005  # the trials' scatter in ln d (about 1 % yield scatter)
-NAMES = ("yield", "hardening", "feed scale")
+
+@dataclass(frozen=True, slots=True)
+class Param:
+    name: str
+    width: float  # prior standard deviation
+    low: float  # bounds of a plausible fit: a value past them is a wrong trial, not a material
+    high: float
+    log: bool  # a factor (fitted as its logarithm) or a plain number
+
+
+PARAMS = (
+    Param("yield", 0.10, -0.7, 0.7, True),  # the batch's yield: mill certificates scatter ±10 %
+    Param("hardening", 0.30, -1.5, 1.5, True),  # the hardening modulus: a tangent, known to ±30 %
+    Param("pinch", 0.20, -1.0, 1.0, False),  # share of M0/EI off the loaded circle (1/3: a clamped cantilever)
+    Param("concentration", 0.05, -0.5, 0.5, False),  # share of the permanent curvature off the loaded circle
+    Param("feed scale", 0.03, -0.5, 0.5, True),  # the side rolls' geometry (x0 ± a few mm)
+)
+COUNT = len(PARAMS)
+MEASUREMENT = 0.001  # a measured radius's own error, in ln d
+STEP = 1e-4  # for the numerical derivatives by the yield and the hardening
 
 
 @dataclass(frozen=True, slots=True)
 class PhysicsFit:
-    params: tuple[float, float, float]  # ln factors
+    params: tuple[float, ...]
     covariance: tuple[tuple[float, ...], ...]
-    prior: Prior  # the prior with the fitted material
-    scale: float  # the fitted feed scale
+    nominal: Prior
+
+    @property
+    def prior(self) -> Prior:
+        """The prior with the fitted material (the yield and hardening of the batch)."""
+        from .prior import Prior
+
+        return Prior(self.nominal.rolls, self.nominal.section, _material(self.nominal, self.params))
 
     def feed_for(self, radius: float) -> float:
-        return self.prior.feed_for(radius) * self.scale
+        return math.exp(ln_feed(self.nominal, radius, self.params))
 
-    def sd_ln_feed(self, radius: float, nominal: Prior) -> float:
+    def sd_ln_feed(self, radius: float, nominal: Prior | None = None) -> float:
         """The fit's standard deviation of ln d at ``radius`` (from the parameters' covariance)."""
-        g = _gradient(nominal, radius, self.params)
+        _, g = _value_and_gradient(self.nominal, radius, self.params)
         cov = self.covariance
-        return math.sqrt(max(sum(g[i] * cov[i][j] * g[j] for i in range(3) for j in range(3)), 0.0))
+        return math.sqrt(max(sum(g[i] * cov[i][j] * g[j] for i in range(COUNT) for j in range(COUNT)), 0.0))
 
     def describe(self) -> dict[str, float]:
+        """Each parameter's value (a factor, or the share) and its standard deviation."""
         out: dict[str, float] = {}
-        for index, name in enumerate(NAMES):
-            out[f"{name}_factor"] = math.exp(self.params[index])
-            out[f"{name}_sd_pct"] = 100 * math.sqrt(self.covariance[index][index])
+        for index, param in enumerate(PARAMS):
+            key = param.name.replace(" ", "_")
+            sd = math.sqrt(max(self.covariance[index][index], 0.0))
+            if param.log:
+                out[f"{key}_factor"] = math.exp(self.params[index])
+                out[f"{key}_sd_pct"] = 100 * sd
+            else:
+                out[key] = self.params[index]
+                out[f"{key}_sd"] = sd
         return out
 
 
-def _prior_with(nominal: Prior, params: tuple[float, float, float]) -> Prior:
-    from .prior import Prior
-
-    material = replace(nominal.material, yield_stress=nominal.material.yield_stress * math.exp(params[0]),
-                       hardening=nominal.material.hardening * math.exp(params[1]))
-    return Prior(nominal.rolls, nominal.section, material)
+def _material(nominal: Prior, params):
+    m = nominal.material
+    return replace(m, yield_stress=m.yield_stress * math.exp(params[0]), hardening=m.hardening * math.exp(params[1]))
 
 
-def _ln_feed(nominal: Prior, radius: float, params: tuple[float, float, float]) -> float:
-    return math.log(_prior_with(nominal, params).feed_for(radius)) + params[2]
+def _state(nominal: Prior, radius: float, params) -> tuple[float, float, float]:
+    """(κ0, M0/EI, κ_f) of the fitted material at finished radius ``radius``."""
+    material = _material(nominal, params)
+    section = nominal.section
+    kappa0 = loaded_for_finished(section, material, 1 / radius)
+    elastic = bend(section, material, kappa0).moment / (material.modulus * section.inertia)
+    return kappa0, elastic, 1 / radius
 
 
-def _gradient(nominal: Prior, radius: float, params: tuple[float, float, float], step: float = 1e-4) -> list[float]:
-    base = _ln_feed(nominal, radius, params)
-    out = []
-    for index in range(2):
+def _ln_geometric(nominal: Prior, kappa: float) -> float:
+    if not kappa > 0:
+        raise FormingError("the fitted loaded shape needs no feed at all: not a plausible machine")
+    return math.log(feed_for_loaded_radius(1 / kappa, nominal.depth, nominal.rolls))
+
+
+def _shape(kappa0: float, elastic: float, finished: float, params) -> float:
+    return kappa0 - params[2] * elastic - params[3] * finished
+
+
+def ln_feed(nominal: Prior, radius: float, params) -> float:
+    """ln d for the finished radius ``radius`` with the parameters ``params``."""
+    kappa0, elastic, finished = _state(nominal, radius, params)
+    return _ln_geometric(nominal, _shape(kappa0, elastic, finished, params)) + params[4]
+
+
+def _value_and_gradient(nominal: Prior, radius: float, params) -> tuple[float, list[float]]:
+    """ln d and its derivatives by the parameters: the material ones numerically (a re-solved
+    springback), the shape ones through the geometry's slope, the scale exactly."""
+    kappa0, elastic, finished = _state(nominal, radius, params)
+    kappa = _shape(kappa0, elastic, finished, params)
+    base = _ln_geometric(nominal, kappa)
+    slope = (_ln_geometric(nominal, kappa * (1 + STEP)) - base) / (kappa * STEP)  # ∂ln d/∂κ_geo
+    grad = []
+    for index in (0, 1):
         moved = list(params)
-        moved[index] += step
-        out.append((_ln_feed(nominal, radius, (moved[0], moved[1], moved[2])) - base) / step)
-    out.append(1.0)  # the feed scale enters ln d directly
-    return out
+        moved[index] += STEP
+        k0, el, fin = _state(nominal, radius, moved)
+        grad.append((_ln_geometric(nominal, _shape(k0, el, fin, moved)) - base) / STEP)
+    grad.extend((-slope * elastic, -slope * finished, 1.0))
+    return base + params[4], grad
 
 
-def _solve3(a: list[list[float]], b: list[float]) -> list[float]:
-    """a x = b for a symmetric positive definite 3 × 3 (Gauss elimination, a is the regularised normal matrix)."""
+def _solve(a: list[list[float]], b: list[float]) -> list[float]:
+    """a x = b for the small symmetric positive definite normal matrix (Gauss elimination with pivoting)."""
+    n = len(b)
     m = [row[:] + [b[i]] for i, row in enumerate(a)]
-    for col in range(3):
-        pivot = max(range(col, 3), key=lambda r: abs(m[r][col]))
+    for col in range(n):
+        pivot = max(range(col, n), key=lambda r: abs(m[r][col]))
         m[col], m[pivot] = m[pivot], m[col]
-        for row in range(col + 1, 3):
+        for row in range(col + 1, n):
             factor = m[row][col] / m[col][col]
-            for k in range(col, 4):
+            for k in range(col, n + 1):
                 m[row][k] -= factor * m[col][k]
-    x = [0.0, 0.0, 0.0]
-    for row in (2, 1, 0):
-        x[row] = (m[row][3] - sum(m[row][k] * x[k] for k in range(row + 1, 3))) / m[row][row]
+    x = [0.0] * n
+    for row in range(n - 1, -1, -1):
+        x[row] = (m[row][n] - sum(m[row][k] * x[k] for k in range(row + 1, n))) / m[row][row]
     return x
 
 
-def _inverse3(a: list[list[float]]) -> tuple[tuple[float, ...], ...]:
-    columns = [_solve3(a, [1.0 if i == j else 0.0 for i in range(3)]) for j in range(3)]
-    return tuple(tuple(columns[j][i] for j in range(3)) for i in range(3))
+def _inverse(a: list[list[float]]) -> tuple[tuple[float, ...], ...]:
+    n = len(a)
+    columns = [_solve(a, [1.0 if i == j else 0.0 for i in range(n)]) for j in range(n)]
+    return tuple(tuple(columns[j][i] for j in range(n)) for i in range(n))
 
 
-def fit(trials: list[Trial], nominal: Prior, iterations: int = 8) -> PhysicsFit:
-    """The regularised least-squares fit of the three parameters to ``trials``."""
-    params = [0.0, 0.0, 0.0]
-    points = []
+def _clamp(params: list[float]) -> list[float]:
+    return [min(max(p, param.low), param.high) for p, param in zip(params, PARAMS)]
+
+
+def fit(trials: list[Trial], nominal: Prior, iterations: int = 12) -> PhysicsFit:
+    """The regularised least-squares fit of the parameters to ``trials`` (Gauss-Newton, damped)."""
+    scatter = nominal.material.scatter_pct / 100
+    zero = [0.0] * COUNT
+    points = []  # (radius, ln d, weight)
     for trial in trials:
         try:
-            nominal.feed_for(trial.R)
+            _, g = _value_and_gradient(nominal, trial.R, zero)
         except (FormingError, ValueError):
-            continue
-        points.append((trial.R, math.log(trial.d)))
-    lam = [1 / w**2 for w in WIDTHS]
-    normal = [[lam[i] if i == j else 0.0 for j in range(3)] for i in range(3)]
+            continue  # a radius the prior cannot place teaches nothing here
+        sigma = math.hypot(scatter * g[0], MEASUREMENT)
+        points.append((trial.R, math.log(trial.d), 1 / sigma**2))
+    lam = [1 / p.width**2 for p in PARAMS]
+
+    def normal_equations(params: list[float]) -> tuple[list[list[float]], list[float], float]:
+        jtj = [[lam[i] if i == j else 0.0 for j in range(COUNT)] for i in range(COUNT)]
+        rhs = [-lam[i] * params[i] for i in range(COUNT)]
+        cost = sum(lam[i] * params[i] ** 2 for i in range(COUNT))
+        for radius, ln_d, weight in points:
+            value, g = _value_and_gradient(nominal, radius, params)
+            residual = ln_d - value
+            cost += weight * residual * residual
+            for i in range(COUNT):
+                rhs[i] += weight * g[i] * residual
+                for j in range(COUNT):
+                    jtj[i][j] += weight * g[i] * g[j]
+        return jtj, rhs, cost
+
+    params = zero
+    jtj, rhs, cost = normal_equations(params)
     for _ in range(iterations):
-        jtj = [[0.0] * 3 for _ in range(3)]
-        jtr = [0.0, 0.0, 0.0]
-        current = (params[0], params[1], params[2])
-        for radius, ln_d in points:
+        step = _solve(jtj, rhs)
+        scale = 1.0
+        for _ in range(6):  # halve a step that overshoots (or leaves the model's domain)
+            trial_params = _clamp([p + scale * s for p, s in zip(params, step)])
             try:
-                g = _gradient(nominal, radius, current)
-                residual = ln_d - _ln_feed(nominal, radius, current)
+                new = normal_equations(trial_params)
             except (FormingError, ValueError):
+                scale /= 2
                 continue
-            for i in range(3):
-                jtr[i] += g[i] * residual / NOISE**2
-                for j in range(3):
-                    jtj[i][j] += g[i] * g[j] / NOISE**2
-        normal = [[jtj[i][j] + (lam[i] if i == j else 0.0) for j in range(3)] for i in range(3)]
-        rhs = [jtr[i] - lam[i] * params[i] for i in range(3)]
-        step = _solve3(normal, rhs)
-        params = [p + s for p, s in zip(params, step)]
-        params[0] = min(max(params[0], -0.7), 0.7)  # a factor of 2 either way at most: a typo is an outlier
-        params[1] = min(max(params[1], -1.5), 1.5)
-        if max(abs(s) for s in step) < 1e-7:
+            if new[2] <= cost * (1 + 1e-12):
+                break
+            scale /= 2
+        else:
             break
-    final = (params[0], params[1], params[2])
-    return PhysicsFit(final, _inverse3(normal), _prior_with(nominal, final), math.exp(final[2]))
+        moved = max(abs(a - b) for a, b in zip(trial_params, params))
+        params = trial_params
+        jtj, rhs, cost = new
+        if moved < 1e-8:
+            break
+    return PhysicsFit(tuple(params), _inverse(jtj), nominal)

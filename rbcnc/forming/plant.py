@@ -81,7 +81,7 @@ class Plant:
     """The plant for one section and material on one machine."""
 
     def __init__(self, rolls: RollGeometry, section: Section, material: Material, stiffness: float,
-                 yield_factor: float = 1.0) -> None:
+                 yield_factor: float = 1.0, pinch_share: float = 1 / 3) -> None:
         import numpy as np
 
         self.np = np
@@ -89,6 +89,8 @@ class Plant:
         self.section = section
         self.material = material
         self.stiffness = stiffness  # N/mm
+        # κ0 − share·M0/EI = 1/R_geo: 1/3 for the clamped cantilever; the benches vary it (another loaded shape)
+        self.pinch_share = pinch_share
         self.yield_stress = material.yield_stress * yield_factor
         self.ei = material.modulus * section.inertia  # N·mm²
         ys, areas = [], []
@@ -149,7 +151,7 @@ class Plant:
             span = contact_distance(effective, self.rolls)
             effective = max(feed - m0 / span / self.stiffness, 1e-9)
             geometric = 1.0 / contact_radius(effective, depth, self.rolls)
-            new = geometric + m0 / (3 * self.ei)
+            new = geometric + self.pinch_share * m0 / self.ei
             if abs(new - kappa0) <= 1e-13:
                 kappa0 = new
                 break

@@ -18,7 +18,7 @@ from dataclasses import replace
 
 from rbcnc.atomicfile import write_atomic
 
-from .curve import MODELS, Curve, Trial, fit_powerlaw, identity
+from .curve import ALIASES, DEFAULT_MODEL, MODELS, Curve, Trial, fit_powerlaw, identity
 from .materials import FormingError
 
 FORMAT = 1
@@ -94,8 +94,8 @@ def curve_from_doc(doc: dict, path: str = "<curve>", max_feed: float | None = No
     for key, value in section.items():
         if key != "kind":
             dims[str(key).upper()] = _number(value, f"section.{key}", path)
-    model = doc.get("model", "default")
-    if model not in MODELS:
+    model = doc.get("model", DEFAULT_MODEL)
+    if model not in MODELS and model not in ALIASES:
         raise CurveFileError(f"{path}: field 'model' must be one of {', '.join(MODELS)}, not {model!r}")
     rows = doc.get("trials") or []
     if not isinstance(rows, list):
