@@ -7,7 +7,7 @@ curve, and verify the next part (a nominal piece).  Prints, part by part, the
 largest radius error of the verify on every segment.  Target: within ±0.5 %
 after 4–6 parts.
 
-Run: python bench/learning_loop.py [--parts N]
+Run: python bench/learning_loop.py [--parts N] [--model physics|local|powerlaw]
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ sys.path.insert(0, str(ROOT))
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--parts", type=int, default=8)
+    parser.add_argument("--model", default="physics", help="the curve model to learn with (physics, local, powerlaw)")
     args = parser.parse_args()
     from rbcnc import runs
     from rbcnc.interp.interpreter import Options
@@ -44,6 +45,8 @@ def main() -> None:
             scatter = check.compiled.setup.material.scatter_pct
             bent = runs.simulate(str(program), options, scatter_pct=scatter, seed=1000 + part)
             runs.keep_record(bent, options, learn_radii=True)
+            for made in (folder / "curves").glob("*.yaml"):  # the curve the run made, with the model asked for
+                made.write_text(made.read_text().replace("model: physics", f"model: {args.model}"))
         shown = "  ".join(f"{e:5.2f}" for e in row)
         within = next((i for i, e in enumerate(row) if e <= 0.5 and all(x <= 0.5 for x in row[i:])), None)
         print(f"  {name:<24} parts learnt 0…{args.parts}: {shown} %   within ±0.5 % from part {within}")

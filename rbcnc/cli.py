@@ -923,6 +923,8 @@ def _render_fit(fit: dict, path: str) -> None:
     if "a" in fit:
         text += f"; power law d = {fit['a']:.6g}·R^{fit['b']:.6g}, R² = {fit['r2']:.5f}"
     click.echo(text)
+    if "physics_text" in fit:
+        click.echo(f"  fitted: {fit['physics_text']}")
 
 
 @curve.command("predict", short_help='Give the feed for a radius, or the radius for a feed.', epilog=_examples('rbcnc curve new z40.yaml --material 6063-T5 --section "Z H=40 B=20 T=2"', 'rbcnc curve predict z40.yaml --radius 1000', 'rbcnc curve predict z40.yaml --radius 150   # exits 1: out of reach, the range is named'))

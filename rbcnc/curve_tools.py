@@ -71,6 +71,9 @@ def fit_summary(model: Model) -> dict:
     summary = {"model": model.curve.model, "regime": model.regime, "n": len(model.trials)}
     if fit is not None:
         summary.update({"a": fit.a, "b": fit.b, "r2": fit.r2})
+    if model.physics is not None:
+        summary["physics"] = model.physics.parameters()
+        summary["physics_text"] = model.physics.text()
     return summary
 
 

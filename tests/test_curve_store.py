@@ -255,3 +255,26 @@ def test_the_physics_model_is_the_default_and_old_files_read_as_it(tmp_path):
     assert "(local model)" in cli("curve", "new", local, "--material", "6063-T5", "--section", "Z H=40 B=20 T=2",
                                   "--model", "local").stdout
     assert "model: local" in local.read_text()
+
+
+def test_curve_show_reports_the_fitted_parameters_with_their_uncertainty(tmp_path):
+    path = tmp_path / "z.yaml"
+    cli("curve", "new", path, "--material", "6063-T5", "--section", "Z H=40 B=20 T=2")
+    for feed, radius in ((18.6, 1000), (12.9, 1600), (9.7, 2300)):
+        assert cli("curve", "record", path, "--feed", feed, "--radius", radius).returncode == 0
+    shown = cli("curve", "show", path)
+    fitted = next(line for line in shown.stdout.splitlines() if "fitted:" in line)
+    for name in ("yield ×", "hardening ×", "pinch ", "concentration ", "feed scale ×"):
+        assert name in fitted
+    assert "AT ITS BOUND" not in fitted
+    physics = {p["name"]: p for p in json.loads(cli("curve", "show", "--json", path).stdout)["fit"]["physics"]}
+    assert set(physics) == {"yield", "hardening", "pinch", "concentration", "feed scale"}
+    assert physics["pinch"]["prior_width"] == 0.2 and physics["yield"]["prior_width"] == pytest.approx(10.0)
+    # three bends teach the pinch (its spread narrows from the prior's) but hardly the hardening
+    assert physics["pinch"]["sd"] < 0.2 and physics["hardening"]["sd"] > 20
+    # trials no plausible machine makes: the parameter that runs out is named at its bound
+    wild = tmp_path / "wild.yaml"
+    cli("curve", "new", wild, "--material", "6063-T5", "--section", "Z H=40 B=20 T=2")
+    for feed, radius in ((18.2, 1000), (11.5, 1600)):
+        cli("curve", "record", wild, "--feed", feed, "--radius", radius)
+    assert "AT ITS BOUND" in cli("curve", "show", wild).stdout

@@ -39,7 +39,7 @@ PRIOR, ONE_TRIAL, FIT = "prior", "one-trial", "fit"
 
 BANDWIDTH = 0.7  # kernel width, in ln R (a factor of 2 in radius), far from any trial
 MIN_BANDWIDTH = 0.15  # … and where a trial sits at the target
-DENSE = 6  # the physics model adds the local correction from this many trials on
+DENSE = 2  # the physics model adds the local correction (on its own residuals) from this many trials on
 SLOPE_RIDGE = 0.01  # penalty on the correction's slope (per unit ln R)
 
 
@@ -120,14 +120,10 @@ class Prediction:
     def describe(self) -> str:
         if self.regime == PRIOR:
             return "physical prior (no trials)"
-        if self.model == "physics" and "yield_factor" in self.detail:
-            d = self.detail
-            text = (f"material and machine fitted to {self.trials} trial(s): yield ×{d['yield_factor']:.3f} "
-                    f"(±{d['yield_sd_pct']:.1f} %), hardening ×{d['hardening_factor']:.2f} (±{d['hardening_sd_pct']:.0f} %), "
-                    f"pinch {d['pinch']:+.3f} (±{d['pinch_sd']:.3f}), concentration {d['concentration']:+.4f} "
-                    f"(±{d['concentration_sd']:.4f}), feed ×{d['feed_scale_factor']:.4f} (±{d['feed_scale_sd_pct']:.1f} %)")
-            if "correction_pct" in d:
-                text += f", local correction {d['correction_pct']:+.3f} %"
+        if self.model == "physics" and "fitted" in self.detail:
+            text = f"material and machine fitted to {self.trials} trial(s): {self.detail['fitted']}"
+            if "correction_pct" in self.detail:
+                text += f", local correction {self.detail['correction_pct']:+.3f} %"
             return text
         if self.regime == ONE_TRIAL:
             return "physical prior scaled through the one trial"
@@ -303,7 +299,7 @@ class Model:
         if self.physics is not None:
             fitted = self.physics.feed_for(radius)
             detail = {"prior_feed": self.prior.feed_for(radius), **self.physics.describe(),
-                      "sd_ln_feed": self.physics.sd_ln_feed(radius, self.prior)}
+                      "fitted": self.physics.text(), "sd_ln_feed": self.physics.sd_ln_feed(radius, self.prior)}
             if regime == ONE_TRIAL:  # the fitted prior, scaled to pass through the one trial (forming.md's order)
                 scale = self._through_trial()
                 detail["scale"] = scale

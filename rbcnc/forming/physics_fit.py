@@ -89,6 +89,30 @@ class PhysicsFit:
         cov = self.covariance
         return math.sqrt(max(sum(g[i] * cov[i][j] * g[j] for i in range(COUNT) for j in range(COUNT)), 0.0))
 
+    def parameters(self) -> list[dict]:
+        """Each parameter with its value, standard deviation and prior width (``curve show``)."""
+        out = []
+        for index, param in enumerate(PARAMS):
+            sd = math.sqrt(max(self.covariance[index][index], 0.0))
+            value = math.exp(self.params[index]) if param.log else self.params[index]
+            out.append({"name": param.name, "kind": "factor" if param.log else "share", "value": value,
+                        "sd": 100 * sd if param.log else sd, "sd_unit": "%" if param.log else "",
+                        "prior_width": 100 * param.width if param.log else param.width,
+                        "at_bound": not param.low < self.params[index] < param.high})
+        return out
+
+    def text(self) -> str:
+        """One line for people: ``yield ×1.031 (±4.2 %), …, pinch +0.240 (±0.060), …``."""
+        parts = []
+        for row in self.parameters():
+            if row["kind"] == "factor":
+                parts.append(f"{row['name']} ×{row['value']:.3f} (±{row['sd']:.1f} %)")
+            else:
+                parts.append(f"{row['name']} {row['value']:+.3f} (±{row['sd']:.3f})")
+            if row["at_bound"]:
+                parts[-1] += " AT ITS BOUND (the trials ask for more than a plausible machine: check them)"
+        return ", ".join(parts)
+
     def describe(self) -> dict[str, float]:
         """Each parameter's value (a factor, or the share) and its standard deviation."""
         out: dict[str, float] = {}
@@ -178,8 +202,9 @@ def _clamp(params: list[float]) -> list[float]:
     return [min(max(p, param.low), param.high) for p, param in zip(params, PARAMS)]
 
 
-def fit(trials: list[Trial], nominal: Prior, iterations: int = 12) -> PhysicsFit:
-    """The regularised least-squares fit of the parameters to ``trials`` (Gauss-Newton, damped)."""
+def fit(trials: list[Trial], nominal: Prior, iterations: int = 20) -> PhysicsFit:
+    """The regularised least-squares fit of the parameters to ``trials`` (Levenberg-Marquardt on the
+    Gauss-Newton normal equations, bounded to plausible values)."""
     scatter = nominal.material.scatter_pct / 100
     zero = [0.0] * COUNT
     points = []  # (radius, ln d, weight)
@@ -208,24 +233,28 @@ def fit(trials: list[Trial], nominal: Prior, iterations: int = 12) -> PhysicsFit
 
     params = zero
     jtj, rhs, cost = normal_equations(params)
+    damping = 1e-3  # Levenberg-Marquardt: a step that raises the cost is retried shorter and steeper
     for _ in range(iterations):
-        step = _solve(jtj, rhs)
-        scale = 1.0
-        for _ in range(6):  # halve a step that overshoots (or leaves the model's domain)
-            trial_params = _clamp([p + scale * s for p, s in zip(params, step)])
+        improved = False
+        for _ in range(8):
+            damped = [[jtj[i][j] * (1 + damping if i == j else 1) for j in range(COUNT)] for i in range(COUNT)]
+            step = _solve(damped, rhs)
+            trial_params = _clamp([p + s for p, s in zip(params, step)])
             try:
                 new = normal_equations(trial_params)
-            except (FormingError, ValueError):
-                scale /= 2
+            except (FormingError, ValueError):  # past the model's domain (no feed left): shorter
+                damping *= 4
                 continue
-            if new[2] <= cost * (1 + 1e-12):
+            if new[2] < cost:
+                improved = True
                 break
-            scale /= 2
-        else:
+            damping *= 4
+        if not improved:
             break
         moved = max(abs(a - b) for a, b in zip(trial_params, params))
         params = trial_params
         jtj, rhs, cost = new
-        if moved < 1e-8:
+        damping = max(damping / 3, 1e-7)
+        if moved < 1e-5:  # a feed then moves by ~1e-5 of itself: far inside the rolls' ±0.01 mm
             break
     return PhysicsFit(tuple(params), _inverse(jtj), nominal)
