@@ -255,7 +255,7 @@ class Model:
         return self._corrections
 
     def correction(self, radius: float) -> float:
-        """ln(d / d_prior) at ``radius`` for the default model."""
+        """ln(d / d_prior) at ``radius`` for the local model (or of the physics fit, whose residuals it then corrects)."""
         points = self.corrections()
         if not points:
             return 0.0
