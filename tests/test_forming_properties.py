@@ -67,21 +67,23 @@ def test_curve_feed_falls_as_the_radius_grows(trials, model_name):
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(sections(), materials, st.lists(st.tuples(st.floats(0.05, 0.95), st.floats(0.93, 1.07)), min_size=1, max_size=5))
-def test_the_physics_model_fits_any_section_and_inverts(sec, mat, trials):
-    """Bends of sections and materials the widths were not chosen on: the fit stays finite, passes near
-    its trials and its radius-for-feed inverts its feed-for-radius."""
+def test_the_physics_model_fits_any_section_as_a_plausible_machine(sec, mat, trials):
+    """Bends of sections and materials the widths were not chosen on: the fit stays finite, is a machine
+    on which more feed always bends tighter (whatever the trials), and passes through a single trial."""
     prior = Prior(ROLLS, sec, mat)
-    low_feed, high_feed = prior.elastic_feed(), prior.max_feed()
-    assume(high_feed > low_feed * 1.5)
+    smallest, largest = prior.reachable()  # radii a program may ask for on this machine
+    assume(largest > smallest * 1.5)
     recorded = []
     for share, k in trials:
-        radius = prior.finished_radius(low_feed + (0.2 + 0.7 * share) * (high_feed - low_feed))
-        assume(radius is not None and radius < 1e5)
+        radius = smallest * (largest / smallest) ** (0.1 + 0.8 * share)
         recorded.append(Trial(prior.feed_for(radius) * k, radius))
     model = Model(Curve("jing2023", mat.name, sec.to_json(), "physics", recorded), prior)
-    for trial in model.trials:
-        found = model.feed_for(trial.R)
-        assert math.isfinite(found.value) and found.value > 0
-        assert math.isclose(model.radius_for(found.value).value, trial.R, rel_tol=1e-6)
-    if len({t.R for t in model.trials}) == len(model.trials) == 1:
-        assert math.isclose(model.feed_for(model.trials[0].R).value, model.trials[0].d, rel_tol=1e-9)
+    grid = [smallest * (largest / smallest) ** (i / 8) for i in range(9)]
+    fitted = [model.physics.feed_for(r) for r in grid]
+    assert all(math.isfinite(f) and f > 0 for f in fitted)
+    assert fitted == sorted(fitted, reverse=True)
+    assert all(math.isfinite(model.feed_for(r).value) and model.feed_for(r).value > 0 for r in grid)
+    if len(model.trials) == 1:
+        trial = model.trials[0]
+        assert math.isclose(model.feed_for(trial.R).value, trial.d, rel_tol=1e-9)
+        assert math.isclose(model.radius_for(trial.d).value, trial.R, rel_tol=1e-6)

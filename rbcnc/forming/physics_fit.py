@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 from .geometry import feed_for_loaded_radius
@@ -204,17 +205,23 @@ def _clamp(params: list[float]) -> list[float]:
 
 def fit(trials: list[Trial], nominal: Prior, iterations: int = 20) -> PhysicsFit:
     """The regularised least-squares fit of the parameters to ``trials`` (Levenberg-Marquardt on the
-    Gauss-Newton normal equations, bounded to plausible values)."""
+    Gauss-Newton normal equations, bounded to plausible values).  The same trials on the same prior
+    are fitted once per process (a language server or the console compiles a program many times)."""
+    return _fit(tuple((t.d, t.R) for t in trials), nominal, iterations)
+
+
+@lru_cache(maxsize=128)
+def _fit(bends: tuple[tuple[float, float], ...], nominal: Prior, iterations: int) -> PhysicsFit:
     scatter = nominal.material.scatter_pct / 100
     zero = [0.0] * COUNT
     points = []  # (radius, ln d, weight)
-    for trial in trials:
+    for feed, radius in bends:
         try:
-            _, g = _value_and_gradient(nominal, trial.R, zero)
+            _, g = _value_and_gradient(nominal, radius, zero)
         except (FormingError, ValueError):
             continue  # a radius the prior cannot place teaches nothing here
         sigma = math.hypot(scatter * g[0], MEASUREMENT)
-        points.append((trial.R, math.log(trial.d), 1 / sigma**2))
+        points.append((radius, math.log(feed), 1 / sigma**2))
     lam = [1 / p.width**2 for p in PARAMS]
 
     def normal_equations(params: list[float]) -> tuple[list[list[float]], list[float], float]:
