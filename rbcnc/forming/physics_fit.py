@@ -160,18 +160,31 @@ def ln_feed(nominal: Prior, radius: float, params) -> float:
 
 
 def _value_and_gradient(nominal: Prior, radius: float, params) -> tuple[float, list[float]]:
-    """ln d and its derivatives by the parameters: the material ones numerically (a re-solved
-    springback), the shape ones through the geometry's slope, the scale exactly."""
-    kappa0, elastic, finished = _state(nominal, radius, params)
+    """ln d and its derivatives by the parameters.  The material ones without re-solving the
+    springback: at a fixed finished curvature κ0 − m = κ_f (m = M(κ0)/EI), a parameter θ moves
+    m by dm/dθ = (∂M/∂θ)/EI / (1 − M'(κ0)/EI), and κ_geo by (1 − pinch)·dm/dθ; the shape ones
+    through the geometry's slope; the scale exactly."""
+    material = _material(nominal, params)
+    section = nominal.section
+    ei = material.modulus * section.inertia
+    finished = 1 / radius
+    kappa0 = loaded_for_finished(section, material, finished)
+    moment = bend(section, material, kappa0).moment
+    elastic = moment / ei
     kappa = _shape(kappa0, elastic, finished, params)
     base = _ln_geometric(nominal, kappa)
     slope = (_ln_geometric(nominal, kappa * (1 + STEP)) - base) / (kappa * STEP)  # ∂ln d/∂κ_geo
+    tangent = (bend(section, material, kappa0 * (1 + STEP)).moment - moment) / (kappa0 * STEP) / ei
     grad = []
     for index in (0, 1):
         moved = list(params)
         moved[index] += STEP
-        k0, el, fin = _state(nominal, radius, moved)
-        grad.append((_ln_geometric(nominal, _shape(k0, el, fin, moved)) - base) / STEP)
+        if tangent < 0.999:
+            dm = (bend(section, _material(nominal, moved), kappa0).moment - moment) / ei / STEP / (1 - tangent)
+            grad.append(slope * (1 - params[2]) * dm)
+        else:  # at the elastic limit the closed form is singular: re-solve the springback
+            k0, el, fin = _state(nominal, radius, moved)
+            grad.append((_ln_geometric(nominal, _shape(k0, el, fin, moved)) - base) / STEP)
     grad.extend((-slope * elastic, -slope * finished, 1.0))
     return base + params[4], grad
 
