@@ -857,6 +857,8 @@ def _forming_errors(func):
             return func(*args, **kwargs)
         except (FormingError, ProfileError, PlotError) as exc:
             _fail(str(exc))
+        except BrokenPipeError:
+            raise  # the reader went away (… | head): click ends quietly, exit 1
         except OSError as exc:
             _fail(f"{exc.filename or ''}: {exc.strerror or exc}".strip(": "))
 

@@ -3,6 +3,7 @@ every example in every help runs and exits as it says, listings, completion."""
 
 import json
 import os
+import pathlib
 import re
 import shlex
 import shutil
@@ -173,3 +174,15 @@ def test_shell_completion_offers_commands_options_materials_sections_and_machine
     assert "jing2023" in complete(["machines", "ji"])
     script = rbcnc(env={"_RBCNC_COMPLETE": "bash_source"}).stdout
     assert "complete" in script and "_RBCNC_COMPLETE" in script
+
+
+@pytest.mark.parametrize("args", [["materials"], ["compile", "programs/z-frame.rbp"],
+                                  ["curve", "predict", "--radius", "1000", "tests/programs/ok/sections.curve.yaml"]])
+def test_a_reader_that_goes_away_is_not_an_error_message(args):
+    """``rbcnc … | head``: the pipe closes before rbcnc writes; no message, no traceback, exit 1 (click's way)."""
+    proc = subprocess.Popen([sys.executable, "-m", "rbcnc.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            cwd=pathlib.Path(__file__).parent.parent)
+    proc.stdout.close()  # before the child has written anything
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1, err
+    assert b"error:" not in err and b"Broken pipe" not in err and b"Traceback" not in err
