@@ -95,7 +95,7 @@ def test_the_physics_model_learns_a_stronger_batch_from_one_bend_and_knows_its_u
     assert math.exp(many.params[0]) > 1.01
     for radius in (1000, 2000):
         assert many.feed_for(radius) == pytest.approx(strong.feed_for(radius), rel=0.001)
-    assert many.sd_ln_feed(1500, PRIOR) < one.sd_ln_feed(1500, PRIOR) / 5
+    assert many.sd_ln_feed(1500) < one.sd_ln_feed(1500) / 5
 
 
 def test_the_physics_model_finds_a_loaded_shape_the_prior_does_not_have():

@@ -5,7 +5,7 @@ Three models:
 
 - ``physics`` (the default) — the batch's yield and hardening and the
   machine's pinch, concentration and feed scale fitted to the trials
-  (physics_fit.py), with the ``local`` correction on top once trials are dense.
+  (physics_fit.py), with the ``local`` correction of its own residuals on top.
 - ``powerlaw`` — the paper's: d = a·R^b, least squares in log space.
 - ``local`` — the prior's shape corrected by the trials.  Each trial gives
   the log-ratio r = ln(d_trial / d_prior(R_trial)) of what the machine needed
@@ -39,7 +39,6 @@ PRIOR, ONE_TRIAL, FIT = "prior", "one-trial", "fit"
 
 BANDWIDTH = 0.7  # kernel width, in ln R (a factor of 2 in radius), far from any trial
 MIN_BANDWIDTH = 0.15  # … and where a trial sits at the target
-DENSE = 2  # the physics model adds the local correction (on its own residuals) from this many trials on
 SLOPE_RIDGE = 0.01  # penalty on the correction's slope (per unit ln R)
 
 
@@ -229,7 +228,6 @@ class Model:
 
             self.physics = fit(self.trials, prior)
         self._corrections: list[tuple[float, float]] | None = None
-        self._scale: float | None = None
 
     @property
     def regime(self) -> str:
@@ -288,50 +286,35 @@ class Model:
             return {"a": self.power.a, "b": self.power.b, "r2": self.power.r2}
         return {}
 
+    def _value(self, radius: float) -> tuple[float, float | None, float | None]:
+        """(feed, the feed before the correction, the correction ln(d / that)) for ``radius``.  With one
+        trial the correction is a constant: the prior (or the fitted prior) scaled through the trial."""
+        if self.regime == FIT and self.power is not None:
+            return self.power.feed(radius), None, None
+        base = self.physics.feed_for(radius) if self.physics is not None else self.prior.feed_for(radius)
+        if self.regime == PRIOR:
+            return base, base, None
+        r = self.correction(radius)
+        return base * math.exp(r), base, r
+
     def feed_for(self, radius: float) -> Prediction:
         if not radius > 0 or not math.isfinite(radius):
             raise FormingError(f"a radius must be positive, not {radius:g} mm")
         regime = self.regime
-        model = self.curve.model
-        n = len(self.trials)
-        if regime == FIT and self.power is not None:
-            return Prediction(self.power.feed(radius), regime, model, n, self._detail())
-        if self.physics is not None:
-            fitted = self.physics.feed_for(radius)
-            detail = {"prior_feed": self.prior.feed_for(radius), **self.physics.describe(),
-                      "fitted": self.physics.text(), "sd_ln_feed": self.physics.sd_ln_feed(radius, self.prior)}
-            if regime == ONE_TRIAL:  # the fitted prior, scaled to pass through the one trial (forming.md's order)
-                scale = self._through_trial()
-                detail["scale"] = scale
-                fitted *= scale
-            if n >= DENSE:  # the local correction on top, once trials are dense
-                r = self.correction(radius)
-                detail["correction_pct"] = 100 * math.expm1(r)
-                fitted *= math.exp(r)
-            return Prediction(fitted, regime, model, n, detail)
-        prior_feed = self.prior.feed_for(radius)
-        if regime == PRIOR:
-            return Prediction(prior_feed, regime, model, n, {"prior_feed": prior_feed})
-        if regime == ONE_TRIAL:  # the prior scaled through the trial (its correction, worked out once)
-            points = self.corrections()
-            scale = math.exp(points[0][1]) if points else 1.0
-            return Prediction(prior_feed * scale, regime, model, n, {"prior_feed": prior_feed, "scale": scale})
-        r = self.correction(radius)
-        return Prediction(
-            prior_feed * math.exp(r), regime, model, n, {"prior_feed": prior_feed, "correction_pct": 100 * math.expm1(r)}
-        )
-
-    def _through_trial(self) -> float:
-        """The factor that takes the physics fit exactly through the one trial (1 if it cannot place it)."""
-        if self._scale is None:
-            self._scale = 1.0
-            if self.physics is not None and self.trials:
-                trial = self.trials[0]
-                try:
-                    self._scale = trial.d / self.physics.feed_for(trial.R)
-                except (FormingError, ValueError):
-                    pass
-        return self._scale
+        value, base, r = self._value(radius)
+        if base is None:
+            detail = self._detail()
+        else:
+            detail = {"prior_feed": base}
+            if self.physics is not None:
+                detail = {"prior_feed": self.prior.feed_for(radius), **self.physics.describe(),
+                          "fitted": self.physics.text(), "sd_ln_feed": self.physics.sd_ln_feed(radius)}
+            if r is not None:
+                if regime == ONE_TRIAL:
+                    detail["scale"] = math.exp(r)
+                else:
+                    detail["correction_pct"] = 100 * math.expm1(r)
+        return Prediction(value, regime, self.curve.model, len(self.trials), detail)
 
     def radius_for(self, feed: float) -> Prediction:
         """The finished radius a feed gives (None-free: raises when it springs back straight)."""
@@ -345,7 +328,7 @@ class Model:
         lo, hi = math.log(smallest * 0.5), math.log(min(largest, smallest * 1e4))
 
         def gap(u: float) -> float:
-            return math.log(self.feed_for(math.exp(u)).value) - math.log(feed)
+            return math.log(self._value(math.exp(u))[0]) - math.log(feed)
 
         if gap(hi) > 0:
             raise FormingError(f"feed {feed:g} mm is too small: the part springs back (nearly) straight")

@@ -74,17 +74,10 @@ class PhysicsFit:
     covariance: tuple[tuple[float, ...], ...]
     nominal: Prior
 
-    @property
-    def prior(self) -> Prior:
-        """The prior with the fitted material (the yield and hardening of the batch)."""
-        from .prior import Prior
-
-        return Prior(self.nominal.rolls, self.nominal.section, _material(self.nominal, self.params))
-
     def feed_for(self, radius: float) -> float:
         return math.exp(ln_feed(self.nominal, radius, self.params))
 
-    def sd_ln_feed(self, radius: float, nominal: Prior | None = None) -> float:
+    def sd_ln_feed(self, radius: float) -> float:
         """The fit's standard deviation of ln d at ``radius`` (from the parameters' covariance)."""
         _, g = _value_and_gradient(self.nominal, radius, self.params)
         cov = self.covariance
@@ -115,17 +108,14 @@ class PhysicsFit:
         return ", ".join(parts)
 
     def describe(self) -> dict[str, float]:
-        """Each parameter's value (a factor, or the share) and its standard deviation."""
+        """:meth:`parameters` as flat keys: ``yield_factor``, ``yield_sd_pct``, …, ``pinch``, ``pinch_sd``."""
         out: dict[str, float] = {}
-        for index, param in enumerate(PARAMS):
-            key = param.name.replace(" ", "_")
-            sd = math.sqrt(max(self.covariance[index][index], 0.0))
-            if param.log:
-                out[f"{key}_factor"] = math.exp(self.params[index])
-                out[f"{key}_sd_pct"] = 100 * sd
+        for row in self.parameters():
+            key = row["name"].replace(" ", "_")
+            if row["kind"] == "factor":
+                out[f"{key}_factor"], out[f"{key}_sd_pct"] = row["value"], row["sd"]
             else:
-                out[key] = self.params[index]
-                out[f"{key}_sd"] = sd
+                out[key], out[f"{key}_sd"] = row["value"], row["sd"]
         return out
 
 

@@ -38,7 +38,7 @@ def radius_spread(model: Model, radius: float, found) -> dict:
     except FormingError:
         material_mm, slope = 0.0, 1.0
     if model.physics is not None:
-        fit_mm = radius * slope * model.physics.sd_ln_feed(radius, prior)
+        fit_mm = radius * slope * model.physics.sd_ln_feed(radius)
         basis = "the fitted parameters' uncertainty"
     elif found.regime == "prior":
         fit_mm = radius * PRIOR_ERROR
