@@ -25,7 +25,9 @@ class _CurveRef(click.ParamType):
     name = "CURVE"
 
     def convert(self, value, param, ctx):
-        if isinstance(value, str) and value.startswith(("postgresql://", "postgres://")):
+        from rbcnc.forming.store import is_database
+
+        if is_database(value):
             return value
         return _file.convert(value, param, ctx)
 
@@ -887,7 +889,7 @@ def curve() -> None:
 @click.option("--model", type=click.Choice(["physics", "local", "powerlaw", "default"]), default="physics",
               show_default=True,
               help="physics: the batch's yield and hardening and the machine's pinch, concentration and feed scale "
-                   "fitted to the trials (with the local correction once trials are dense); local: the prior's shape "
+                   "fitted to the trials (with the local correction of its residuals on top); local: the prior's shape "
                    "corrected by the trials; powerlaw: the paper's d = a·R^b; default: the same as physics.")
 @_forming_errors
 def curve_new(out, machine, material_name, section_text, model):

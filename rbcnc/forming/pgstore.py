@@ -31,7 +31,6 @@ from urllib.parse import unquote, urlsplit
 from .curve import Curve, Trial, identity
 from .materials import FormingError
 
-SCHEMES = ("postgresql://", "postgres://")
 CONNECT_TIMEOUT = 4  # s: an unreachable server is named within 5 s
 NAME_LIMIT = 200
 
@@ -42,10 +41,6 @@ class StoreError(FormingError):
 
 class NoSuchCurve(StoreError):
     """The store holds no curve of that name."""
-
-
-def is_url(text: str | None) -> bool:
-    return isinstance(text, str) and text.startswith(SCHEMES)
 
 
 @dataclass(frozen=True, slots=True)

@@ -175,9 +175,12 @@ def render_curve(curve: Curve) -> str:
     return "\n".join(lines) + "\n"
 
 
+DATABASE_SCHEMES = ("postgresql://", "postgres://")
+
+
 def is_database(where: str | None) -> bool:
     """``where`` names the PostgreSQL store (``postgresql://…``) rather than a file or folder."""
-    return isinstance(where, str) and where.startswith(("postgresql://", "postgres://"))
+    return isinstance(where, str) and where.startswith(DATABASE_SCHEMES)
 
 
 def read_curve(path: str, max_feed: float | None = None) -> Curve:
