@@ -7,9 +7,9 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 
 import pytest
+from filelock import FileLock
 
 from rbcnc.forming.curve import Curve, Trial
 from rbcnc.forming.store import (
@@ -152,9 +152,9 @@ def test_a_killed_writer_leaves_the_last_good_file(tmp_path):
     os.kill(writer.pid, signal.SIGKILL)  # ... is killed
     writer.wait(10)
     assert open(path).read() == good
-    started = time.monotonic()
-    record_trial(path, Trial(22.1, 806.0))  # the lock died with its holder
-    assert time.monotonic() - started < 10
+    with FileLock(os.path.abspath(path) + ".lock").acquire(timeout=0):  # the lock died with its holder: free at once
+        pass
+    record_trial(path, Trial(22.1, 806.0))
     assert len(read_curve(path).trials) == 2
     assert find_in_store(str(tmp_path), "jing2023", "6063-T5", SECTION) == path
 

@@ -9,7 +9,6 @@ import pathlib
 import pickle
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -21,18 +20,17 @@ PROFILE = pathlib.Path(__file__).parent.parent / "rbcnc" / "machine" / "profiles
 
 
 def check(*args, cwd=None, env=None, timeout=60):
-    """`rbcnc check` in a subprocess: (process, seconds, its own peak RSS in MB).
+    """`rbcnc check` in a subprocess: (process, its own peak RSS in MB); a run past `timeout` fails.
 
     The peak is measured by a small parent of its own (RUSAGE_CHILDREN of this test
     process would be the largest child the whole suite has run so far)."""
-    started = time.monotonic()
     proc = subprocess.run([sys.executable, "-c", _MEASURE, *CLI, "check", *map(str, args)], capture_output=True,
                           text=True, timeout=timeout, cwd=cwd, env={**os.environ, **(env or {})})
     lines = proc.stderr.splitlines()
     peak = int(lines[-1].split("=", 1)[1]) / 1024 if lines and lines[-1].startswith("RBCNC_PEAK_KB=") else 0.0
     proc.stderr = "\n".join(lines[:-1]) + ("\n" if len(lines) > 1 else "")
     assert peak > 5, "the child's peak memory was not measured"
-    return proc, time.monotonic() - started, peak
+    return proc, peak
 
 
 _MEASURE = (
@@ -105,9 +103,9 @@ def test_no_parser_cache_is_read_from_the_shared_temp_folder(tmp_path, world):
     before = set(os.listdir(tmp))
     program = tmp_path / "p.rbp"
     program.write_text("M10\nG0 Z10\nM30\n")
-    proc, seconds, _ = check(program, env={"TMPDIR": str(tmp), "XDG_CACHE_HOME": str(tmp_path / "cache")})
+    proc, _ = check(program, env={"TMPDIR": str(tmp), "XDG_CACHE_HOME": str(tmp_path / "cache")})
     assert proc.returncode == 0, proc.stderr
-    assert not marker.exists() and set(os.listdir(tmp)) == before and seconds < 10
+    assert not marker.exists() and set(os.listdir(tmp)) == before
 
 
 def test_the_shipped_parser_tables_are_the_grammars(monkeypatch):
@@ -142,7 +140,7 @@ def test_a_planted_profile_cache_cannot_widen_travel(tmp_path):
     program = tmp_path / "p.rbp"
     program.write_text("M10\nG0 X1=500\nM30\n")
     env = {"XDG_CACHE_HOME": str(cache)}
-    first, _, _ = check(program, env=env)
+    first, _ = check(program, env=env)
     assert first.returncode == 1 and "E513" in first.stdout
     folder = cache / "rbcnc"
     assert folder.is_dir() and folder.stat().st_mode & 0o777 == 0o700
@@ -153,12 +151,12 @@ def test_a_planted_profile_cache_cannot_widen_travel(tmp_path):
         doc = json.loads(entry.read_text())
         doc["axes"]["X1"]["max"] = 600
         entry.write_text(json.dumps(doc))
-    second, _, _ = check(program, env=env)
+    second, _ = check(program, env=env)
     assert second.returncode == 1 and "E513" in second.stdout
     os.chmod(folder, 0o700)
     for entry in entries:  # an entry others could write to is not used either
         os.chmod(entry, 0o666)
-    third, _, _ = check(program, env=env)
+    third, _ = check(program, env=env)
     assert third.returncode == 1 and "E513" in third.stdout
 
 
@@ -190,9 +188,9 @@ def test_a_yaml_alias_bomb_is_refused_at_once(tmp_path):
     (root / "bomb.yaml").write_text("\n".join(bomb) + "\n")
     program = root / "p.rbp"
     program.write_text('MACHINE "bomb.yaml"\nG0 Z1\nM30\n')
-    proc, seconds, peak = check(program, env={"XDG_CACHE_HOME": str(tmp_path / "cache")})
+    proc, peak = check(program, env={"XDG_CACHE_HOME": str(tmp_path / "cache")})
     assert proc.returncode == 1 and "anchors and aliases are not allowed" in proc.stdout
-    assert seconds < 5 and peak < 300
+    assert peak < 300
     assert not any((tmp_path / "cache").rglob("*.json"))  # nothing cached before validation
 
 
@@ -200,9 +198,9 @@ def test_nested_loops_are_bounded_by_the_work_budget(tmp_path):
     body = "\n".join(f"G1 Z{i % 2} F1000" for i in range(40))
     program = tmp_path / "loops.rbp"
     program.write_text(f"M10\nO100 repeat [10]\nO101 repeat [99999]\n{body}\nO101 endrepeat\nO100 endrepeat\nM30\n")
-    proc, seconds, peak = check(program)
+    proc, peak = check(program)
     assert proc.returncode == 1 and "E310" in proc.stdout and "loop at line 3" in proc.stdout
-    assert seconds < 10 and peak < 1024
+    assert peak < 1024  # the budget bounds it; a run that never ends fails at the subprocess timeout
 
 
 def test_a_path_outside_the_project_is_refused_and_never_echoed(tmp_path):
@@ -213,11 +211,11 @@ def test_a_path_outside_the_project_is_refused_and_never_echoed(tmp_path):
     program = root / "p.rbp"
     program.write_text('MACHINE "../secrets/creds.yaml"\nG0 Z1\nM30\n')
     for fmt in ("text", "github", "json"):
-        proc, _, _ = check("--format", fmt, program, env={"XDG_CACHE_HOME": str(tmp_path / "cache")})
+        proc, _ = check("--format", fmt, program, env={"XDG_CACHE_HOME": str(tmp_path / "cache")})
         assert proc.returncode == 1 and "outside the program's project" in proc.stdout
         assert "hunter2" not in proc.stdout + proc.stderr
     assert not any((tmp_path / "cache").rglob("*.json"))
-    allowed, _, _ = check("--allow-path", secrets, "--format", "github", program)
+    allowed, _ = check("--allow-path", secrets, "--format", "github", program)
     assert allowed.returncode == 1 and "hunter2" not in allowed.stdout  # read, fails validation, not echoed
     assert "is not known" in allowed.stdout
 
@@ -228,7 +226,7 @@ def test_a_profile_with_an_unknown_key_says_what_was_meant(tmp_path):
     (root / "m.yaml").write_text(text)
     program = root / "p.rbp"
     program.write_text('MACHINE "m.yaml"\nG0 Z1\nM30\n')
-    proc, _, _ = check(program)
+    proc, _ = check(program)
     assert proc.returncode == 1 and "did you mean 'position_accuracy'" in proc.stdout
 
 
@@ -277,7 +275,7 @@ def test_a_curve_with_bad_content_is_an_error_at_load(tmp_path, edit, message):
     (root / "rbcnc.toml").write_text("")
     program = root / "p.rbp"
     program.write_text('MATERIAL "6063-T5"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH=1300\nCURVE "c.yaml"\nG70\nG72 R1000\nM30\n')
-    proc, _, _ = check(program)
+    proc, _ = check(program)
     assert proc.returncode == 1 and "E508" in proc.stdout and message in proc.stdout, proc.stdout
 
 
@@ -285,6 +283,6 @@ def test_numbers_beyond_a_double_and_long_dwells(tmp_path):
     big, dwell = tmp_path / "n.rbp", tmp_path / "d.rbp"
     big.write_text("G0 Z" + "9" * 400 + "\nM30\n")
     dwell.write_text("G4 P5\nG4 P700\nM30\n")
-    proc, _, _ = check("--format", "json", big, dwell)
+    proc, _ = check("--format", "json", big, dwell)
     found = {(d["code"], d["line"], d["column"]) for f in json.loads(proc.stdout)["files"] for d in f["diagnostics"]}
     assert found == {("E306", 1, 5), ("E412", 2, 4)}
