@@ -9,9 +9,12 @@ statusword (and the controlword and target read back) watched, the window
 check, and two journal lines (sent, done) flushed and fsynced.
 
 Then the stop latency: `rbcnc run --link` of the Z-frame in a subprocess
-against a drive-sim at speedup 5 with `--log`; SIGINT in the middle of a Z
+against a drive-sim at speedup 5 with `--log`; a signal in the middle of a Z
 feed, and the time from the signal to the last quick stop the drive-sim logged
-(its own clock), over several runs.  Target: <= 100 ms.
+(its own clock), over several runs: SIGINT (Ctrl-C) and SIGQUIT (Ctrl-\\)
+through the link's stop path (targets <= 100 ms and <= 300 ms), and SIGKILL,
+which nothing of rbcnc outlives: there the drives' own communication watchdog
+(200 ms by default) stops them (target <= 500 ms).
 
 Run: python bench/link_overhead.py [--speedup K] [--moves N] [--stops N]
 """
@@ -78,12 +81,17 @@ def main() -> None:
     print(f"drive link, {len(ops)} moves on loopback against drive-sim --speedup {args.speedup:g}")
     print(f"  wall {wall:.3f} s, motion (planned / speedup) {motion:.3f} s, set-points {link.set_points_sent}")
     print(f"  overhead per move {overhead * 1000:.2f} ms  (target <= 5 ms; includes the start checks and enabling)")
-    latencies = [stop_latency() for _ in range(args.stops)]
-    print(f"stop latency, SIGINT mid-feed -> last quick stop in the drive-sim's log, {len(latencies)} runs")
-    print(f"  median {sorted(latencies)[len(latencies) // 2] * 1000:.1f} ms, worst {max(latencies) * 1000:.1f} ms  (target <= 100 ms)")
+    import signal
+
+    for sig, target in ((signal.SIGINT, 100), (signal.SIGQUIT, 300), (signal.SIGKILL, 500)):
+        latencies = [stop_latency(sig) for _ in range(args.stops)]
+        what = "watchdog quick stop" if sig == signal.SIGKILL else "quick stop"
+        print(f"stop latency, {sig.name} mid-feed -> the last {what} in the drive-sim's log, {len(latencies)} runs")
+        print(f"  median {sorted(latencies)[len(latencies) // 2] * 1000:.1f} ms, worst {max(latencies) * 1000:.1f} ms  "
+              f"(target <= {target} ms)")
 
 
-def stop_latency() -> float:
+def stop_latency(sig) -> float:
     import json
     import signal
 
@@ -108,10 +116,13 @@ def stop_latency() -> float:
             time.sleep(0.005)
         time.sleep(0.05)
         signalled = time.time()
-        run.send_signal(signal.SIGINT)
+        run.send_signal(sig)
         run.wait(30)
+        if sig == signal.SIGKILL:
+            time.sleep(1.0)  # the drives' watchdog, on its own
+        mark = '"watchdog expired' if sig == signal.SIGKILL else '"quick stop"'
         stops = [json.loads(line)["t"] for line in log.read_text().splitlines()
-                 if '"quick stop"' in line and json.loads(line)["t"] >= signalled]
+                 if mark in line and json.loads(line)["t"] >= signalled]
         assert len(stops) == 5, stops
         return max(stops) - signalled
     finally:

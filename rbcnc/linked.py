@@ -169,10 +169,8 @@ class StopReport:
 def stop_report(exc: LinkError, lines: list[str], journal_path: str | None, advice: str | None,
                 verbose: bool = False) -> StopReport:
     """The report of a run the link stopped (after the machine is stopped): where, what
-    reached the drives, the journal and the next step.  Exit 130 SIGINT, 143 SIGTERM,
-    3 a bug, 1 otherwise."""
-    import signal
-
+    reached the drives, the journal and the next step.  Exit 128 + the signal's number when
+    a signal ended it (130 SIGINT, 131 SIGQUIT, 143 SIGTERM, …), 3 a bug, 1 otherwise."""
     op = exc.op
     where = ""
     if op is not None:
@@ -180,18 +178,22 @@ def stop_report(exc: LinkError, lines: list[str], journal_path: str | None, advi
         source = lines[op.line - 1].strip() if 0 < op.line <= len(lines) else ""
         where = f" at operation {exc.index} ({block}line {op.line}: {source[:60]})"
     axis = f", axis {exc.axis}" if exc.axis and f"drive {exc.axis}" not in str(exc) else ""
-    if not exc.sent and not exc.quick_stopped:
+    unconfirmed = [a for a in getattr(exc, "unconfirmed", []) if a not in exc.quick_stopped]
+    if not exc.sent and not exc.quick_stopped and not unconfirmed:
         stopped = "no set-point was sent"
-    elif exc.quick_stopped:
-        stopped = f"quick stop sent to {' '.join(exc.quick_stopped)}"
-        missing = [a for a in ("Z", "X1", "X2", "U", "P") if a not in exc.quick_stopped]
+    elif exc.quick_stopped or unconfirmed:
+        stopped = f"quick stop sent to {' '.join(exc.quick_stopped)}" if exc.quick_stopped else "quick stop"
+        if unconfirmed:
+            stopped += (f"{'; ' if exc.quick_stopped else ' '}sent, not confirmed: {' '.join(unconfirmed)} (no answer: it "
+                        "may have landed; the drives' watchdog stops what it did not reach)")
+        missing = [a for a in ("Z", "X1", "X2", "U", "P") if a not in exc.quick_stopped and a not in unconfirmed]
         if missing:
             stopped += f"; NOT reached: {' '.join(missing)} (use the machine's emergency stop)"
     else:
         stopped = "no quick stop could be sent: the drives cannot be reached (use the machine's emergency stop)"
-    code = 3 if exc.bug else {int(signal.SIGINT): 130, int(signal.SIGTERM): 143}.get(exc.signal or 0, 1)
+    code = 3 if exc.bug else 128 + exc.signal if exc.signal else 1
     data = {"ok": False, "error": str(exc), "axis": exc.axis, "index": exc.index, "line": op.line if op else None,
-            "quick_stopped": exc.quick_stopped, "journal": journal_path, "next": advice, "signal": exc.signal}
+            "quick_stopped": exc.quick_stopped, "unconfirmed": unconfirmed, "journal": journal_path, "next": advice, "signal": exc.signal}
     text = f"drive link stopped{where}{axis}: {exc}\n  {stopped}" if exc.sent or exc.quick_stopped or where else \
         f"drive link: {exc}" + ("" if "nothing was sent" in str(exc) else "\n  nothing was sent to the drives")
     if journal_path:

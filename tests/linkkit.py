@@ -54,6 +54,9 @@ class DriveSim:
 
                 found[axis] = {"statusword": at("statusword")[0], "actual": regmap.units(axis, regmap.from_words(at("actual")[:2])),
                                "error": at("error_code")[0]}
+                if regmap.has("watchdog"):
+                    address = regmap.address(axis, "watchdog")
+                    found[axis]["watchdog"] = client.read_holding_registers(address, count=1, device_id=regmap.unit).registers[0]
             return found
         finally:
             client.close()

@@ -41,7 +41,11 @@ def test_clean_run_reaches_every_target_in_order(drives, tmp_path):
     state = sim.registers()
     for axis, target in final_targets(ops).items():
         assert state[axis]["actual"] == pytest.approx(target, abs=0.0011)
-        assert state[axis]["statusword"] & 0x006F == 0x0027  # still operation enabled
+        assert state[axis]["statusword"] & 0x006F == 0x0021  # at rest at the end: shut down (ready to switch on)
+        assert state[axis]["watchdog"] == 0  # disarmed only then
+    (armed,) = [e for e in events if e["event"] == "watchdog"]
+    assert armed["ms"] == 200 and armed["armed"] == ["Z", "X1", "X2", "U", "P"]
+    assert events[-1]["drives"] == "disabled"
     # what was bent, for `rbcnc record`: the run record beside the program names the link and the feeds
     (record,) = [json.loads(line) for line in program.with_suffix(".runs.jsonl").read_text().splitlines()]
     assert record["where"] == sim.url and record["journal"] == str(tmp_path / "journal.jsonl")

@@ -66,7 +66,8 @@ def quick_stops(sim, after=0.0):
             if entry["t"] >= after and entry["set"] and entry["set"][0].get("means") == "quick stop"}
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGQUIT, signal.SIGUSR1, signal.SIGALRM,
+                                 signal.SIGPIPE, signal.SIGXFSZ, signal.SIGRTMIN + 3])
 def test_a_signal_mid_move_quick_stops_every_drive_at_once(drives, tmp_path, sig):
     code = 128 + sig  # the shell's way: 130 for Ctrl-C, 131 for Ctrl-\\, 143 for SIGTERM
     sim = drives(speedup=5, log=tmp_path / "sim.log")
@@ -89,6 +90,36 @@ def test_a_signal_mid_move_quick_stops_every_drive_at_once(drives, tmp_path, sig
     state = sim.registers()
     assert state["Z"]["actual"] == z1  # Z stands: the drive did not go on to its target
     assert all(state[a]["statusword"] & 0x006F == 0x0007 for a in ("Z", "X1", "X2", "U", "P"))  # quick stop active
+
+
+@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGSTOP])
+def test_a_controller_killed_or_frozen_mid_move_is_stopped_by_the_drives_watchdog(drives, tmp_path, how):
+    sim = drives(speedup=5, log=tmp_path / "sim.log")
+    journal = tmp_path / "j.jsonl"
+    proc = start_run(z_frame(tmp_path), sim.url, journal)
+    sent = wait_for_sent_feed(journal)
+    try:
+        proc.send_signal(how)  # nothing of rbcnc runs after this: no stop path, no journal line
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and not all(
+                s["statusword"] & 0x004F == 0x0008 for s in sim.registers().values()):
+            time.sleep(0.02)
+        state = sim.registers()
+        for axis in ("Z", "X1", "X2", "U", "P"):  # every drive stopped itself: quick stop, then fault 0x8130
+            assert state[axis]["statusword"] & 0x004F == 0x0008 and state[axis]["error"] == 0x8130, (axis, state[axis])
+        fired = [e for e in sim.writes() if e.get("event") == "watchdog"]
+        assert sorted(e["axis"] for e in fired) == sorted(("Z", "X1", "X2", "U", "P"))
+        assert all(e["silent_s"] > 0.2 for e in fired)  # the master's silence, not anything it said
+        time.sleep(0.3)
+        assert sim.registers()["Z"]["actual"] == state["Z"]["actual"] != sent["axes"]["Z"]  # Z stands short of its target
+        assert events_of(journal)[-1]["event"] == "sent"  # the controller never got to say a thing
+        z_targets = [w for e in sim.writes() for w in e["set"] if w["axis"] == "Z" and w["object"] == "target"]
+        assert z_targets[-1]["units"] == sent["axes"]["Z"]  # the log has the whole 32-bit value, not its high word
+    finally:
+        if how == signal.SIGSTOP:
+            proc.send_signal(signal.SIGCONT)
+        proc.kill()
+        proc.communicate(timeout=30)
 
 
 def test_a_second_ctrl_c_does_not_skip_the_stop(drives, tmp_path):

@@ -123,16 +123,15 @@ class ConsoleRun:
         self._publish(state="stopping")
         return True
 
-    def hold(self, line: int, poll=None) -> bool:
-        """An M0: hold until Continue (True) or Stop (False); ``poll`` is called while holding
-        (on the drives: one watched read, so a fault at the hold still stops the run)."""
+    def hold(self, line: int) -> bool:
+        """An M0: hold until Continue (True) or Stop (False).  On the drives this waits in a thread
+        of the link's own (:meth:`DriveLink._hold`), which keeps polling them meanwhile: the watchdog
+        fed, a fault at the hold seen, a Stop taken at once."""
         self._continue.clear()
         self._publish(state="m0", line=line)
-        while not self._continue.wait(0.1):
+        while not self._continue.wait(0.05):
             if self._stop.is_set():
                 return False
-            if poll is not None:
-                poll()
         if self._stop.is_set():
             return False
         self._publish(state="running")
@@ -267,7 +266,7 @@ class RunManager:
 
         compiled = prepared.compiled
         link = DriveLink(compiled.setup.machine, parse_url(url), interactive=True, say=run.say, handle_signals=False)
-        link.confirm = lambda: run.hold(link.op.line if link.op else 0, link.check_drives)
+        link.confirm = lambda: run.hold(link.op.line if link.op else 0)  # the link polls the drives meanwhile
         last = [0.0]
 
         def observe(status) -> None:  # the link's polls, at most 20 updates a second

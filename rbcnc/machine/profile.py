@@ -43,6 +43,7 @@ class LinkMap:
     windows: dict  # axis -> accepted position error, axis units
     block_size: int = 32  # holding registers per axis block
     timing: LinkTiming = None  # type: ignore[assignment]  # set by _link; the defaults below when absent
+    end_state: str = "disabled"  # what the drives are left in once a program has ended at rest
 
     def __post_init__(self) -> None:
         if self.timing is None:
@@ -59,6 +60,7 @@ class LinkTiming:
     deadline_slack: float = 1.0  # … plus this
     master_gap: float = 0.05  # between the two start reads that look for another master
     stop_timeout: float = 0.1  # per request on the stop path
+    watchdog: float = 0.2  # the drives' communication watchdog: silence longer than this quick-stops them
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,6 +106,9 @@ _LINK_OFFSETS = (
     "actual",
     "error_code",
 )
+WIDE_OBJECTS = ("target", "velocity", "acceleration", "actual")  # 32-bit: two registers
+OPTIONAL_OFFSETS = {"watchdog": 14}  # drive-link v1.1: left out -> the default; null -> the drives have none
+END_STATES = ("disabled", "enabled")  # shutdown (no torque, the default) or left in operation enabled
 
 
 def builtin_names() -> list[str]:
@@ -197,10 +202,11 @@ _KEYS = {
     "axes": AXES,
     "clamp": ("default_force", "feeding_minimum", "open_position"),
     "bending": ("default_feed", "min_margin", "max_passes", "prebend_overlap"),
-    "link": ("unit", "word_order", "block_size", "bases", "offsets", "window", "scale", "timing"),
-    "link.timing": ("poll", "step_timeout", "deadline_factor", "deadline_slack", "master_gap", "stop_timeout"),
+    "link": ("unit", "word_order", "block_size", "bases", "offsets", "window", "scale", "timing", "end_state"),
+    "link.timing": ("poll", "step_timeout", "deadline_factor", "deadline_slack", "master_gap", "stop_timeout",
+                    "watchdog"),
     "link.bases": AXES,
-    "link.offsets": _LINK_OFFSETS,
+    "link.offsets": _LINK_OFFSETS + tuple(OPTIONAL_OFFSETS),
     "link.window": AXES,
     "link.scale": AXES,
 }
@@ -368,6 +374,17 @@ def _link(read: _Reader, doc: dict) -> LinkMap:
     scale_doc = read.table(doc, "scale")
     bases = {a: int(read.number(bases_doc, a, "link.bases", low=0, high=65535)) for a in AXES}
     offsets = {k: int(read.number(offsets_doc, k, "link.offsets", low=0, high=65535)) for k in _LINK_OFFSETS}
+    for name, default in OPTIONAL_OFFSETS.items():
+        if offsets_doc.get(name, default) is not None:
+            offsets[name] = int(read.optional(offsets_doc, name, "link.offsets", default, low=0, high=65535, whole=True))
+    taken: dict[int, str] = {}
+    for name, offset in offsets.items():  # a register holds one object: never write one object into another
+        for register in range(offset, offset + (2 if name in WIDE_OBJECTS else 1)):
+            if register in taken:
+                given = "" if name not in OPTIONAL_OFFSETS or name in offsets_doc else \
+                    f" (its default; name its offset, or write {name}: null if the drives have none)"
+                read.fail(f"link.offsets.{name}", f"register {register} is {taken[register]}'s already{given}")
+            taken[register] = name
     scale = {a: read.number(scale_doc, a, "link.scale", positive=True) for a in AXES}
     windows_doc = doc.get("window", {})
     if not isinstance(windows_doc, dict):  # noqa: SIM102
@@ -380,4 +397,12 @@ def _link(read: _Reader, doc: dict) -> LinkMap:
     defaults = LinkTiming()
     timing = LinkTiming(**{name: read.optional(timing_doc, name, "link.timing", getattr(defaults, name), positive=True,
                                                high=60.0) for name in LinkTiming.__dataclass_fields__})
-    return LinkMap(int(unit), order == "high_first", bases, offsets, scale, windows, block_size, timing)
+    if not 0.01 <= timing.watchdog <= 65.535:  # the register holds whole ms, u16
+        read.fail("link.timing.watchdog", "must be 0.01 … 65.535 s (the drives take whole milliseconds)")
+    if timing.watchdog < 4 * timing.poll:
+        read.fail("link.timing.watchdog", f"must be at least 4 × link.timing.poll ({4 * timing.poll:g} s): the link "
+                                          "feeds it with its polls")
+    end_state = doc.get("end_state", "disabled")
+    if end_state not in END_STATES:
+        read.fail("link.end_state", "must be disabled or enabled")
+    return LinkMap(int(unit), order == "high_first", bases, offsets, scale, windows, block_size, timing, end_state)

@@ -19,7 +19,8 @@ class LinkError(Exception):
 
     ``detail`` holds the driver's own text (shown with ``--verbose``);
     ``index``/``op`` the operation it stopped at (None: before the first);
-    ``quick_stopped`` the axes the stop path reached; ``sent`` whether anything
+    ``quick_stopped`` the axes the stop path reached (``unconfirmed``: written, never
+    answered: they may have landed); ``sent`` whether anything
     was written to the drives at all; ``signal`` the signal that ended the run."""
 
     def __init__(self, message: str, axis: str | None = None, detail: str | None = None) -> None:
@@ -29,6 +30,7 @@ class LinkError(Exception):
         self.op: Any = None  # the canon Op
         self.index: int | None = None
         self.quick_stopped: list[str] = []
+        self.unconfirmed: list[str] = []  # quick stops written that no answer confirmed
         self.sent = False
         self.signal: int | None = None
         self.bug = False

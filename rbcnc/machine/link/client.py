@@ -44,16 +44,49 @@ from .registers import RegisterMap
 
 __all__ = ["DriveLink", "Endpoint", "LinkError", "RefusedRequest", "StartPlan", "StartRefused", "parse_url"]
 
-SIGNALS = {signal.SIGINT: "interrupted (Ctrl-C, SIGINT)", signal.SIGTERM: "terminated (SIGTERM)"}
-if hasattr(signal, "SIGHUP"):
-    SIGNALS[signal.SIGHUP] = "the terminal hung up (SIGHUP)"
+_NAMED = {
+    "SIGINT": "interrupted (Ctrl-C, SIGINT)",
+    "SIGTERM": "terminated (SIGTERM)",
+    "SIGHUP": "the terminal hung up (SIGHUP)",
+    "SIGQUIT": "quit (Ctrl-\\, SIGQUIT)",
+    "SIGPIPE": "the output was closed (SIGPIPE)",
+    "SIGXFSZ": "a file grew past its size limit (SIGXFSZ)",
+    "SIGXCPU": "the CPU time limit was reached (SIGXCPU)",
+    "SIGALRM": "an alarm went off (SIGALRM)",
+}
+# Signals whose default is to end the process without Python's say: every one goes through the stop path.
+# Not here: KILL and STOP (cannot be caught: the drives' watchdog is for them), the faults of the process
+# itself (SEGV, BUS, FPE, ILL: a handler in Python would return into the fault), and the signals whose default
+# does not end a process (CHLD, CONT, TSTP, TTIN, TTOU, URG, WINCH).
+_NOT_CAUGHT = {"SIGKILL", "SIGSTOP", "SIGSEGV", "SIGBUS", "SIGFPE", "SIGILL", "SIGCHLD", "SIGCONT", "SIGTSTP",
+               "SIGTTIN", "SIGTTOU", "SIGURG", "SIGWINCH"}
+
+
+def _signal_name(signum: int) -> str:
+    try:
+        return signal.Signals(signum).name
+    except ValueError:  # a real-time signal without a name of its own
+        return f"SIGRTMIN+{signum - signal.SIGRTMIN}" if hasattr(signal, "SIGRTMIN") else f"signal {signum}"
+
+
+def ending_signals() -> list[int]:
+    """The catchable signals whose default ends the process (the real-time ones included)."""
+    return [int(s) for s in sorted(signal.valid_signals()) if _signal_name(int(s)) not in _NOT_CAUGHT]
+
+
+def describe_signal(signum: int) -> str:
+    name = _signal_name(signum)
+    return _NAMED.get(name, f"ended by {name}")
+
+
+SIGNALS = {signum: describe_signal(signum) for signum in ending_signals()}
 
 
 class Interrupted(BaseException):
     """A signal ended the run (a BaseException: no ``except Exception`` in a driver swallows it)."""
 
     def __init__(self, signum: int) -> None:
-        super().__init__(SIGNALS.get(signal.Signals(signum), f"signal {signum}"))
+        super().__init__(describe_signal(signum))
         self.signum = signum
 
 
@@ -113,12 +146,21 @@ class DriveLink:
         self.stopping = False
         self.stop_reason: str | None = None
         self.quick_stopped: list[str] = []
+        self.unconfirmed: list[str] = []  # quick stops written without an answer: they may have landed
+        self.watched: list[str] = []  # axes whose communication watchdog this link armed
         self.signals_seen: list[int] = []
+        self.deferred_signal: int | None = None  # a SIGPIPE that came during a request
         self.index: int | None = None
         self.op: Op | None = None
         self.start_status: dict[str, AxisStatus] = {}
         self.stop_requested: str | None = None  # set from another thread (request_stop)
         self.observer: Callable[[dict[str, AxisStatus]], None] | None = None  # on every poll: a console's live axes
+
+    @property
+    def keepalive(self) -> float:
+        """The longest the link may leave the drives unread while it waits (a hold, a dwell): a quarter
+        of their watchdog's time, and never more than 50 ms (a fault at a hold is seen at once)."""
+        return min(0.05, self.timing.watchdog / 4)
 
     def request_stop(self, reason: str = "stopped by the operator") -> None:
         """Stop from another thread (the console's Stop button): the run leaves
@@ -133,6 +175,9 @@ class DriveLink:
         return status
 
     def _polled(self, status: dict[str, AxisStatus], watch: bool = True) -> None:
+        if self.deferred_signal is not None and self.running and not self.stopping:
+            self.stopping = True
+            raise Interrupted(self.deferred_signal)
         if self.observer is not None:
             self.observer(status)
         if watch:
@@ -295,6 +340,73 @@ class DriveLink:
             self._wait("resetting the faults", lambda s: not any(cia402.is_fault(s[a].statusword) for a in faulted),
                        self.timing.step_timeout, faulted[0], watch=False)
 
+    # ------------------------------------------------------------------ the communication watchdog
+    def _arm_watchdog(self) -> None:
+        """Arm every drive's communication watchdog for this connection (drive-link v1.1): from now on
+        a master that goes silent for longer than ``timing.watchdog`` — killed, frozen, cut off — has its
+        drives quick-stopped by the drives themselves.  A rack without it is said once, loudly."""
+        if not self.map.has("watchdog"):
+            self.say("the machine profile names no communication watchdog (link.offsets.watchdog: null): "
+                     "if this controller dies mid-move, nothing stops the drives but the emergency stop")
+            return
+        ms = max(1, round(self.timing.watchdog * 1000))
+        missing = []
+        for axis in AXES:
+            address = self.map.address(axis, "watchdog")
+            try:
+                self.wrote = True
+                self.bus.write(address, [ms], axis)
+                armed = self.bus.read(address, 1, axis)[0] == ms
+            except RefusedRequest:
+                armed = False
+            if armed:
+                self.watched.append(axis)
+            else:
+                missing.append(axis)
+        if self.journal is not None:
+            self.journal.write(event="watchdog", ms=ms, armed=list(self.watched))
+        if missing:
+            self.say(f"drive{'s' if len(missing) > 1 else ''} {' '.join(missing)} did not take the communication "
+                     f"watchdog ({ms} ms): if this controller dies mid-move, nothing stops "
+                     f"{'them' if len(missing) > 1 else 'it'} but the emergency stop")
+
+    def _disarm_watchdog(self, axes: list[str]) -> None:
+        """Write 0 (off) to the watchdogs this link armed, once the drives are at rest."""
+        for axis in axes:
+            if axis in self.watched:
+                self.bus.write(self.map.address(axis, "watchdog"), [0], axis)
+                self.watched.remove(axis)
+
+    def _finish(self) -> None:
+        """The program ended with every drive at rest: leave them in the profile's end state
+        (``disabled``: shutdown, no torque; ``enabled``: holding), then disarm the watchdog."""
+        if self.profile.link.end_state == "disabled":
+            for axis in AXES:
+                self._write_cw(axis, cia402.SHUTDOWN)
+            self._wait("bringing the drives to ready to switch on at the end",
+                       lambda s: all(s[a].statusword & cia402.STATE_MASK == cia402.READY_TO_SWITCH_ON for a in AXES),
+                       self.timing.step_timeout, watch=False)
+            self.enabled = False
+        self._disarm_watchdog(list(self.watched))
+
+    def _hold(self, confirm) -> bool:
+        """Wait for the operator's answer with the drives watched: ``confirm`` runs in a thread of its own
+        while this one keeps polling — every poll feeds the watchdog, sees a fault and takes a stop."""
+        answer: list[bool] = []
+
+        def ask() -> None:
+            try:
+                answer.append(bool(confirm()))
+            except BaseException:  # noqa: BLE001 - an input that ends (EOF, an abort) is a no
+                answer.append(False)
+
+        asking = threading.Thread(target=ask, name="rbcnc-m0", daemon=True)
+        asking.start()
+        while asking.is_alive():
+            self.check_drives()
+            asking.join(self.keepalive)
+        return bool(answer and answer[0])
+
     def enable(self) -> dict[str, AxisStatus]:
         """Mode profile position, then shutdown → switch on → enable operation on every drive."""
         m = self.map
@@ -342,9 +454,16 @@ class DriveLink:
                 except RefusedRequest:
                     break  # the rack answered: this drive refused, go on with the others
                 except LinkError:
+                    if axis not in self.unconfirmed:
+                        self.unconfirmed.append(axis)  # written, never answered: it may yet land
                     if attempt == 2 or fresh or not self.bus.reconnect(self.timing.stop_timeout):
                         return reached  # the connection is gone: the others cannot be reached either
                     fresh = True
+        self.unconfirmed = [axis for axis in self.unconfirmed if axis not in reached]
+        try:  # quick-stopped: the drives stand; their watchdog would only add a fault (0x8130) to the stop
+            self._disarm_watchdog([axis for axis in reached if axis in self.watched])
+        except LinkError:
+            pass  # then it fires: a quick stop and a fault, which is as stopped
         return reached
 
     def _stop(self, reason: str, axis: str | None = None, signum: int | None = None) -> list[str]:
@@ -358,6 +477,7 @@ class DriveLink:
             try:
                 self.journal.write(event="stopped", index=self.index, line=self.op.line if self.op else None,
                                    axis=axis, reason=reason, quick_stop=self.quick_stopped,
+                                   **({"unconfirmed": self.unconfirmed} if self.unconfirmed else {}),
                                    **({"signal": signum} if signum is not None else {}))
             except JournalError:
                 pass  # the journal is what failed: the report says so
@@ -367,6 +487,11 @@ class DriveLink:
         self.signals_seen.append(signum)
         if self.stopping or not self.running:
             return  # already on the stop path: a second Ctrl-C does not skip it
+        if signum == getattr(signal, "SIGPIPE", None) and self.bus.busy:
+            # maybe the drives' connection, cut under this request: if so the request fails and says so;
+            # if the request goes through, the signal came from elsewhere and ends the run at the next poll
+            self.deferred_signal = signum
+            return
         self.stopping = True
         raise Interrupted(signum)
 
@@ -460,13 +585,13 @@ class DriveLink:
             end = time.monotonic() + (op.seconds or 0.0)
             while time.monotonic() < end:
                 self.check_drives()
-                time.sleep(min(0.05, max(0.0, end - time.monotonic())))
+                time.sleep(min(self.keepalive, max(0.0, end - time.monotonic())))
         elif op.kind == canon.STOP:
             if op.optional:
                 self.say(f"optional stop (M1) at line {op.line}: passed")
             elif self.interactive and self.confirm is not None:
                 self.say(f"program stop (M0) at line {op.line}")
-                if not self.confirm():
+                if not self._hold(self.confirm):
                     raise LinkError(f"the operator ended the program at the M0 on line {op.line}")
             else:
                 self.say(f"program stop (M0) at line {op.line}: not interactive, passed")
@@ -483,7 +608,10 @@ class DriveLink:
         in_main = threading.current_thread() is threading.main_thread()
         if self.handle_signals and in_main:
             for signum in SIGNALS:
-                previous[signum] = signal.signal(signum, self._on_signal)
+                try:
+                    previous[signum] = signal.signal(signum, self._on_signal)
+                except (OSError, ValueError):  # a signal this system does not let a process catch
+                    continue
         atexit.register(self._at_exit)
         self.running = True
         try:
@@ -512,7 +640,7 @@ class DriveLink:
         elif isinstance(exc, OSError):  # the output (a closed pipe) or the terminal
             error = LinkError(f"the run's output could not be written ({exc.strerror or exc})")
         elif isinstance(exc, KeyboardInterrupt):
-            error, signum = LinkError(SIGNALS[signal.SIGINT]), signal.SIGINT
+            error, signum = LinkError(describe_signal(signal.SIGINT)), signal.SIGINT
         else:
             error = LinkError(f"internal error: {type(exc).__name__}: {exc} (this is a bug; please report it)")
             error.bug = True
@@ -522,6 +650,7 @@ class DriveLink:
             return error
         reason = str(error)
         error.quick_stopped = self._stop(reason, error.axis, signum)
+        error.unconfirmed = list(self.unconfirmed)
         error.signal = signum
         error.sent = self.set_points_sent > 0
         error.index = self.index
@@ -544,6 +673,7 @@ class DriveLink:
             self.journal = Journal.append_to(plan.journal_path) if plan.append else Journal.create(plan.journal_path)
             self.journal.write(event="resume" if plan.append else "start", moves=len(ops), first=plan.first,
                                endpoint=str(self.bus.endpoint), positions=position, **plan.header)
+        self._arm_watchdog()
         self._reset_faults(faulted)
         self.enable()
         monitor = Monitor(self.profile)
@@ -566,5 +696,6 @@ class DriveLink:
                 progress(index, op)
             if op.kind == canon.END:
                 break
+        self._finish()
         if self.journal:
-            self.journal.write(event="end", moves=len(ops))
+            self.journal.write(event="end", moves=len(ops), drives=self.profile.link.end_state)

@@ -12,8 +12,17 @@ X2 half-way through its third set-point (``X2:0`` from power-up);
 ``--position X1=10`` starts X1 elsewhere.  A drive keeps its position through
 quick stop, fault and fault reset, as a drive with an absolute encoder does.
 ``--log FILE`` writes one JSON line per write request (wall-clock time, the
-client connection it came from, and each register it set, decoded), so a test
-can measure how soon a stop reached the drives.
+client connection it came from, and each object it set, decoded: a 32-bit
+object written whole is logged as its whole value), so a test can see what
+reached the drives and in which order.
+
+Each drive has the communication watchdog of drive-link v1.1 (profile
+``link.offsets.watchdog``): a time in ms written there arms it for the
+connection that wrote it, every request on that connection feeds it, and when
+that connection is silent for longer (the master killed, frozen or cut off)
+the drive quick-stops and faults with 0x8130, as CiA 402's abort connection
+option code 3 asks.  The watchdog runs on wall-clock time, whatever the
+speedup: it watches the master, not the motion.
 """
 
 from __future__ import annotations
@@ -32,6 +41,8 @@ from . import cia402
 from .registers import RegisterMap
 
 DEFAULT_FAULT_CODE = 0x8611  # CiA 402: following error
+LIFE_GUARD = 0x8130  # CiA 402: life guard or heartbeat error (the communication watchdog expired)
+WATCH_EVERY = 0.005  # s between the watchdog's looks at the connections
 
 
 @dataclass(slots=True)
@@ -78,6 +89,8 @@ class Drive:
     fault_at: float | None = None  # sim time at which the running move faults
     plans: list = field(default_factory=list)
     limited: bool = False  # the last target lay past the axis' software limits
+    watchdog: float = 0.0  # s; 0 = off (power-up)
+    watched: str | None = None  # the connection that armed it
 
     def statusword(self) -> int:
         word = self.state
@@ -99,7 +112,7 @@ class DriveRack:
         self.strict = strict  # refuse reads of anything but the readable CiA 402 objects
         self.readable: set[int] = set()
         for axis in AXES:  # the read-only objects and the read-write ones the link reads back
-            for name, count in RegisterMap.STATUS + RegisterMap.WRITTEN:
+            for name, count in RegisterMap.STATUS + RegisterMap.WRITTEN + (("watchdog", 1),) * self.map.has("watchdog"):
                 self.readable.update(range(self.map.address(axis, name), self.map.address(axis, name) + count))
         self.profile = profile
         self.speedup = speedup
@@ -109,6 +122,7 @@ class DriveRack:
             self.drives[axis].position = value
         self.log = log  # a text file, or None
         self.peer = "?"  # the connection the request being served came from
+        self.heard: dict[str, float] = {}  # connection -> wall-clock (monotonic) time of its last request
         for plan in faults:
             self.drives[plan.axis].plans.append(plan)
             if plan.set_point == 0:
@@ -199,18 +213,66 @@ class DriveRack:
             elif not word & 0x0010:
                 drive.ack = False
 
+    # --------------------------------------------------------------- the communication watchdog
+    def heard_from(self, peer: str) -> None:
+        """A request arrived on ``peer``'s connection: it feeds the watchdogs that connection armed."""
+        self.peer = peer
+        self.heard[peer] = time.monotonic()
+
+    def watch(self) -> None:
+        """Quick stop and fault (0x8130) every drive whose arming connection has been silent too long."""
+        wall = time.monotonic()
+        now = None
+        for drive in self.drives.values():
+            if drive.watchdog <= 0 or drive.watched is None:
+                continue
+            if wall - self.heard.get(drive.watched, wall) <= drive.watchdog:
+                continue
+            now = self.now() if now is None else now
+            self._advance(drive, now)
+            silent = wall - self.heard.get(drive.watched, wall)
+            drive.move, drive.fault_at, drive.reached, drive.ack = None, None, False, False
+            drive.state, drive.error_code = cia402.FAULT, LIFE_GUARD
+            drive.watchdog, drive.watched = 0.0, None
+            if self.log is not None:
+                self._log({"event": "watchdog", "axis": drive.axis, "silent_s": round(silent, 4),
+                           "means": "watchdog expired: quick stop, fault 0x8130", "set": []})
+
+    def _arm(self, drive: Drive, value: int) -> None:
+        drive.watchdog = value / 1000.0
+        drive.watched = self.peer if value else None
+
+    # --------------------------------------------------------------- the log
+    WIDE = ("target", "velocity", "acceleration", "actual")  # 32-bit objects
+
     def _log_write(self, address: int, values: list[int]) -> None:
-        names = {self.map.address(a, n): (a, n) for a in AXES for n in self.map.offsets}
+        m = self.map
+        starts = {m.address(a, n): (a, n) for a in AXES for n in m.offsets}
         wrote = []
-        for offset, value in enumerate(values):
-            if address + offset in names:
-                axis, name = names[address + offset]
-                entry = {"axis": axis, "object": name, "value": value}
-                if name == "controlword":
-                    entry["means"] = cia402.command_name(value)
-                wrote.append(entry)
-        record = {"t": round(time.time(), 6), "peer": self.peer, "address": address, "count": len(values), "set": wrote}
-        self.log.write(json.dumps(record) + "\n")
+        offset = 0
+        while offset < len(values):
+            at = address + offset
+            if at not in starts:
+                offset += 1
+                continue
+            axis, name = starts[at]
+            if name in self.WIDE and offset + 1 < len(values):  # written whole: the whole value
+                counts = m.from_words(values[offset : offset + 2], name == "target")
+                wrote.append({"axis": axis, "object": name, "value": counts, "units": m.units(axis, counts)})
+                offset += 2
+                continue
+            entry: dict = {"axis": axis, "object": name, "value": values[offset]}
+            if name == "controlword":
+                entry["means"] = cia402.command_name(values[offset])
+            elif name in self.WIDE:
+                entry["word"] = "first"  # half of a 32-bit value: the other half comes in another request
+            wrote.append(entry)
+            offset += 1
+        self._log({"address": address, "count": len(values), "set": wrote})
+
+    def _log(self, record: dict) -> None:
+        assert self.log is not None
+        self.log.write(json.dumps({"t": round(time.time(), 6), "peer": self.peer, **record}) + "\n")
         self.log.flush()
 
     def _publish(self, regs: list[int]) -> None:
@@ -228,6 +290,7 @@ class DriveRack:
             from pymodbus.constants import ExcCodes
 
             return ExcCodes.ILLEGAL_ADDRESS
+        self.watch()
         now = self.now()
         for drive in self.drives.values():
             self._advance(drive, now)
@@ -245,6 +308,10 @@ class DriveRack:
                 cw_at = m.address(axis, "controlword") - start
                 if address - start <= cw_at < address - start + len(set_values):
                     self._controlword(drive, image[cw_at], image, now)
+                if m.has("watchdog"):
+                    dog_at = m.address(axis, "watchdog") - start
+                    if address - start <= dog_at < address - start + len(set_values):
+                        self._arm(drive, image[dog_at])
         self._publish(regs)
         return None
 
@@ -259,7 +326,7 @@ def _server_class():
             rack = self.server.rack
             transport = getattr(self, "transport", None)
             peer = transport.get_extra_info("peername") if transport is not None else None
-            rack.peer = f"{peer[0]}:{peer[1]}" if peer else "?"
+            rack.heard_from(f"{peer[0]}:{peer[1]}" if peer else "?")
             await super().handle_request()
 
     class Server(ModbusTcpServer):
@@ -286,7 +353,17 @@ async def serve(profile: MachineProfile, host: str, port: int, speedup: float, f
     await server.serve_forever(background=True)  # returns once bound; raises when the port is taken
     if ready is not None:
         ready(rack)
-    await server.serving
+
+    async def watchdogs() -> None:  # a silent master sends no request that would run rack.watch
+        while True:
+            rack.watch()
+            await asyncio.sleep(WATCH_EVERY)
+
+    watching = asyncio.ensure_future(watchdogs())
+    try:
+        await server.serving
+    finally:
+        watching.cancel()
 
 
 def run_forever(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None,

@@ -27,6 +27,10 @@ class RegisterMap:
     def address(self, axis: str, name: str) -> int:
         return self.bases[axis] + self.offsets[name]
 
+    def has(self, name: str) -> bool:
+        """The drives have this object (the optional ones of drive-link v1.1: ``watchdog``)."""
+        return name in self.offsets
+
     # What the link reads of every axis in every poll: the status, and what was
     # last written to the controlword and target (so another master shows).
     STATUS = (("statusword", 1), ("mode_display", 1), ("actual", 2), ("error_code", 1))
