@@ -7,6 +7,10 @@
 2. Live progress during a run on the simulated machine (target >= 10 updates/s):
    the Server-Sent Events a page receives, counted with the axis positions that
    changed between them.
+3. Stop under load (target <= 300 ms): a run on the drives (drive-sim over Modbus
+   TCP) in its first long Z feed, thirty `verify.svg` requests in flight, then
+   Stop; the time from the press to the last of the five quick stops in the
+   drive-sim's log (its own clock), and what the thirty plots were answered.
 
 Run: python bench/console_speed.py [--programs 50] [--lists 20]
 """
@@ -51,8 +55,17 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--programs", type=int, default=50)
     parser.add_argument("--lists", type=int, default=20)
+    parser.add_argument("--stop-only", action="store_true", help="only the Stop under load")
     args = parser.parse_args()
     from tests.consolekit import Served
+
+    if args.stop_only:
+        folder = folder_of(len(list((ROOT / "programs").glob("*.rbp"))))
+        try:
+            stop_under_load(folder, next(folder.glob("*z-frame.rbp")).name)
+        finally:
+            shutil.rmtree(folder.parent, ignore_errors=True)
+        return
 
     folder = folder_of(args.programs)
     opener = urllib.request.build_opener(urllib.request.HTTPCookieProcessor(http.cookiejar.CookieJar()))
@@ -92,7 +105,63 @@ def main() -> None:
     finally:
         served.stop()
         drives.stop()
+    try:
+        stop_under_load(folder, program)
+    finally:
         shutil.rmtree(folder.parent, ignore_errors=True)
+
+
+def stop_under_load(folder: pathlib.Path, program: str, plots: int = 30, runs: int = 3) -> None:
+    import threading
+    import urllib.error
+
+    from tests.consolekit import Served
+    from tests.linkkit import DriveSim
+
+    latencies, answered = [], []
+    for run in range(runs):
+        log = folder.parent / f"sim-{run}.log"
+        drives = DriveSim(speedup=2, log=log)
+        served = Served(folder, "--link", drives.url)
+        try:
+            opener = urllib.request.build_opener(urllib.request.HTTPCookieProcessor(http.cookiejar.CookieJar()))
+            opener.open(served.url + "/")
+            opener.open(urllib.request.Request(f"{served.url}/programs/{program}/run", data=b"on=link", method="POST",
+                                               headers={"Origin": served.url})).read()
+            deadline = time.monotonic() + 30
+            while served.state()["line"] != 14 and time.monotonic() < deadline:
+                time.sleep(0.01)
+            statuses: list[int] = []
+
+            def plot(opener=opener, served=served, statuses=statuses) -> None:
+                try:
+                    with opener.open(f"{served.url}/programs/{program}/verify.svg", timeout=120) as answer:
+                        answer.read()
+                        statuses.append(answer.status)
+                except urllib.error.HTTPError as refused:
+                    statuses.append(refused.code)
+
+            threads = [threading.Thread(target=plot) for _ in range(plots)]
+            for thread in threads:
+                thread.start()
+            time.sleep(0.2)
+            pressed = time.time()
+            opener.open(urllib.request.Request(served.url + "/run/stop", data=b"", method="POST",
+                                               headers={"Origin": served.url})).read()
+            for thread in threads:
+                thread.join(120)
+            time.sleep(0.5)
+        finally:
+            served.stop()
+            drives.stop()
+        stops = [entry["t"] for entry in map(json.loads, log.read_text().splitlines())
+                 if entry["t"] >= pressed and entry["set"] and entry["set"][0].get("means") == "quick stop"]
+        assert len(stops) == 5, stops
+        latencies.append(max(stops) - pressed)
+        answered.append(f"{statuses.count(200)} drawn, {statuses.count(503)} told 503")
+    print(f"Stop on the drives with {plots} verify.svg requests in flight, {runs} runs (target <= 300 ms):")
+    print(f"  press -> last quick stop: median {statistics.median(latencies) * 1000:.0f} ms, "
+          f"worst {max(latencies) * 1000:.0f} ms; the plots: {'; '.join(answered)}")
 
 
 def progress(opener, served, program: str, where: str, what: str) -> None:

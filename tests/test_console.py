@@ -362,6 +362,58 @@ def test_serve_prints_its_url_and_a_signal_stops_a_run_on_the_drives(drives, tmp
     assert events[-1]["event"] == "stopped" and "shut down" in events[-1]["reason"]
 
 
+def test_stop_goes_first_with_thirty_plots_in_flight(drives, tmp_path):
+    """Stop is answered on the event loop, never behind page work; heavy pages take their turn in a bounded
+    pool and are told 503 when it is full; the link takes the Stop at its next poll."""
+    import threading
+    import urllib.error
+    import urllib.request
+
+    sim = drives(speedup=2, log=tmp_path / "sim.log")
+    folder = shop_folder(tmp_path)
+    served = Served(folder, "--link", sim.url)
+    try:
+        with urllib.request.urlopen(served.url + "/") as response:
+            cookie = response.headers["set-cookie"].split(";")[0]
+
+        def request(path, data=None):
+            asked = urllib.request.Request(served.url + path, data=data, method="POST" if data is not None else "GET",
+                                           headers={"Origin": served.url, "Cookie": cookie})
+            try:
+                with urllib.request.urlopen(asked, timeout=120) as answer:
+                    return answer.status, answer.read()
+            except urllib.error.HTTPError as refused:
+                return refused.code, refused.read()
+
+        assert request("/programs/z-frame.rbp/run", b"on=link")[0] == 200
+        deadline = time.monotonic() + 30
+        while served.state()["line"] != 14 and time.monotonic() < deadline:  # the first G72 pass: a long Z feed
+            time.sleep(0.01)
+        statuses: list[int] = []
+        plots = [threading.Thread(target=lambda: statuses.append(request("/programs/z-frame.rbp/verify.svg")[0]))
+                 for _ in range(30)]
+        for plot in plots:
+            plot.start()
+        time.sleep(0.2)  # all thirty in flight
+        at_press = served.state()["index"]
+        pressed = time.time()
+        assert request("/run/stop", b"")[0] == 200
+        for plot in plots:
+            plot.join(120)
+        deadline = time.monotonic() + 30
+        while served.state()["state"] not in ("stopped", "failed") and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert served.state()["state"] == "stopped"
+    finally:
+        served.stop()
+    assert _quick_stops(sim, pressed) == {"Z", "X1", "X2", "U", "P"}
+    events = [json.loads(x) for x in (folder / "z-frame.journal.jsonl").read_text().splitlines() if x.strip()]
+    stopped = events[-1]
+    assert stopped["event"] == "stopped" and "operator" in stopped["reason"]
+    assert stopped["index"] == at_press  # the link went on to no further operation after Stop
+    assert set(statuses) <= {200, 503} and statuses.count(503) >= 30 - 10  # two at work, eight queued, the rest told
+
+
 def test_serve_on_another_address_prints_a_token_url(tmp_path):
     served = Served(shop_folder(tmp_path), "--host", "0.0.0.0")
     try:

@@ -29,6 +29,7 @@ from rbcnc.interp.interpreter import Options
 from .folder import MAX_PROGRAM_BYTES, NotInFolder, ProgramFolder, inside, source_lines
 from .security import LOOPBACK_NAMES, Gate, GateMiddleware
 from .session import RunBusy, RunManager
+from .work import Busy, HeavyWork
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 EVENTS_PER_SECOND = 20
@@ -58,6 +59,7 @@ def create_app(settings: Settings) -> Starlette:
                       max_iterations=settings.options.max_iterations)
     folder.options = options
     manager = RunManager(options, settings.physics, settings.speedup)
+    heavy = HeavyWork()  # checks, simulations, plots, fits: never in Stop's way (work.py)
     env = Environment(loader=FileSystemLoader(os.path.join(HERE, "templates")), autoescape=select_autoescape(["html"]))
     env.filters["mm"] = lambda value, digits=1: "—" if value is None else _shop(value, digits)
     env.filters["pct"] = lambda value: "—" if value is None else _signed(value)
@@ -91,7 +93,7 @@ def create_app(settings: Settings) -> Starlette:
         name, path = program_or_404(request)
         if path is None:
             return missing(request, name)
-        checked = await asyncio.to_thread(folder.check, name)
+        checked = await heavy.run(folder.check, name)
         compiled = checked.compiled
         lines = source_lines(path)
         marks: dict[int, list] = {}
@@ -106,7 +108,7 @@ def create_app(settings: Settings) -> Starlette:
         name, path = program_or_404(request)
         if path is None:
             return name, missing(request, name)
-        checked = await asyncio.to_thread(folder.check, name)
+        checked = await heavy.run(folder.check, name)
         if checked.errors:
             return name, refused(request, f"{name} does not pass the checker: nothing to verify", 422)
         return name, checked
@@ -124,7 +126,7 @@ def create_app(settings: Settings) -> Starlette:
         name, checked = await verifiable(request)
         if isinstance(checked, Response):
             return checked
-        svg = await asyncio.to_thread(lambda: _verify_svg(simulated(name, checked)))
+        svg = await heavy.run(lambda: _verify_svg(simulated(name, checked)))
         if svg is None:
             return refused(request, f"{name}: the simulated machine stopped before the part was finished", 422)
         return Response(svg, media_type="image/svg+xml", headers={"Cache-Control": "no-store"})
@@ -133,14 +135,14 @@ def create_app(settings: Settings) -> Starlette:
         name, checked = await verifiable(request)
         if isinstance(checked, Response):
             return checked
-        outcome = await asyncio.to_thread(simulated, name, checked)
+        outcome = await heavy.run(simulated, name, checked)
         return page(request, "verify.html", name=name, outcome=outcome, physics=settings.physics)
 
     async def history(request: Request) -> Response:
         name, path = program_or_404(request)
         if path is None:
             return missing(request, name)
-        rows = await asyncio.to_thread(_history, path, folder.store)
+        rows = await heavy.run(_history, path, folder.store)
         return page(request, "history.html", name=name, rows=rows)
 
     async def journal_page(request: Request) -> Response:
@@ -159,7 +161,7 @@ def create_app(settings: Settings) -> Starlette:
         name = request.path_params["name"]
         try:
             ref = folder.store.ref(name)
-            return name, await asyncio.to_thread(curve_tools.show, ref), ref
+            return name, await heavy.run(curve_tools.show, ref), ref
         except (NotInFolder, NoSuchCurve):
             return name, missing(request, name), None
         except FormingError as exc:
@@ -173,7 +175,7 @@ def create_app(settings: Settings) -> Starlette:
         program_name = request.query_params.get("program")
         if program_name:
             try:
-                nxt = _radii((await asyncio.to_thread(folder.check, program_name)).compiled)
+                nxt = _radii((await heavy.run(folder.check, program_name)).compiled)
             except NotInFolder:
                 program_name = None
         return page(request, "curve.html", name=name, curve=shown, next_feeds=nxt, program=program_name)
@@ -184,7 +186,7 @@ def create_app(settings: Settings) -> Starlette:
         _, shown, ref = await shown_curve(request)
         if isinstance(shown, Response) or ref is None:
             return shown if isinstance(shown, Response) else missing(request, "the curve")
-        svg = await asyncio.to_thread(lambda: figures.render(curve_tools.curve_figure(ref), "svg"))
+        svg = await heavy.run(lambda: figures.render(curve_tools.curve_figure(ref), "svg"))
         return Response(svg, media_type="image/svg+xml", headers={"Cache-Control": "no-store"})
 
     async def run_page(request: Request) -> Response:
@@ -201,18 +203,20 @@ def create_app(settings: Settings) -> Starlette:
         if current is None:
             return JSONResponse({"state": "idle"}, status_code=404)
 
-        async def stream():
-            seen = -1
+        async def stream():  # on the loop, no thread a stream: open streams never hold up Stop or a hold
+            seen, quiet = -1, 0
             while True:
-                version = await asyncio.to_thread(current.wait_change, seen, 1.0)
+                version = current.version
                 if version != seen:
-                    seen = version
+                    seen, quiet = version, 0
                     yield f"data: {json.dumps(current.snapshot())}\n\n"
                     if not current.active:
                         yield "event: end\ndata: {}\n\n"
                         return
-                else:
+                elif quiet >= EVENTS_PER_SECOND:
+                    quiet = 0
                     yield ": still here\n\n"  # keeps proxies from closing an idle stream
+                quiet += 1
                 if await request.is_disconnected():
                     return
                 await asyncio.sleep(1.0 / EVENTS_PER_SECOND)
@@ -227,7 +231,7 @@ def create_app(settings: Settings) -> Starlette:
             return missing(request, name)
         form = await request.form()
         target = form.get("on", "sim")
-        checked = await asyncio.to_thread(folder.check, name)
+        checked = await heavy.run(folder.check, name)
         if checked.errors:
             return refused(request, f"{name} does not pass the checker ({checked.errors} errors): it does not run", 422)
         try:
@@ -277,7 +281,7 @@ def create_app(settings: Settings) -> Starlette:
 
     async def press_stop(request: Request) -> Response:
         current = manager.current
-        if current is None or not await asyncio.to_thread(current.press_stop):
+        if current is None or not current.press_stop():  # on the loop itself: never behind page work
             return JSONResponse({"ok": False, "why": "nothing is running"}, status_code=409)
         return JSONResponse({"ok": True})
 
@@ -342,7 +346,7 @@ def create_app(settings: Settings) -> Starlette:
             return refused(request, f"{name} is not UTF-8 text: not kept", 422)
         from rbcnc.interp.compile import compile_source
 
-        compiled = await asyncio.to_thread(compile_source, data, path, options)
+        compiled = await heavy.run(compile_source, data, path, options)
         if compiled.errors:
             return page(request, "error.html", 422, title="Not kept",
                         message=f"{name} does not pass the checker ({compiled.errors} errors): it was not kept.",
@@ -360,6 +364,7 @@ def create_app(settings: Settings) -> Starlette:
         # check the folder once in the background, so the first list is already known
         folder.check_later(folder.names())
         yield
+        heavy.shutdown()
         await asyncio.to_thread(manager.shutdown, "the console was shut down")
 
     routes = [
@@ -382,7 +387,13 @@ def create_app(settings: Settings) -> Starlette:
         Route("/upload", upload, methods=["POST"]),
         Mount("/static", StaticFiles(directory=os.path.join(HERE, "static")), name="static"),
     ]
-    app = Starlette(routes=routes, middleware=[Middleware(GateMiddleware, gate=gate)], lifespan=lifespan)
+    async def busy(request: Request, exc: Exception) -> Response:
+        answer = page(request, "error.html", 503, title="Busy", message=str(exc))
+        answer.headers["Retry-After"] = "1"
+        return answer
+
+    app = Starlette(routes=routes, middleware=[Middleware(GateMiddleware, gate=gate)], lifespan=lifespan,
+                    exception_handlers={Busy: busy})
     app.state.manager = manager
     app.state.folder = folder
     return app
