@@ -632,21 +632,26 @@ def dry_run(file, as_json, block_delete, max_iterations, curves, max_work, allow
 @click.option("--note", default=None, help="A note kept with the trial (who measured, with what).")
 @click.option("--run", "run_file", type=click.Path(dir_okay=False, exists=True), default=None,
               help="The run record to take the feed from (default: the latest in PROGRAM.runs.jsonl).")
+@click.option("--replace", is_flag=True, help="Replace this part's earlier measurement of that line (one part, one trial).")
 @run_options
-def record(file, radius, line_no, note, run_file, block_delete, max_iterations, curves, max_work, allow_paths):
-    """Record a radius measured on a bent part, against the feed its run record says was bent."""
+def record(file, radius, line_no, note, run_file, replace, block_delete, max_iterations, curves, max_work, allow_paths):
+    """Record a radius measured on a bent part, against the feed its run record says was bent.
+    A part is measured once: the same run's line again is refused, naming the first record,
+    unless --replace says to replace it."""
     from rbcnc import runs
     from rbcnc.forming.materials import FormingError
 
     try:
         done = runs.record_measurement(file, radius, line_no, _options(block_delete, max_iterations, curves, max_work,
-                                                                       allow_paths), note, run_file)
+                                                                       allow_paths), note, run_file, replace)
     except (runs.RecordError, FormingError) as exc:
         _fail(str(exc))
     except OSError as exc:
         _fail(f"cannot record: {exc.filename or ''} {exc.strerror or exc}")
     for line, feed, measured in done.trials:
         verb = "created and recorded into" if done.created else "recorded into"
+        if line in done.replaced:
+            verb = f"replacing the earlier R {done.replaced[line]:.2f} mm in"
         click.echo(f"line {line}: d {feed:.3f} mm -> R {measured:.2f} mm, {verb} {done.curve_path}")
 
 

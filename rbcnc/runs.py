@@ -185,10 +185,13 @@ class Recorded:
     curve_path: str
     created: bool
     trials: list[tuple[int, float, float]]  # (line, feed, radius)
+    replaced: dict[int, float] = field(default_factory=dict)  # line -> the radius recorded before (--replace)
 
     def to_json(self) -> dict[str, Any]:
         return {"curve": self.curve_path, "created": self.created,
-                "trials": [{"line": line, "d": feed, "R": radius} for line, feed, radius in self.trials]}
+                "trials": [{"line": line, "d": feed, "R": radius, **({"replaced_R": self.replaced[line]}
+                                                                      if line in self.replaced else {})}
+                           for line, feed, radius in self.trials]}
 
 
 def _curve_target(record: dict[str, Any], options: Options | None) -> tuple[str, bool]:
@@ -217,10 +220,11 @@ def _curve_target(record: dict[str, Any], options: Options | None) -> tuple[str,
 
 
 def record_from_run(record: dict[str, Any], radii: dict[int, float], options: Options | None = None,
-                    note: str | None = None) -> Recorded:
-    """Record measured radii (by G72 line) against the feeds the run record says were bent."""
+                    note: str | None = None, replace: bool = False) -> Recorded:
+    """Record measured radii (by G72 line) against the feeds the run record says were bent: one part,
+    one trial per line — a line of this run already in the curve is refused (``replace``: replaced)."""
     from rbcnc.forming.curve import Trial
-    from rbcnc.forming.store import now_iso, record_trial
+    from rbcnc.forming.store import already_recorded, measured_as, now_iso, read_curve, record_once
 
     from . import runrecords
 
@@ -233,15 +237,25 @@ def record_from_run(record: dict[str, Any], radii: dict[int, float], options: Op
         if not radius > 0 or not math.isfinite(radius):
             raise RecordError(f"a measured radius must be positive, not {radius:g}")
     target, created = _curve_target(record, options)
+    if not replace and not created:  # all or none: refused before the first line is written
+        trials = read_curve(target).trials
+        for line in radii:
+            earlier = measured_as(trials, run_note(record, line))
+            if earlier is not None:
+                raise already_recorded(target, earlier, trials[earlier])
     program = os.path.basename(str(record.get("program")))
     done: list[tuple[int, float, float]] = []
+    replaced: dict[int, float] = {}
     for line, radius in radii.items():
         feed = bent[line].feed
         run = {"when": record.get("when"), "program": record.get("program"), "sha256": record.get("sha256"),
                "where": record.get("where"), "line": line}
-        record_trial(target, Trial(feed, radius, now_iso(), program, run_note(record, line, note)), run=run)
+        trial = Trial(feed, radius, now_iso(), program, run_note(record, line, note))
+        _, was = record_once(target, trial, run_note(record, line), replace, run=run)  # checked again, locked
+        if was is not None:
+            replaced[line] = was.R
         done.append((line, feed, radius))
-    return Recorded(target, created, done)
+    return Recorded(target, created, done, replaced)
 
 
 def run_note(record: dict[str, Any], line: int, note: str | None = None) -> str:
@@ -279,7 +293,7 @@ def keep_record(outcome: RunOutcome, options: Options | None = None,
 
 
 def record_measurement(path: str, radius: float, line: int | None = None, options: Options | None = None,
-                       note: str | None = None, run_file: str | None = None) -> Recorded:
+                       note: str | None = None, run_file: str | None = None, replace: bool = False) -> Recorded:
     """A radius measured on the part, for the G72 at ``line``: the feed comes from the
     latest run record of the program (never from a fresh compile)."""
     from . import runrecords
@@ -294,7 +308,7 @@ def record_measurement(path: str, radius: float, line: int | None = None, option
             lines = ", ".join(str(s.line) for s in bent)
             raise RecordError(f"{path} bent {len(bent)} G72 segments ({lines or 'none'}); say which with --line")
         line = bent[0].line
-    return record_from_run(record, {line: radius}, options, note)
+    return record_from_run(record, {line: radius}, options, note, replace)
 
 
 def plot_part(outcome: RunOutcome, out: str) -> str:

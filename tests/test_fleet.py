@@ -126,16 +126,21 @@ def test_the_store_is_found_by_machine_material_and_section_and_records_runs(sto
     first_run = json.loads((tmp_path / "z.runs.jsonl").read_text().splitlines()[-1])
     assert rbcnc("run", program, env=env).returncode == 0  # the second part, bent with the learnt curve
     recorded = rbcnc("record", program, "--radius", "1003.5", "--curves", store)
+    twice = rbcnc("record", program, "--radius", "1003.5", "--curves", store)  # the same part again
+    replaced = rbcnc("record", program, "--radius", "1004.0", "--curves", store, "--replace")
     checked = rbcnc("check", program, env=env)
     assert "[prior]" in before.stdout and learnt.returncode == 0, learnt.stderr
     assert f"created and recorded into {store}#jing2023_6063-T5_Z-" in learnt.stdout
     assert "[one-trial]" in after.stdout and f"curve: {store}#" in after.stdout
     assert recorded.returncode == 0, recorded.stderr
+    assert twice.returncode == 1 and "recorded already: trial 2, R 1003.50 mm" in twice.stderr
+    assert replaced.returncode == 0 and "replacing the earlier R 1003.50 mm" in replaced.stdout, replaced.stderr
     assert checked.returncode == 0 and "W502" not in checked.stderr
     record = json.loads((tmp_path / "z.runs.jsonl").read_text().splitlines()[-1])
     assert record["curve"]["path"].startswith(f"{store}#jing2023_6063-T5_Z-") and record["curve"]["trials"] == 1
     history = json.loads(rbcnc("curve", "history", record["curve"]["path"], "--json").stdout)["trials"]
-    assert [h["run_record"]["when"] for h in history] == [first_run["when"], record["when"]]
+    assert [h["run_record"]["when"] for h in history] == [first_run["when"], record["when"]]  # one trial a part
+    assert history[1]["R"] == 1004.0
     assert all(h["run_record"]["program"] == str(program) and h["run_record"]["line"] == 14 for h in history)
 
 

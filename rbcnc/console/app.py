@@ -287,6 +287,9 @@ def create_app(settings: Settings) -> Starlette:
 
     async def record(request: Request) -> Response:
         current = manager.current
+        if current is not None and current.recorded_into is not None:
+            return refused(request, f"this part is recorded already (into {current.recorded_into}): a part is "
+                                    "measured once; to correct a value, use rbcnc record --replace")
         if current is None or current.state != "done" or current.record is None:
             return refused(request, "no finished part to record: run one first")
         form = await request.form()
@@ -314,12 +317,14 @@ def create_app(settings: Settings) -> Starlette:
         from rbcnc import runs
         from rbcnc.forming.materials import FormingError
 
-        try:
-            done = await asyncio.to_thread(runs.record_from_run, current.record, radii, options, note)
+        bent, current.record = current.record, None  # claimed on the loop, before any await: a double click
+        try:                                            # finds it gone (and the store refuses the run's line twice)
+            done = await asyncio.to_thread(runs.record_from_run, bent, radii, options, note)
         except (runs.RecordError, FormingError) as exc:
+            current.record = bent  # not recorded: the form may be sent again
             return refused(request, str(exc), 422)
-        current.record = None  # recorded once; a second press would count the part twice
         curve = folder.store.name_of(done.curve_path) or os.path.basename(done.curve_path)
+        current.recorded_into = curve
         return RedirectResponse(f"/curves/{quote(curve)}?program={quote(current.program)}", status_code=303)
 
     async def upload(request: Request) -> Response:

@@ -53,6 +53,7 @@ class ConsoleRun:
     segments: list[dict[str, Any]] = field(default_factory=list)  # the simulated part's, when done
     record: dict[str, Any] | None = None  # the run record, when done
     record_path: str | None = None
+    recorded_into: str | None = None  # the curve this part's measurement went into (once)
     journal_path: str | None = None
     started: float = field(default_factory=time.time)
     finished: float | None = None

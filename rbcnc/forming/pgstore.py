@@ -390,21 +390,33 @@ def _insert_trial(cur, curve_id: int, seq: int, trial: Trial, user: str, host: s
                  None if run is None else json.dumps(run)))
 
 
-def record(ref: str, trial: Trial, expect: tuple | None = None, run: dict | None = None) -> Curve:
-    """Add one measured bend: one transaction, the curve's row locked, whole or not at all."""
+def record(ref: str, trial: Trial, expect: tuple | None = None, run: dict | None = None, key: str | None = None,
+           replace_earlier: bool = False) -> tuple[Curve, Trial | None]:
+    """Add one measured bend: one transaction, the curve's row locked, whole or not at all; a
+    measurement already there (``key``, as store.record_once) refused or, asked, replaced."""
+    from .store import already_recorded, describe, measured_as
+
     where = _named(ref)
     user, host = _who()
     with _Transaction(where) as cur:
         row, trials = _fetch(cur, where, lock=True)
         curve = _curve(row, trials, where, None)
         if expect is not None and curve.key() != expect:
-            from .store import describe
-
             raise StoreError(f"{where.shown} belongs to {describe(curve)}, not to this program's machine, material "
                              "and section")
-        _insert_trial(cur, row[0], len(trials) + 1, trial, user, host, run)
-    curve.trials.append(trial)
-    return curve
+        earlier = None if key is None else measured_as(curve.trials, key)
+        if earlier is not None and not replace_earlier:
+            raise already_recorded(where.shown, earlier, curve.trials[earlier])
+        if earlier is None:
+            _insert_trial(cur, row[0], len(trials) + 1, trial, user, host, run)
+            curve.trials.append(trial)
+            return curve, None
+        cur.execute("UPDATE rbcnc_trials SET d = %s, r = %s, at = %s, program = %s, note = %s, force = %s, "
+                    "recorded_by = %s, recorded_host = %s, run_record = %s, recorded_at = now() WHERE curve_id = %s AND seq = %s",
+                    (trial.d, trial.R, trial.at, trial.program, trial.note, trial.force, user, host,
+                     None if run is None else json.dumps(run), row[0], earlier + 1))
+    replaced, curve.trials[earlier] = curve.trials[earlier], trial
+    return curve, replaced
 
 
 def history(ref: str) -> list[dict[str, Any]]:

@@ -228,24 +228,65 @@ def create_curve(path: str, curve: Curve, overwrite: bool = False) -> None:
         write_atomic(path, text)
 
 
+class DamagedStore(CurveFileError):
+    """A curve in the store cannot be read, or two curves claim one identity."""
+
+
+class AlreadyRecorded(CurveFileError):
+    """This part's measurement is in the curve already (one part, one trial)."""
+
+
+def measured_as(trials, key: str) -> int | None:
+    """The index of the trial that measures ``key`` (``run WHEN, line N``: its note begins so), or None."""
+    for index, trial in enumerate(trials):
+        note = trial.note or ""
+        if note == key or note.startswith(key + ":"):
+            return index
+    return None
+
+
+def already_recorded(path: str, index: int, trial: Trial) -> AlreadyRecorded:
+    return AlreadyRecorded(f"{path}: this part is recorded already: trial {index + 1}, R {trial.R:.2f} mm at d "
+                           f"{trial.d:.3f} mm, recorded {trial.at or 'at an unknown time'} ({trial.note}); a part is "
+                           "measured once — to correct that value, record again with --replace")
+
+
 def record_trial(path: str, trial: Trial, expect: tuple | None = None, run: dict | None = None) -> Curve:
     """Add one measured bend to the curve at ``path`` (locked read-modify-write; in the database
     store one transaction, with ``run``, the run record it measures)."""
+    return record_once(path, trial, None, False, expect, run)[0]
+
+
+def record_once(path: str, trial: Trial, key: str | None, replace_earlier: bool = False, expect: tuple | None = None,
+                run: dict | None = None) -> tuple[Curve, Trial | None]:
+    """Add one measured bend unless the measurement ``key`` names is in the curve already (then
+    :class:`AlreadyRecorded`, or with ``replace_earlier`` that trial replaced): checked under the
+    same lock or transaction as the write, so two presses of one form record one trial.  The
+    curve as written, and the trial replaced (None: added)."""
     if not trial.d > 0 or not trial.R > 0 or not math.isfinite(trial.d) or not math.isfinite(trial.R):
         raise FormingError(f"a trial needs a positive feed and radius, not d={trial.d:g} R={trial.R:g}")
     if is_database(path):
         from . import pgstore
 
-        return pgstore.record(path, trial, expect, run)
+        return pgstore.record(path, trial, expect, run, key, replace_earlier)
     with _lock(path):
         curve = read_curve(path)
         if expect is not None and curve.key() != expect:
             raise CurveFileError(f"{path} belongs to {describe(curve)}, not to this program's machine, material and section")
-        updated = replace(curve, trials=curve.trials + [trial])
+        earlier = None if key is None else measured_as(curve.trials, key)
+        trials = list(curve.trials)
+        if earlier is not None and not replace_earlier:
+            raise already_recorded(path, earlier, trials[earlier])
+        replaced = None
+        if earlier is not None:
+            replaced, trials[earlier] = trials[earlier], trial
+        else:
+            trials.append(trial)
+        updated = replace(curve, trials=trials)
         text = render_curve(updated)
         parse_curve(text, path)
         write_atomic(path, text)
-    return updated
+    return updated, replaced
 
 
 def describe(curve: Curve) -> str:
@@ -280,17 +321,20 @@ def find_in_store(folder: str, machine: str, material: str, section: dict) -> st
         return pgstore.find(folder, machine, material, section)
     if not os.path.isdir(folder):
         return None
-    named = os.path.join(folder, store_name(machine, material, section))
     want = identity(machine, material, section)
-    if os.path.isfile(named):
-        return named
+    found: list[str] = []
     for name in sorted(os.listdir(folder)):
         if not name.endswith((".yaml", ".yml")) or name.startswith(".~"):
             continue
         candidate = os.path.join(folder, name)
         try:
             if read_curve(candidate).key() == want:
-                return candidate
-        except FormingError:
-            continue
-    return None
+                found.append(candidate)
+        except FormingError as exc:  # it may be this part's curve: never read as no curve
+            raise DamagedStore(f"the curve store holds a damaged curve: {exc}; it may be this part's, so nothing "
+                               "is compiled from the prior in its place — repair it (or restore it from a backup), "
+                               "or move it out of the store") from None
+    if len(found) > 1:
+        raise DamagedStore(f"two curves in the store for {machine}, {material}, {section.get('kind')}: "
+                           f"{found[0]} and {found[1]}; keep one (merge their trials with rbcnc curve record)")
+    return found[0] if found else None

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 from rbcnc.forming.curve import Curve, Model, identity, prior_material
 from rbcnc.forming.materials import FormingError
 from rbcnc.forming.prior import Prior
-from rbcnc.forming.store import describe, find_in_store, read_curve
+from rbcnc.forming.store import DamagedStore, describe, find_in_store, read_curve
 
 from .errors import BlockError
 
@@ -65,9 +65,10 @@ def choose(setup: SetupState, curves_dir: str | None, col: int) -> CurveChoice:
         try:
             path = find_in_store(store_folder(setup.base_dir, curves_dir), machine.name, material.name,
                                  section.to_json())
-        except FormingError as exc:  # the database store cannot be reached: an error, never the prior
-            raise BlockError("E508", col, str(exc), "check the store's address, the server and the credentials "
-                             "(PGPASSWORD or ~/.pgpass)") from None
+        except FormingError as exc:  # a damaged store, or one that cannot be reached: an error, never the prior
+            hint = None if isinstance(exc, DamagedStore) else \
+                "check the store's address, the server and the credentials (PGPASSWORD or ~/.pgpass)"
+            raise BlockError("E508", col, str(exc), hint) from None
         source = "store"
     if path is None:
         curve = Curve(machine.name, material.name, section.to_json())
