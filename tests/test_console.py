@@ -232,6 +232,29 @@ def test_nothing_outside_the_folders_is_served(tmp_path, url):
     assert "SECRET-FRAME" not in found.text and "root:" not in found.text
 
 
+def test_an_uploaded_program_names_files_only_inside_the_programs_folder(tmp_path):
+    folder = shop_folder(tmp_path)
+    (folder / ".git").mkdir()  # the folder inside a project: the CLI's project root would reach further up
+    (tmp_path / "x.yaml").write_text("secret_key: 1\n")  # outside, a file that exists ...
+    good = (PROGRAMS / "z-frame.rbp").read_text()
+    http, _ = client(folder)
+    answers = {}
+    with http:
+        http.get("/")
+        for name, machine in (("exists", "../x.yaml"), ("missing", "../nothing-here.yaml"),
+                              ("absolute", str(tmp_path / "x.yaml"))):
+            text = good.replace('MACHINE "jing2023"', f'MACHINE "{machine}"') if 'MACHINE "jing2023"' in good \
+                else f'MACHINE "{machine}"\n' + good
+            answers[name] = post(http, "/upload", files={"program": (f"{name}.rbp", text.encode())})
+        inside = post(http, "/upload", files={"program": ("inside.rbp", good.encode())})
+    for name, answer in answers.items():
+        assert answer.status_code == 422 and "outside the programs folder" in answer.text, name
+        assert str(tmp_path) not in answer.text and "secret_key" not in answer.text, name  # no path, no key
+        assert not (folder / f"{name}.rbp").exists()
+    assert answers["exists"].text.replace("exists", "missing") == answers["missing"].text  # existence not told
+    assert inside.status_code == 303
+
+
 def test_uploads_are_checked_capped_and_kept_in_the_folder(tmp_path):
     folder = shop_folder(tmp_path)
     http, _ = client(folder)

@@ -55,7 +55,7 @@ def create_app(settings: Settings) -> Starlette:
     from jinja2 import Environment, FileSystemLoader, select_autoescape
 
     folder = ProgramFolder(settings.programs, settings.curves)
-    options = Options(curves_dir=folder.curves, max_work=settings.options.max_work,
+    options = Options(curves_dir=folder.curves, max_work=settings.options.max_work, confine=folder.root,
                       max_iterations=settings.options.max_iterations)
     folder.options = options
     manager = RunManager(options, settings.physics, settings.speedup)

@@ -50,6 +50,7 @@ class Options:
     curves_dir: str | None = None  # the curve store (else RBCNC_CURVES, else curves/ beside the program)
     max_work: int = 5_000_000  # expression nodes + blocks + operations a run may spend, all told
     allow_paths: tuple[str, ...] = ()  # more folders a program may name files in (--allow-path)
+    confine: str | None = None  # the one folder it may name files in, besides the profile library (the console)
 
 
 @dataclass(slots=True)
@@ -90,7 +91,8 @@ class Interpreter:
         self.params = Parameters()
         self.evaluator = Evaluator(self.params)
         self.modal = Modal()
-        self.setup = setup_statements.SetupState(base_dir, allow=tuple(self.options.allow_paths))
+        self.setup = setup_statements.SetupState(base_dir, allow=tuple(self.options.allow_paths),
+                                                 confine=self.options.confine)
         self._work = self.options.max_work
         self._ops_counted = 0
         self._weights: dict[int, int] = {}  # id(template) -> its expression nodes + 1

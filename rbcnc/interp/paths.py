@@ -8,6 +8,11 @@ program's project root (the nearest folder up holding ``.git``,
 installed profile library, or a folder given with ``--allow-path DIR`` or in
 ``RBCNC_PATH`` (``os.pathsep``-separated).  Anything else is refused before
 it is read.
+
+The operator console confines further (``confine``): a program there — an
+upload above all — names files only inside the programs folder and the
+profile library, and a refusal says nothing of what lies outside (not the
+path it resolved to, not whether a file is there).
 """
 
 from __future__ import annotations
@@ -49,9 +54,17 @@ def _inside(path: str, root: str) -> bool:
         return False
 
 
-def resolve(named: str, base_dir: str, allow: tuple[str, ...] = ()) -> str:
+def resolve(named: str, base_dir: str, allow: tuple[str, ...] = (), confine: str | None = None) -> str:
     """The real path of a file a program names, or PathRefused."""
     full = os.path.realpath(named if os.path.isabs(named) else os.path.join(base_dir, named))
+    if confine is not None:
+        from importlib import resources
+
+        library = os.path.realpath(str(resources.files("rbcnc.machine").joinpath("profiles")))
+        if not any(_inside(full, root) for root in (os.path.realpath(confine), library)):
+            raise PathRefused("the file it names is outside the programs folder; a program in the console names "
+                              "files only in that folder (or the profile library)")
+        return full
     roots = allowed_roots(base_dir, allow)
     if not any(_inside(full, root) for root in roots):
         raise PathRefused(f"{named!r} is outside the program's project ({roots[0]}); rbcnc reads files a program "

@@ -41,6 +41,7 @@ class SetupState:
     tolerance: float = DEFAULT_TOLERANCE
     inch: bool = False  # the program's unit: G20 in force when STOCK was given
     allow: tuple[str, ...] = ()  # more folders a program may name files in (--allow-path, RBCNC_PATH)
+    confine: str | None = None  # the only folder it may name files in (the console's programs folder)
 
     @property
     def machine(self) -> MachineProfile:
@@ -121,7 +122,7 @@ def apply(state: SetupState, statement: Setup, value: Evaluate, line: int, scale
 
         try:
             if is_path(name):
-                name = resolve(name, state.base_dir, state.allow)
+                name = resolve(name, state.base_dir, state.allow, state.confine)
             profile = load_profile(name, state.base_dir)
         except PathRefused as exc:
             raise BlockError("E505", head_col, str(exc), "move the profile into the project, or allow its folder") from None
@@ -166,7 +167,7 @@ def apply(state: SetupState, statement: Setup, value: Evaluate, line: int, scale
 
         shown_full = path if os.path.isabs(path) else os.path.join(state.base_dir, path)
         try:
-            full = resolve(path, state.base_dir, state.allow)
+            full = resolve(path, state.base_dir, state.allow, state.confine)
         except PathRefused as exc:
             raise BlockError("E508", head_col, str(exc), "move the curve into the project, or allow its folder") from None
         if not os.path.isfile(full):
