@@ -327,6 +327,26 @@ def test_journal_show_tolerates_a_cut_last_line(tmp_path):
     assert refused.returncode == 1 and "not an rbcnc journal" in refused.stderr and "hello" not in refused.stderr
 
 
+def test_a_journal_of_the_wrong_structure_is_a_clear_error_never_a_traceback(tmp_path):
+    start = {"event": "start", "rbcnc_journal": 1, "program": "p.rbp", "sha256": "ab", "moves": 3}
+    nested = "[" * 100_000 + "]" * 100_000
+    for name, line in (("negative", json.dumps({"event": "done", "index": -19, "axes": {}})),
+                       ("text index", json.dumps({"event": "sent", "index": "3", "axes": {}})),
+                       ("no event", json.dumps({"index": 2}))):
+        journal = tmp_path / f"{name}.jsonl"
+        journal.write_text(json.dumps(start) + "\n" + line + "\n")
+        for command in (["journal", "show", str(journal)],
+                        ["run", str(z_frame(tmp_path)), "--link", "modbus://127.0.0.1:9", "--resume", str(journal)]):
+            shown = subprocess.run(CLI + command, capture_output=True, text=True, timeout=60)
+            assert shown.returncode == 1 and "line 2 is not a journal line rbcnc wrote" in shown.stderr, (name, shown)
+            assert "Traceback" not in shown.stderr and "-19" not in shown.stdout + shown.stderr
+    deep = tmp_path / "deep.jsonl"
+    deep.write_text(json.dumps(start) + "\n" + nested + "\n" + json.dumps({"event": "end"}) + "\n")
+    shown = subprocess.run(CLI + ["journal", "show", str(deep), "--json"], capture_output=True, text=True, timeout=60)
+    assert shown.returncode == 0 and "Traceback" not in shown.stderr  # a line nested past any depth is not an event
+    assert json.loads(shown.stdout)["bad_lines"] == [2]
+
+
 def test_error_codes_are_translated():
     from rbcnc.machine.link.cia402 import describe_error
 

@@ -200,6 +200,26 @@ class JournalRecord:
         return any(e.get("event") == "end" for e in self.events)
 
 
+INDEXED = ("sent", "done")  # events that name an operation by its index
+
+
+def _malformed(event: dict) -> str | None:
+    """What is wrong with a parsed line's structure (None: nothing); never its content."""
+    kind = event.get("event")
+    if not isinstance(kind, str):
+        return "no event name"
+    if kind in INDEXED:
+        index = event.get("index")
+        if isinstance(index, bool) or not isinstance(index, int) or index < 0:
+            return f"a {kind} line's operation index must be a whole number 0 or more"
+        if not isinstance(event.get("axes", {}), dict):
+            return f"a {kind} line's axes must be a mapping"
+    if kind == "stopped" and event.get("index") is not None and (
+            isinstance(event["index"], bool) or not isinstance(event["index"], int) or event["index"] < 0):
+        return "a stopped line's operation index must be a whole number 0 or more"
+    return None
+
+
 def read(path: str) -> JournalRecord:
     """Read a journal back; a cut last line is noted, not an error."""
     try:
@@ -219,12 +239,16 @@ def read(path: str) -> JournalRecord:
             event = json.loads(raw)
             if not isinstance(event, dict):
                 raise ValueError
-        except ValueError:
+        except (ValueError, RecursionError):  # RecursionError: nested past the decoder's depth, not a journal line
             if number == last:
                 found.cut_line = number
             else:
                 found.bad_lines.append(number)
             continue
+        problem = _malformed(event)
+        if problem is not None:
+            raise JournalError(f"{path}: line {number} is not a journal line rbcnc wrote ({problem}); the journal "
+                               "was changed by hand or damaged, and a resume from it could move the machine wrongly")
         found.events.append(event)
     if found.start.get("rbcnc_journal") != FORMAT:
         raise JournalError(f"{path} is not an rbcnc journal (its first line is not a journal start)")
