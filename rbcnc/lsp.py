@@ -7,6 +7,16 @@ and setup data; go to definition and references follow O-word subroutines;
 document symbols list subroutines and cycles; completion offers codes, setup
 keywords, materials, section kinds and the program's named parameters;
 formatting is ``rbcnc fmt``; code actions apply a diagnostic's did-you-mean.
+
+Checks run in one worker thread, never in the loop that reads the editor's
+messages, and they coalesce: a change waits ``SETTLE`` seconds for the next
+(typing), and while a check runs, the changes that arrive only mark the
+document as changed; when it ends, the newest version is checked once.  So
+after a burst of a hundred changes the server checks the last one, not each.
+Diagnostics are published only for the version they were made for.  A frame
+that cannot be read (a bad ``Content-Length``, a body that is not JSON) leaves
+the stream out of step for good: the server says so on stderr and exits, so
+that the editor starts a fresh one, rather than stay alive and never answer.
 """
 
 from __future__ import annotations
@@ -175,30 +185,92 @@ def completions(text: str) -> list[lsp.CompletionItem]:
     return items
 
 
+SETTLE = 0.03  # s a change waits for the next before it is checked
+
+
 def build_server() -> Any:
+    import asyncio
+    import json
+    import sys
+    from concurrent.futures import ThreadPoolExecutor
+
     from pygls.lsp.server import LanguageServer
 
-    server = LanguageServer(NAME, _version())
-    compiled: dict[str, Any] = {}
+    class Server(LanguageServer):
+        def report_server_error(self, error: Exception, source: Any) -> None:
+            if isinstance(error, json.JSONDecodeError):  # the framing is lost: nothing after it can be trusted
+                sys.stderr.write(f"rbcnc lsp: a message could not be read ({error.msg}: a bad Content-Length, or a "
+                                 "body that is not JSON); exiting so that the editor starts a fresh server\n")
+                sys.stderr.flush()
+                os._exit(1)
+            sys.stderr.write(f"rbcnc lsp: {type(error).__name__}: {error}\n")
+            super().report_server_error(error, source)
 
-    def publish(uri: str) -> None:
-        document = server.workspace.get_text_document(uri)
-        diagnostics, result = check(document.source, _path(uri))
-        compiled[uri] = result
-        server.text_document_publish_diagnostics(
-            lsp.PublishDiagnosticsParams(uri=uri, version=document.version, diagnostics=diagnostics))
+    import logging
+
+    logging.getLogger("pygls.server").setLevel(logging.CRITICAL)  # its traceback of a bad frame: said above, in words
+    server = Server(NAME, _version())
+    compiled: dict[str, Any] = {}  # uri -> the newest compile (its version may be behind the text's)
+    worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rbcnc-lsp-check")
+    timers: dict[str, asyncio.TimerHandle] = {}
+    running: set[str] = set()
+    changed: set[str] = set()  # changed while being checked: checked again when that check ends
+
+    def start(uri: str) -> None:
+        timers.pop(uri, None)
+        if uri in running:
+            changed.add(uri)
+            return
+        try:
+            document = server.workspace.get_text_document(uri)
+        except Exception:  # noqa: BLE001 - closed meanwhile
+            return
+        running.add(uri)
+        loop = asyncio.get_running_loop()
+        text, version = document.source, document.version
+
+        def work() -> None:
+            try:
+                found = check(text, _path(uri))
+            except Exception as exc:  # noqa: BLE001 - a bug in a check must not end the server
+                found = ([lsp.Diagnostic(range=_range(0, 0, 1), message=f"internal error: {type(exc).__name__}: "
+                                         f"{exc} (this is a bug; please report it)", source=NAME)], None)
+            loop.call_soon_threadsafe(finished, uri, version, *found)
+
+        worker.submit(work)
+
+    def finished(uri: str, version: int | None, diagnostics: list[lsp.Diagnostic], result: Any) -> None:
+        running.discard(uri)
+        if result is not None:
+            compiled[uri] = result
+        try:
+            now = server.workspace.get_text_document(uri).version
+        except Exception:  # noqa: BLE001
+            return
+        if now == version:
+            server.text_document_publish_diagnostics(
+                lsp.PublishDiagnosticsParams(uri=uri, version=version, diagnostics=diagnostics))
+        if uri in changed or now != version:
+            changed.discard(uri)
+            start(uri)
+
+    def later(uri: str) -> None:
+        pending = timers.pop(uri, None)
+        if pending is not None:
+            pending.cancel()
+        timers[uri] = asyncio.get_running_loop().call_later(SETTLE, start, uri)
 
     @server.feature(lsp.TEXT_DOCUMENT_DID_OPEN)
     def did_open(params: lsp.DidOpenTextDocumentParams) -> None:
-        publish(params.text_document.uri)
+        start(params.text_document.uri)  # the first answer at once
 
     @server.feature(lsp.TEXT_DOCUMENT_DID_CHANGE)
     def did_change(params: lsp.DidChangeTextDocumentParams) -> None:
-        publish(params.text_document.uri)
+        later(params.text_document.uri)
 
     @server.feature(lsp.TEXT_DOCUMENT_DID_SAVE)
     def did_save(params: lsp.DidSaveTextDocumentParams) -> None:
-        publish(params.text_document.uri)
+        later(params.text_document.uri)
 
     @server.feature(lsp.TEXT_DOCUMENT_HOVER)
     def hover(params: lsp.HoverParams) -> lsp.Hover | None:

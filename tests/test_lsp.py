@@ -121,3 +121,33 @@ def test_hover_on_parameters_sections_and_radii(client, tmp_path):
     assert "neutral axis" in hover(section, 9)
     radius = hover(r_use, lines[r_use].index("R#<r>"))
     assert "d " in radius and "mm" in radius and "reachable" in radius
+
+
+def test_a_burst_of_changes_is_checked_once_for_the_newest_version(client, tmp_path):
+    uri = f"file://{tmp_path}/big.rbp"
+    body = "".join(f"G1 Z{i % 50} X1={i % 7 * 0.1:.1f} F1000\n" for i in range(20_000))
+    client.open(uri, "M10\n" + body)
+    client.diagnostics(uri, 1, timeout=120)
+    for version in range(2, 102):  # a hundred full changes, as fast as the pipe takes them
+        client.change(uri, f"M10\n(edit {version})\n" + body + ("G73 Z1\n" if version == 101 else ""), version)
+    published = []
+    while not published or published[-1]["version"] != 101:
+        message = client._read()
+        if message.get("method") == "textDocument/publishDiagnostics":
+            published.append(message["params"])
+    assert "E403" in [d["code"] for d in published[-1]["diagnostics"]]  # the newest text's own (its last line)
+    assert len(published) <= 5  # coalesced: not one check a change
+    assert client.request("textDocument/hover", {"textDocument": {"uri": uri},
+                                                 "position": {"line": 0, "character": 1}}) is not None
+
+
+def test_a_bad_frame_ends_the_server_with_a_message_instead_of_silence(tmp_path):
+    client = Client().start(tmp_path)
+    body = b'{"jsonrpc": "2.0", "method": "initialized", "params": {}}'
+    client.proc.stdin.write(b"Content-Length: %d\r\n\r\n" % (len(body) + 40) + body)  # 40 bytes too long ...
+    client.proc.stdin.flush()
+    client.notify("initialized", {})  # ... so it eats into the next frame
+    client.proc.stdin.close()
+    assert client.proc.wait(30) == 1
+    err = client.proc.stderr.read().decode()
+    assert "a message could not be read" in err and "Traceback" not in err
