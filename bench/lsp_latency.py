@@ -55,6 +55,35 @@ def main() -> None:
     print(f"  first diagnostics on open   {first * 1000:7.1f} ms")
     print(f"  after a change: median      {statistics.median(times) * 1000:7.1f} ms, p95 {p95 * 1000:.1f} ms "
           "(target <= 50 ms)")
+    burst()
+
+
+def burst(changes: int = 100, rows: int = 20_000) -> None:
+    """A hundred full changes of a 20 000-line document as fast as the pipe takes them: the time from the
+    last change to the diagnostics of its version (target <= 2 s), and how many checks were published."""
+    from tests.lspkit import Client
+
+    folder = pathlib.Path(tempfile.mkdtemp())
+    uri = f"file://{folder}/burst.rbp"
+    body = "".join(f"G1 Z{i % 50} X1={i % 7 * 0.1:.1f} F1000\n" for i in range(rows))
+    client = Client().start(folder)
+    client.open(uri, "M10\n" + body)
+    client.diagnostics(uri, 1, timeout=300)
+    for version in range(2, changes + 2):
+        client.change(uri, f"M10\n(edit {version})\n" + body, version)
+    sent = time.perf_counter()
+    published = 0
+    while True:
+        message = client._read()
+        if message.get("method") == "textDocument/publishDiagnostics":
+            published += 1
+            if message["params"]["version"] == changes + 1:
+                break
+    answered = time.perf_counter() - sent
+    client.stop()
+    print(f"rbcnc lsp, {changes} full changes of a {rows // 1000} 000-line document in a burst")
+    print(f"  the last change to its diagnostics {answered * 1000:7.1f} ms, {published} checks published "
+          "(target <= 2 s)")
 
 
 if __name__ == "__main__":

@@ -9,9 +9,8 @@ keywords, materials, section kinds and the program's named parameters;
 formatting is ``rbcnc fmt``; code actions apply a diagnostic's did-you-mean.
 
 Checks run in one worker thread, never in the loop that reads the editor's
-messages, and they coalesce: a change waits ``SETTLE`` seconds for the next
-(typing), and while a check runs, the changes that arrive only mark the
-document as changed; when it ends, the newest version is checked once.  So
+messages, and they coalesce: a change is checked at once, and while a check
+runs, the changes that arrive only mark the document as changed; when it ends, the newest version is checked once.  So
 after a burst of a hundred changes the server checks the last one, not each.
 Diagnostics are published only for the version they were made for.  A frame
 that cannot be read (a bad ``Content-Length``, a body that is not JSON) leaves
@@ -185,7 +184,7 @@ def completions(text: str) -> list[lsp.CompletionItem]:
     return items
 
 
-SETTLE = 0.03  # s a change waits for the next before it is checked
+SETTLE = 0.0  # s a change waits for the next before it is checked (the running check coalesces the rest)
 
 
 def build_server() -> Any:
