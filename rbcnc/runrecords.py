@@ -63,7 +63,7 @@ def build(compiled: Compiled, where: str, physics: str | None = None, journal: s
     section = setup.section.to_json() if setup.section is not None else None
     return {
         "rbcnc_run": FORMAT,
-        "when": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "when": datetime.datetime.now(datetime.UTC).isoformat(timespec="microseconds"),  # names the part: unique
         "program": os.path.abspath(compiled.path),
         "sha256": _sha256(compiled.path),
         "canon_sha256": canon_digest(compiled.ops),

@@ -184,6 +184,28 @@ def test_malformed_drawings_are_clear_errors_with_the_place(tmp_path):
             assert wanted in proc.stderr, (name, proc.stderr)
 
 
+def test_a_drawing_past_the_entity_limit_is_refused_before_it_is_read_and_bad_numbers_are_named(tmp_path):
+    from rbcnc.drawing.reader import MAX_ENTITIES
+
+    many = Pen()
+    for _ in range(MAX_ENTITIES + 1):
+        many.line(0.1)
+    refused = rbcnc("import", many.save(tmp_path / "many.dxf"), *Z)
+    assert refused.returncode == 1 and "Traceback" not in refused.stderr
+    assert "more than a drawing of one part needs" in refused.stderr and "export only the part" in refused.stderr
+    loose = Pen()
+    for i in range(MAX_ENTITIES // 2):  # separate lines: every end loose (the gap report was quadratic in them)
+        loose.msp.add_line((i * 2.0, 0), (i * 2.0 + 1.0, 0))
+    scattered = rbcnc("import", loose.save(tmp_path / "loose.dxf"), *Z)
+    assert scattered.returncode == 1 and "not one chain" in scattered.stderr and "LINE" in scattered.stderr
+    for name, bad in (("nan", float("nan")), ("huge", 1e300), ("inf", float("inf"))):
+        pen = Pen().line(100)
+        pen.msp.add_line((100, 0), (bad, 0))
+        proc = rbcnc("import", pen.save(tmp_path / f"{name}.dxf"), *Z)
+        assert proc.returncode == 1 and "Traceback" not in proc.stderr, (name, proc.stderr)
+        assert "has a coordinate or radius that is" in proc.stderr and "LINE" in proc.stderr, (name, proc.stderr)
+
+
 def test_files_written_by_other_programs(tmp_path):
     ok, program = import_to(tmp_path, DRAWINGS / "minimal-r12.dxf")
     assert ok.returncode == 0 and "unitless (taken as mm)" in program.read_text()

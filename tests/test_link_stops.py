@@ -50,12 +50,11 @@ def wait_for_sent_feed(journal, timeout=30):
     raise AssertionError("no feed was sent")
 
 
-def first_writes(sim, after, intruder=None):
-    """What each axis was first written after a moment, by anyone but an intruder's connection: the stop
-    path writes nothing before its quick stop."""
+def first_writes(sim, after):
+    """What each axis was first written after a moment: the stop path writes nothing before its quick stop."""
     first: dict[str, str] = {}
     for entry in sim.writes():
-        if entry["t"] >= after and entry["peer"] != intruder:
+        if entry["t"] >= after:
             for wrote in entry["set"]:
                 first.setdefault(wrote["axis"], wrote.get("means", wrote["object"]))
     return first
@@ -240,7 +239,8 @@ def test_a_foreign_write_to_an_idle_axis_stops_the_run_within_a_second(drives, t
     stops = quick_stops(sim, written)
     assert set(stops) == {"Z", "X1", "X2", "U", "P"}
     (intruder,) = {e["peer"] for e in sim.writes() if e["t"] >= written and e["set"] and e["set"][0]["object"] == "target"}
-    assert set(first_writes(sim, written, intruder).values()) == {"quick stop"}
+    after = [w for e in sim.writes() if e["t"] >= written and e["peer"] != intruder for w in e["set"]]
+    assert not [w for w in after if w["object"] == "target" or "new set-point" in w.get("means", "")]  # none sent
 
 
 def test_a_start_state_away_from_the_programs_is_refused_then_home_fixes_it(drives, tmp_path):

@@ -169,12 +169,15 @@ def test_record_takes_the_feed_from_the_run_record_never_from_a_fresh_compile(tm
     wrong = rbcnc("record", program, "--radius", "1510", "--line", "3")
     assert wrong.returncode == 1 and "the G72 lines are 13, 14, 15" in wrong.stderr
     # two records in a row: the first changes the curve, the second is still stored against the feed that was bent
-    for radius in ("1510", "1505"):
-        done = rbcnc("record", program, "--radius", radius, "--line", "14", "--note", "tape")
+    for line, radius in ((14, "1510"), (15, "1505")):
+        done = rbcnc("record", program, "--radius", radius, "--line", line, "--note", "tape")
         assert done.returncode == 0, done.stderr
+    twice = rbcnc("record", program, "--radius", "1505", "--line", "14")  # the same part's line again
+    assert twice.returncode == 1 and "recorded already" in twice.stderr
     curve = next((tmp_path / "curves").glob("*.yaml"))
     trials = json.loads(rbcnc("curve", "show", "--json", curve).stdout)["trials"]
-    assert [t["d"] for t in trials] == [pytest.approx(bent[14], abs=1e-6)] * 2 and trials[0]["note"].endswith(", line 14: tape")
+    assert [t["d"] for t in trials] == [pytest.approx(bent[14], abs=1e-6), pytest.approx(bent[15], abs=1e-6)]
+    assert trials[0]["note"].endswith(", line 14: tape")
     # the program changed since it was run: its feeds are not the run's
     program.write_text(program.read_text().replace("R1500", "R1450"))
     changed = rbcnc("record", program, "--radius", "1510", "--line", "14")

@@ -18,6 +18,8 @@ from typing import Any
 SNAP = 0.01  # mm: ends closer than this are one point
 CORNER_DEG = 0.5  # a joint turning more than this is a corner, not a tangent
 MAX_BYTES = 64 * 1024 * 1024
+MAX_ENTITIES = 25_000  # DXF objects (group code 0) a drawing of one part may hold; counted before ezdxf reads it
+MAX_COORDINATE = 1e7  # mm (10 km): past this a coordinate is not a part's
 UNITS = {0: (1.0, "unitless (taken as mm)"), 1: (25.4, "inches"), 2: (304.8, "feet"), 4: (1.0, "mm"),
          5: (10.0, "cm"), 6: (1000.0, "m"), 8: (0.0000254, "microinches"), 9: (0.0254, "mils")}
 
@@ -110,6 +112,7 @@ def read(path: str, layer: str | None = None) -> Drawing:
         raise DrawingError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     if size > MAX_BYTES:
         raise DrawingError(f"{path}: {size} bytes is more than a drawing of one part needs ({MAX_BYTES})")
+    _count_objects(path)
     try:
         try:  # the strict reader is fast; recover mode reads what it refuses, and audits it
             doc, auditor = ezdxf.readfile(path), None
@@ -151,6 +154,23 @@ def read(path: str, layer: str | None = None) -> Drawing:
     return Drawing(path, chained, closed, units, scale, layers, ignored)
 
 
+def _count_objects(path: str) -> None:
+    """Refuse a drawing of more than ``MAX_ENTITIES`` objects before ezdxf spends seconds reading it: every
+    DXF object (entity, vertex, table record) starts with a group code 0 line, counted in the raw bytes."""
+    import re
+
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read(MAX_BYTES + 1)
+    except OSError as exc:
+        raise DrawingError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    # a group code 0 line is followed by its object's type name; a value "0" (layer 0) by the next group code
+    count = len(re.findall(rb"(?m)^[ \t]*0[ \t]*\r?\n[ \t]*[A-Za-z_$]", data))
+    if count > MAX_ENTITIES:
+        raise DrawingError(f"{path}: the drawing holds {count} objects, more than a drawing of one part needs "
+                           f"({MAX_ENTITIES}): export only the part (or put it on a layer of its own and save that)")
+
+
 def _near(exc: Any) -> str:
     """Where ezdxf stopped reading — never what it read (a file's content stays out of messages)."""
     import re
@@ -167,11 +187,24 @@ def _flat(entity: Any, path: str) -> None:
                            f"{tuple(round(v, 3) for v in extrusion)}): flatten the drawing to 2D first")
 
 
+def _sane(values: tuple[float, ...], entity: Any, path: str) -> None:
+    """A coordinate or radius a part can have: finite, and within ``MAX_COORDINATE`` of the origin."""
+    for value in values:
+        if not math.isfinite(value) or abs(value) > MAX_COORDINATE:
+            shown = "not a number" if math.isnan(value) else "infinite" if math.isinf(value) else f"{value:.3g} mm"
+            raise DrawingError(f"{path}: {entity.dxftype()} {entity.dxf.handle} has a coordinate or radius that is "
+                               f"{shown} (a part lies within {MAX_COORDINATE:.0e} mm of the origin): the drawing is "
+                               "damaged, or its units are not what it says")
+
+
 def _point(vec: Any, scale: float, entity: Any, path: str) -> tuple[float, float]:
+    _sane(tuple(float(v) for v in vec), entity, path)
     if len(vec) > 2 and abs(vec[2]) > 1e-6:
         raise DrawingError(f"{path}: {entity.dxftype()} {entity.dxf.handle} is 3D (z = {vec[2]:g} at "
                            f"({vec[0]:.3f}, {vec[1]:.3f})): flatten the drawing to 2D first")
-    return (float(vec[0]) * scale, float(vec[1]) * scale)
+    point = (float(vec[0]) * scale, float(vec[1]) * scale)
+    _sane(point, entity, path)
+    return point
 
 
 def _pieces(entity: Any, scale: float, path: str) -> list[Piece]:
@@ -187,6 +220,7 @@ def _pieces(entity: Any, scale: float, path: str) -> list[Piece]:
     elif kind in ("ARC", "CIRCLE"):
         center = _point(entity.dxf.center, scale, entity, path)
         radius = float(entity.dxf.radius) * scale
+        _sane((radius, float(entity.dxf.get("start_angle", 0.0)), float(entity.dxf.get("end_angle", 0.0))), entity, path)
         start_deg = float(entity.dxf.start_angle) if kind == "ARC" else 0.0
         end_deg = float(entity.dxf.end_angle) if kind == "ARC" else 360.0
         a0, a1 = math.radians(start_deg), math.radians(end_deg)
@@ -209,6 +243,8 @@ def _pieces(entity: Any, scale: float, path: str) -> list[Piece]:
             closed = entity.is_closed
         if closed and vertices:
             vertices.append((vertices[0][0], vertices[0][1], 0.0))
+        for x, y, bulge in vertices:
+            _sane((float(x), float(y), float(bulge), float(x) * scale, float(y) * scale), entity, path)
         for (x0, y0, bulge), (x1, y1, _) in zip(vertices, vertices[1:]):
             p0, p1 = (x0 * scale, y0 * scale), (x1 * scale, y1 * scale)
             if abs(bulge) < 1e-12:
@@ -269,7 +305,7 @@ def chain(pieces: list[Piece], path: str) -> tuple[list[Piece], bool]:
             piece = pieces[index]
             points.append((piece.start if at_start else piece.end, f"{piece.kind} {piece.handle}"))
         gaps = []
-        for i, (pa, na) in enumerate(points):
+        for i, (pa, na) in enumerate(points[:8]):  # the first few are shown: linear, however many ends are loose
             j = min((j for j in range(len(points)) if j != i), key=lambda j: math.dist(pa, points[j][0]))
             pb, nb = points[j]
             if i < j:

@@ -93,7 +93,7 @@ class Interpreter:
         self.modal = Modal()
         self.setup = setup_statements.SetupState(base_dir, allow=tuple(self.options.allow_paths),
                                                  confine=self.options.confine)
-        self._work = self.options.max_work
+        self._work = self.options.max_work - program.work  # what parsing spent comes off the same budget
         self._ops_counted = 0
         self._weights: dict[int, int] = {}  # id(template) -> its expression nodes + 1
         self.position: dict[str, float] = {"Z": 0.0, "X1": 0.0, "X2": 0.0, "P": 0.0}

@@ -329,22 +329,35 @@ class Program:
     blocks: list[Block] = field(default_factory=list)
     diagnostics: list[Diagnostic] = field(default_factory=list)
     name: str | None = None  # from a leading O<number> block
-    truncated: bool = False  # too many diagnostics; the rest of the file was not read
+    truncated: bool = False  # too many diagnostics, or the work budget spent; the rest of the file was not read
+    work: int = 0  # what parsing spent of the run's work budget (new line shapes parsed by the grammar)
 
     @property
     def has_errors(self) -> bool:
         return any(d.is_error for d in self.diagnostics)
 
 
+PARSE_WORK = 8  # work units per character of a line shape the grammar parses (a cached shape costs nothing)
+
+
 class Parser:
-    """Parses programs, sharing the shape cache across files."""
+    """Parses programs, sharing the shape cache across files.
+
+    A shape the cache does not hold goes to the grammar: about 0.4 ms a line,
+    two hundred times a cached one.  A program whose lines all differ in shape
+    spends that on every line, so parsing is charged to the run's work budget
+    (``PARSE_WORK`` a character of each new shape, roughly what the same time
+    buys the interpreter), and a program that spends it all is E310 at the line
+    it reached, like a loop that does."""
 
     def __init__(self) -> None:
         self.cache: dict[str, Template | SyntaxProblem] = {}
+        self._spent = threading.local()  # work of the parse under way in this thread
 
     def template(self, shape: Shape) -> Template | SyntaxProblem:
         found = self.cache.get(shape.text)
         if found is None:
+            self._spent.units = getattr(self._spent, "units", 0) + PARSE_WORK * len(shape.text)
             found = self._parse(shape)
             if not shape.exact:
                 self.cache[shape.text] = found
@@ -378,7 +391,9 @@ class Parser:
         messages = tuple(Message(text, col) for text, col in shape.messages) if shape.messages else ()
         return Block(line_no, found, numbers, line, messages)
 
-    def parse(self, data: bytes | str, path: str = "<string>") -> Program:
+    def parse(self, data: bytes | str, path: str = "<string>", budget: int | None = None) -> Program:
+        """``budget``: the work parsing may spend (None: no bound); ``Program.work`` is what it did."""
+        self._spent.units = 0
         text, problem = decode(data)
         if problem is not None:
             return Program(path, [], diagnostics=[problem])
@@ -431,6 +446,13 @@ class Parser:
                     if template.seq is not None:
                         self._sequence(found, seen_seq, add)
                     blocks.append(found)
+            if budget is not None and self._spent.units > budget:
+                add(Diagnostic("E310", line_no, 1, f"parsing the program spent the run's work budget ({budget} "
+                               f"expression nodes, blocks and operations in all) by line {line_no}: its lines "
+                               "differ too much in shape to be read in bounded time", "raise --max-work if this "
+                               "is intended"))
+                program.truncated = True
+                break
             if errors >= MAX_DIAGNOSTICS:
                 add(
                     Diagnostic(
@@ -444,6 +466,7 @@ class Parser:
                 program.truncated = True
                 break
         self._program_name(program)
+        program.work = self._spent.units
         return program
 
     @staticmethod
@@ -524,8 +547,8 @@ def _nul(data: Any, nul: Any, newline: Any) -> Diagnostic | None:
 _default_parser: Parser | None = None
 
 
-def parse_program(data: bytes | str, path: str = "<string>") -> Program:
+def parse_program(data: bytes | str, path: str = "<string>", budget: int | None = None) -> Program:
     global _default_parser
     if _default_parser is None:
         _default_parser = Parser()
-    return _default_parser.parse(data, path)
+    return _default_parser.parse(data, path, budget)
