@@ -121,6 +121,38 @@ def test_a_controller_killed_or_frozen_mid_move_is_stopped_by_the_drives_watchdo
         proc.communicate(timeout=30)
 
 
+def _link_run_with_a_stall(sim, tmp_path, stall, patience=None):
+    """The Z-frame over the link in this process, its thread held up ``stall`` s after operation 3
+    (as a journal's fsync on a busy disk would hold it)."""
+    from rbcnc.machine.link.client import DriveLink, LinkError, StartPlan, parse_url
+
+    tmp_path.mkdir()
+    compiled = compile_file(str(z_frame(tmp_path)))
+    link = DriveLink(compiled.setup.machine, parse_url(sim.url), handle_signals=False)
+    if patience is not None:
+        link.PATIENCE = patience
+
+    def progress(index, op):
+        if index == 3:
+            time.sleep(stall)
+
+    try:
+        link.run(compiled.ops, StartPlan(journal_path=str(tmp_path / "j.jsonl"), header={"rbcnc_journal": 1}), progress)
+    except LinkError as exc:
+        return exc
+    return None
+
+
+def test_the_watchdog_is_fed_while_the_link_is_held_up_and_not_when_it_hangs(drives, tmp_path):
+    sim = drives(speedup=200)
+    assert _link_run_with_a_stall(sim, tmp_path / "a", 0.8) is None  # four times the watchdog's time: fed, done
+    assert all(s["statusword"] & 0x006F == 0x0021 for s in sim.registers().values())
+    hung = drives(speedup=200)
+    stopped = _link_run_with_a_stall(hung, tmp_path / "b", 1.5, patience=0.4)  # past its patience: not fed
+    assert stopped is not None and "0x8130" in str(stopped)
+    assert all(s["error"] == 0x8130 for s in hung.registers().values())
+
+
 def test_a_second_ctrl_c_does_not_skip_the_stop(drives, tmp_path):
     sim = drives(speedup=5, log=tmp_path / "sim.log")
     journal = tmp_path / "j.jsonl"

@@ -8,6 +8,8 @@ a fresh one rather than trust it.
 from __future__ import annotations
 
 import re
+import threading
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -83,6 +85,9 @@ class Bus:
         self.client = ModbusTcpClient(endpoint.host, port=endpoint.port, timeout=timeout, retries=0, reconnect_delay=0)
         self.alive = False
         self.busy = False  # a request is under way (cut short: the connection is not to be trusted)
+        self.lock = threading.RLock()  # one request at a time: the link's thread and its watchdog keeper
+        self.last = time.monotonic()  # the last request, anyone's
+        self.last_own = self.last  # the last request of the link itself (not the keeper's)
 
     def connect(self) -> None:
         if not self.client.connect():
@@ -95,42 +100,48 @@ class Bus:
 
     def reconnect(self, timeout: float) -> bool:
         """A fresh connection (the old one is dropped); False when there is none to be had."""
-        try:
-            self.client.close()
-        except Exception:  # noqa: BLE001 - a broken socket may fail to close; it is dropped all the same
-            pass
-        self.busy = False
-        self.set_timeout(timeout)
-        try:
-            self.alive = bool(self.client.connect())
-        except Exception:  # noqa: BLE001
-            self.alive = False
-        return self.alive
+        with self.lock:
+            try:
+                self.client.close()
+            except Exception:  # noqa: BLE001 - a broken socket may fail to close; it is dropped all the same
+                pass
+            self.busy = False
+            self.set_timeout(timeout)
+            try:
+                self.alive = bool(self.client.connect())
+            except Exception:  # noqa: BLE001
+                self.alive = False
+            return self.alive
 
     def close(self) -> None:
-        try:
-            self.client.close()
-        except Exception:  # noqa: BLE001
-            pass
-        self.alive = False
-
-    def _call(self, what: str, axis: str | None, func, *args, **kwargs):
-        self.busy = True
-        try:
-            response = func(*args, device_id=self.map.unit, **kwargs)
-        except Exception as exc:  # pymodbus raises ConnectionException, ModbusIOException, …
+        with self.lock:
+            try:
+                self.client.close()
+            except Exception:  # noqa: BLE001
+                pass
             self.alive = False
-            raise LinkError("no answer from the drives (the connection was lost or a request timed out)",
-                            axis, f"{what}: {type(exc).__name__}: {exc}") from None
-        if response is None or response.isError():
-            self.busy = False
-            raise RefusedRequest(f"the drive rack refused a request ({what})", axis, str(response))
-        self.busy = False
-        return response
 
-    def read(self, first: int, count: int, axis: str | None = None) -> list[int]:
+    def _call(self, what: str, axis: str | None, func, *args, keeper: bool = False, **kwargs):
+        with self.lock:
+            self.busy = True
+            try:
+                response = func(*args, device_id=self.map.unit, **kwargs)
+            except Exception as exc:  # pymodbus raises ConnectionException, ModbusIOException, …
+                self.alive = False
+                raise LinkError("no answer from the drives (the connection was lost or a request timed out)",
+                                axis, f"{what}: {type(exc).__name__}: {exc}") from None
+            self.last = time.monotonic()
+            if not keeper:
+                self.last_own = self.last
+            if response is None or response.isError():
+                self.busy = False
+                raise RefusedRequest(f"the drive rack refused a request ({what})", axis, str(response))
+            self.busy = False
+            return response
+
+    def read(self, first: int, count: int, axis: str | None = None, keeper: bool = False) -> list[int]:
         return self._call(f"reading registers {first}…{first + count - 1}", axis, self.client.read_holding_registers,
-                          first, count=count).registers
+                          first, count=count, keeper=keeper).registers
 
     def write(self, address: int, values: list[int], axis: str | None = None) -> None:
         self._call(f"writing register {address}", axis, self.client.write_registers, address, [v & 0xFFFF for v in values])

@@ -150,6 +150,8 @@ class DriveLink:
         self.watched: list[str] = []  # axes whose communication watchdog this link armed
         self.signals_seen: list[int] = []
         self.deferred_signal: int | None = None  # a SIGPIPE that came during a request
+        self._keeping = threading.Event()  # set: the watchdog keeper ends
+        self._keeper: threading.Thread | None = None
         self.index: int | None = None
         self.op: Op | None = None
         self.start_status: dict[str, AxisStatus] = {}
@@ -369,6 +371,33 @@ class DriveLink:
             self.say(f"drive{'s' if len(missing) > 1 else ''} {' '.join(missing)} did not take the communication "
                      f"watchdog ({ms} ms): if this controller dies mid-move, nothing stops "
                      f"{'them' if len(missing) > 1 else 'it'} but the emergency stop")
+
+    PATIENCE = 5.0  # s: the longest the keeper feeds the watchdog for a link thread that sends nothing itself
+
+    def _keep(self) -> None:
+        """Feed the watchdog while the link's own thread is held up in something that is not a request —
+        a journal's fsync on a busy disk, a slow terminal — for at most ``PATIENCE``: a link thread that
+        sends nothing for longer is taken as hung, and the drives' watchdog is left to act.  A dead or
+        frozen process stops this thread with it; a cut cable fails its reads: neither is covered up."""
+        address = self.map.address(AXES[0], "statusword")
+        while not self._keeping.wait(self.keepalive / 2):
+            now = time.monotonic()
+            if now - self.bus.last < self.keepalive / 2 or now - self.bus.last_own > self.PATIENCE:
+                continue
+            try:
+                self.bus.read(address, 1, None, keeper=True)
+            except LinkError:
+                pass  # the link's own next request finds out, and stops
+
+    def _start_keeper(self) -> None:
+        if self.watched and self._keeper is None:
+            self._keeper = threading.Thread(target=self._keep, name="rbcnc-watchdog-keeper", daemon=True)
+            self._keeper.start()
+
+    def _stop_keeper(self) -> None:
+        self._keeping.set()
+        if self._keeper is not None:
+            self._keeper.join(1.0)
 
     def _disarm_watchdog(self, axes: list[str]) -> None:
         """Write 0 (off) to the watchdogs this link armed, once the drives are at rest."""
@@ -621,6 +650,7 @@ class DriveLink:
             raise self._failed(exc) from None
         finally:
             self.running = False
+            self._stop_keeper()
             self.bus.close()
             if self.journal is not None:
                 self.journal.close()
@@ -674,6 +704,7 @@ class DriveLink:
             self.journal.write(event="resume" if plan.append else "start", moves=len(ops), first=plan.first,
                                endpoint=str(self.bus.endpoint), positions=position, **plan.header)
         self._arm_watchdog()
+        self._start_keeper()
         self._reset_faults(faulted)
         self.enable()
         monitor = Monitor(self.profile)
