@@ -117,6 +117,7 @@ def test_connection_dropping_stops_the_run(drives, tmp_path):
 def test_drive_that_stops_answering_stops_the_run(drives, tmp_path):
     code, err, events = _kill_during_run(drives, tmp_path, signal.SIGSTOP)
     assert code == 1 and "no answer" in err
+    assert "sent, not confirmed" in err and "NOT reached" not in err.split("sent, not confirmed")[0]  # it may land
     assert events[-1]["event"] == "stopped"
 
 
