@@ -359,7 +359,8 @@ def test_a_refused_start_on_the_drives_says_why(drives, tmp_path):
 
 
 # ---------------------------------------------------------------------- rbcnc serve itself
-def test_serve_prints_its_url_and_a_signal_stops_a_run_on_the_drives(drives, tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGUSR1])
+def test_serve_prints_its_url_and_a_signal_stops_a_run_on_the_drives(drives, tmp_path, sig):
     sim = drives(speedup=5, log=tmp_path / "sim.log")
     folder = shop_folder(tmp_path)
     served = Served(folder, "--link", sim.url)
@@ -376,7 +377,7 @@ def test_serve_prints_its_url_and_a_signal_stops_a_run_on_the_drives(drives, tmp
         while served.state()["line"] != 14 and time.monotonic() < deadline:
             time.sleep(0.01)
         signalled = time.time()
-        served.proc.send_signal(signal.SIGTERM)
+        served.proc.send_signal(sig)
         served.proc.wait(30)
     finally:
         served.stop()

@@ -1,8 +1,10 @@
 """``rbcnc serve``: the console on uvicorn, stopped safely.
 
-A signal to the console (Ctrl-C, SIGTERM) first stops a run — on the drives
-through the link's one stop path — and only then lets uvicorn close its
-connections (a live page's event stream would otherwise hold the shutdown).
+A signal to the console (Ctrl-C, SIGTERM, and every other catchable signal
+whose default ends the process: SIGQUIT, SIGHUP, SIGUSR1, …) first stops a
+run — on the drives through the link's one stop path — and only then lets
+uvicorn close its connections (a live page's event stream would otherwise
+hold the shutdown); the signal then takes its default course.
 """
 
 from __future__ import annotations
@@ -40,7 +42,30 @@ def serve(settings: Settings, host: str, say) -> None:
     app = create_app(settings)
     manager = app.state.manager
 
+    import contextlib
+    import signal
+    import threading
+
+    from rbcnc.machine.link.client import ending_signals
+
     class Server(uvicorn.Server):
+        @contextlib.contextmanager
+        def capture_signals(self):  # uvicorn's, for every signal that would end the process, not two
+            previous = {}
+            if threading.current_thread() is threading.main_thread():
+                for sig in ending_signals():
+                    try:
+                        previous[sig] = signal.signal(sig, self.handle_exit)
+                    except (OSError, ValueError):
+                        continue
+            try:
+                yield
+            finally:
+                for sig, handler in previous.items():
+                    signal.signal(sig, handler)
+                for captured in reversed(self._captured_signals):
+                    signal.raise_signal(captured)
+
         def handle_exit(self, sig, frame) -> None:
             current = manager.current
             if current is not None and current.active:
