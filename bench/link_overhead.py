@@ -42,7 +42,6 @@ def main() -> None:
     parser.add_argument("--stops", type=int, default=5)
     args = parser.parse_args()
     from rbcnc.interp.compile import compile_source
-    from rbcnc.machine.link.client import DriveLink, StartPlan, parse_url
     from rbcnc.machine.safety import Monitor
     from rbcnc.machine.sim import op_duration
 
@@ -57,30 +56,24 @@ def main() -> None:
     for op in ops:
         planned += op_duration(op, monitor.position, compiled.setup.machine)
         monitor.apply(op)
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
-    sim = subprocess.Popen(
-        [sys.executable, "-m", "rbcnc.cli", "drive-sim", "--port", str(port), "--speedup", str(args.speedup)],
-        stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
-    )
-    try:
-        assert "listening" in sim.stderr.readline()
-        threading.Thread(target=sim.stderr.read, daemon=True).start()
-        folder = tempfile.mkdtemp()
-        link = DriveLink(compiled.setup.machine, parse_url(f"modbus://127.0.0.1:{port}"))
-        started = time.perf_counter()
-        link.run(ops, StartPlan(journal_path=os.path.join(folder, "bench.journal.jsonl"),
-                                header={"rbcnc_journal": 1}))
-        wall = time.perf_counter() - started
-    finally:
-        sim.kill()
-        sim.wait()
-    motion = planned / args.speedup
-    overhead = (wall - motion) / len(ops)
+    import dataclasses
+
+    machine = compiled.setup.machine
+    without = dataclasses.replace(machine, link=dataclasses.replace(
+        machine.link, offsets={k: v for k, v in machine.link.offsets.items() if k != "torque"}))
     print(f"drive link, {len(ops)} moves on loopback against drive-sim --speedup {args.speedup:g}")
-    print(f"  wall {wall:.3f} s, motion (planned / speedup) {motion:.3f} s, set-points {link.set_points_sent}")
-    print(f"  overhead per move {overhead * 1000:.2f} ms  (target <= 5 ms; includes the start checks and enabling)")
+    figures = {}
+    for name, profile, piece in (("with force feedback (torque read every poll, a piece in the rolls)", machine,
+                                  ["--material", "6063-T5", "--section", "Z H=40 B=20 T=2"]),
+                                 ("without (a v1.0 map: no torque)", without, [])):
+        wall, sent = run_moves(profile, ops, args.speedup, piece)
+        motion = planned / args.speedup
+        figures[name] = (wall - motion) / len(ops)
+        print(f"  {name}: wall {wall:.3f} s, motion (planned / speedup) {motion:.3f} s, set-points {sent}, "
+              f"overhead per move {figures[name] * 1000:.2f} ms")
+    first, second = figures.values()
+    print(f"  force feedback costs {(first - second) * 1000:+.2f} ms a move (target <= 5 ms more; the overhead "
+          "target <= 5 ms; includes the start checks and enabling)")
     import signal
 
     for sig, target in ((signal.SIGINT, 100), (signal.SIGQUIT, 300), (signal.SIGKILL, 500)):
@@ -89,6 +82,29 @@ def main() -> None:
         print(f"stop latency, {sig.name} mid-feed -> the last {what} in the drive-sim's log, {len(latencies)} runs")
         print(f"  median {sorted(latencies)[len(latencies) // 2] * 1000:.1f} ms, worst {max(latencies) * 1000:.1f} ms  "
               f"(target <= {target} ms)")
+
+
+def run_moves(profile, ops, speedup: float, piece: list[str]) -> tuple[float, int]:
+    from rbcnc.machine.link.client import DriveLink, StartPlan, parse_url
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "rbcnc.cli", "drive-sim", "--port", str(port), "--speedup", str(speedup), *piece],
+        stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+    )
+    try:
+        assert "listening" in sim.stderr.readline()
+        threading.Thread(target=sim.stderr.read, daemon=True).start()
+        folder = tempfile.mkdtemp()
+        link = DriveLink(profile, parse_url(f"modbus://127.0.0.1:{port}"))
+        started = time.perf_counter()
+        link.run(ops, StartPlan(journal_path=os.path.join(folder, "bench.journal.jsonl"), header={"rbcnc_journal": 1}))
+        return time.perf_counter() - started, link.set_points_sent
+    finally:
+        sim.kill()
+        sim.wait()
 
 
 def stop_latency(sig) -> float:

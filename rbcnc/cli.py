@@ -698,7 +698,17 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
             link.run(compiled.ops, plan)
         else:
             with _block_progress(compiled, "checking the drives", plan.first) as update:
-                link.run(compiled.ops, plan, update)
+                shown = [0.0]
+
+                def live(status) -> None:  # the drives' forces, ten times a second
+                    now = time.monotonic()
+                    if now - shown[0] >= 0.1 and link.op is not None and status["X1"].force is not None:
+                        shown[0] = now
+                        update(link.index or 0, link.op, "  ".join(
+                            f"{axis} {status[axis].force / 1000:.2f} kN" for axis in ("X1", "X2", "P")))
+
+                link.observer = live
+                link.run(compiled.ops, plan, lambda index, op: update(index, op))
     except LinkError as exc:
         written = journal_path if link.journal is not None else None
         _report_stop(exc, lines, written, as_json, verbose, linked.stop_advice(exc, program, url, written))
@@ -806,13 +816,29 @@ def journal_show(path, as_json):
 @click.option("--position", "positions", multiple=True, metavar="AXIS=VALUE", help="Start AXIS at VALUE (mm; kN for P).")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
               help="Append one JSON line per write request (time, client connection, registers set) to this file.")
-def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads, positions, log_path):
-    """A simulated rack of CiA 402 drives, a Modbus TCP server (loopback by default)."""
+@click.option("--material", default=None, help="The piece in the rolls, for the drives' torque readings (with --section).")
+@click.option("--section", "section_text", default=None, metavar='"KIND H=… …"', help="The piece's section.")
+@click.option("--yield-factor", type=click.FloatRange(0.3, 3.0), default=1.0, show_default=True,
+              help="The piece's yield stress against the material library's (0.92: a batch 8 % weaker).")
+@click.option("--force-noise", type=click.FloatRange(min=0.0), default=2.0, show_default=True,
+              help="Noise on every torque reading, ‰ of rated torque (one sigma).")
+@click.option("--seed", type=int, default=None, help="Seed of the torque noise.")
+@click.option("--stuck-torque", "stuck", multiple=True, type=click.Choice(["Z", "X1", "X2", "U", "P"]),
+              help="Freeze AXIS's torque reading at its first value past 10 ‰ (a stuck sensor).")
+def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads, positions, log_path, material, section_text,
+              yield_factor, force_noise, seed, stuck):
+    """A simulated rack of CiA 402 drives, a Modbus TCP server (loopback by default).  With --material and
+    --section a piece is in the rolls: the drives' torque readings are the forces the simulator's plant
+    needs to bend it."""
+    from rbcnc.forming.materials import FormingError
     from rbcnc.machine.link import drivesim
     from rbcnc.machine.profile import ProfileError, load_profile
 
     try:
         profile = load_profile(machine)
+        if (material is None) != (section_text is None):
+            raise ValueError("--material and --section name the piece together: give both, or neither")
+        piece = drivesim.Piece(profile, material, section_text, yield_factor) if material else None
         fault_plans = [drivesim.parse_fault(f) for f in faults]
         offset_plans = [drivesim.parse_offset(o) for o in offsets]
         start = dict(drivesim.parse_position(p) for p in positions)
@@ -820,14 +846,15 @@ def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads, posit
             limits = profile.axes[axis]
             if not limits.min <= value <= limits.max:
                 raise ValueError(f"--position {axis}={value:g} is outside its travel {limits.min:g} … {limits.max:g}")
-    except (ProfileError, ValueError) as exc:
+    except (ProfileError, ValueError, FormingError) as exc:
         raise click.BadParameter(str(exc)) from None
 
     def ready(rack):
         click.echo(f"drive-sim listening on {host}:{port} (unit {rack.map.unit}), speedup {speedup:g}", err=True)
 
     try:
-        drivesim.run_forever(profile, host, port, speedup, fault_plans, offset_plans, ready, strict_reads, start, log_path)
+        drivesim.run_forever(profile, host, port, speedup, fault_plans, offset_plans, ready, strict_reads, start, log_path,
+                             piece, force_noise, seed, stuck)
     except (OSError, RuntimeError) as exc:  # pymodbus says RuntimeError when the port is taken
         _fail(f"cannot listen on {host}:{port}: {getattr(exc, 'strerror', None) or exc}")
 

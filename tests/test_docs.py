@@ -66,13 +66,14 @@ def test_every_profile_field_is_documented():
     documented = set(re.findall(r"^\| `([\w.-]+)`", text, re.M))
     wanted = set()
     for where, keys in _KEYS.items():
-        if where in ("axes", "link.bases", "link.window", "link.scale") or where.startswith("link.offsets"):
+        if where in ("axes", "link.bases", "link.window", "link.scale", "link.force_per_permille") \
+                or where.startswith("link.offsets"):
             continue
         for key in keys:
             full = f"{where}.{key}" if where else key
             if full not in ("rolls", "axes", "clamp", "bending", "link", "verify", "simulation", "limits", "handling", "link.timing", "link.bases",
                             "link.offsets", "link.window", "link.scale"):
                 wanted.add(full)
-    wanted |= {"link.bases", "link.offsets", "link.window", "link.scale"}
+    wanted |= {"link.bases", "link.offsets", "link.window", "link.scale", "link.force_per_permille"}
     wanted |= {f"link.timing.{name}" for name in LinkTiming.__dataclass_fields__}
     assert wanted - documented == set()

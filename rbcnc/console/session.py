@@ -47,6 +47,7 @@ class ConsoleRun:
     index: int | None = None
     line: int | None = None
     positions: dict[str, float] = field(default_factory=dict)
+    forces: dict[str, float] = field(default_factory=dict)  # what the drives report: N (N·m for Z)
     messages: list[tuple[int, str]] = field(default_factory=list)
     report: str | None = None  # why it stopped or failed
     next_step: str | None = None
@@ -89,15 +90,18 @@ class ConsoleRun:
             text = self.lines[self.line - 1].strip() if self.line and 0 < self.line <= len(self.lines) else ""
             return {"run": self.number, "program": self.program, "where": self.where, "state": self.state,
                     "index": self.index, "total": self.total, "line": self.line, "source": text[:200],
-                    "positions": dict(self.positions), "messages": [list(m) for m in self.messages[-5:]],
+                    "positions": dict(self.positions), "forces": dict(self.forces), "messages": [list(m) for m in self.messages[-5:]],
                     "report": self.report, "next_step": self.next_step, "version": self.version,
                     "journal": self.journal_path, "record": self.record_path,
                     "elapsed_s": (self.finished or time.time()) - self.started}
 
-    def at(self, index: int, op: Op, positions: dict[str, float] | None = None) -> None:
+    def at(self, index: int, op: Op, positions: dict[str, float] | None = None,
+           forces: dict[str, float] | None = None) -> None:
         changes: dict[str, Any] = {"index": index, "line": op.line}
         if positions is not None:
             changes["positions"] = positions
+        if forces:
+            changes["forces"] = forces
         if self.state == "starting":
             changes["state"] = "running"
         self._publish(**changes)
@@ -274,7 +278,8 @@ class RunManager:
             now = time.monotonic()
             if now - last[0] >= TICK and link.op is not None:
                 last[0] = now
-                run.at(link.index or 0, link.op, {axis: status[axis].actual for axis in AXES})
+                run.at(link.index or 0, link.op, {axis: status[axis].actual for axis in AXES},
+                       {axis: status[axis].force for axis in AXES if status[axis].force is not None})
 
         link.observer = observe
         run.link = link

@@ -44,10 +44,13 @@ class LinkMap:
     block_size: int = 32  # holding registers per axis block
     timing: LinkTiming = None  # type: ignore[assignment]  # set by _link; the defaults below when absent
     end_state: str = "disabled"  # what the drives are left in once a program has ended at rest
+    force_per_permille: dict = None  # type: ignore[assignment]  # axis -> N (N·m for Z) per ‰ of rated torque
 
     def __post_init__(self) -> None:
         if self.timing is None:
             object.__setattr__(self, "timing", LinkTiming())
+        if self.force_per_permille is None:
+            object.__setattr__(self, "force_per_permille", dict(FORCE_PER_PERMILLE))
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,6 +111,8 @@ _LINK_OFFSETS = (
 )
 WIDE_OBJECTS = ("target", "velocity", "acceleration", "actual")  # 32-bit: two registers
 OPTIONAL_OFFSETS = {"watchdog": 14}  # drive-link v1.1: left out -> the default; null -> the drives have none
+MEASURING_OFFSETS = ("torque",)  # drive-link v1.1: left out (or null) -> the drives report none
+FORCE_PER_PERMILLE = {"Z": 1.0, "X1": 20.0, "X2": 20.0, "U": 20.0, "P": 20.0}  # N·m for Z, N for the others
 END_STATES = ("disabled", "enabled")  # shutdown (no torque, the default) or left in operation enabled
 
 
@@ -202,11 +207,13 @@ _KEYS = {
     "axes": AXES,
     "clamp": ("default_force", "feeding_minimum", "open_position"),
     "bending": ("default_feed", "min_margin", "max_passes", "prebend_overlap"),
-    "link": ("unit", "word_order", "block_size", "bases", "offsets", "window", "scale", "timing", "end_state"),
+    "link": ("unit", "word_order", "block_size", "bases", "offsets", "window", "scale", "timing", "end_state",
+             "force_per_permille"),
     "link.timing": ("poll", "step_timeout", "deadline_factor", "deadline_slack", "master_gap", "stop_timeout",
                     "watchdog"),
     "link.bases": AXES,
-    "link.offsets": _LINK_OFFSETS + tuple(OPTIONAL_OFFSETS),
+    "link.offsets": _LINK_OFFSETS + tuple(OPTIONAL_OFFSETS) + MEASURING_OFFSETS,
+    "link.force_per_permille": AXES,
     "link.window": AXES,
     "link.scale": AXES,
 }
@@ -377,6 +384,9 @@ def _link(read: _Reader, doc: dict) -> LinkMap:
     for name, default in OPTIONAL_OFFSETS.items():
         if offsets_doc.get(name, default) is not None:
             offsets[name] = int(read.optional(offsets_doc, name, "link.offsets", default, low=0, high=65535, whole=True))
+    for name in MEASURING_OFFSETS:
+        if offsets_doc.get(name) is not None:
+            offsets[name] = int(read.number(offsets_doc, name, "link.offsets", low=0, high=65535))
     taken: dict[int, str] = {}
     for name, offset in offsets.items():  # a register holds one object: never write one object into another
         for register in range(offset, offset + (2 if name in WIDE_OBJECTS else 1)):
@@ -405,4 +415,10 @@ def _link(read: _Reader, doc: dict) -> LinkMap:
     end_state = doc.get("end_state", "disabled")
     if end_state not in END_STATES:
         read.fail("link.end_state", "must be disabled or enabled")
-    return LinkMap(int(unit), order == "high_first", bases, offsets, scale, windows, block_size, timing, end_state)
+    per_doc = doc.get("force_per_permille", {})
+    if not isinstance(per_doc, dict):
+        read.fail("link.force_per_permille", "must be a mapping of axis to newtons (N·m for Z) per ‰")
+    per = {a: read.optional(per_doc, a, "link.force_per_permille", FORCE_PER_PERMILLE[a], positive=True, high=1e6)
+           for a in AXES}
+    return LinkMap(int(unit), order == "high_first", bases, offsets, scale, windows, block_size, timing, end_state,
+                   per)

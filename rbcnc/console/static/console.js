@@ -33,7 +33,11 @@ function follow() {
     if (fill && state.total) { fill.style.width = Math.round(((state.index || 0) + 1) * 100 / state.total) + "%"; }
     ["Z", "X1", "X2", "U", "P"].forEach(function (axis) {
       if (axis in state.positions) { text("pos-" + axis, state.positions[axis].toFixed(2)); }
+      if (state.forces && axis in state.forces) {  // what the drives report (N; N·m for Z)
+        text("force-" + axis, axis === "Z" ? state.forces[axis].toFixed(0) : (state.forces[axis] / 1000).toFixed(2));
+      }
     });
+    show("forces", state.forces && Object.keys(state.forces).length > 0);
     show("continue", state.state === "m0");
     show("hold", state.state === "m0");
     live.dataset.version = state.version;

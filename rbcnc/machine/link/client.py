@@ -97,6 +97,8 @@ class AxisStatus:
     error_code: int
     controlword: int | None = None  # as read back (None: the server does not let it be read)
     target: int | None = None  # counts, as read back
+    torque: int | None = None  # ‰ of rated torque (None: the drives report none)
+    force: float | None = None  # what that means on this axis: N (N·m for Z), link.force_per_permille
 
 
 @dataclass(slots=True)
@@ -118,6 +120,10 @@ class StartPlan:
     header: dict = field(default_factory=dict)  # start (or resume) line fields
     what: str = "the program"  # for messages: "the program", "operation 7 (resume)", …
     next_step: str | None = None  # what an operator does when the start is refused for the position
+
+
+def _rounded(forces: dict[str, float]) -> dict[str, float]:
+    return {axis: round(value, 1) for axis, value in forces.items()}
 
 
 class DriveLink:
@@ -157,6 +163,12 @@ class DriveLink:
         self.start_status: dict[str, AxisStatus] = {}
         self.stop_requested: str | None = None  # set from another thread (request_stop)
         self.observer: Callable[[dict[str, AxisStatus]], None] | None = None  # on every poll: a console's live axes
+        self.measures = self.map.has("torque")  # the drives report their torque (drive-link v1.1)
+        self.peak: dict[str, float] = {}  # axis -> the largest force read during the operation under way
+        self.last_force: dict[str, float] = {}
+        self.moving: tuple[str, ...] = ()  # the axes of the move under way
+        self._range: dict[str, tuple[int, int]] = {}  # axis -> the lowest and highest reading during the move
+        self.heard_torque = False  # any reading but 0 so far
 
     @property
     def keepalive(self) -> float:
@@ -204,7 +216,10 @@ class DriveLink:
                 return image
             except RefusedRequest:
                 if self.plan_level == len(self.plans) - 1:
-                    raise
+                    if not self.measures:
+                        raise
+                    self._measure_nothing("the drive rack refuses reads of the torque objects")
+                    continue
                 self.plan_level += 1
 
     def status(self) -> dict[str, AxisStatus]:
@@ -214,21 +229,66 @@ class DriveLink:
         for axis in AXES:
             actual_at = m.address(axis, "actual")
             target_at = m.address(axis, "target")
+            torque = m.signed16(image[m.address(axis, "torque")]) if self.measures else None
             found[axis] = AxisStatus(
                 image[m.address(axis, "statusword")],
                 m.units(axis, m.from_words([image[actual_at], image[actual_at + 1]])),
                 image[m.address(axis, "error_code")],
                 image.get(m.address(axis, "controlword")),
                 m.from_words([image[target_at], image[target_at + 1]]) if target_at in image else None,
+                torque,
+                None if torque is None else torque * self.profile.link.force_per_permille[axis],
             )
         return found
 
+    def _measure_nothing(self, why: str) -> None:
+        """Run as drive-link v1.0: no torque read, said once."""
+        self.say(f"{why}: this machine measures no force; the run goes on as planned")
+        self.map = self.map.without("torque")
+        self.bus.map = self.map
+        self.measures = False
+        self.plans, self.plan_level = self.map.read_plans(), 0
+
+    STUCK_MOVE = 1.0  # mm: a side roll that moves this far under load changes the force it reads
+
+    def _forces(self, status: dict[str, AxisStatus]) -> None:
+        """The forces read: kept for the journal and the observer, and checked — a side roll pushing past
+        the machine's limit stops the run as a fault does."""
+        limit = self.profile.side_roll_force_kn * 1000.0
+        for axis, axis_status in status.items():
+            force, torque = axis_status.force, axis_status.torque
+            if force is None or torque is None:
+                continue
+            self.heard_torque = self.heard_torque or torque != 0
+            self.last_force[axis] = force
+            if abs(force) > abs(self.peak.get(axis, 0.0)):
+                self.peak[axis] = force
+            if axis in self.moving:
+                low, high = self._range.get(axis, (torque, torque))
+                self._range[axis] = (min(low, torque), max(high, torque))
+            if axis in ("X1", "X2") and abs(force) > limit:
+                raise LinkError(f"side roll {axis} pushes {abs(force) / 1000:.1f} kN, past the machine's limit "
+                                f"{self.profile.side_roll_force_kn:g} kN (limits.side_roll_force_kN)", axis)
+
+    def _check_sensors(self, moved: dict[str, float]) -> None:
+        """After a move: a side roll that moved ``STUCK_MOVE`` or more under load and read one torque value
+        throughout has a stuck sensor or feedback (it would hide an overload): the run stops."""
+        for axis, distance in moved.items():
+            low, high = self._range.get(axis, (0, 0))
+            if axis in ("X1", "X2") and distance >= self.STUCK_MOVE and low == high and abs(low) > 5:
+                raise LinkError(f"the torque reading of side roll {axis} did not change while it moved "
+                                f"{distance:.1f} mm under load ({low} ‰ throughout): its sensor or feedback is "
+                                "stuck", axis)
+        self._range = {}
+
     def _watch(self, status: dict[str, AxisStatus]) -> None:
         """What every poll checks: faults; once enabled, every drive still
-        enabled; and nobody else's writes."""
+        enabled; nobody else's writes; and the forces the drives report."""
         for axis, axis_status in status.items():
             if cia402.is_fault(axis_status.statusword):
                 raise LinkError(f"drive {axis} faulted: {cia402.describe_error(axis_status.error_code)}", axis)
+        if self.measures:
+            self._forces(status)
         if self.enabled:
             for axis, axis_status in status.items():
                 if axis_status.statusword & cia402.STATE_MASK != cia402.OPERATION_ENABLED:
@@ -576,6 +636,7 @@ class DriveLink:
                 self.bus.write(first, words[0:2], axis)
                 self.bus.write(m.address(axis, "velocity"), words[2:4], axis)
                 self.bus.write(m.address(axis, "acceleration"), words[4:6], axis)
+        self.moving = tuple(moves)
         for axis in moves:  # the bit-4 edges together
             self._write_cw(axis, cia402.NEW_SET_POINT)
             self.set_points_sent += 1
@@ -593,6 +654,9 @@ class DriveLink:
             next(iter(moves)),
         )
         self.motion_time += time.monotonic() - started
+        self.moving = ()
+        if self.measures:
+            self._check_sensors({axis: abs(dict(targets)[axis] - position[axis]) for axis in moves})
         for axis in moves:
             target = dict(targets)[axis]
             window = self.profile.position_window(axis)
@@ -719,14 +783,21 @@ class DriveLink:
                 raise LinkError(f"refused: {problems[0].message}", problems[0].axis)
             if op.axes and self.journal:
                 self.journal.write(event="sent", index=index, line=op.line, kind=op.kind, axes=dict(op.axes))
+            self.peak = {}
             self._execute(op, monitor.position, index)
             monitor.apply(op)
             if self.journal:
-                self.journal.write(event="done", index=index, line=op.line, kind=op.kind, axes=dict(op.axes))
+                measured = {"forces": _rounded(self.last_force), "peak": _rounded(self.peak)} \
+                    if self.measures and self.peak else {}
+                self.journal.write(event="done", index=index, line=op.line, kind=op.kind, axes=dict(op.axes),
+                                   **measured)
             if progress is not None:
                 progress(index, op)
             if op.kind == canon.END:
                 break
         self._finish()
+        if self.measures and not self.heard_torque:
+            self.say("the drives reported no torque through the whole run (every reading 0): this machine measured "
+                     "no force; check link.offsets.torque, or the drives' torque objects")
         if self.journal:
             self.journal.write(event="end", moves=len(ops), drives=self.profile.link.end_state)

@@ -23,6 +23,16 @@ that connection is silent for longer (the master killed, frozen or cut off)
 the drive quick-stops and faults with 0x8130, as CiA 402's abort connection
 option code 3 asks.  The watchdog runs on wall-clock time, whatever the
 speedup: it watches the master, not the motion.
+
+Each drive reports its torque actual value (drive-link v1.1, where the
+profile maps ``torque``), in ‰ of its rated torque as the profile's
+``link.force_per_permille`` reads it.  With a piece in the rolls
+(``--material``, ``--section``, ``--yield-factor``: :class:`Piece`) the side
+rolls read the force the plant's physics needs at their feed for that piece
+— the simulator's own plant, not the compiler's prior — the upper roll the
+torque that drives the bend, the clamp its force; every reading carries
+noise (``--force-noise``, ‰).  A side roll that touches nothing reads 0 ±
+noise.
 """
 
 from __future__ import annotations
@@ -30,6 +40,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import random
 import time
 from dataclasses import dataclass, field
 
@@ -74,6 +85,37 @@ def parse_offset(text: str) -> OffsetPlan:
     return OffsetPlan(parts[0].upper(), int(parts[1]), float(parts[2]))
 
 
+class Piece:
+    """The profile in the rolls, as the rack's torque readings see it: the plant's force for a feed."""
+
+    def __init__(self, profile: MachineProfile, material: str, section: str, yield_factor: float = 1.0,
+                 noise: float = 2.0, seed: int | None = None) -> None:
+        import numpy as np
+
+        from rbcnc.forming.materials import material as library_material
+        from rbcnc.forming.plant import plant_for
+        from rbcnc.forming.sections import parse_section
+
+        self.material = library_material(material)
+        self.section = parse_section(section)
+        self.yield_factor = yield_factor
+        plant = plant_for(profile.rolls, self.section, self.material, profile.side_roll_stiffness, yield_factor)
+        self.feeds = np.linspace(0.0, max(profile.axes["X1"].max, profile.axes["X2"].max) * 1.05, 800)
+        states = [plant.state(float(d)) for d in self.feeds]
+        self.side_force = np.array([st.side_roll_force for st in states])  # N
+        self.drive_torque = np.array([st.drive_force * profile.rolls.upper_diameter / 2 / 1000 for st in states])  # N·m
+        self.np = np
+
+    def side_roll(self, feed: float) -> float:
+        return float(self.np.interp(feed, self.feeds, self.side_force)) if feed > 0 else 0.0
+
+    def drive(self, feed: float) -> float:
+        return float(self.np.interp(feed, self.feeds, self.drive_torque)) if feed > 0 else 0.0
+
+
+CLAMPED_KN = 0.5  # the clamp holds the piece from this force on: the side rolls then bend it
+
+
 @dataclass(slots=True)
 class Drive:
     axis: str
@@ -107,12 +149,17 @@ class DriveRack:
     """The drives and their registers; ``access`` is pymodbus' device action."""
 
     def __init__(self, profile: MachineProfile, speedup: float = 1.0, faults=(), offsets=(), strict: bool = False,
-                 positions=None, log=None) -> None:
+                 positions=None, log=None, piece: Piece | None = None, noise: float = 2.0, seed: int | None = None,
+                 stuck=()) -> None:
         self.map = RegisterMap.of(profile)
+        self.stuck = set(stuck)  # axes whose torque reading freezes at its first value past 10 ‰ (a stuck sensor)
+        self.piece = piece
+        self.noise = noise  # ‰ of rated torque, one sigma
+        self.random = random.Random(seed)
         self.strict = strict  # refuse reads of anything but the readable CiA 402 objects
         self.readable: set[int] = set()
         for axis in AXES:  # the read-only objects and the read-write ones the link reads back
-            for name, count in RegisterMap.STATUS + RegisterMap.WRITTEN + (("watchdog", 1),) * self.map.has("watchdog"):
+            for name, count in self.map.status_objects + RegisterMap.WRITTEN + (("watchdog", 1),) * self.map.has("watchdog"):
                 self.readable.update(range(self.map.address(axis, name), self.map.address(axis, name) + count))
         self.profile = profile
         self.speedup = speedup
@@ -275,14 +322,34 @@ class DriveRack:
         self.log.write(json.dumps({"t": round(time.time(), 6), "peer": self.peer, **record}) + "\n")
         self.log.flush()
 
+    def forces(self) -> dict[str, float]:
+        """What each drive exerts now (N; N·m for Z), before noise: the piece's, where one is in the rolls."""
+        drives = self.drives
+        clamped = drives["P"].position >= CLAMPED_KN
+        out = {"Z": 0.0, "X1": 0.0, "X2": 0.0, "U": 0.0, "P": max(drives["P"].position, 0.0) * 1000.0}
+        if self.piece is not None and clamped:
+            for side in ("X1", "X2"):
+                out[side] = self.piece.side_roll(drives[side].position)
+            if drives["Z"].move is not None:
+                out["Z"] = self.piece.drive(max(drives["X1"].position, drives["X2"].position))
+        return out
+
     def _publish(self, regs: list[int]) -> None:
         m = self.map
+        forces = self.forces() if m.has("torque") else {}
+        per = self.profile.link.force_per_permille
         for axis, drive in self.drives.items():
             regs[m.address(axis, "statusword")] = drive.statusword()
             regs[m.address(axis, "mode_display")] = drive.mode & 0xFFFF
             actual = m.address(axis, "actual")
             regs[actual : actual + 2] = m.to_words(m.counts(axis, drive.position))
             regs[m.address(axis, "error_code")] = drive.error_code
+            if forces:
+                at = m.address(axis, "torque")
+                if axis in self.stuck and abs(m.signed16(regs[at])) > 10:
+                    continue  # frozen where it was
+                permille = forces[axis] / per[axis] + self.random.gauss(0.0, self.noise)
+                regs[at] = max(-32768, min(32767, round(permille))) & 0xFFFF
 
     async def access(self, function_code, start, address, count, regs, set_values):
         # the device's registers start at address 0 (serve() lays them out so)
@@ -339,10 +406,11 @@ def _server_class():
 
 
 async def serve(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None,
-                strict: bool = False, positions=None, log=None) -> None:
+                strict: bool = False, positions=None, log=None, piece: Piece | None = None, noise: float = 2.0,
+                seed: int | None = None, stuck=()) -> None:
     from pymodbus.simulator import DataType, SimData, SimDevice
 
-    rack = DriveRack(profile, speedup, faults, offsets, strict, positions, log)
+    rack = DriveRack(profile, speedup, faults, offsets, strict, positions, log, piece, noise, seed, stuck)
     device = SimDevice(
         rack.map.unit,
         simdata=[SimData(0, count=rack.size, values=0, datatype=DataType.REGISTERS)],
@@ -367,13 +435,15 @@ async def serve(profile: MachineProfile, host: str, port: int, speedup: float, f
 
 
 def run_forever(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None,
-                strict: bool = False, positions=None, log_path: str | None = None) -> None:
+                strict: bool = False, positions=None, log_path: str | None = None, piece: Piece | None = None,
+                noise: float = 2.0, seed: int | None = None, stuck=()) -> None:
     import logging
 
     logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
     log = open(log_path, "a", encoding="utf-8") if log_path else None
     try:
-        asyncio.run(serve(profile, host, port, speedup, faults, offsets, ready, strict, positions, log))
+        asyncio.run(serve(profile, host, port, speedup, faults, offsets, ready, strict, positions, log, piece, noise,
+                          seed, stuck))
     except KeyboardInterrupt:
         pass
     finally:

@@ -31,14 +31,23 @@ class RegisterMap:
         """The drives have this object (the optional ones of drive-link v1.1: ``watchdog``)."""
         return name in self.offsets
 
-    # What the link reads of every axis in every poll: the status, and what was
-    # last written to the controlword and target (so another master shows).
+    # What the link reads of every axis in every poll: the status (with the torque where the drives
+    # report it), and what was last written to the controlword and target (so another master shows).
     STATUS = (("statusword", 1), ("mode_display", 1), ("actual", 2), ("error_code", 1))
     WRITTEN = (("controlword", 1), ("target", 2))
 
+    @property
+    def status_objects(self) -> tuple[tuple[str, int], ...]:
+        return self.STATUS + ((("torque", 1),) if self.has("torque") else ())
+
+    def without(self, name: str) -> RegisterMap:
+        """The same map without one optional object (a rack that refuses to serve it)."""
+        return RegisterMap(self.unit, self.high_word_first, self.bases,
+                           {k: v for k, v in self.offsets.items() if k != name}, self.scale)
+
     def block_span(self, axis: str, written: bool = True) -> tuple[int, int]:
         """(first, count) of the registers the link reads for ``axis``."""
-        objects = self.STATUS + (self.WRITTEN if written else ())
+        objects = self.status_objects + (self.WRITTEN if written else ())
         lows = [self.address(axis, n) for n, _ in objects]
         highs = [self.address(axis, n) + count for n, count in objects]
         return min(lows), max(highs) - min(lows)
@@ -52,7 +61,7 @@ class RegisterMap:
         master cannot be seen)."""
         plans: list[tuple[list[tuple[int, int, str | None]], bool]] = []
         for written in (True, False):
-            objects = self.STATUS + (self.WRITTEN if written else ())
+            objects = self.status_objects + (self.WRITTEN if written else ())
             per_axis: list[tuple[int, int, str | None]] = [(*self.block_span(a, written), a) for a in AXES]
             per_object: list[tuple[int, int, str | None]] = [(self.address(a, name), count, a) for a in AXES
                                                              for name, count in objects]
@@ -85,6 +94,10 @@ class RegisterMap:
         if signed and value & 0x80000000:
             value -= 1 << 32
         return value
+
+    @staticmethod
+    def signed16(word: int) -> int:
+        return word - 0x10000 if word & 0x8000 else word
 
     def counts(self, axis: str, units: float) -> int:
         return int(round(units * self.scale[axis]))

@@ -72,6 +72,14 @@ link:
     acceleration: 8
     actual: 10
     error_code: 12
+    torque: 13                 #   torque actual value (0x6077), ‰ of rated torque (drive-link v1.1)
+    watchdog: 14               #   communication watchdog, ms (drive-link v1.1)
+  force_per_permille:          # what 1 ‰ of rated torque means on each axis (drive-link v1.1 defaults)
+    Z: 1.0                     #   N·m on the upper roll
+    X1: 20.0                   #   N of side-roll force (500 ‰ = 10 kN)
+    X2: 20.0
+    U: 20.0
+    P: 20.0                    #   N of clamp force
   window:                      # accepted |actual - target| after a move, axis units
     Z: 0.01                    #   the cylinders' accuracy (paper) for the length axes
     X1: 0.01
