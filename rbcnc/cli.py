@@ -178,10 +178,11 @@ def compile_command(file, fmt, explain, block_delete, max_iterations, curves, ma
         click.echo(json.dumps({"moves": moves}, indent=2))
         return
     lines = []
+    said = None  # a radius's explanation, said under the first of its operations (the side roll's move), not twice
     for index, op in enumerate(result.ops):
         lines.append(format_op(op))
-        if explain and index in result.explanations:
-            why = result.explanations[index]
+        if explain and index in result.explanations and result.explanations[index] is not said:
+            why = said = result.explanations[index]
             spread = why.spread()
             expect = "" if spread is None else (f"; expect R{why.radius:.6g} ± {spread['spread_mm']:.1f} mm "
                                                 f"(1 σ: {spread['spread']['fit_basis']} and the yield scatter)")
@@ -672,6 +673,7 @@ def _run_on_link(file, url, journal_path, options, as_json, resume=None, from_bl
         if exc.compiled is not None:
             _compile_failed(exc.compiled)
         _fail(str(exc))
+    _compile_failed(prepared.compiled)  # the check's warnings (W502: feeds from the prior) before the drives move
     _drive(prepared.compiled, prepared.plan, endpoint, url, file, prepared.journal_path, as_json, verbose)
 
 
@@ -799,7 +801,7 @@ def journal_show(path, as_json):
         _fail(str(exc))
     if as_json:
         _print_json({"path": path, "events": record.events, "cut_line": record.cut_line, "bad_lines": record.bad_lines,
-                     "next_index": record.next_index(), "ended": record.ended()})
+                     "next_index": record.next_index(), "ended": record.ended(), "finished": record.finished()})
         return
     report.render_journal(record, _console())
 

@@ -124,7 +124,7 @@ def _resume_plan(compiled: Compiled, program: str, url: str, path: str, program_
                          "or option changed?); resume with what it compiled to then, or start a new part; nothing was sent")
     ops = compiled.ops
     first = record.next_index()
-    if record.ended() or first >= len(ops):
+    if record.finished() or first >= len(ops):
         raise SetupError(f"{path} says the part was finished: nothing to resume")
     state = _state_before(compiled, first)
     on_the_way = {}

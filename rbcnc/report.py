@@ -186,6 +186,9 @@ def render_journal(record, console) -> None:
         console.print(f"[yellow]lines {', '.join(map(str, record.bad_lines))} are not journal records[/yellow]", soft_wrap=True)
     if record.ended():
         console.print("the run ended normally", soft_wrap=True)
+    elif record.finished():
+        console.print("finished: every operation is done (the run ended before its end line was written); "
+                      "nothing to resume", soft_wrap=True)
     else:
         console.print(f"not finished: operations before {record.next_index()} are done; a resume starts at "
                       f"operation {record.next_index()}", soft_wrap=True)

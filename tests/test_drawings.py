@@ -137,7 +137,7 @@ def test_a_face_contour_is_moved_to_the_neutral_axis_and_layers_select_the_part(
     drawing = pen.save(tmp_path / "layers.dxf")
     everything = rbcnc("import", drawing, *Z)
     assert everything.returncode == 1 and "not one chain" in everything.stderr
-    inner = rbcnc("import", drawing, *Z, "--layer", "PART", "--contour", "inner").stdout
+    inner = rbcnc("import", drawing, *Z, "--layer", "part", "--contour", "inner").stdout  # layer names: any case
     assert "G72 R1020 A45" in inner  # the Z section's neutral axis is 20 mm from its inner face
     outer = rbcnc("import", drawing, *Z, "--layer", "PART", "--contour", "outer").stdout
     assert "G72 R980 A45" in outer

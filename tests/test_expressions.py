@@ -37,6 +37,11 @@ def value_of(expr: str) -> float:
         ("2 GT 1 EQ 1", 1),  # comparisons chain left to right
         ("0.1 + 0.2 EQ 0.3", 1),
         ("1 EQ 1.000002", 0),
+        ("[0.1 + 0.2] LE 0.3", 1),  # LE and GE within the tolerance of EQ, as LinuxCNC's execute_binary2
+        ("0.3 GE [0.1 + 0.2]", 1),
+        ("1.000002 LE 1", 0),
+        ("[0.1 + 0.2] GT 0.3", 1),  # GT and LT strict
+        ("0.3 LT [0.1 + 0.2]", 1),
         ("SIN[90]", 1),
         ("COS[180]", -1),
         ("ATAN[1]/[0]", 90),

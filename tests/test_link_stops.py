@@ -379,6 +379,23 @@ def test_a_journal_of_the_wrong_structure_is_a_clear_error_never_a_traceback(tmp
     assert json.loads(shown.stdout)["bad_lines"] == [2]
 
 
+def test_journal_show_and_resume_agree_on_a_journal_whose_end_line_was_cut(drives, tmp_path):
+    sim = drives(speedup=200)
+    program = z_frame(tmp_path)
+    journal = tmp_path / "j.jsonl"
+    done = subprocess.run(CLI + ["run", str(program), "--link", sim.url, "--journal", str(journal)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    lines = journal.read_bytes().splitlines(keepends=True)
+    assert b'"end"' in lines[-1]
+    journal.write_bytes(b"".join(lines[:-1]) + lines[-1][:20])  # the run died writing its end line
+    shown = subprocess.run(CLI + ["journal", "show", str(journal)], capture_output=True, text=True, timeout=60)
+    resumed = subprocess.run(CLI + ["run", str(program), "--link", sim.url, "--resume", str(journal)],
+                             capture_output=True, text=True, timeout=60)
+    assert shown.returncode == 0 and "finished: every operation is done" in shown.stdout
+    assert resumed.returncode == 1 and "finished: nothing to resume" in resumed.stderr
+
+
 def test_error_codes_are_translated():
     from rbcnc.machine.link.cia402 import describe_error
 

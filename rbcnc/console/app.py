@@ -233,7 +233,7 @@ def create_app(settings: Settings) -> Starlette:
         target = form.get("on", "sim")
         checked = await heavy.run(folder.check, name)
         if checked.errors:
-            return refused(request, f"{name} does not pass the checker ({checked.errors} errors): it does not run", 422)
+            return refused(request, f"{name} does not pass the checker ({_errors(checked.errors)}): it does not run", 422)
         try:
             if target == "link":
                 if settings.link is None:
@@ -354,7 +354,7 @@ def create_app(settings: Settings) -> Starlette:
         compiled = await heavy.run(compile_source, data, path, options)
         if compiled.errors:
             return page(request, "error.html", 422, title="Not kept",
-                        message=f"{name} does not pass the checker ({compiled.errors} errors): it was not kept.",
+                        message=f"{name} does not pass the checker ({_errors(compiled.errors)}): it was not kept.",
                         diagnostics=compiled.diagnostics[:50])
         from rbcnc.atomicfile import write_atomic
 
@@ -405,6 +405,10 @@ def create_app(settings: Settings) -> Starlette:
 
 
 # ---------------------------------------------------------------------- helpers
+def _errors(count: int) -> str:
+    return f"{count} error{'' if count == 1 else 's'}"
+
+
 def _where(settings: Settings) -> str:
     return f"drives at {settings.link}" if settings.link else "the simulated machine"
 
@@ -502,7 +506,7 @@ def _journal_summary(path: str, events: bool = False) -> dict[str, Any] | None:
     except journals.JournalError as exc:
         return {"error": str(exc), "ended": True}
     stopped = [e for e in record.events if e.get("event") == "stopped"]
-    return {"path": os.path.basename(journal), "ended": record.ended(), "next": record.next_index(),
+    return {"path": os.path.basename(journal), "ended": record.finished(), "next": record.next_index(),
             "done": len(record.done_indices()), "moves": record.start.get("moves"),
             "stopped": stopped[-1] if stopped else None, "cut": record.cut_line,
             "events": record.events[-200:] if events else []}

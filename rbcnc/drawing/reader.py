@@ -132,6 +132,8 @@ def read(path: str, layer: str | None = None) -> Drawing:
     pieces: list[Piece] = []
     ignored: list[str] = []
     layers = sorted({e.dxf.layer for e in doc.modelspace()})
+    if layer is not None:  # DXF layer names are case-insensitive: "part" is layer PART
+        layer = next((name for name in layers if name.casefold() == layer.casefold()), layer)
     if layer is not None and layer not in layers:
         from rbcnc.lang.suggest import did_you_mean
 
@@ -140,7 +142,7 @@ def read(path: str, layer: str | None = None) -> Drawing:
                            f"the layers are {', '.join(layers) or 'none'}")
     for entity in doc.modelspace():
         kind = entity.dxftype()
-        if layer is not None and entity.dxf.layer != layer:
+        if layer is not None and entity.dxf.layer.casefold() != layer.casefold():
             ignored.append(f"{kind} {entity.dxf.handle} on layer {entity.dxf.layer}")
             continue
         if kind in ("TEXT", "MTEXT", "DIMENSION", "HATCH", "INSERT", "POINT", "VIEWPORT", "LEADER", "MLEADER"):

@@ -115,12 +115,12 @@ def binary(op: str, a: float, b: float, col: int) -> float:
         return 0.0 if abs(a - b) < EQUAL_WITHIN else 1.0
     if op == "GT":
         return 1.0 if a > b else 0.0
-    if op == "GE":
-        return 1.0 if a >= b else 0.0
+    if op == "GE":  # within EQUAL_WITHIN, as EQ (LinuxCNC's execute_binary2): [0.1 + 0.2] GE 0.3 is 1
+        return 1.0 if a >= b or abs(a - b) < EQUAL_WITHIN else 0.0
     if op == "LT":
         return 1.0 if a < b else 0.0
-    if op == "LE":
-        return 1.0 if a <= b else 0.0
+    if op == "LE":  # [0.1 + 0.2] LE 0.3 is 1, as LinuxCNC has it
+        return 1.0 if a <= b or abs(a - b) < EQUAL_WITHIN else 0.0
     if op == "AND":
         return 1.0 if (a != 0.0 and b != 0.0) else 0.0
     if op == "OR":

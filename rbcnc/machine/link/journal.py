@@ -199,6 +199,13 @@ class JournalRecord:
     def ended(self) -> bool:
         return any(e.get("event") == "end" for e in self.events)
 
+    def finished(self) -> bool:
+        """The part is done: the end line is there, or every operation the start line counted is done
+        (a run that died writing its end line).  The one reading ``journal show`` and ``--resume`` share."""
+        moves = self.start.get("moves")
+        return self.ended() or (isinstance(moves, int) and not isinstance(moves, bool) and moves > 0
+                                and self.next_index() >= moves)
+
 
 INDEXED = ("sent", "done")  # events that name an operation by its index
 
