@@ -282,6 +282,15 @@ def _render_outcome(outcome, verify: bool = False) -> None:
         table.add_row(str(seg.line), seg.kind, target, formed, error, verdict, shop(seg.sweep_deg, 2), shown(seg.chord),
                       shown(seg.rise))
     console.print(table)
+    if outcome.stretches:
+        parts = []
+        for stretch in outcome.stretches:
+            what = stretch["kind"] if stretch["asked"] else f"[yellow]{stretch['kind']}[/yellow]"
+            if stretch["kind"] == "straight" and not stretch["asked"]:
+                what = "[bold yellow]straight, not asked for (W507)[/bold yellow]"
+            parts.append(f"{what} {shown(stretch['length'])}")
+        total = sum(stretch["length"] for stretch in outcome.stretches)
+        console.print(f"the whole part  {' + '.join(parts)} = {shown(total)} {unit}", soft_wrap=True)
     edges = outcome.straight_edges()
     console.print(f"cycle time      {sim.cycle_time:8.1f} s", soft_wrap=True)
     if edges:
@@ -295,9 +304,19 @@ def _render_outcome(outcome, verify: bool = False) -> None:
         console.print(text, soft_wrap=True)
     if outcome.yield_factor != 1.0:
         console.print(f"piece yield     {outcome.yield_factor * 100:.2f} % of nominal (scatter)", soft_wrap=True)
+    unasked = [st for st in outcome.stretches if st["kind"] == "straight" and not st["asked"]]
     if verify:
         verdict = "[bold green]OK[/bold green]: every segment within" if outcome.ok else "[bold red]FAIL[/bold red]: not every segment within"
-        console.print(f"{verdict} ±{outcome.tolerance:g} % (TOLERANCE)", soft_wrap=True)
+        console.print(f"{verdict} ±{outcome.tolerance:g} % (TOLERANCE)"
+                      + (f"; {'but' if outcome.ok else 'and'} {len(unasked)} straight{'s' if len(unasked) > 1 else ''} "
+                         "no block asks for (see check's W507)" if unasked else ""), soft_wrap=True)
+    if not outcome.ok and outcome.segments and any(d.code == "W502" for d in outcome.compiled.diagnostics):
+        import shlex
+
+        console.print("[yellow]why[/yellow]: this program's feeds come from the physical prior (no curve yet, W502), "
+                      "which is a few per cent off on a real machine: measure the part and record it (rbcnc record "
+                      f"{_escape(shlex.quote(outcome.compiled.path))} --radius R --line N), or run --learn on the "
+                      "simulator; the next part is bent from what was measured", soft_wrap=True)
 
 
 _sim_options = [

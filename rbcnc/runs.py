@@ -62,6 +62,7 @@ class RunOutcome:
     tolerance: float = 1.0
     yield_factor: float = 1.0
     physics: str = "plant"
+    stretches: list[dict[str, Any]] = field(default_factory=list)  # the whole part in order (whole_part)
 
     @property
     def inch(self) -> bool:
@@ -91,6 +92,8 @@ class RunOutcome:
             "physics": self.physics,
             "cycle_time_s": self.sim.cycle_time if self.sim else None,
             "segments": [s.to_json(inch) for s in self.segments],
+            "stretches": [{key: (value * scale if key in ("from", "to", "length") else value)
+                           for key, value in stretch.items()} for stretch in self.stretches],
             "part": part,
             "straight_edges": {"leading": edges[0] * scale, "trailing": edges[1] * scale} if edges else None,
             "tolerance_pct": self.tolerance,
@@ -142,7 +145,31 @@ def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | No
     if part is not None and outcome.sim.problem is None:
         for segment in compiled.segments:
             outcome.segments.append(judge(segment, part, outcome.tolerance, compiled.setup.machine.straight_sagitta))
+        outcome.stretches = whole_part(outcome.segments, float(part.s[-1]), part)
     return outcome
+
+
+def whole_part(segments: list[SegmentResult], length: float, part) -> list[dict[str, Any]]:
+    """Every stretch of the developed part from its leading end to its trailing end, in order: the
+    segments the program bends, and between and around them what no block asked for — the held ends,
+    and any straight a G72's L left between two bent zones (check's W507).  Their lengths add up to the
+    stock.  Each with its place, its length and, for what nobody asked for, how far it bows."""
+    stretches: list[dict[str, Any]] = []
+    at = 0.0
+    placed = sorted(segments, key=lambda seg: (seg.start, seg.end))
+    for seg in [*placed, None]:
+        start = length if seg is None else seg.start
+        if start - at > 0.5:
+            end_kind = "leading end" if not stretches else "trailing end" if seg is None else "straight"
+            stretches.append({"kind": end_kind, "line": None, "asked": False, "from": at, "to": start,
+                              "length": start - at, "target_radius": None, "rise": part.bow(at, start)})
+        if seg is None:
+            break
+        stretches.append({"kind": seg.kind, "line": seg.line, "asked": True, "from": seg.start, "to": seg.end,
+                          "length": seg.end - seg.start, "target_radius": seg.target_radius, "rise": seg.rise,
+                          "ok": seg.ok})
+        at = max(at, seg.end)
+    return stretches
 
 
 def judge(segment, part, tolerance: float, straight_sagitta: float = 1.0) -> SegmentResult:

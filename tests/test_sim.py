@@ -294,3 +294,34 @@ def test_a_run_record_cut_short_by_a_crash_does_not_swallow_the_next(tmp_path):
             pass
     assert len(lines) == 3 and len(whole) == 2  # the second run's record stands on a line of its own
     assert runrecords.bent_segments(runrecords.latest(str(program)))
+
+
+def test_the_whole_part_a_straight_no_block_asks_for_is_warned_and_listed(tmp_path):
+    """A two-radius tube frame written from the language reference: G72 L600 stops 260 mm short of the
+    trailing pre-bend, which leaves a straight between two R900 zones."""
+    program = tmp_path / "tube.rbp"
+    program.write_text('MATERIAL "6063-T5"\nSECTION TUBE D=40 T=2\nSTOCK LENGTH=1400\nN10 G70 P8\nN20 G71 E1 R900\n'
+                       "N30 G72 R900 Q3 L600\nN40 G71 E2 R900\nN50 M11\nN60 G28\nM30\n")
+    checked = rbcnc("check", program)
+    assert "W507" in checked.stdout and "260 mm straight that no block asks for" in checked.stdout
+    assert "L860" in checked.stdout and "G72 R0 L260" in checked.stdout  # both fixes, with their numbers
+    verified = rbcnc("verify", "--json", program)
+    stretches = json.loads(verified.stdout)["stretches"]
+    kinds = [(s["kind"], s["asked"]) for s in stretches]
+    assert kinds == [("leading end", False), ("G71 E1", True), ("G72", True), ("straight", False),
+                     ("G71 E2", True), ("trailing end", False)]
+    assert sum(s["length"] for s in stretches) == pytest.approx(1400)  # they add up to the stock
+    assert [round(s["length"]) for s in stretches if s["kind"] == "straight"] == [260]
+    text = rbcnc("verify", program).stdout
+    assert "straight, not asked for (W507)" in text and "= 1 400.0 mm" in text
+    fixed = program.read_text().replace("L600", "L860")
+    program.write_text(fixed)
+    assert "W507" not in rbcnc("check", program).stdout
+
+
+def test_a_first_run_from_the_prior_says_why_it_is_off_and_what_to_do(tmp_path):
+    program = tmp_path / "z.rbp"
+    program.write_text((PROGRAMS / "z-frame.rbp").read_text())
+    ran = rbcnc("verify", program)
+    assert ran.returncode == 1 and "feeds come from the physical prior" in ran.stdout
+    assert f"rbcnc record {program} --radius R --line N" in ran.stdout

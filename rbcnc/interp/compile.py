@@ -72,6 +72,7 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
             result.segments = interp.segments
             result.curve = interp.curve
             result.diagnostics.extend(interp.diagnostics)
+            result.diagnostics.extend(_unasked_straights(interp.segments))
             # always, over every accepted operation: an error elsewhere never hides the safety checks
             # (but with the program's MACHINE rejected there is no machine to check against)
             if _needs_machine(interp) and "MACHINE" not in interp.rejected:
@@ -125,6 +126,31 @@ def _would_give(program: Program) -> dict[str, int]:
 def _needs_machine(interp: Interpreter) -> bool:
     """Limits need the machine profile: load it only for programs that move."""
     return bool(interp.ops) and any(op.axes for op in interp.ops)
+
+
+UNASKED_STRAIGHT = 1.0  # mm: a gap between two bent zones longer than this is a straight the program bends
+
+
+def _unasked_straights(segments: list[Segment]) -> list[Diagnostic]:
+    """W507 for every stretch between two bent zones that no block forms: the part comes out with a
+    straight there (a G72's L that stops short of the next zone), which a drawing rarely has."""
+    found = []
+    placed = sorted(segments, key=lambda seg: (seg.start, seg.end))
+    reach = None  # the furthest end so far, and its segment
+    for seg in placed:
+        if reach is not None and seg.target_radius > 0 and reach[1].target_radius > 0 \
+                and seg.start - reach[0] > UNASKED_STRAIGHT:
+            before, gap = reach[1], seg.start - reach[0]
+            length = before.end - before.start
+            fix = (f"give the {before.kind} at line {before.line} L{length + gap:g} to bend it on, "
+                   if before.kind == "G72" else "") + f"or keep the straight with G72 R0 L{gap:g} between them"
+            found.append(Diagnostic("W507", seg.line, seg.column,
+                                    f"a {gap:.0f} mm straight that no block asks for, between the "
+                                    f"R{before.target_radius:g} zone of line {before.line} (to Z{reach[0]:g}) and "
+                                    f"this {seg.kind} (from Z{seg.start:g})", fix))
+        if reach is None or seg.end > reach[0]:
+            reach = (seg.end, seg)
+    return found
 
 
 def _safety(interp: Interpreter) -> list[Diagnostic]:

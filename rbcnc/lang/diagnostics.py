@@ -90,6 +90,7 @@ CODES: dict[str, tuple[str, str]] = {
     "W504": (WARNING, "a G72's default span does not meet the G71 E2"),
     "W505": (WARNING, "cycle time past the machine's limit"),
     "W506": (WARNING, "curve trials left out of the fit"),
+    "W507": (WARNING, "a straight no block asks for between two bent zones"),
 }
 
 
