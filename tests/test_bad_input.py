@@ -98,3 +98,22 @@ def test_internal_error_is_a_diagnostic_not_a_traceback(monkeypatch):
     result = compiling.compile_source("G0 Z1\n")
     assert [d.code for d in result.diagnostics] == ["E900"]
     assert "internal error" in result.diagnostics[0].message and result.internal_error
+
+
+@pytest.mark.parametrize("line, code, corrected", [
+    ("G72 R1500mm Q3 F3000", "E114", "G72 R1500 Q3 F3000"),
+    ("G72 R0.9m Q3", "E114", "G72 R900 Q3"),
+    ("MATERIAL 6061-T6", "E115", 'MATERIAL "6061-T6"'),
+    ("TOLERANCE 0.5%", "E114", "TOLERANCE 0.5"),
+    ("STOCK LENGTH=2400mm", "E114", "STOCK LENGTH=2400"),
+    ("G72 R1000 A45deg (the bend)", "E114", "G72 R1000 A45"),
+])
+def test_common_slips_get_a_hint_with_the_line_corrected(line, code, corrected):
+    from rbcnc.interp.compile import compile_source
+
+    found = compile_source(f'MATERIAL "6063-T5"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH=1300\nG70 P8\n{line}\nM30\n')
+    (diag,) = [d for d in found.diagnostics if d.is_error]
+    assert diag.code == code and diag.line == 5
+    assert diag.hint == f"write: {corrected}"
+    fixed = compile_source(f'MATERIAL "6063-T5"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH=1300\nG70 P8\n{corrected}\nM30\n')
+    assert not [d for d in fixed.diagnostics if d.code.startswith("E1")]  # what the hint says parses

@@ -26,6 +26,8 @@ CODES: dict[str, tuple[str, str]] = {
     "E111": (ERROR, "unclosed comment"),
     "E112": (ERROR, "malformed number"),
     "E113": (ERROR, "unclosed string"),
+    "E114": (ERROR, "a unit or a percent sign after a number"),
+    "E115": (ERROR, "a name without its quotes"),
     "E120": (ERROR, "too many diagnostics"),
     # E2xx: O-word structure
     "E201": (ERROR, "construct not closed"),

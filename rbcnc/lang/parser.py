@@ -383,6 +383,11 @@ class Parser:
                               "check the number: it has too many digits")
         found = self.template(shape)
         if isinstance(found, SyntaxProblem):
+            from .slips import find
+
+            slip = find(line)  # a person's slip on the line as written: said with the line corrected
+            if slip is not None:
+                return Diagnostic(slip.code, line_no, slip.col, slip.message, slip.hint)
             block = Block(line_no, Template(None), numbers, line)
             message = found.message
             if "{token}" in message:
