@@ -56,8 +56,11 @@ def test_a_follow_on_error_is_said_once_and_names_its_cause():
     result = compile_source(source)
     assert [(d.code, d.line) for d in result.diagnostics] == [("E507", 2), ("E504", 4)]
     assert "SECTION at line 2 was rejected" in result.diagnostics[1].message
-    # a missing statement that was never written is no follow-on: every cycle says it
-    assert diags('MATERIAL "6063-T5"\nSTOCK LENGTH=1300\nG70\nG72 R1000 L100\n') == [("E504", 3), ("E504", 4)]
+    # a statement never written holds up every cycle: said once, at the first, with the program's own setup
+    missing = compile_source('MATERIAL "6061-T6"\nSTOCK LENGTH=1300\nG70\nG72 R1000 L100\nG72 R900 L100\n')
+    assert [(d.code, d.line) for d in missing.diagnostics] == [("E504", 3)]
+    assert "every cycle after it needs it too" in missing.diagnostics[0].message
+    assert 'MATERIAL "6061-T6"' in missing.diagnostics[0].hint and "STOCK LENGTH=" in missing.diagnostics[0].hint
 
 
 def test_a_default_span_stops_where_an_evaluated_g71_e2_starts():

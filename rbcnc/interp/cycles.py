@@ -30,6 +30,7 @@ from rbcnc.forming.materials import FormingError
 from .draft import Draft, Span, WordMap
 from .errors import BlockError
 from .records import Explanation, Segment
+from .setup import SetupState
 
 
 def _positive(words: WordMap, letter: str, code: int, what: str, scale: float = 1.0) -> float | None:
@@ -41,6 +42,18 @@ def _positive(words: WordMap, letter: str, code: int, what: str, scale: float = 
     return value * scale
 
 
+def _example(setup: SetupState) -> list[str]:
+    """The three setup lines a cycle needs: the program's own where it gave them, examples where it did not."""
+    material = f'MATERIAL "{setup.material.name}"' if setup.material is not None else 'MATERIAL "6063-T5"'
+    if setup.section is not None:
+        shape = setup.section.to_json()
+        section = "SECTION " + " ".join([str(shape["kind"])] + [f"{k}={v:g}" for k, v in shape.items() if k != "kind"])
+    else:
+        section = "SECTION Z H=40 B=20 T=2"
+    stock = "STOCK LENGTH=… (the bar's length, mm)"
+    return [material, section, stock]
+
+
 def plan_cycle(draft: Draft, code: int, col: int, words: WordMap) -> None:
     """Check a cycle block's words and setup, then plan its moves into ``draft``."""
     setup = draft.setup
@@ -50,7 +63,7 @@ def plan_cycle(draft: Draft, code: int, col: int, words: WordMap) -> None:
             "E504",
             col,
             f"G{code} needs {', '.join(missing)} before it",
-            "for example: MATERIAL \"6063-T5\" / SECTION Z H=40 B=20 T=2 / STOCK LENGTH=1300",
+            "for example: " + " / ".join(_example(setup)),
             causes=tuple(missing),
         )
     scale = draft.modal.scale

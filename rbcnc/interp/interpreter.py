@@ -126,6 +126,12 @@ class Interpreter:
             because = ", ".join(f"{_cause(cause)} at line {self.rejected[cause]}" for cause in error.causes)
             message = f"{message}: {because} was rejected"
             hint = f"fix line {self.rejected[error.causes[0]]} first; this follows from it"
+        elif error.code == "E504" and error.causes:  # setup never given: said once, for every cycle it holds up
+            missing = ("missing", error.causes)
+            if missing in self._seen:
+                return
+            self._seen.add(missing)
+            message += "; every cycle after it needs it too (said here once)"
         diag = Diagnostic(error.code, block.line, block.column(error.col), message, hint, self.call_chain())
         key = diag.key()
         if key in self._seen:
