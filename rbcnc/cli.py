@@ -383,6 +383,8 @@ def run(file, as_json, scatter, seed, physics, learn, link_url, journal_path, re
             verb = "created and recorded into" if recorded.created else "recorded into"
             for line, feed, radius in recorded.trials:
                 click.echo(f"learned: line {line}: d {feed:.3f} mm -> R {radius:.2f} mm, {verb} {recorded.curve_path}")
+            if recorded.created:
+                click.echo(_new_curve_note(recorded.curve_path))
         elif learn:
             click.echo("learned nothing: the program rolls no radius")
     sys.exit(EXIT_OK if outcome.sim is not None and outcome.sim.problem is None else EXIT_ERRORS)
@@ -561,8 +563,11 @@ def import_command(drawing, material_name, section_text, machine, layer, toleran
                                  contour, layer)
     except reader.DrawingError as exc:
         _fail(str(exc))
+    from rbcnc.fmt import format_text
+
+    text = format_text(imported.text)  # in the project's one layout: an import passes rbcnc fmt --check
     base = os.path.abspath(output) if output else os.path.join(os.path.dirname(os.path.abspath(drawing)), "import.rbp")
-    checked = compile_source(imported.text.encode(), base)
+    checked = compile_source(text.encode(), base)
     if checked.errors:
         from rbcnc import report
 
@@ -573,13 +578,13 @@ def import_command(drawing, material_name, section_text, machine, layer, toleran
         from rbcnc.atomicfile import write_atomic
 
         try:
-            write_atomic(output, imported.text)
+            write_atomic(output, text)
         except OSError as exc:
             _fail(f"cannot write {output}: {exc.strerror or exc}")
         click.echo(f"wrote {output}: {len(imported.segments)} segment(s), developed length "
                    f"{imported.developed_length:.1f} mm, stock {imported.stock_length:.1f} mm", err=True)
     else:
-        click.echo(imported.text, nl=False)
+        click.echo(text, nl=False)
 
 
 @main.command("export", short_help="Write the simulated part as DXF or SVG.",
@@ -673,6 +678,15 @@ def record(file, radius, line_no, note, run_file, replace, block_delete, max_ite
         if line in done.replaced:
             verb = f"replacing the earlier R {done.replaced[line]:.2f} mm in"
         click.echo(f"line {line}: d {feed:.3f} mm -> R {measured:.2f} mm, {verb} {done.curve_path}")
+    if done.created:
+        click.echo(_new_curve_note(done.curve_path))
+
+
+def _new_curve_note(path: str) -> str:
+    """Where a curve rbcnc just created lives, and how to choose another place."""
+    return (f"note: a new curve was started at {path}, in the curve store beside the program (curves/); "
+            "to keep curves elsewhere, pass --curves DIR (or a postgresql:// store) or set RBCNC_CURVES, and "
+            "move this file there")
 
 
 def _run_on_link(file, url, journal_path, options, as_json, resume=None, from_block=None, reset_faults=False,
@@ -1247,6 +1261,9 @@ def serve_command(host, port, programs_dir, curves_dir, use_sim, link_url, token
         serve(settings, host, lambda text: click.echo(text, err=True))
     except OSError as exc:
         _fail(f"cannot serve on {host}:{port}: {exc.strerror or exc}")
+    except KeyboardInterrupt:  # Ctrl-C: the run was stopped and the server closed; not click's "Aborted!"
+        click.echo("the console stopped (Ctrl-C)", err=True)
+        sys.exit(130)
 
 
 @main.command("fmt", short_help="Format programs in the one canonical layout.",

@@ -504,3 +504,11 @@ def test_a_simulated_runs_record_is_of_the_program_as_it_started(tmp_path):
     record = json.loads((folder / "z-frame.runs.jsonl").read_text().splitlines()[-1])
     assert record["sha256"] == started_with
     assert {s["target_radius"] for s in record["segments"] if s["kind"] == "G72"} == {1000.0}
+
+
+def test_ctrl_c_ends_serve_quietly_with_130(tmp_path):
+    served = Served(shop_folder(tmp_path))
+    served.proc.send_signal(signal.SIGINT)
+    assert served.proc.wait(30) == 130
+    err = served.proc.stderr.read()
+    assert "Aborted" not in err and "Traceback" not in err and "the console stopped" in err

@@ -77,3 +77,11 @@ def test_every_profile_field_is_documented():
     wanted |= {"link.bases", "link.offsets", "link.window", "link.scale", "link.force_per_permille"}
     wanted |= {f"link.timing.{name}" for name in LinkTiming.__dataclass_fields__}
     assert wanted - documented == set()
+
+
+@pytest.mark.parametrize("source", [p for p in examples() if not EXPECT.match(p.values[0])
+                                    and not p.values[0].startswith("; layout: free")])  # shows what any layout reads
+def test_every_example_in_the_docs_is_in_the_projects_own_layout(source):
+    from rbcnc.fmt import format_text
+
+    assert format_text(source) == source  # what the docs show passes rbcnc fmt --check (and its pre-commit hook)

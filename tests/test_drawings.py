@@ -235,3 +235,13 @@ def test_export_writes_the_centre_line_and_both_faces(tmp_path):
     assert rbcnc("export", ROOT / "programs" / "z-frame.rbp", "-o", svg).returncode == 0
     assert svg.read_text().startswith("<?xml") and svg.read_text().count("<polyline") == 3
     assert rbcnc("export", ROOT / "programs" / "z-frame.rbp", "-o", tmp_path / "z.pdf").returncode == 1
+
+
+def test_a_fresh_import_passes_fmt_check(tmp_path):
+    out = tmp_path / "frame.rbp"
+    made = rbcnc("import", HERE.parent.parent / "programs" / "frame.dxf", *Z, "-o", out)
+    assert made.returncode == 0, made.stderr
+    checked = rbcnc("fmt", "--check", out)
+    assert checked.returncode == 0, checked.stdout + checked.stderr  # the rbcnc-fmt pre-commit hook takes it
+    printed = rbcnc("import", HERE.parent.parent / "programs" / "frame.dxf", *Z)
+    assert printed.stdout == out.read_text()
