@@ -245,3 +245,13 @@ def test_a_fresh_import_passes_fmt_check(tmp_path):
     assert checked.returncode == 0, checked.stdout + checked.stderr  # the rbcnc-fmt pre-commit hook takes it
     printed = rbcnc("import", HERE.parent.parent / "programs" / "frame.dxf", *Z)
     assert printed.stdout == out.read_text()
+
+
+@pytest.mark.parametrize("gap, joined", [(0.009, True), (0.012, False), (0.0141, False)])
+def test_ends_join_within_a_hundredth_of_a_millimetre_as_documented(tmp_path, gap, joined):
+    pen = Pen().line(100)
+    pen.x += gap / math.sqrt(2)  # diagonal: the gap a grid of 0.01 mm cells would have joined up to 0.014 mm
+    pen.y += gap / math.sqrt(2)
+    pen.line(100)
+    proc = rbcnc("import", pen.save(tmp_path / "gap.dxf"), *Z)
+    assert (proc.returncode == 0) == joined, proc.stderr

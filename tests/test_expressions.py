@@ -132,3 +132,9 @@ def test_recursion_to_depth_64_and_no_deeper():
     text = "O<r> sub\n#1 = [#1 - 1]\nO2 if [#1 GT 0]\nO<r> call [#1]\nO2 endif\nO<r> endsub\nO<r> call [{n}]\n"
     assert compile_source(text.format(n=64)).errors == 0
     assert [d.code for d in compile_source(text.format(n=65)).diagnostics] == ["E307"]
+
+
+def test_an_argument_out_of_a_functions_domain_is_shown_as_it_is_not_rounded():
+    result = compile_source("M10\nG0 Z[ACOS[1.0000001]]\n")
+    (diag,) = [d for d in result.diagnostics if d.is_error]
+    assert "ACOS[1.0000001] is undefined" in diag.message

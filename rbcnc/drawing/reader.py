@@ -269,21 +269,26 @@ def _pieces(entity: Any, scale: float, path: str) -> list[Piece]:
 
 def chain(pieces: list[Piece], path: str) -> tuple[list[Piece], bool]:
     """Order and orient the pieces into one chain; (pieces, closed)."""
-    def key(point: tuple[float, float]) -> tuple[int, int]:
+    def cell(point: tuple[float, float]) -> tuple[int, int]:
         return (round(point[0] / SNAP), round(point[1] / SNAP))
 
-    ends: dict[tuple[int, int], list[tuple[int, bool]]] = {}
+    ends: dict[int, list[tuple[int, bool]]] = {}  # a joint (its first point's number) -> the pieces ending there
+    joints: list[tuple[float, float]] = []
+    cells: dict[tuple[int, int], list[int]] = {}
 
-    def near(point: tuple[float, float]) -> tuple[int, int]:
-        k = key(point)
+    def near(point: tuple[float, float]) -> int:
+        """The joint within SNAP of ``point`` (0.01 mm, as measured: not a grid's cell), or a new one."""
+        k = cell(point)
         for dx in (-1, 0, 1):  # a point on a cell's edge may round either way
             for dy in (-1, 0, 1):
-                other = (k[0] + dx, k[1] + dy)
-                if other in ends:
-                    return other
-        return k
+                for joint in cells.get((k[0] + dx, k[1] + dy), ()):
+                    if math.dist(point, joints[joint]) <= SNAP:
+                        return joint
+        joints.append(point)
+        cells.setdefault(k, []).append(len(joints) - 1)
+        return len(joints) - 1
 
-    seen_pairs: dict[tuple[tuple[int, int], tuple[int, int], int], str] = {}
+    seen_pairs: dict[tuple[int, int, int], str] = {}
     for index, piece in enumerate(pieces):
         a, b = near(piece.start), near(piece.end)
         ends.setdefault(a, []).append((index, True))
@@ -317,7 +322,7 @@ def chain(pieces: list[Piece], path: str) -> tuple[list[Piece], bool]:
     start_key = loose[0] if loose else near(pieces[0].start)
     # start an open chain at its leftmost end (a stable, readable choice)
     if len(loose) == 2:
-        def coordinate(k: tuple[int, int]) -> tuple[float, float]:
+        def coordinate(k: int) -> tuple[float, float]:
             index, at_start = ends[k][0]
             point = pieces[index].start if at_start else pieces[index].end
             return (point[0], point[1])

@@ -29,7 +29,8 @@ def _checked(value: float, col: int) -> float:
 
 
 def _domain(name: str, x: float, col: int, what: str) -> NoReturn:
-    raise BlockError("E302", col, f"{name}[{x:g}] is undefined: {what}")
+    shown = f"{x:g}" if float(f"{x:g}") == x else repr(x)  # never rounded into a value that is defined
+    raise BlockError("E302", col, f"{name}[{shown}] is undefined: {what}")
 
 
 def _round(x: float) -> float:
