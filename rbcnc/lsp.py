@@ -73,10 +73,25 @@ def hover_text(text: str, path: str, row: int, character: int, compiled: Any = N
     lines = text.split("\n")
     if row >= len(lines):
         return None
+    if lines[row].strip().upper().startswith("MATERIAL"):  # anywhere on the line, the name's quotes too
+        quoted = re.search(r'"([^"]*)"', lines[row])
+        if quoted:
+            from rbcnc import listings
+
+            try:
+                (m,) = listings.materials(quoted.group(1))
+            except listings.UnknownName:
+                return "this material is not in the material library (`rbcnc materials` lists what is)"
+            return (f"**{m['name']}**: E {m['modulus_gpa']:g} GPa, yield {m['yield_mpa']:g} MPa, hardening "
+                    f"{m['hardening_mpa']:g} MPa\n\n{m['source']}")
     word = word_at(lines[row], character)
     if word is None:
         return None
     token = word[0].upper().replace(" ", "")
+    feed = re.fullmatch(r"F([-+]?\d*\.?\d+)", token)
+    if feed:
+        return (f"**F{feed.group(1)}**: the feed rate, {float(feed.group(1)):g} mm/min (in/min after G20): how fast the "
+                "profile runs through the rolls in a G1 or a cycle's passes; modal, it holds until the next F")
     code = re.fullmatch(r"([GM])0*(\d+)", token)
     if code:
         found = CODES.get((code.group(1), int(code.group(2))))
@@ -113,17 +128,6 @@ def hover_text(text: str, path: str, row: int, character: int, compiled: Any = N
                 return (f"**{why.what}**: R{why.radius:g} → d {why.feed:.3f} mm [{why.regime}] {why.fit}\n\n"
                         f"curve: {why.curve}; side roll {why.side_roll_force_kn:.2f} kN, drive "
                         f"{why.drive_torque_nm:.0f} N·m{reach}")
-    if token in ("MATERIAL",) or lines[row].strip().upper().startswith("MATERIAL"):
-        quoted = re.search(r'"([^"]*)"', lines[row])
-        if quoted:
-            from rbcnc import listings
-
-            try:
-                (m,) = listings.materials(quoted.group(1))
-            except listings.UnknownName:
-                return None
-            return (f"**{m['name']}**: E {m['modulus_gpa']:g} GPa, yield {m['yield_mpa']:g} MPa, hardening "
-                    f"{m['hardening_mpa']:g} MPa\n\n{m['source']}")
     return None
 
 
@@ -193,9 +197,26 @@ def build_server() -> Any:
     import sys
     from concurrent.futures import ThreadPoolExecutor
 
+    from pygls.exceptions import JsonRpcServerNotInitialized
     from pygls.lsp.server import LanguageServer
+    from pygls.protocol import LanguageServerProtocol
+
+    class Protocol(LanguageServerProtocol):
+        """A request before ``initialize`` is answered ServerNotInitialized (-32002), as the protocol says."""
+
+        initialize_seen = False
+
+        def _handle_request(self, msg_id: Any, method_name: str, params: Any) -> None:
+            if method_name == lsp.INITIALIZE:
+                self.initialize_seen = True
+            elif not self.initialize_seen:
+                self._send_response(msg_id, None, JsonRpcServerNotInitialized().to_response_error())
+                return
+            super()._handle_request(msg_id, method_name, params)
 
     class Server(LanguageServer):
+        exit_code = 1  # the stream ended without exit: as an exit without shutdown
+
         def report_server_error(self, error: Exception, source: Any) -> None:
             if isinstance(error, json.JSONDecodeError):  # the framing is lost: nothing after it can be trusted
                 sys.stderr.write(f"rbcnc lsp: a message could not be read ({error.msg}: a bad Content-Length, or a "
@@ -208,8 +229,27 @@ def build_server() -> Any:
     import logging
 
     logging.getLogger("pygls.server").setLevel(logging.CRITICAL)  # its traceback of a bad frame: said above, in words
-    server = Server(NAME, _version())
+    server = Server(NAME, _version(), protocol_cls=Protocol)
     compiled: dict[str, Any] = {}  # uri -> the newest compile (its version may be behind the text's)
+
+    def document(uri: str) -> Any:
+        """An open document (one never opened is empty: nothing is read from disk, nothing fails)."""
+        from pygls.workspace import TextDocument
+
+        return server.workspace.text_documents.get(uri) or TextDocument(uri, source="")
+
+    # Positions: the checker counts code points; the client counts in the encoding the server announced
+    # (UTF-16 unless it offered another), so an emoji in a comment moves nothing.
+    def to_client(lines: list[str], found: lsp.Range) -> lsp.Range:
+        return server.workspace.position_codec.range_to_client_units(lines, found)
+
+    def from_client(lines: list[str], position: lsp.Position) -> tuple[int, int]:
+        at = server.workspace.position_codec.position_from_client_units(lines, position)
+        return at.line, at.character
+
+    def locations(uri: str, ranges: list[lsp.Range]) -> list[lsp.Location]:
+        lines = document(uri).source.split("\n")
+        return [lsp.Location(uri=uri, range=to_client(lines, found)) for found in ranges]
     worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rbcnc-lsp-check")
     timers: dict[str, asyncio.TimerHandle] = {}
     running: set[str] = set()
@@ -220,13 +260,12 @@ def build_server() -> Any:
         if uri in running:
             changed.add(uri)
             return
-        try:
-            document = server.workspace.get_text_document(uri)
-        except Exception:  # noqa: BLE001 - closed meanwhile
+        opened = server.workspace.text_documents.get(uri)
+        if opened is None:  # closed meanwhile
             return
         running.add(uri)
         loop = asyncio.get_running_loop()
-        text, version = document.source, document.version
+        text, version = opened.source, opened.version
 
         def work() -> None:
             try:
@@ -234,6 +273,9 @@ def build_server() -> Any:
             except Exception as exc:  # noqa: BLE001 - a bug in a check must not end the server
                 found = ([lsp.Diagnostic(range=_range(0, 0, 1), message=f"internal error: {type(exc).__name__}: "
                                          f"{exc} (this is a bug; please report it)", source=NAME)], None)
+            rows = text.split("\n")
+            for diagnostic in found[0]:
+                diagnostic.range = to_client(rows, diagnostic.range)
             loop.call_soon_threadsafe(finished, uri, version, *found)
 
         worker.submit(work)
@@ -242,10 +284,10 @@ def build_server() -> Any:
         running.discard(uri)
         if result is not None:
             compiled[uri] = result
-        try:
-            now = server.workspace.get_text_document(uri).version
-        except Exception:  # noqa: BLE001
+        opened = server.workspace.text_documents.get(uri)
+        if opened is None:
             return
+        now = opened.version
         if now == version:
             server.text_document_publish_diagnostics(
                 lsp.PublishDiagnosticsParams(uri=uri, version=version, diagnostics=diagnostics))
@@ -258,6 +300,10 @@ def build_server() -> Any:
         if pending is not None:
             pending.cancel()
         timers[uri] = asyncio.get_running_loop().call_later(SETTLE, start, uri)
+
+    @server.feature(lsp.EXIT)
+    def on_exit(_params: Any) -> None:  # the protocol's exit code: 0 after shutdown, 1 without (pygls' own is lost)
+        server.exit_code = 0 if getattr(server.protocol, "_shutdown", False) else 1
 
     @server.feature(lsp.TEXT_DOCUMENT_DID_OPEN)
     def did_open(params: lsp.DidOpenTextDocumentParams) -> None:
@@ -274,33 +320,34 @@ def build_server() -> Any:
     @server.feature(lsp.TEXT_DOCUMENT_HOVER)
     def hover(params: lsp.HoverParams) -> lsp.Hover | None:
         uri = params.text_document.uri
-        document = server.workspace.get_text_document(uri)
-        text = hover_text(document.source, _path(uri), params.position.line, params.position.character,
-                          compiled.get(uri))
+        source = document(uri).source
+        row, character = from_client(source.split("\n"), params.position)
+        text = hover_text(source, _path(uri), row, character, compiled.get(uri))
         if text is None:
             return None
         return lsp.Hover(contents=lsp.MarkupContent(kind=lsp.MarkupKind.Markdown, value=text))
 
     def _sub_at(params: Any) -> tuple[str, list[tuple[int, int, int, bool]]] | None:
         """The symbol under the cursor — a subroutine, a numbered label, a named parameter — and its uses."""
-        document = server.workspace.get_text_document(params.text_document.uri)
-        lines = document.source.split("\n")
-        if params.position.line >= len(lines):
+        opened = document(params.text_document.uri)
+        lines = opened.source.split("\n")
+        row, character = from_client(lines, params.position)
+        if row >= len(lines):
             return None
-        line = lines[params.position.line]
-        word = word_at(line, params.position.character)
+        line = lines[row]
+        word = word_at(line, character)
         if word is None:
             return None
         token = word[0]
         if token.upper().startswith("O<"):
             name = "".join(token[2:-1].split()).lower()
-            return name, subroutines(document.source).get(name, [])
+            return name, subroutines(opened.source).get(name, [])
         if token.startswith("#<"):
             name = "".join(token[2:-1].split()).lower()
-            return name, named_parameters(document.source).get(name, [])
+            return name, named_parameters(opened.source).get(name, [])
         label = re.fullmatch(r"O\s*(\d+)", token, re.I)
         if label:
-            return label.group(1), labels(document.source).get(label.group(1), [])
+            return label.group(1), labels(opened.source).get(label.group(1), [])
         return None
 
     @server.feature(lsp.TEXT_DOCUMENT_DEFINITION)
@@ -308,26 +355,25 @@ def build_server() -> Any:
         found = _sub_at(params)
         if found is None:
             return []
-        return [lsp.Location(uri=params.text_document.uri, range=_range(row, a, b))
-                for row, a, b, is_def in found[1] if is_def]
+        return locations(params.text_document.uri, [_range(row, a, b) for row, a, b, is_def in found[1] if is_def])
 
     @server.feature(lsp.TEXT_DOCUMENT_REFERENCES)
     def references(params: lsp.ReferenceParams) -> list[lsp.Location]:
         found = _sub_at(params)
         if found is None:
             return []
-        return [lsp.Location(uri=params.text_document.uri, range=_range(row, a, b)) for row, a, b, _ in found[1]]
+        return locations(params.text_document.uri, [_range(row, a, b) for row, a, b, _ in found[1]])
 
     @server.feature(lsp.TEXT_DOCUMENT_DOCUMENT_SYMBOL)
     def symbols(params: lsp.DocumentSymbolParams) -> list[lsp.DocumentSymbol]:
-        document = server.workspace.get_text_document(params.text_document.uri)
+        opened = document(params.text_document.uri)
         out = []
-        for name, uses in subroutines(document.source).items():
+        for name, uses in subroutines(opened.source).items():
             for row, a, b, is_def in uses:
                 if is_def:
                     out.append(lsp.DocumentSymbol(name=f"O<{name}>", kind=lsp.SymbolKind.Function,
                                                   range=_range(row, a, b), selection_range=_range(row, a, b)))
-        for row, line in enumerate(document.source.split("\n")):
+        for row, line in enumerate(opened.source.split("\n")):
             cycle = re.search(r"\bG\s*7\s*[012]\b[^(;]*", line, re.I)
             if cycle:
                 out.append(lsp.DocumentSymbol(name=" ".join(cycle.group(0).split()).upper(), kind=lsp.SymbolKind.Event,
@@ -337,15 +383,15 @@ def build_server() -> Any:
 
     @server.feature(lsp.TEXT_DOCUMENT_COMPLETION)
     def complete(params: lsp.CompletionParams) -> lsp.CompletionList:
-        document = server.workspace.get_text_document(params.text_document.uri)
-        return lsp.CompletionList(is_incomplete=False, items=completions(document.source))
+        opened = document(params.text_document.uri)
+        return lsp.CompletionList(is_incomplete=False, items=completions(opened.source))
 
     @server.feature(lsp.TEXT_DOCUMENT_FORMATTING)
     def formatting(params: lsp.DocumentFormattingParams) -> list[lsp.TextEdit]:
         from rbcnc.fmt import format_text
 
-        document = server.workspace.get_text_document(params.text_document.uri)
-        source = document.source
+        opened = document(params.text_document.uri)
+        source = opened.source
         formatted = format_text(source)
         if formatted == source:
             return []
@@ -358,9 +404,9 @@ def build_server() -> Any:
         """The lines of the range in the canonical layout (indentation and alignment from the whole program)."""
         from rbcnc.fmt import format_text
 
-        document = server.workspace.get_text_document(params.text_document.uri)
-        rows = document.source.split("\n")
-        formatted = format_text(document.source).split("\n")
+        opened = document(params.text_document.uri)
+        rows = opened.source.split("\n")
+        formatted = format_text(opened.source).split("\n")
         if len(formatted) != len(rows):
             return []
         first, last = params.range.start.line, min(params.range.end.line, len(rows) - 1)
@@ -371,8 +417,8 @@ def build_server() -> Any:
     @server.feature(lsp.TEXT_DOCUMENT_CODE_ACTION)
     def code_actions(params: lsp.CodeActionParams) -> list[lsp.CodeAction]:
         actions = []
-        document = server.workspace.get_text_document(params.text_document.uri)
-        rows = document.source.split("\n")
+        opened = document(params.text_document.uri)
+        rows = opened.source.split("\n")
         for diag in params.context.diagnostics:
             if diag.code == "E409" and diag.range.start.line < len(rows):  # G1 with no feed rate: give it one
                 row = diag.range.start.line
@@ -413,5 +459,9 @@ def _version() -> str:
 
 
 def main() -> None:
+    import sys
+
     os.environ.setdefault("RBCNC_LSP", "1")
-    build_server().start_io()
+    server = build_server()
+    server.start_io()
+    sys.exit(server.exit_code)

@@ -151,3 +151,39 @@ def test_a_bad_frame_ends_the_server_with_a_message_instead_of_silence(tmp_path)
     assert client.proc.wait(30) == 1
     err = client.proc.stderr.read().decode()
     assert "a message could not be read" in err and "Traceback" not in err
+
+
+def test_protocol_edges_an_unopened_document_and_positions_in_utf16(tmp_path):
+    early = Client()
+    early._send({"jsonrpc": "2.0", "id": 1, "method": "textDocument/hover",
+                 "params": {"textDocument": {"uri": "file:///x.rbp"}, "position": {"line": 0, "character": 0}}})
+    answer = early._read()
+    assert answer["id"] == 1 and answer["error"]["code"] == -32002  # ServerNotInitialized, not an internal error
+    early.start(tmp_path)
+    early.notify("exit", None)  # without shutdown
+    assert early.proc.wait(10) == 1
+    client = Client().start(tmp_path)
+    try:
+        never = client.request("textDocument/hover", {"textDocument": {"uri": f"file://{tmp_path}/nowhere.rbp"},
+                                                      "position": {"line": 0, "character": 0}})
+        assert never is None  # a document never opened: no answer, no traceback
+        uri = f"file://{tmp_path}/emoji.rbp"
+        client.open(uri, "M10 (clamp 😋😋) G73 Z10\n")  # two characters outside the BMP before the error
+        (diag,) = client.diagnostics(uri)
+        assert diag["code"] == "E403" and diag["range"]["start"]["character"] == 17  # UTF-16 units: 15 code points
+        other = f"file://{tmp_path}/emoji2.rbp"
+        client.open(other, "(😋😋) G70 P8\n")
+        client.diagnostics(other)
+        hover = client.request("textDocument/hover", {"textDocument": {"uri": other},
+                                                      "position": {"line": 0, "character": 9}})  # inside G70, in UTF-16
+        assert hover is not None and "G70" in hover["contents"]["value"]
+    finally:
+        client.stop()
+
+
+def test_hover_on_a_material_name_and_a_feed_rate():
+    from rbcnc.lsp import hover_text
+
+    text = 'MATERIAL "6063-T5"\nG1 Z10 F3000\n'
+    assert "yield 145 MPa" in hover_text(text, "x.rbp", 0, 9)  # on the opening quote
+    assert "3000 mm/min" in hover_text(text, "x.rbp", 1, 9)
