@@ -72,7 +72,8 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
             result.segments = interp.segments
             result.curve = interp.curve
             result.diagnostics.extend(interp.diagnostics)
-            result.diagnostics.extend(_unasked_straights(interp.segments))
+            if not any(d.is_error for d in result.diagnostics):  # with a block rejected, a gap may follow from it
+                result.diagnostics.extend(_unasked_straights(interp.segments))
             # always, over every accepted operation: an error elsewhere never hides the safety checks
             # (but with the program's MACHINE rejected there is no machine to check against)
             if _needs_machine(interp) and "MACHINE" not in interp.rejected:
