@@ -34,6 +34,7 @@ def test_clean_run_reaches_every_target_in_order(drives, tmp_path):
     proc, events = run_link(program, sim.url, tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["ok"] is True
+    assert "W502" in proc.stderr  # the check's warnings are shown before the drives move: feeds from the prior
     done = [e for e in events if e["event"] == "done"]
     assert [e["index"] for e in done] == list(range(len(ops)))
     assert [e["axes"] for e in done] == [dict(op.axes) for op in ops]
