@@ -77,7 +77,7 @@ def main() -> None:
 
     def verify() -> None:
         outcome = runs.execute(compiled, physics="prior")
-        compare.compare(outcome.sim.part, part.segments(reader.read(str(path))), setup.stock_length,
+        compare.compare(outcome.sim.part, reader.read(str(path)), setup.stock_length,
                         setup.machine.leading_allowance, setup.machine.trailing_allowance, 1.0)
 
     print(f"  verify --against of the {imported.stock_length / 1000:.2f} m part: {best(verify):.2f} s "

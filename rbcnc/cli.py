@@ -479,13 +479,6 @@ def _verify_parts(compiled, parts, scatter, seed, physics, plot_file, min_cpk, a
     sys.exit(EXIT_OK if capable else EXIT_ERRORS)
 
 
-def _drawing_segments(drawing, layer, contour, section, tolerance_mm=0.2):
-    """A drawing's segments, with a face moved to the neutral axis; DrawingError on a bad drawing."""
-    from rbcnc.drawing import part, reader
-
-    return part.on_neutral_axis(part.segments(reader.read(drawing, layer), tolerance_mm), section, contour, drawing)
-
-
 def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, seed, physics, plot_file, as_json):
     from rich.table import Table
 
@@ -499,13 +492,16 @@ def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, s
     setup = compiled.setup
     _, section, stock = setup.piece()
     try:
-        segments = _drawing_segments(drawing, layer, contour, section)
+        from rbcnc.drawing import reader
+
+        drawn = reader.read(drawing, layer)  # the drawing as drawn: the reference is its entities, not the import's
     except DrawingError as exc:
         _fail(str(exc))
-    limit = max_deviation if max_deviation is not None else compare.default_limit(segments, setup.tolerance)
+    shift = 0.0 if contour == "centre" else section.centroid if contour == "inner" else -(section.depth - section.centroid)
+    limit = max_deviation if max_deviation is not None else compare.default_limit(drawn, setup.tolerance)
     machine = setup.machine
-    found = compare.compare(outcome.sim.part, segments, stock, machine.leading_allowance, machine.trailing_allowance,
-                            limit)
+    found = compare.compare(outcome.sim.part, drawn, stock, machine.leading_allowance, machine.trailing_allowance,
+                            limit, shift)
     if plot_file:
         try:
             compare.plot(found, plot_file, compiled.path)
@@ -515,13 +511,13 @@ def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, s
         _print_json({**found.to_json(), "physics": physics, "drawing": drawing})
     else:
         console = _console()
-        table = Table(title=f"{compiled.path} against {drawing} ({physics} physics)", title_justify="left")
-        for column in ("segment", "drawn", "entities", "max (mm)", "RMS (mm)"):
+        table = Table(title=f"{compiled.path} against {drawing}, its own entities ({physics} physics)",
+                      title_justify="left")
+        for column in ("", "entity", "length (mm)", "max (mm)", "RMS (mm)"):
             table.add_column(column, justify="right" if "mm" in column else "left")
-        for index, (segment, deviation) in enumerate(found.segments, 1):
-            drawn = "straight" if segment.kind == "straight" else f"R{segment.radius:.1f} {segment.sweep_deg:.2f}°"
-            table.add_row(str(index), f"{drawn}, {segment.length:.1f} mm", _escape(segment.source + " "
-                          + ",".join(segment.handles[:3])), f"{deviation.max_mm:.3f}", f"{deviation.rms_mm:.3f}")
+        for index, (entity, deviation) in enumerate(found.segments, 1):
+            table.add_row(str(index), _escape(f"{entity.kind} {entity.handle}"), f"{entity.length:.1f}",
+                          f"{deviation.max_mm:.3f}", f"{deviation.rms_mm:.3f}")
         console.print(table)
         verdict = "[bold green]OK[/bold green]" if found.ok else "[bold red]FAIL[/bold red]"
         console.print(f"{verdict}: max deviation {found.part.max_mm:.3f} mm, RMS {found.part.rms_mm:.3f} mm "

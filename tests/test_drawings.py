@@ -89,7 +89,9 @@ def test_lines_arcs_and_bulged_polylines_round_trip_within_5_hundredths(tmp_path
     verify = rbcnc("verify", program, "--physics", "prior", "--against", drawing, "--json")
     data = json.loads(verify.stdout)
     assert verify.returncode == 0 and data["max_deviation_mm"] <= 0.05, data
-    assert len(data["segments"]) == 5 and {"max_deviation_mm", "rms_deviation_mm"} <= set(data["segments"][0])
+    assert data["reference"] == "the drawing's own entities"
+    assert len(data["entities"]) == (5 if build == "lines-and-arcs" else 1)  # judged entity by entity
+    assert {"max_deviation_mm", "rms_deviation_mm", "handle"} <= set(data["entities"][0])
 
 
 def test_curved_ends_are_pre_bent_and_an_inch_drawing_is_converted(tmp_path):
@@ -229,12 +231,32 @@ def test_export_writes_the_centre_line_and_both_faces(tmp_path):
     points = list(centre.get_points("xy"))
     length = sum(math.dist(a, b) for a, b in zip(points, points[1:]))
     assert length == pytest.approx(1300, rel=1e-3)
-    # the exported centre line is a drawing of the part: it imports again, as one chain
-    assert rbcnc("verify", ROOT / "programs" / "z-frame.rbp", "--physics", "prior", "--against", dxf,
-                 "--max-deviation", "5").returncode in (0, 1)
+    # the exported centre line is a drawing of the part: the part verifies against it, as drawn
+    against = rbcnc("verify", ROOT / "programs" / "z-frame.rbp", "--physics", "prior", "--against", dxf, "--json",
+                    "--layer", "CENTRE")
+    assert against.returncode == 0 and json.loads(against.stdout)["max_deviation_mm"] < 0.5, against.stdout
     assert rbcnc("export", ROOT / "programs" / "z-frame.rbp", "-o", svg).returncode == 0
     assert svg.read_text().startswith("<?xml") and svg.read_text().count("<polyline") == 3
     assert rbcnc("export", ROOT / "programs" / "z-frame.rbp", "-o", tmp_path / "z.pdf").returncode == 1
+
+
+def test_verify_against_judges_the_drawing_as_drawn_not_the_imports_reading(tmp_path):
+    """An R1000 arc drawn as 225 short straights (0.4° a joint, as CAM and Inkscape flatten): whatever the
+    import makes of it, the part it bends is judged against those straights themselves."""
+    pen = Pen().line(100)
+    for _ in range(225):
+        pen.h += math.radians(0.4)
+        pen.line(1000 * math.radians(0.4))
+    pen.line(100)
+    drawing = pen.save(tmp_path / "flattened.dxf")
+    proc, program = import_to(tmp_path, drawing)
+    assert proc.returncode == 0, proc.stderr
+    verify = rbcnc("verify", program, "--physics", "prior", "--against", drawing, "--json")
+    data = json.loads(verify.stdout)
+    if "G72 R0 L" in program.read_text() and "G72 R1" not in program.read_text():  # read as one straight bar
+        assert verify.returncode == 1 and data["max_deviation_mm"] > 100, data  # caught: not 0.000 mm
+    else:
+        assert verify.returncode == 0 and data["max_deviation_mm"] < 0.5, data
 
 
 def test_a_fresh_import_passes_fmt_check(tmp_path):
