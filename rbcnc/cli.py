@@ -515,7 +515,12 @@ def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, s
                       title_justify="left")
         for column in ("", "entity", "length (mm)", "max (mm)", "RMS (mm)"):
             table.add_column(column, justify="right" if "mm" in column else "left")
-        for index, (entity, deviation) in enumerate(found.segments, 1):
+        rows = list(enumerate(found.segments, 1))
+        if len(rows) > 12:  # a polyline of short straights: the worst entities, in drawing order
+            worst = sorted(rows, key=lambda row: -row[1][1].max_mm)[:10]
+            rows = sorted(worst, key=lambda row: row[0])
+            table.caption = f"the 10 of {len(found.segments)} entities farthest from the part (all in --json)"
+        for index, (entity, deviation) in rows:
             table.add_row(str(index), _escape(f"{entity.kind} {entity.handle}"), f"{entity.length:.1f}",
                           f"{deviation.max_mm:.3f}", f"{deviation.rms_mm:.3f}")
         console.print(table)

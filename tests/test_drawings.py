@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 import subprocess
 import sys
 
@@ -251,12 +252,25 @@ def test_verify_against_judges_the_drawing_as_drawn_not_the_imports_reading(tmp_
     drawing = pen.save(tmp_path / "flattened.dxf")
     proc, program = import_to(tmp_path, drawing)
     assert proc.returncode == 0, proc.stderr
+    text = program.read_text()
+    assert "G72 R1000" in text and " A90 " in text.replace("A90\n", "A90 ")  # the curve they draw, one arc
     verify = rbcnc("verify", program, "--physics", "prior", "--against", drawing, "--json")
     data = json.loads(verify.stdout)
-    if "G72 R0 L" in program.read_text() and "G72 R1" not in program.read_text():  # read as one straight bar
-        assert verify.returncode == 1 and data["max_deviation_mm"] > 100, data  # caught: not 0.000 mm
-    else:
-        assert verify.returncode == 0 and data["max_deviation_mm"] < 0.5, data
+    assert verify.returncode == 0 and data["max_deviation_mm"] < 0.5, data
+    # an import that read them as one straight bar (as before) is caught against the drawing: not 0.000 mm
+    program.write_text(re.sub(r"G72 R1000[\d.]* A90", "G72 R0 L1570.796", text))
+    bar = json.loads(rbcnc("verify", program, "--physics", "prior", "--against", drawing, "--json").stdout)
+    assert bar["max_deviation_mm"] > 100 and not bar["ok"]
+
+
+def test_rbcncs_own_export_imports_again_to_the_same_radius(tmp_path):
+    exported = tmp_path / "z.dxf"
+    assert rbcnc("export", ROOT / "programs" / "z-frame.rbp", "--physics", "prior", "-o", exported).returncode == 0
+    proc, program = import_to(tmp_path, exported, "--layer", "CENTRE")
+    assert proc.returncode == 0, proc.stderr
+    radii = [float(r) for r in re.findall(r"G72 R([\d.]+) A([\d.]+)", program.read_text()) for r in r[:1]]
+    main = max(radii, key=lambda r: abs(r - 1000) < 50)
+    assert main == pytest.approx(1000, rel=0.005)  # the part's R1000, within 0.5 %
 
 
 def test_a_fresh_import_passes_fmt_check(tmp_path):

@@ -1,8 +1,9 @@
 """From a chained centre line to the part's segments: straights and constant-radius arcs.
 
 Lines in a row become one straight, arcs on one circle one arc; a run of
-spline or ellipse points (variable curvature) becomes the fewest
-constant-radius stretches that keep the centre line within the tolerance of
+spline or ellipse points (variable curvature) — and a run of short straights
+that turn at their joints, which is how CAM programs, Inkscape and rbcnc's own
+export draw a curve — becomes the fewest constant-radius stretches that keep the centre line within the tolerance of
 the drawing (greedy: each stretch as long as a circle through its points stays
 within it).  The machine bends one way: a part whose arcs turn both ways is a
 :class:`~rbcnc.drawing.reader.DrawingError` (turn the profile over between two
@@ -18,6 +19,8 @@ from typing import Any
 from .reader import Drawing, DrawingError, Piece
 
 STRAIGHT_RADIUS = 1e6  # mm: a fitted stretch flatter than this is straight
+FLATTENED_PIECE = 50.0  # mm: straights shorter than this, three or more in a row that turn, draw a curve
+FLATTENED_TURN = math.radians(0.01)  # a joint turning more than this is a curve's, not a straight's
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,18 +37,38 @@ class Segment:
         return math.degrees(self.length / self.radius) if self.radius else 0.0
 
 
+def _flattened(pieces: list[Piece]) -> set[int]:
+    """The indices of the straights that draw a curve: runs of three or more short ones whose joints turn
+    (a curve flattened into a polyline); a straight drawn as short pieces in a line stays a straight."""
+    marked: set[int] = set()
+    index = 0
+    while index < len(pieces):
+        end = index
+        while end < len(pieces) and pieces[end].center is None and not pieces[end].free \
+                and pieces[end].length < FLATTENED_PIECE:
+            end += 1
+        if end - index >= 3:
+            turns = [abs((b.heading_at_start() - a.heading_at_end() + math.pi) % (2 * math.pi) - math.pi)
+                     for a, b in zip(pieces[index:end], pieces[index + 1:end])]
+            if max(turns) > FLATTENED_TURN:
+                marked.update(range(index, end))
+        index = max(end, index + 1)
+    return marked
+
+
 def segments(drawing: Drawing, tolerance_mm: float = 0.2) -> list[Segment]:
     """The part's segments in chain order, their turns all left (+1) or straight."""
     found: list[Segment] = []
     run: list[Piece] = []
+    curve = _flattened(drawing.pieces)
 
     def flush_run() -> None:
         if run:
             found.extend(_fit_free(run, tolerance_mm))
             run.clear()
 
-    for piece in drawing.pieces:
-        if piece.free:
+    for number, piece in enumerate(drawing.pieces):
+        if piece.free or number in curve:
             run.append(piece)
             continue
         flush_run()
