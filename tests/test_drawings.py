@@ -215,7 +215,8 @@ def test_files_written_by_other_programs(tmp_path):
     data = json.loads(rbcnc("verify", program, "--physics", "prior", "--against", DRAWINGS / "minimal-r12.dxf",
                             "--json").stdout)
     assert data["max_deviation_mm"] <= 0.05
-    expected = {"AC1003_LINE_Example.dxf": "overlap", "cc_dxflib.dxf": "is 3D", "Leica_Disto_S910.dxf": "is 3D",
+    expected = {"AC1003_LINE_Example.dxf": "branches",  # its circle of two semicircles is no overlap
+                "cc_dxflib.dxf": "is 3D", "Leica_Disto_S910.dxf": "is 3D",
                 "6_closed_loop_with_arcs.dxf": "corner"}
     for name, wanted in expected.items():
         proc = rbcnc("import", DRAWINGS / name, *Z)
@@ -291,3 +292,36 @@ def test_ends_join_within_a_hundredth_of_a_millimetre_as_documented(tmp_path, ga
     pen.line(100)
     proc = rbcnc("import", pen.save(tmp_path / "gap.dxf"), *Z)
     assert (proc.returncode == 0) == joined, proc.stderr
+
+
+def test_what_cad_programs_write_mirrored_arcs_repeated_vertices_and_a_ring_of_two_halves(tmp_path):
+    # an arc seen from below (extrusion 0, 0, -1), as a mirror command writes it: the same part as drawn from above
+    above = Pen().line(150).arc(1200, 40).line(150)
+    mirrored = ezdxf.new("R2010")
+    mirrored.header["$INSUNITS"] = 4
+    for entity in above.msp:
+        if entity.dxftype() == "LINE":
+            mirrored.modelspace().add_line(entity.dxf.start, entity.dxf.end)
+        else:  # the same arc in the mirrored OCS: centre x negated, angles pi - a, their order swapped
+            c = entity.dxf.center
+            mirrored.modelspace().add_arc((-c.x, c.y), entity.dxf.radius, 180 - entity.dxf.end_angle,
+                                          180 - entity.dxf.start_angle, dxfattribs={"extrusion": (0, 0, -1)})
+    proc, program = import_to(tmp_path, mirrored.saveas(tmp_path / "mirrored.dxf") or tmp_path / "mirrored.dxf")
+    assert proc.returncode == 0 and "G72 R1200 A40" in program.read_text(), proc.stderr
+    # a metre of polyline with one vertex repeated, closed ones whose last vertex repeats the first
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 4
+    doc.modelspace().add_lwpolyline([(0, 0), (500, 0), (500, 0), (1000, 0)])
+    repeated = tmp_path / "repeated.dxf"
+    doc.saveas(repeated)
+    proc, program = import_to(tmp_path, repeated)
+    assert proc.returncode == 0 and "zero length" not in proc.stderr, proc.stderr
+    # a ring drawn as two semicircles (AutoCAD's example does it): one ring, not an overlap
+    ring = ezdxf.new("R2010")
+    ring.header["$INSUNITS"] = 4
+    ring.modelspace().add_arc((0, 0), 800, 0, 180)
+    ring.modelspace().add_arc((0, 0), 800, 180, 360)
+    ring_path = tmp_path / "ring.dxf"
+    ring.saveas(ring_path)
+    proc = rbcnc("import", ring_path, *Z)
+    assert "overlap" not in proc.stderr, proc.stderr

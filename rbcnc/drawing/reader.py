@@ -181,10 +181,19 @@ def _near(exc: Any) -> str:
     return f" near line {found.group(1)}" if found else ""
 
 
-def _flat(entity: Any, path: str) -> None:
-    """A part's centre line lies in the drawing's XY plane."""
+def _mirrored(entity: Any) -> bool:
+    """The entity's OCS is the XY plane seen from below (extrusion (0, 0, -1)), as mirror operations and many
+    exporters write it: its x runs the other way, and its arcs turn the other way."""
     extrusion = getattr(entity.dxf, "extrusion", None)
-    if extrusion is not None and (abs(extrusion[0]) > 1e-9 or abs(extrusion[1]) > 1e-9 or extrusion[2] < 0):
+    return extrusion is not None and abs(extrusion[0]) <= 1e-9 and abs(extrusion[1]) <= 1e-9 and extrusion[2] < 0
+
+
+def _flat(entity: Any, path: str) -> None:
+    """A part's centre line lies in the drawing's XY plane (seen from above or, mirrored, from below)."""
+    extrusion = getattr(entity.dxf, "extrusion", None)
+    if entity.dxftype() in ("LINE", "SPLINE", "ELLIPSE"):  # world coordinates: the extrusion is no plane of theirs
+        return
+    if extrusion is not None and (abs(extrusion[0]) > 1e-9 or abs(extrusion[1]) > 1e-9):
         raise DrawingError(f"{path}: {entity.dxftype()} {entity.dxf.handle} is not in the XY plane (extrusion "
                            f"{tuple(round(v, 3) for v in extrusion)}): flatten the drawing to 2D first")
 
@@ -226,9 +235,12 @@ def _pieces(entity: Any, scale: float, path: str) -> list[Piece]:
         start_deg = float(entity.dxf.start_angle) if kind == "ARC" else 0.0
         end_deg = float(entity.dxf.end_angle) if kind == "ARC" else 360.0
         a0, a1 = math.radians(start_deg), math.radians(end_deg)
+        mirror = _mirrored(entity)
+        if mirror:  # seen from below: x = -x_ocs, an angle a is pi - a, counterclockwise is clockwise
+            center, a0, a1 = (-center[0], center[1]), math.pi - a0, math.pi - a1
         start = (center[0] + radius * math.cos(a0), center[1] + radius * math.sin(a0))
         end = (center[0] + radius * math.cos(a1), center[1] + radius * math.sin(a1))
-        out.append(Piece(start, end, handle, kind, center, radius, True))
+        out.append(Piece(start, end, handle, kind, center, radius, not mirror))
     elif kind in ("LWPOLYLINE", "POLYLINE"):
         if kind == "POLYLINE" and not (entity.is_2d_polyline or entity.is_3d_polyline):
             raise DrawingError(f"{path}: POLYLINE {handle} is a mesh or a polyface, not a line")
@@ -243,10 +255,19 @@ def _pieces(entity: Any, scale: float, path: str) -> list[Piece]:
                     raise DrawingError(f"{path}: POLYLINE {handle} is 3D (z = {location[2]:g}): flatten it first")
                 vertices.append((location[0], location[1], vertex.dxf.get("bulge", 0.0)))
             closed = entity.is_closed
+        if _mirrored(entity):  # seen from below: x runs the other way, and so do the bulges' arcs
+            vertices = [(-x, y, -b) for x, y, b in vertices]
         if closed and vertices:
             vertices.append((vertices[0][0], vertices[0][1], 0.0))
         for x, y, bulge in vertices:
             _sane((float(x), float(y), float(bulge), float(x) * scale, float(y) * scale), entity, path)
+        kept = vertices[:1]  # a repeated vertex (and a closed polyline's last one repeating the first) draws nothing
+        for vertex in vertices[1:]:
+            if math.dist((vertex[0] * scale, vertex[1] * scale), (kept[-1][0] * scale, kept[-1][1] * scale)) < SNAP:
+                kept[-1] = (kept[-1][0], kept[-1][1], vertex[2] if abs(kept[-1][2]) < 1e-12 else kept[-1][2])
+                continue
+            kept.append(vertex)
+        vertices = kept
         for (x0, y0, bulge), (x1, y1, _) in zip(vertices, vertices[1:]):
             p0, p1 = (x0 * scale, y0 * scale), (x1 * scale, y1 * scale)
             if abs(bulge) < 1e-12:
@@ -288,12 +309,13 @@ def chain(pieces: list[Piece], path: str) -> tuple[list[Piece], bool]:
         cells.setdefault(k, []).append(len(joints) - 1)
         return len(joints) - 1
 
-    seen_pairs: dict[tuple[int, int, int], str] = {}
+    seen_pairs: dict[tuple[int, int, int, tuple[int, int]], str] = {}
     for index, piece in enumerate(pieces):
         a, b = near(piece.start), near(piece.end)
         ends.setdefault(a, []).append((index, True))
         ends.setdefault(b, []).append((index, False))
-        pair = (min(a, b), max(a, b), round(piece.length / SNAP))
+        middle = piece.points(max(piece.length / 2, SNAP))[1] if piece.length > 0 else piece.start
+        pair = (min(a, b), max(a, b), round(piece.length / SNAP), cell(middle))  # two semicircles: not one twice
         if pair in seen_pairs and not piece.free:
             raise DrawingError(f"{path}: {piece.kind} {piece.handle} and {seen_pairs[pair]} overlap from "
                                f"{_where(piece.start)} to {_where(piece.end)}: keep one")
