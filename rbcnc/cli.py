@@ -403,13 +403,15 @@ def run(file, as_json, scatter, seed, physics, learn, link_url, journal_path, re
 @click.option("--against", "drawing", type=_file, default=None, metavar="DRAWING.dxf",
               help="Judge the simulated centre line against the drawing's (best rigid fit): max and RMS deviation.")
 @click.option("--layer", default=None, help="With --against: the drawing's layer that holds the part (default: all).")
+@click.option("--units", type=click.Choice(["mm", "cm", "m", "in", "ft"]), default=None,
+              help="With --against: what the drawing is drawn in, whatever its header says ($INSUNITS).")
 @click.option("--contour", type=click.Choice(["centre", "inner", "outer"]), default="centre", show_default=True,
               help="With --against: what the drawing shows (a face is moved to the neutral axis).")
 @click.option("--max-deviation", "max_deviation", type=click.FloatRange(min=0, min_open=True), default=None,
               metavar="MM", help="With --against: exit 1 beyond this (default: TOLERANCE of the part's size, the "
                                  "diagonal of its bounding box).")
 @run_options
-def verify(file, as_json, scatter, seed, physics, plot_file, parts, min_cpk, drawing, layer, contour, max_deviation,
+def verify(file, as_json, scatter, seed, physics, plot_file, parts, min_cpk, drawing, layer, units, contour, max_deviation,
            block_delete, max_iterations, curves, max_work, allow_paths):
     """Compile, simulate and judge every segment against TOLERANCE (exit 0 when all are within)."""
     from rbcnc import runs
@@ -422,7 +424,8 @@ def verify(file, as_json, scatter, seed, physics, plot_file, parts, min_cpk, dra
         _verify_parts(compiled, parts, scatter, seed, physics, plot_file, min_cpk, as_json)
         return
     if drawing is not None:
-        _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, seed, physics, plot_file, as_json)
+        _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, seed, physics, plot_file, as_json,
+                        units)
         return
     outcome = runs.execute(compiled, scatter, seed, physics=physics)
     if plot_file and outcome.sim is not None and outcome.sim.part is not None:
@@ -479,7 +482,8 @@ def _verify_parts(compiled, parts, scatter, seed, physics, plot_file, min_cpk, a
     sys.exit(EXIT_OK if capable else EXIT_ERRORS)
 
 
-def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, seed, physics, plot_file, as_json):
+def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, seed, physics, plot_file, as_json,
+                    units=None):
     from rich.table import Table
 
     from rbcnc import runs
@@ -494,7 +498,7 @@ def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, s
     try:
         from rbcnc.drawing import reader
 
-        drawn = reader.read(drawing, layer)  # the drawing as drawn: the reference is its entities, not the import's
+        drawn = reader.read(drawing, layer, units)  # the drawing as drawn: the reference is its entities, not the import's
     except DrawingError as exc:
         _fail(str(exc))
     shift = 0.0 if contour == "centre" else section.centroid if contour == "inner" else -(section.depth - section.centroid)
@@ -547,11 +551,13 @@ def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, s
 @click.option("--layer", default=None, help="The layer that holds the part (default: every layer).")
 @click.option("--tolerance-mm", "tolerance_mm", type=click.FloatRange(min=0.001), default=0.2, show_default=True,
               help="How far the constant-radius stretches that replace a spline or ellipse may stray from it.")
+@click.option("--units", type=click.Choice(["mm", "cm", "m", "in", "ft"]), default=None,
+              help="What the drawing is drawn in, whatever its header says ($INSUNITS).")
 @click.option("--contour", type=click.Choice(["centre", "inner", "outer"]), default="centre", show_default=True,
               help="What the drawing shows: the centre line, or a face of the profile (moved to the neutral axis).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
               help="PART.rbp to write (default: the program on standard output).")
-def import_command(drawing, material_name, section_text, machine, layer, tolerance_mm, contour, output):
+def import_command(drawing, material_name, section_text, machine, layer, tolerance_mm, units, contour, output):
     """Read a part's centre line from a DXF drawing (lines, arcs, polylines with bulges, splines,
     ellipses) and write the program that bends it: one G72 per arc, R0 for the straights, pre-bends
     of curved ends, STOCK from the developed length; the program is checked before it is written."""
@@ -559,7 +565,7 @@ def import_command(drawing, material_name, section_text, machine, layer, toleran
     from rbcnc.interp.compile import compile_source
 
     try:
-        found = reader.read(drawing, layer)
+        found = reader.read(drawing, layer, units)
         imported = program.write(found, part.segments(found, tolerance_mm), material_name, section_text, machine,
                                  contour, layer)
     except reader.DrawingError as exc:

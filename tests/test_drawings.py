@@ -325,3 +325,18 @@ def test_what_cad_programs_write_mirrored_arcs_repeated_vertices_and_a_ring_of_t
     ring.saveas(ring_path)
     proc = rbcnc("import", ring_path, *Z)
     assert "overlap" not in proc.stderr, proc.stderr
+
+
+def test_a_part_in_mm_under_a_metres_header_is_refused_naming_the_units_and_units_override(tmp_path):
+    pen = Pen(units=6).line(150).arc(1200, 40).line(150)  # ezdxf's new drawing says metres; drawn in mm
+    drawing = pen.save(tmp_path / "metres.dxf")
+    refused = rbcnc("import", drawing, *Z)
+    assert refused.returncode == 1 and "read in m" in refused.stderr and "--units mm" in refused.stderr
+    assert "E513" not in refused.stdout + refused.stderr  # one message about the units, not one per segment
+    proc, program = import_to(tmp_path, drawing, "--units", "mm")
+    assert proc.returncode == 0 and "G72 R1200 A40" in program.read_text(), proc.stderr
+    verify = rbcnc("verify", program, "--physics", "prior", "--against", drawing, "--units", "mm", "--json")
+    assert verify.returncode == 0 and json.loads(verify.stdout)["max_deviation_mm"] < 0.1
+    unknown = Pen(units=17).line(100).save(tmp_path / "unknown.dxf")
+    odd = rbcnc("import", unknown, *Z)
+    assert odd.returncode == 1 and "$INSUNITS 17" in odd.stderr and "--units" in odd.stderr

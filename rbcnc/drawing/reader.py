@@ -20,6 +20,9 @@ CORNER_DEG = 0.5  # a joint turning more than this is a corner, not a tangent
 MAX_BYTES = 64 * 1024 * 1024
 MAX_ENTITIES = 25_000  # DXF objects (group code 0) a drawing of one part may hold; counted before ezdxf reads it
 MAX_COORDINATE = 1e7  # mm (10 km): past this a coordinate is not a part's
+NAMED_UNITS = {"mm": (1.0, "mm"), "cm": (10.0, "cm"), "m": (1000.0, "m"), "in": (25.4, "inches"),
+               "ft": (304.8, "feet")}  # --units: what the user says the drawing is drawn in
+PLAUSIBLE_MM = (10.0, 50_000.0)  # a bent part's developed length: a part outside this is read in the wrong units
 UNITS = {0: (1.0, "unitless (taken as mm)"), 1: (25.4, "inches"), 2: (304.8, "feet"), 4: (1.0, "mm"),
          5: (10.0, "cm"), 6: (1000.0, "m"), 8: (0.0000254, "microinches"), 9: (0.0254, "mils")}
 
@@ -101,8 +104,9 @@ def _where(point: tuple[float, float]) -> str:
     return f"({point[0]:.3f}, {point[1]:.3f})"
 
 
-def read(path: str, layer: str | None = None) -> Drawing:
-    """Read ``path`` and chain its centre line (all layers, or only ``layer``)."""
+def read(path: str, layer: str | None = None, units: str | None = None) -> Drawing:
+    """Read ``path`` and chain its centre line (all layers, or only ``layer``); ``units`` (mm, cm, m, in,
+    ft) overrides what the drawing's header says."""
     import ezdxf
     from ezdxf import recover
 
@@ -128,7 +132,14 @@ def read(path: str, layer: str | None = None) -> Drawing:
     with open(path, "rb") as handle:  # ezdxf fills a missing header with its own defaults (metres): only the file's counts
         stated = b"$INSUNITS" in handle.read()
     code = int(doc.header.get("$INSUNITS", 0) or 0) if stated else 0
-    scale, units = UNITS.get(code, (1.0, f"unit code {code} (taken as mm)"))
+    if units is not None:
+        scale, unit_name = NAMED_UNITS[units]
+        unit_name += " (--units)"
+    elif code in UNITS:
+        scale, unit_name = UNITS[code]
+    else:
+        raise DrawingError(f"{path}: its units ($INSUNITS {code}) are not ones rbcnc reads as lengths: say what it "
+                           "is drawn in with --units mm|cm|m|in|ft")
     pieces: list[Piece] = []
     ignored: list[str] = []
     layers = sorted({e.dxf.layer for e in doc.modelspace()})
@@ -153,7 +164,18 @@ def read(path: str, layer: str | None = None) -> Drawing:
         raise DrawingError(f"{path}: no LINE, ARC, CIRCLE, LWPOLYLINE, POLYLINE, SPLINE or ELLIPSE to take a centre line from"
                            + (f" on layer {layer}" if layer else ""))
     chained, closed = chain(pieces, path)
-    return Drawing(path, chained, closed, units, scale, layers, ignored)
+    length = sum(piece.length for piece in chained)
+    if not PLAUSIBLE_MM[0] <= length <= PLAUSIBLE_MM[1]:
+        said = "by --units" if units is not None else f"by its header ($INSUNITS {code})" if stated else "by default"
+        def mm(value: float) -> str:
+            return f"{value:,.0f}".replace(",", " ")
+
+        other = ", ".join(f"--units {name}: {mm(length / scale * factor)} mm" for name, (factor, _) in NAMED_UNITS.items()
+                          if factor != scale and PLAUSIBLE_MM[0] <= length / scale * factor <= PLAUSIBLE_MM[1])
+        raise DrawingError(f"{path}: read in {unit_name.split(' (')[0]} ({said}), the part is {mm(length)} mm long, "
+                           "which no bent part is; if it is drawn in other units, say so"
+                           + (f" ({other})" if other else " with --units mm|cm|m|in|ft"))
+    return Drawing(path, chained, closed, unit_name, scale, layers, ignored)
 
 
 def _count_objects(path: str) -> None:
