@@ -340,3 +340,15 @@ def test_a_part_in_mm_under_a_metres_header_is_refused_naming_the_units_and_unit
     unknown = Pen(units=17).line(100).save(tmp_path / "unknown.dxf")
     odd = rbcnc("import", unknown, *Z)
     assert odd.returncode == 1 and "$INSUNITS 17" in odd.stderr and "--units" in odd.stderr
+
+
+def test_a_corner_is_a_corner_whatever_the_entities_on_either_side(tmp_path):
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 4
+    msp = doc.modelspace()
+    msp.add_line((-200, 0), (0, 0))
+    turn = math.radians(20)  # the spline leaves the line's end at 20°
+    msp.add_spline_control_frame([(0, 0), (200 * math.cos(turn), 200 * math.sin(turn)),
+                                  (400 * math.cos(turn), 400 * math.sin(turn) + 30), (600, 250)])
+    proc = rbcnc("import", doc.saveas(tmp_path / "corner.dxf") or tmp_path / "corner.dxf", *Z)
+    assert proc.returncode == 1 and "corner of" in proc.stderr and "SPLINE" in proc.stderr, proc.stderr

@@ -388,8 +388,8 @@ def chain(pieces: list[Piece], path: str) -> tuple[list[Piece], bool]:
         raise DrawingError(f"{path}: the line is not one chain: {missing.kind} {missing.handle} at "
                            f"{_where(missing.start)} is not connected to the rest")
     for before, after in zip(ordered, ordered[1:] + ([ordered[0]] if closed else [])):
-        if before.free or after.free:
-            continue
+        if before.free and after.free and before.handle == after.handle:
+            continue  # within one spline or ellipse: its flattening's own joints; where it meets another, a corner counts
         turn = (after.heading_at_start() - before.heading_at_end() + math.pi) % (2 * math.pi) - math.pi
         if abs(math.degrees(turn)) > CORNER_DEG:
             raise DrawingError(f"{path}: a corner of {abs(math.degrees(turn)):.1f}° at {_where(before.end)} between "
