@@ -352,3 +352,13 @@ def test_a_corner_is_a_corner_whatever_the_entities_on_either_side(tmp_path):
                                   (400 * math.cos(turn), 400 * math.sin(turn) + 30), (600, 250)])
     proc = rbcnc("import", doc.saveas(tmp_path / "corner.dxf") or tmp_path / "corner.dxf", *Z)
     assert proc.returncode == 1 and "corner of" in proc.stderr and "SPLINE" in proc.stderr, proc.stderr
+
+
+def test_two_separate_parts_are_named_as_two_and_the_gap_is_between_them(tmp_path):
+    pen = Pen().line(300)
+    pen.msp.add_line((0, -500), (400, -500))  # another part, well away
+    proc = rbcnc("import", pen.save(tmp_path / "two.dxf"), *Z)
+    assert proc.returncode == 1 and "holds 2 separate lines" in proc.stderr and "--layer" in proc.stderr
+    assert "between LINE" in proc.stderr
+    first = proc.stderr.split("nearest ends: ")[1]
+    assert first.startswith("500.000 mm")  # the nearest end of the other line, not the far end of the same one

@@ -310,6 +310,43 @@ def _pieces(entity: Any, scale: float, path: str) -> list[Piece]:
     return out
 
 
+def _not_one_chain(pieces: list[Piece], ends: dict[int, list[tuple[int, bool]]], loose: list[int], path: str) -> str:
+    """Why the pieces are not one chain: how many separate lines they make, and the gaps between
+    *different* lines, smallest first (the two ends of one line are no gap)."""
+    parent = list(range(len(pieces)))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for users in ends.values():  # pieces that share a joint are one line
+        for (a, _), (b, _) in zip(users, users[1:]):
+            parent[root(a)] = root(b)
+    lines: dict[int, list[int]] = {}
+    for index in range(len(pieces)):
+        lines.setdefault(root(index), []).append(index)
+    ends_of = []  # (point, its line, the piece's name)
+    for joint in loose:
+        index, at_start = ends[joint][0]
+        piece = pieces[index]
+        ends_of.append((piece.start if at_start else piece.end, root(index), f"{piece.kind} {piece.handle}"))
+    gaps: dict[frozenset, tuple[float, str]] = {}
+    for pa, la, na in ends_of[:64]:  # bounded: the nearest end of another line, for the first ends
+        others = [(math.dist(pa, pb), pb, nb) for pb, lb, nb in ends_of if lb != la]
+        if others:
+            distance, pb, nb = min(others)
+            gaps[frozenset((pa, pb))] = (distance, f"{distance:.3f} mm between {na} at {_where(pa)} and {nb} at "
+                                                   f"{_where(pb)}")
+    shown = [text for _, text in sorted(gaps.values())[:3]]
+    count = len(lines)
+    first = [f"{pieces[members[0]].kind} {pieces[members[0]].handle}" for members in list(lines.values())[:3]]
+    return (f"{path}: the drawing holds {count} separate lines ({', '.join(first)}{' …' if count > 3 else ''}), "
+            f"not one chain; the nearest ends: " + "; ".join(shown) + " (ends closer than 0.01 mm join); "
+            "draw the part as one line, or choose its layer with --layer")
+
+
 def chain(pieces: list[Piece], path: str) -> tuple[list[Piece], bool]:
     """Order and orient the pieces into one chain; (pieces, closed)."""
     def cell(point: tuple[float, float]) -> tuple[int, int]:
@@ -350,19 +387,7 @@ def chain(pieces: list[Piece], path: str) -> tuple[list[Piece], bool]:
     loose = [p for p, users in ends.items() if len(users) == 1]
     closed = not loose
     if len(loose) > 2:
-        points = []
-        for p in loose:
-            index, at_start = ends[p][0]
-            piece = pieces[index]
-            points.append((piece.start if at_start else piece.end, f"{piece.kind} {piece.handle}"))
-        gaps = []
-        for i, (pa, na) in enumerate(points[:8]):  # the first few are shown: linear, however many ends are loose
-            j = min((j for j in range(len(points)) if j != i), key=lambda j: math.dist(pa, points[j][0]))
-            pb, nb = points[j]
-            if i < j:
-                gaps.append(f"{math.dist(pa, pb):.3f} mm between {na} at {_where(pa)} and {nb} at {_where(pb)}")
-        raise DrawingError(f"{path}: the line is not one chain: " + "; ".join(gaps[:4])
-                           + (" …" if len(gaps) > 4 else "") + " (ends closer than 0.01 mm join)")
+        raise DrawingError(_not_one_chain(pieces, ends, loose, path))
     start_key = loose[0] if loose else near(pieces[0].start)
     # start an open chain at its leftmost end (a stable, readable choice)
     if len(loose) == 2:
