@@ -553,11 +553,13 @@ def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, s
               help="How far the constant-radius stretches that replace a spline or ellipse may stray from it.")
 @click.option("--units", type=click.Choice(["mm", "cm", "m", "in", "ft"]), default=None,
               help="What the drawing is drawn in, whatever its header says ($INSUNITS).")
+@click.option("--no-blocks", "no_blocks", is_flag=True, help="Do not read inside blocks (INSERTs are named, not exploded).")
 @click.option("--contour", type=click.Choice(["centre", "inner", "outer"]), default="centre", show_default=True,
               help="What the drawing shows: the centre line, or a face of the profile (moved to the neutral axis).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
               help="PART.rbp to write (default: the program on standard output).")
-def import_command(drawing, material_name, section_text, machine, layer, tolerance_mm, units, contour, output):
+def import_command(drawing, material_name, section_text, machine, layer, tolerance_mm, units, no_blocks, contour,
+                   output):
     """Read a part's centre line from a DXF drawing (lines, arcs, polylines with bulges, splines,
     ellipses) and write the program that bends it: one G72 per arc, R0 for the straights, pre-bends
     of curved ends, STOCK from the developed length; the program is checked before it is written."""
@@ -565,7 +567,7 @@ def import_command(drawing, material_name, section_text, machine, layer, toleran
     from rbcnc.interp.compile import compile_source
 
     try:
-        found = reader.read(drawing, layer, units)
+        found = reader.read(drawing, layer, units, not no_blocks)
         imported = program.write(found, part.segments(found, tolerance_mm), material_name, section_text, machine,
                                  contour, layer)
     except reader.DrawingError as exc:

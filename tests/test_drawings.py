@@ -362,3 +362,22 @@ def test_two_separate_parts_are_named_as_two_and_the_gap_is_between_them(tmp_pat
     assert "between LINE" in proc.stderr
     first = proc.stderr.split("nearest ends: ")[1]
     assert first.startswith("500.000 mm")  # the nearest end of the other line, not the far end of the same one
+
+
+@pytest.mark.parametrize("placement", [{"rotation": 30}, {"xscale": 2, "yscale": 2}, {"xscale": -1}])
+def test_a_part_inside_a_block_is_read_as_the_insert_places_it(tmp_path, placement):
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 4
+    block = doc.blocks.new("PART")
+    block.add_line((0, 0), (150, 0))
+    block.add_arc((150, 600), 600, 270, 310)  # R600, 40°
+    doc.modelspace().add_blockref("PART", (100, 50), dxfattribs=placement)
+    drawing = tmp_path / "insert.dxf"
+    doc.saveas(drawing)
+    proc, program = import_to(tmp_path, drawing)
+    assert proc.returncode == 0, proc.stderr
+    radius = 1200 if placement.get("xscale") == 2 else 600
+    assert f"G72 R{radius}" in program.read_text() or f"G71 E2 R{radius}" in program.read_text()
+    assert "34:" in program.read_text() or ":1" in program.read_text()  # the INSERT's handle, entity by entity
+    named = rbcnc("import", drawing, *Z, "--no-blocks")
+    assert named.returncode == 1 and "INSERT" in named.stderr and "without --no-blocks" in named.stderr

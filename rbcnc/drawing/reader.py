@@ -104,9 +104,10 @@ def _where(point: tuple[float, float]) -> str:
     return f"({point[0]:.3f}, {point[1]:.3f})"
 
 
-def read(path: str, layer: str | None = None, units: str | None = None) -> Drawing:
+def read(path: str, layer: str | None = None, units: str | None = None, blocks: bool = True) -> Drawing:
     """Read ``path`` and chain its centre line (all layers, or only ``layer``); ``units`` (mm, cm, m, in,
-    ft) overrides what the drawing's header says."""
+    ft) overrides what the drawing's header says; ``blocks``: a part inside a block (INSERT) is read
+    exploded, with the INSERT's position, rotation, scale and mirror (ezdxf's virtual entities)."""
     import ezdxf
     from ezdxf import recover
 
@@ -151,7 +152,8 @@ def read(path: str, layer: str | None = None, units: str | None = None) -> Drawi
         guess = did_you_mean(layer, layers)
         raise DrawingError(f"{path}: no entity on layer {layer!r}; {guess + ' ' if guess else ''}"
                            f"the layers are {', '.join(layers) or 'none'}")
-    for entity in doc.modelspace():
+    inserts: list[str] = []
+    for entity in _exploded(doc.modelspace(), blocks, inserts, path):
         kind = entity.dxftype()
         if layer is not None and entity.dxf.layer.casefold() != layer.casefold():
             ignored.append(f"{kind} {entity.dxf.handle} on layer {entity.dxf.layer}")
@@ -161,8 +163,10 @@ def read(path: str, layer: str | None = None, units: str | None = None) -> Drawi
             continue
         pieces.extend(_pieces(entity, scale, path))
     if not pieces:
+        blocked = f"; the part may be inside a block: INSERT {', '.join(inserts[:3])} (read without --no-blocks)" \
+            if inserts and not blocks else ""
         raise DrawingError(f"{path}: no LINE, ARC, CIRCLE, LWPOLYLINE, POLYLINE, SPLINE or ELLIPSE to take a centre line from"
-                           + (f" on layer {layer}" if layer else ""))
+                           + (f" on layer {layer}" if layer else "") + blocked)
     chained, closed = chain(pieces, path)
     length = sum(piece.length for piece in chained)
     if not PLAUSIBLE_MM[0] <= length <= PLAUSIBLE_MM[1]:
@@ -193,6 +197,33 @@ def _count_objects(path: str) -> None:
     if count > MAX_ENTITIES:
         raise DrawingError(f"{path}: the drawing holds {count} objects, more than a drawing of one part needs "
                            f"({MAX_ENTITIES}): export only the part (or put it on a layer of its own and save that)")
+
+
+MAX_BLOCK_DEPTH = 8  # blocks inside blocks
+
+
+def _exploded(entities: Any, blocks: bool, inserts: list[str], path: str = "", depth: int = 0,
+              prefix: str = "") -> Any:
+    """The entities, each INSERT replaced by its block's entities placed as it places them (handles
+    INSERT:n, so messages still point at the drawing); with ``blocks`` False the INSERTs stay (ignored)."""
+    count = 0
+    for entity in entities:
+        if entity.dxftype() != "INSERT" or not blocks:
+            if entity.dxftype() == "INSERT":
+                inserts.append(str(entity.dxf.handle))
+            yield entity
+            continue
+        handle = entity.dxf.handle or prefix
+        if depth >= MAX_BLOCK_DEPTH:
+            raise DrawingError(f"{path}: INSERT {handle}: blocks nest more than {MAX_BLOCK_DEPTH} deep")
+        virtual = []
+        for number, part in enumerate(entity.virtual_entities()):
+            part.dxf.handle = f"{handle}:{number}"
+            virtual.append(part)
+            count += 1
+            if count > MAX_ENTITIES:
+                raise DrawingError(f"{path}: INSERT {handle}: its blocks hold more than {MAX_ENTITIES} entities")
+        yield from _exploded(virtual, blocks, inserts, path, depth + 1, str(handle))
 
 
 def _near(exc: Any) -> str:
