@@ -580,6 +580,15 @@ def import_command(drawing, material_name, section_text, machine, layer, toleran
     if checked.errors:
         from rbcnc import report
 
+        checked.path = f"{drawing} (the program imported from it, not written)"  # no message cites a file not there
+        travel = [d for d in checked.diagnostics if d.code == "E513" and d.message.startswith("Z=")]
+        if travel:  # one cause, said once: the part is longer than the machine moves it
+            z = checked.setup.machine.axes["Z"] if checked.setup is not None else None
+            reach = f" (Z travel {z.min:g} … {z.max:g} mm)" if z is not None else ""
+            checked.diagnostics = [d for d in checked.diagnostics if d not in travel[1:]]
+            _console(stderr=True).print(
+                f"the part with its allowances is {imported.stock_length:.0f} mm long, longer than the machine "
+                f"can feed it{reach}: {len(travel)} moves past Z's travel; the first:", soft_wrap=True)
         report.render_text([checked], _console(stderr=True))
         _fail(f"the program for {drawing} does not pass the checker (the comments name the drawing's entities): "
               "nothing was written")

@@ -381,3 +381,13 @@ def test_a_part_inside_a_block_is_read_as_the_insert_places_it(tmp_path, placeme
     assert "34:" in program.read_text() or ":1" in program.read_text()  # the INSERT's handle, entity by entity
     named = rbcnc("import", drawing, *Z, "--no-blocks")
     assert named.returncode == 1 and "INSERT" in named.stderr and "without --no-blocks" in named.stderr
+
+
+def test_a_part_longer_than_z_can_feed_is_said_once_and_no_message_cites_an_unwritten_file(tmp_path):
+    pen = Pen()
+    for _ in range(40):  # 40 segments over 12 m: one cause, not one error a segment
+        pen.line(150).arc(2000, 4)
+    proc = rbcnc("import", pen.save(tmp_path / "long.dxf"), *Z)
+    assert proc.returncode == 1 and "longer than the machine can feed it" in proc.stderr, proc.stderr
+    assert proc.stderr.count("E513") == 1
+    assert "import.rbp" not in proc.stderr and "(the program imported from it, not written)" in proc.stderr
