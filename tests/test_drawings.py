@@ -391,3 +391,16 @@ def test_a_part_longer_than_z_can_feed_is_said_once_and_no_message_cites_an_unwr
     assert proc.returncode == 1 and "longer than the machine can feed it" in proc.stderr, proc.stderr
     assert proc.stderr.count("E513") == 1
     assert "import.rbp" not in proc.stderr and "(the program imported from it, not written)" in proc.stderr
+
+
+def test_a_part_drawn_at_a_constant_elevation_is_planar_and_one_that_varies_is_3d(tmp_path):
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 4
+    msp = doc.modelspace()
+    msp.add_line((0, 0, 250), (150, 0, 250))
+    msp.add_arc((150, 1200, 250), 1200, 270, 310)
+    proc, program = import_to(tmp_path, doc.saveas(tmp_path / "raised.dxf") or tmp_path / "raised.dxf")
+    assert proc.returncode == 0 and "R1200" in program.read_text(), proc.stderr
+    msp.add_line(msp[1].end_point, (msp[1].end_point.x + 100, msp[1].end_point.y, 300))
+    tilted = rbcnc("import", doc.saveas(tmp_path / "tilted.dxf") or tmp_path / "tilted.dxf", *Z)
+    assert tilted.returncode == 1 and "is 3D" in tilted.stderr and "z = 250" in tilted.stderr

@@ -153,6 +153,7 @@ def read(path: str, layer: str | None = None, units: str | None = None, blocks: 
         raise DrawingError(f"{path}: no entity on layer {layer!r}; {guess + ' ' if guess else ''}"
                            f"the layers are {', '.join(layers) or 'none'}")
     inserts: list[str] = []
+    _Plane.z = None  # this drawing's elevation, from its first point
     for entity in _exploded(doc.modelspace(), blocks, inserts, path):
         kind = entity.dxftype()
         if layer is not None and entity.dxf.layer.casefold() != layer.casefold():
@@ -261,11 +262,25 @@ def _sane(values: tuple[float, ...], entity: Any, path: str) -> None:
                                "damaged, or its units are not what it says")
 
 
+class _Plane:
+    """The drawing's elevation: a part drawn in a plane parallel to XY at a constant z is planar; a z that
+    differs from the first one seen is a 3D drawing."""
+
+    z: float | None = None
+
+    @classmethod
+    def check(cls, z: float, entity: Any, path: str, where: str) -> None:
+        if cls.z is None:
+            cls.z = z
+        elif abs(z - cls.z) > 1e-6:
+            raise DrawingError(f"{path}: {entity.dxftype()} {entity.dxf.handle} is 3D (z = {z:g}{where}, where the "
+                               f"rest lies at z = {cls.z:g}): flatten the drawing to 2D first")
+
+
 def _point(vec: Any, scale: float, entity: Any, path: str) -> tuple[float, float]:
     _sane(tuple(float(v) for v in vec), entity, path)
-    if len(vec) > 2 and abs(vec[2]) > 1e-6:
-        raise DrawingError(f"{path}: {entity.dxftype()} {entity.dxf.handle} is 3D (z = {vec[2]:g} at "
-                           f"({vec[0]:.3f}, {vec[1]:.3f})): flatten the drawing to 2D first")
+    if len(vec) > 2:
+        _Plane.check(float(vec[2]), entity, path, f" at ({vec[0]:.3f}, {vec[1]:.3f})")
     point = (float(vec[0]) * scale, float(vec[1]) * scale)
     _sane(point, entity, path)
     return point
@@ -300,12 +315,12 @@ def _pieces(entity: Any, scale: float, path: str) -> list[Piece]:
         if kind == "LWPOLYLINE":
             vertices = [(x, y, b) for x, y, _, _, b in entity.get_points("xyseb")]
             closed = entity.closed
+            _Plane.check(float(entity.dxf.get("elevation", 0.0)), entity, path, "")
         else:
             vertices = []
             for vertex in entity.vertices:
                 location = vertex.dxf.location
-                if abs(location[2]) > 1e-6:
-                    raise DrawingError(f"{path}: POLYLINE {handle} is 3D (z = {location[2]:g}): flatten it first")
+                _Plane.check(float(location[2]), entity, path, "")
                 vertices.append((location[0], location[1], vertex.dxf.get("bulge", 0.0)))
             closed = entity.is_closed
         if _mirrored(entity):  # seen from below: x runs the other way, and so do the bulges' arcs
