@@ -68,7 +68,7 @@ def test_a_side_roll_force_past_the_limit_stops_the_run_as_a_fault_does(drives, 
 
 
 def test_a_torque_reading_that_stops_changing_while_its_side_roll_moves_stops_the_run(drives, tmp_path):
-    sim = drives(*PIECE, "--stuck-torque", "X1", speedup=5)
+    sim = drives(*PIECE, "--stuck-torque", "X1", speedup=20)
     proc, events = run_link(z_frame(tmp_path), sim.url, tmp_path)
     assert proc.returncode == 1 and "torque reading of side roll X1 did not change" in proc.stderr
     assert events[-1]["event"] == "stopped" and events[-1]["axis"] == "X1"

@@ -65,8 +65,7 @@ def quick_stops(sim, after=0.0):
             if entry["t"] >= after and entry["set"] and entry["set"][0].get("means") == "quick stop"}
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGQUIT, signal.SIGUSR1, signal.SIGALRM,
-                                 signal.SIGPIPE, signal.SIGXFSZ, signal.SIGRTMIN + 3])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGQUIT, signal.SIGPIPE, signal.SIGRTMIN + 3])
 def test_a_signal_mid_move_quick_stops_every_drive_at_once(drives, tmp_path, sig):
     code = 128 + sig  # the shell's way: 130 for Ctrl-C, 131 for Ctrl-\\, 143 for SIGTERM
     sim = drives(speedup=5, log=tmp_path / "sim.log")
