@@ -98,3 +98,43 @@ def test_two_curves_for_one_identity_is_an_error_naming_both(tmp_path):
     checked = rbcnc("check", "z-frame.rbp", cwd=tmp_path)
     assert checked.returncode == 1 and "E508" in checked.stdout
     assert "two curves" in checked.stdout and curve.name in checked.stdout and "copy.yaml" in checked.stdout
+
+
+def test_eight_clicks_on_record_at_a_real_console_record_one_trial(tmp_path):
+    import http.cookiejar
+    import time
+    import urllib.error
+    import urllib.request
+
+    from .consolekit import Served
+
+    folder = shop_folder(tmp_path)
+    served = Served(folder, speedup=1000)
+    try:
+        opener = urllib.request.build_opener(urllib.request.HTTPCookieProcessor(http.cookiejar.CookieJar()))
+        opener.open(served.url + "/")
+
+        def post_form(path, data):
+            asked = urllib.request.Request(served.url + path, data=data, method="POST", headers={"Origin": served.url})
+            try:
+                with opener.open(asked, timeout=60) as answer:
+                    return answer.status
+            except urllib.error.HTTPError as refused:
+                return refused.code
+
+        post_form("/programs/z-frame.rbp/run", b"on=sim")
+        deadline = time.monotonic() + 60
+        while served.state()["state"] != "done" and time.monotonic() < deadline:
+            time.sleep(0.05)
+        codes = []
+        clicks = [threading.Thread(target=lambda: codes.append(post_form("/run/record", b"r14=1012.5")))
+                  for _ in range(8)]
+        for click in clicks:
+            click.start()
+        for click in clicks:
+            click.join(60)
+    finally:
+        served.stop()
+    assert sorted(codes) == [200] + [409] * 7  # the one that recorded followed its redirect to the curve page
+    (curve,) = (folder / "curves").glob("*.yaml")
+    assert len(trials(curve)) == 1

@@ -307,18 +307,21 @@ def create_app(settings: Settings) -> Starlette:
             return refused(request, "enter at least one measured radius", 422)
         note = form.get("note")
         note = note.strip()[:200] if isinstance(note, str) and note.strip() else None
+        bent, current.record = current.record, None  # claimed on the loop after the form's await, before the
+        if bent is None:                                # next: a second click finds it gone (the store, too,
+            return refused(request, "this part is being recorded already: a part is measured once")  # refuses)
         # a run that used the prior records into a new curve of the console's own store; one that used a
         # curve records into it, which must be in that store too
-        curve = current.record.get("curve")
+        curve = bent.get("curve")
         target = curve.get("path") if isinstance(curve, dict) else None
         if isinstance(target, str) and folder.store.name_of(target) is None:
+            current.record = bent
             return refused(request, f"the program's curve {os.path.basename(target)} is outside the console's curve "
                                     "store: record it with rbcnc record", 422)
         from rbcnc import runs
         from rbcnc.forming.materials import FormingError
 
-        bent, current.record = current.record, None  # claimed on the loop, before any await: a double click
-        try:                                            # finds it gone (and the store refuses the run's line twice)
+        try:
             done = await asyncio.to_thread(runs.record_from_run, bent, radii, options, note)
         except (runs.RecordError, FormingError) as exc:
             current.record = bent  # not recorded: the form may be sent again
