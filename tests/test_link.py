@@ -203,3 +203,20 @@ def test_no_traceback_for_link_and_server_trouble(drives, tmp_path):
     assert taken.returncode == 1 and "cannot listen" in taken.stderr and "listening" not in taken.stderr
     for proc in (journal, refused, taken):
         assert "Traceback" not in proc.stderr and "internal error" not in proc.stderr
+
+
+def test_a_move_at_the_triangle_limit_gets_its_velocity_not_a_math_domain_error():
+    """A resumed move (shortened) can land exactly where a trapezoid becomes a triangle: a·T² = 4·d, where
+    rounding makes a²T² − 4ad a hair below zero (the console's resume hit it as 'internal error')."""
+    from rbcnc import canon
+    from rbcnc.canon import Op
+    from rbcnc.machine.link.client import DriveLink, parse_url
+
+    link = DriveLink(PROFILE, parse_url("modbus://127.0.0.1:9"), handle_signals=False)
+    accel = PROFILE.axes["Z"].accel
+    distance, seconds = 16.71014206371086, 0.5781027947296373  # found by search for accel 200 mm/s²
+    assert accel == 200.0 and not accel * seconds * seconds < 4 * distance  # the triangle branch is taken ...
+    assert accel * accel * seconds * seconds - 4 * accel * distance < 0  # ... and the root's argument rounds below 0
+    moves = link._velocities(Op(canon.RAPID, 1, axes=(("Z", distance),)), {"Z": 0.0}, seconds)
+    rate = PROFILE.axes["Z"].rate
+    assert moves["Z"][0] == pytest.approx(min(accel * seconds / 2, rate), rel=1e-6)

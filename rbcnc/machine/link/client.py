@@ -606,7 +606,8 @@ class DriveLink:
                 out[axis] = (rate, accel)
                 continue
             # trapezoid of duration `seconds`: v² − a·T·v + a·d = 0, smaller root
-            velocity = (accel * seconds - math.sqrt(accel * accel * seconds * seconds - 4 * accel * distance)) / 2
+            # (never below 0 under the root: at a = 4d/T² exactly, rounding may make it -1e-16)
+            velocity = (accel * seconds - math.sqrt(max(0.0, accel * accel * seconds * seconds - 4 * accel * distance))) / 2
             floor = 1.0 / self.map.scale[axis]  # never a velocity that rounds to 0 counts/s
             out[axis] = (min(max(velocity, floor), rate), accel)
         return out
