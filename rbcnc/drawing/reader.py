@@ -117,7 +117,12 @@ def read(path: str, layer: str | None = None, units: str | None = None, blocks: 
         raise DrawingError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     if size > MAX_BYTES:
         raise DrawingError(f"{path}: {size} bytes is more than a drawing of one part needs ({MAX_BYTES})")
-    _count_objects(path)
+    try:
+        with open(path, "rb") as handle:  # read once: counted here, searched for $INSUNITS below
+            data = handle.read(MAX_BYTES + 1)
+    except OSError as exc:
+        raise DrawingError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    _count_objects(data, path)
     try:
         try:  # the strict reader is fast; recover mode reads what it refuses, and audits it
             doc, auditor = ezdxf.readfile(path), None
@@ -130,8 +135,7 @@ def read(path: str, layer: str | None = None, units: str | None = None, blocks: 
     if auditor is not None and auditor.has_errors:
         raise DrawingError(f"{path}: the drawing has {len(auditor.errors)} error(s) ezdxf cannot repair "
                            f"(the first: code {auditor.errors[0].code})")
-    with open(path, "rb") as handle:  # ezdxf fills a missing header with its own defaults (metres): only the file's counts
-        stated = b"$INSUNITS" in handle.read()
+    stated = b"$INSUNITS" in data  # ezdxf fills a missing header with its own defaults (metres): only the file's counts
     code = int(doc.header.get("$INSUNITS", 0) or 0) if stated else 0
     if units is not None:
         scale, unit_name = NAMED_UNITS[units]
@@ -183,16 +187,11 @@ def read(path: str, layer: str | None = None, units: str | None = None, blocks: 
     return Drawing(path, chained, closed, unit_name, scale, layers, ignored)
 
 
-def _count_objects(path: str) -> None:
+def _count_objects(data: bytes, path: str) -> None:
     """Refuse a drawing of more than ``MAX_ENTITIES`` objects before ezdxf spends seconds reading it: every
     DXF object (entity, vertex, table record) starts with a group code 0 line, counted in the raw bytes."""
     import re
 
-    try:
-        with open(path, "rb") as handle:
-            data = handle.read(MAX_BYTES + 1)
-    except OSError as exc:
-        raise DrawingError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     # a group code 0 line is followed by its object's type name; a value "0" (layer 0) by the next group code
     count = len(re.findall(rb"(?m)^[ \t]*0[ \t]*\r?\n[ \t]*[A-Za-z_$]", data))
     if count > MAX_ENTITIES:
