@@ -157,7 +157,7 @@ def read(path: str, layer: str | None = None, units: str | None = None, blocks: 
         raise DrawingError(f"{path}: no entity on layer {layer!r}; {guess + ' ' if guess else ''}"
                            f"the layers are {', '.join(layers) or 'none'}")
     inserts: list[str] = []
-    _Plane.z = None  # this drawing's elevation, from its first point
+    plane = _Plane()  # this drawing's elevation, from its first point
     for entity in _exploded(doc.modelspace(), blocks, inserts, path):
         kind = entity.dxftype()
         if layer is not None and entity.dxf.layer.casefold() != layer.casefold():
@@ -166,7 +166,7 @@ def read(path: str, layer: str | None = None, units: str | None = None, blocks: 
         if kind in ("TEXT", "MTEXT", "DIMENSION", "HATCH", "INSERT", "POINT", "VIEWPORT", "LEADER", "MLEADER"):
             ignored.append(f"{kind} {entity.dxf.handle}")
             continue
-        pieces.extend(_pieces(entity, scale, path))
+        pieces.extend(_pieces(entity, scale, path, plane))
     if not pieces:
         blocked = f"; the part may be inside a block: INSERT {', '.join(inserts[:3])} (read without --no-blocks)" \
             if inserts and not blocks else ""
@@ -262,30 +262,30 @@ def _sane(values: tuple[float, ...], entity: Any, path: str) -> None:
 
 
 class _Plane:
-    """The drawing's elevation: a part drawn in a plane parallel to XY at a constant z is planar; a z that
+    """One drawing's elevation: a part drawn in a plane parallel to XY at a constant z is planar; a z that
     differs from the first one seen is a 3D drawing."""
 
-    z: float | None = None
+    def __init__(self) -> None:
+        self.z: float | None = None
 
-    @classmethod
-    def check(cls, z: float, entity: Any, path: str, where: str) -> None:
-        if cls.z is None:
-            cls.z = z
-        elif abs(z - cls.z) > 1e-6:
+    def check(self, z: float, entity: Any, path: str, where: str) -> None:
+        if self.z is None:
+            self.z = z
+        elif abs(z - self.z) > 1e-6:
             raise DrawingError(f"{path}: {entity.dxftype()} {entity.dxf.handle} is 3D (z = {z:g}{where}, where the "
-                               f"rest lies at z = {cls.z:g}): flatten the drawing to 2D first")
+                               f"rest lies at z = {self.z:g}): flatten the drawing to 2D first")
 
 
-def _point(vec: Any, scale: float, entity: Any, path: str) -> tuple[float, float]:
+def _point(vec: Any, scale: float, entity: Any, path: str, plane: _Plane) -> tuple[float, float]:
     _sane(tuple(float(v) for v in vec), entity, path)
     if len(vec) > 2:
-        _Plane.check(float(vec[2]), entity, path, f" at ({vec[0]:.3f}, {vec[1]:.3f})")
+        plane.check(float(vec[2]), entity, path, f" at ({vec[0]:.3f}, {vec[1]:.3f})")
     point = (float(vec[0]) * scale, float(vec[1]) * scale)
     _sane(point, entity, path)
     return point
 
 
-def _pieces(entity: Any, scale: float, path: str) -> list[Piece]:
+def _pieces(entity: Any, scale: float, path: str, plane: _Plane) -> list[Piece]:
     from ezdxf.math import bulge_to_arc
 
     kind = entity.dxftype()
@@ -293,10 +293,10 @@ def _pieces(entity: Any, scale: float, path: str) -> list[Piece]:
     _flat(entity, path)
     out: list[Piece] = []
     if kind == "LINE":
-        out.append(Piece(_point(entity.dxf.start, scale, entity, path), _point(entity.dxf.end, scale, entity, path),
+        out.append(Piece(_point(entity.dxf.start, scale, entity, path, plane), _point(entity.dxf.end, scale, entity, path, plane),
                          handle, kind))
     elif kind in ("ARC", "CIRCLE"):
-        center = _point(entity.dxf.center, scale, entity, path)
+        center = _point(entity.dxf.center, scale, entity, path, plane)
         radius = float(entity.dxf.radius) * scale
         _sane((radius, float(entity.dxf.get("start_angle", 0.0)), float(entity.dxf.get("end_angle", 0.0))), entity, path)
         start_deg = float(entity.dxf.start_angle) if kind == "ARC" else 0.0
@@ -314,12 +314,12 @@ def _pieces(entity: Any, scale: float, path: str) -> list[Piece]:
         if kind == "LWPOLYLINE":
             vertices = [(x, y, b) for x, y, _, _, b in entity.get_points("xyseb")]
             closed = entity.closed
-            _Plane.check(float(entity.dxf.get("elevation", 0.0)), entity, path, "")
+            plane.check(float(entity.dxf.get("elevation", 0.0)), entity, path, "")
         else:
             vertices = []
             for vertex in entity.vertices:
                 location = vertex.dxf.location
-                _Plane.check(float(location[2]), entity, path, "")
+                plane.check(float(location[2]), entity, path, "")
                 vertices.append((location[0], location[1], vertex.dxf.get("bulge", 0.0)))
             closed = entity.is_closed
         if _mirrored(entity):  # seen from below: x runs the other way, and so do the bulges' arcs
@@ -343,7 +343,7 @@ def _pieces(entity: Any, scale: float, path: str) -> list[Piece]:
                 center, _, _, radius = bulge_to_arc(p0, p1, bulge)
                 out.append(Piece(p0, p1, handle, kind, (float(center[0]), float(center[1])), float(radius), bulge > 0))
     elif kind in ("SPLINE", "ELLIPSE"):
-        points = [_point(v, scale, entity, path) for v in entity.flattening(0.002 / max(scale, 1e-9))]
+        points = [_point(v, scale, entity, path, plane) for v in entity.flattening(0.002 / max(scale, 1e-9))]
         for p0, p1 in zip(points, points[1:]):
             if math.dist(p0, p1) > 1e-9:
                 out.append(Piece(p0, p1, handle, kind, free=True))
