@@ -28,6 +28,20 @@ MESSAGE = "message"  # (MSG, …)
 KINDS = (RAPID, FEED, DWELL, CLAMP, UNCLAMP, HOME, STOP, END, MESSAGE)
 
 
+class Adjust(NamedTuple):
+    """An adjustable feed (docs/canon.md): where the machine measures the piece, the loop at the
+    machine may send any value of ``low`` … ``high`` for ``axis`` instead of the op's target
+    (forming/control.py), aiming at the finished ``radius``.  Check and dry-run check both ends."""
+
+    axis: str  # the side roll
+    radius: float  # mm: the finished radius the feed aims at (a pass's own)
+    low: float  # mm
+    high: float  # mm
+
+    def to_json(self) -> dict[str, Any]:
+        return {"axis": self.axis, "radius": self.radius, "low": self.low, "high": self.high}
+
+
 class Op(NamedTuple):
     """One canonical operation (immutable; a NamedTuple because a program makes
     one per block and tuples are built three times faster than frozen dataclasses)."""
@@ -44,6 +58,7 @@ class Op(NamedTuple):
     # where in the source: the block (for the column, mapped only when asked)
     block: Any = None
     block_col: int = 1
+    adjust: Adjust | None = None  # a feed the loop at the machine may move within a checked band
 
     @property
     def column(self) -> int:
@@ -69,6 +84,7 @@ class Op(NamedTuple):
             "message": self.message,
             "optional": self.optional,
             "origin": self.origin,
+            "adjust": None if self.adjust is None else self.adjust.to_json(),
         }
 
 
@@ -95,6 +111,9 @@ def format_op(op: Op) -> str:
         parts.append("optional")
     if op.message is not None:
         parts.append(f"({op.message})")
+    if op.adjust is not None:
+        a = op.adjust
+        parts.append(f"adjust {a.axis}={_num(a.low)}..{_num(a.high)} R={_num(a.radius)}")
     return " ".join(parts).rstrip()
 
 

@@ -202,15 +202,15 @@ def _compile_failed(compiled) -> bool:
     return bool(compiled.errors)
 
 
-def _progress_run(compiled, scatter, seed, physics, quiet):
+def _progress_run(compiled, scatter, seed, physics, quiet, batch=1.0, feedback=True):
     """Run on the simulated machine, with a progress bar (block and source line) unless quiet."""
     from rbcnc import runs
 
     if quiet or compiled.errors:
-        return runs.execute(compiled, scatter, seed, physics=physics)
+        return runs.execute(compiled, scatter, seed, physics=physics, batch=batch, feedback=feedback)
     with _block_progress(compiled, "starting") as update:
         return runs.execute(compiled, scatter, seed, lambda index, op, clock: update(index, op, f"machine {clock:6.1f} s"),
-                            physics)
+                            physics, batch=batch, feedback=feedback)
 
 
 @contextlib.contextmanager
@@ -245,6 +245,20 @@ def _source_lines(path) -> list[str]:
         return []
 
 
+def _render_loop(console, applied) -> None:
+    """What the force loop did: each correction, or the planned feeds and why (said once when all agree)."""
+    if not applied:
+        return
+    kept = [a for a in applied if not a.correction.corrected]
+    if kept and len({a.correction.reason for a in kept}) == 1 and len(kept) == len(applied):
+        console.print(f"[yellow]force loop[/yellow]: {_escape(kept[0].correction.reason)}", soft_wrap=True)
+        return
+    for a in applied:
+        colour = "cyan" if a.correction.corrected else "yellow"
+        console.print(f"[{colour}]force loop[/{colour}] line {a.line} {a.axis}: {_escape(a.correction.reason)}",
+                      soft_wrap=True)
+
+
 def _render_outcome(outcome, verify: bool = False) -> None:
     from rich.table import Table
 
@@ -262,6 +276,7 @@ def _render_outcome(outcome, verify: bool = False) -> None:
         console.print(f"[cyan]message[/cyan] (line {line}): {_escape(text)}", soft_wrap=True)
     for line, optional in sim.stops:
         console.print(f"[yellow]{'optional stop' if optional else 'program stop'}[/yellow] at line {line}: passed (simulated)", soft_wrap=True)
+    _render_loop(console, sim.applied)
     inch = outcome.inch
     unit = "in" if inch else "mm"
     scale = 1 / 25.4 if inch else 1.0
@@ -326,6 +341,11 @@ _sim_options = [
     click.option("--physics", type=click.Choice(["plant", "prior"]), default="plant", show_default=True,
                  help="How the simulator forms the part: 'plant', its own physics (what a first real part would "
                       "show); 'prior', the compiler's model (what the program intends)."),
+    click.option("--batch", "batch", type=click.FloatRange(min=0.5, max=1.5), default=1.0, show_default=True,
+                 help="The simulated piece's yield × this: another batch than the material's nominal one."),
+    click.option("--feedback/--no-feedback", default=True, show_default=True,
+                 help="Where the machine measures its side-roll force (drive-link v1.1 torque), let the force "
+                      "loop correct each feed within bending.correction_band, as the drives would."),
 ]
 
 
@@ -349,7 +369,7 @@ def sim_options(func):
 @click.option("--reset-faults", is_flag=True, help="With --link: reset drive faults before enabling (logged in the journal).")
 @click.option("--verbose", is_flag=True, help="With --link: show the Modbus driver's own text on a failure.")
 @run_options
-def run(file, as_json, scatter, seed, physics, learn, link_url, journal_path, resume, from_block, reset_faults, verbose,
+def run(file, as_json, scatter, seed, physics, batch, feedback, learn, link_url, journal_path, resume, from_block, reset_faults, verbose,
         block_delete, max_iterations, curves, max_work, allow_paths):
     """Run a program on the simulated machine, or on drives with --link (checked first: a bad program never runs)."""
     from rbcnc import runs
@@ -364,7 +384,7 @@ def run(file, as_json, scatter, seed, physics, learn, link_url, journal_path, re
     compiled = compile_file(file, options)
     if _compile_failed(compiled):
         sys.exit(EXIT_ERRORS)
-    outcome = _progress_run(compiled, scatter, seed, physics, quiet=as_json)
+    outcome = _progress_run(compiled, scatter, seed, physics, as_json, batch, feedback)
     recorded = None
     from rbcnc.forming.materials import FormingError
 
@@ -411,7 +431,7 @@ def run(file, as_json, scatter, seed, physics, learn, link_url, journal_path, re
               metavar="MM", help="With --against: exit 1 beyond this (default: TOLERANCE of the part's size, the "
                                  "diagonal of its bounding box).")
 @run_options
-def verify(file, as_json, scatter, seed, physics, plot_file, parts, min_cpk, drawing, layer, units, contour, max_deviation,
+def verify(file, as_json, scatter, seed, physics, batch, feedback, plot_file, parts, min_cpk, drawing, layer, units, contour, max_deviation,
            block_delete, max_iterations, curves, max_work, allow_paths):
     """Compile, simulate and judge every segment against TOLERANCE (exit 0 when all are within)."""
     from rbcnc import runs
@@ -425,9 +445,9 @@ def verify(file, as_json, scatter, seed, physics, plot_file, parts, min_cpk, dra
         return
     if drawing is not None:
         _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, seed, physics, plot_file, as_json,
-                        units)
+                        units, batch, feedback)
         return
-    outcome = runs.execute(compiled, scatter, seed, physics=physics)
+    outcome = runs.execute(compiled, scatter, seed, physics=physics, batch=batch, feedback=feedback)
     if plot_file and outcome.sim is not None and outcome.sim.part is not None:
         try:
             runs.plot_part(outcome, plot_file)
@@ -483,14 +503,14 @@ def _verify_parts(compiled, parts, scatter, seed, physics, plot_file, min_cpk, a
 
 
 def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, seed, physics, plot_file, as_json,
-                    units=None):
+                    units=None, batch=1.0, feedback=True):
     from rich.table import Table
 
     from rbcnc import runs
     from rbcnc.drawing import compare
     from rbcnc.drawing.reader import DrawingError
 
-    outcome = runs.execute(compiled, scatter, seed, physics=physics)
+    outcome = runs.execute(compiled, scatter, seed, physics=physics, batch=batch, feedback=feedback)
     if outcome.sim is None or outcome.sim.part is None or outcome.sim.problem is not None:
         _fail("the simulated machine did not finish the part: nothing to compare")
     setup = compiled.setup

@@ -43,11 +43,17 @@ def _sha256(path: str) -> str | None:
         return None
 
 
-def build(compiled: Compiled, where: str, physics: str | None = None, journal: str | None = None) -> dict[str, Any]:
-    """The record of a run of ``compiled`` (``where``: "sim" or the link's URL)."""
+def build(compiled: Compiled, where: str, physics: str | None = None, journal: str | None = None,
+          applied: list | None = None) -> dict[str, Any]:
+    """The record of a run of ``compiled`` (``where``: "sim" or the link's URL); ``applied``: what the
+    force loop did (forming.control.Applied), so that each segment's feed is the one its last pass was
+    bent at, with the force read there."""
+    from rbcnc.forming.control import last_by_line
+
     from rbcnc.forming.curve import material_data
     from rbcnc.machine.link.journal import canon_digest
 
+    sent = last_by_line(applied or [])
     setup = compiled.setup
     if setup is None:
         raise RunRecordError(f"{compiled.path} did not compile: nothing was run")
@@ -75,9 +81,20 @@ def build(compiled: Compiled, where: str, physics: str | None = None, journal: s
         "section": section,
         "material_data": material_data(setup.material) if setup.material is not None else None,
         "curve": curve_data,
-        "segments": [{"line": s.line, "kind": s.kind, "target_radius": s.target_radius, "feed": s.feed,
-                      "passes": s.passes, "from": s.start, "to": s.end} for s in compiled.segments],
+        "segments": [_segment(s, sent.get(s.line)) for s in compiled.segments],
+        "loop": [a.to_json() for a in applied or []],
     }
+
+
+def _segment(segment, applied) -> dict[str, Any]:
+    row = {"line": segment.line, "kind": segment.kind, "target_radius": segment.target_radius, "feed": segment.feed,
+           "passes": segment.passes, "from": segment.start, "to": segment.end}
+    if applied is not None and segment.feed is not None:
+        row["planned_feed"] = segment.feed
+        row["feed"] = applied.correction.feed
+        if applied.force_after is not None:
+            row["force_N"] = round(applied.force_after, 1)
+    return row
 
 
 def append(program: str, record: dict[str, Any]) -> str:
@@ -97,6 +114,7 @@ class Bent:
     kind: str
     target_radius: float
     feed: float
+    force: float | None = None  # N read at rest at the feed (a measuring machine's run)
 
 
 def latest(program: str, run_file: str | None = None) -> dict[str, Any]:
@@ -143,5 +161,8 @@ def bent_segments(record: dict[str, Any]) -> list[Bent]:
             continue
         if not isinstance(feed, (int, float)) or not math.isfinite(feed) or not feed > 0:
             raise RunRecordError(f"the run record's segment at line {line} has no usable feed")
-        found.append(Bent(line, "G72", float(target), float(feed)))
+        force = item.get("force_N")
+        usable = isinstance(force, (int, float)) and not isinstance(force, bool) and math.isfinite(force) \
+            and 0 < force <= 1e7
+        found.append(Bent(line, "G72", float(target), float(feed), float(force) if usable else None))
     return found

@@ -4,6 +4,7 @@ the simulated machine, judge the formed part, and close the adaptive loop.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import random
@@ -97,6 +98,7 @@ class RunOutcome:
             "part": part,
             "straight_edges": {"leading": edges[0] * scale, "trailing": edges[1] * scale} if edges else None,
             "tolerance_pct": self.tolerance,
+            "loop": [a.to_json() for a in self.sim.applied] if self.sim is not None else [],
         }
         if self.sim is not None and self.sim.problem is not None:
             failed = self.sim.failed_op
@@ -107,7 +109,8 @@ class RunOutcome:
 
 
 def _workpiece(compiled: Compiled, scatter_pct: float | None, seed: int | None,
-               physics: str = "plant", piece_yield: float | None = None) -> tuple[Workpiece | None, float]:
+               physics: str = "plant", piece_yield: float | None = None,
+               batch: float = 1.0) -> tuple[Workpiece | None, float]:
     setup = compiled.setup
     if setup is None or setup.material is None or setup.section is None or setup.stock_length is None:
         return None, 1.0
@@ -119,6 +122,9 @@ def _workpiece(compiled: Compiled, scatter_pct: float | None, seed: int | None,
     elif scatter_pct:
         factor = 1.0 + scatter_pct / 100.0 * random.Random(seed).gauss(0.0, 1.0)
         material = replace(material, yield_stress=material.yield_stress * factor)
+    if batch != 1.0:  # another batch: its yield × batch, the scatter on top
+        factor *= batch
+        material = replace(material, yield_stress=material.yield_stress * batch)
     return Workpiece(setup.stock_length, setup.section, material, physics), factor
 
 
@@ -129,7 +135,8 @@ def simulate(path: str, options: Options | None = None, scatter_pct: float | Non
 
 
 def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | None = None, progress=None,
-            physics: str = "plant", piece_yield: float | None = None) -> RunOutcome:
+            physics: str = "plant", piece_yield: float | None = None, feedback: bool = True,
+            batch: float = 1.0) -> RunOutcome:
     """Run a compiled program on the simulated machine (nothing runs if it has errors)."""
     outcome = RunOutcome(compiled, physics=physics)
     if compiled.errors or compiled.setup is None:
@@ -138,12 +145,18 @@ def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | No
     if not compiled.ops:
         outcome.sim = SimResult()
         return outcome
-    piece, outcome.yield_factor = _workpiece(compiled, scatter_pct, seed, physics, piece_yield)
-    machine = SimulatedMachine(compiled.setup.machine, piece)
+    piece, outcome.yield_factor = _workpiece(compiled, scatter_pct, seed, physics, piece_yield, batch)
+    controller = compiled.curve.controller() if compiled.curve is not None and feedback else None
+    machine = SimulatedMachine(compiled.setup.machine, piece, controller)
     outcome.sim = machine.run(compiled.ops, progress)
     part = outcome.sim.part
     if part is not None and outcome.sim.problem is None:
+        from rbcnc.forming.control import last_by_line
+
+        sent = last_by_line(outcome.sim.applied)
         for segment in compiled.segments:
+            if segment.line in sent and segment.feed is not None:  # bent at the feed the loop sent
+                segment = dataclasses.replace(segment, feed=sent[segment.line].correction.feed)
             outcome.segments.append(judge(segment, part, outcome.tolerance, compiled.setup.machine.straight_sagitta))
         outcome.stretches = whole_part(outcome.segments, float(part.s[-1]), part)
     return outcome
@@ -275,9 +288,11 @@ def record_from_run(record: dict[str, Any], radii: dict[int, float], options: Op
     replaced: dict[int, float] = {}
     for line, radius in radii.items():
         feed = bent[line].feed
+        force = bent[line].force
         run = {"when": record.get("when"), "program": record.get("program"), "sha256": record.get("sha256"),
                "where": record.get("where"), "line": line}
-        trial = Trial(feed, radius, now_iso(), program, run_note(record, line, note))
+        trial = Trial(feed, radius, now_iso(), program, run_note(record, line, note),
+                      F=None if force is None else force / 1000.0)
         _, was = record_once(target, trial, run_note(record, line), replace, run=run)  # checked again, locked
         if was is not None:
             replaced[line] = was.R
@@ -314,7 +329,7 @@ def keep_record(outcome: RunOutcome, options: Options | None = None,
 
     if outcome.sim is None or outcome.sim.problem is not None:
         return None, None
-    record = runrecords.build(outcome.compiled, "sim", outcome.physics)
+    record = runrecords.build(outcome.compiled, "sim", outcome.physics, applied=outcome.sim.applied)
     path = runrecords.append(outcome.compiled.path, record)
     return path, learn(outcome, record, options) if learn_radii else None
 

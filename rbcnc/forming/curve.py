@@ -50,9 +50,12 @@ class Trial:
     program: str | None = None
     note: str | None = None
     force: bool = False  # kept in the fit even when it looks wrong (curve record --force)
+    F: float | None = None  # kN: the side-roll force read at rest at d on this piece (a measuring machine's run)
 
     def to_yaml(self) -> dict:
         row: dict = {"d": round(self.d, 6), "R": round(self.R, 6)}
+        if self.F is not None:
+            row["F"] = round(self.F, 4)
         for key in ("at", "program", "note"):
             value = getattr(self, key)
             if value is not None:

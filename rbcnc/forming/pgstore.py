@@ -233,6 +233,9 @@ MIGRATIONS: list[tuple[int, str, list[str]]] = [
         "ALTER TABLE rbcnc_trials ADD COLUMN run_record jsonb",
         "CREATE INDEX rbcnc_trials_recorded_at ON rbcnc_trials (recorded_at)",
     ]),
+    (3, "each trial's side-roll force (kN), read by a measuring machine", [
+        "ALTER TABLE rbcnc_trials ADD COLUMN f_kn double precision CHECK (f_kn > 0 AND f_kn <= 10000)",
+    ]),
 ]
 LATEST = MIGRATIONS[-1][0]
 _LOCK_KEY = 0x7262636E63  # "rbcnc": one upgrade at a time (an advisory lock)
@@ -290,16 +293,16 @@ def _curve(row, trials, where: Location, max_feed: float | None) -> Curve:
 
     _, machine, material, section, model, prior = row
     doc = {"rbcnc-curve": FORMAT, "machine": machine, "material": material, "section": section, "model": model,
-           "trials": [{"d": d, "R": r, **{k: v for k, v in (("at", at), ("program", program), ("note", note))
+           "trials": [{"d": d, "R": r, **{k: v for k, v in (("at", at), ("program", program), ("note", note), ("F", f))
                                           if v is not None}, **({"force": True} if force else {})}
-                      for d, r, at, program, note, force in trials]}
+                      for d, r, at, program, note, force, f in trials]}
     if prior is not None:
         doc["prior"] = prior
     return curve_from_doc(doc, where.shown, max_feed)
 
 
 _CURVE_COLUMNS = "id, machine, material, section, model, prior"
-_TRIAL_COLUMNS = "d, r, at, program, note, force"
+_TRIAL_COLUMNS = "d, r, at, program, note, force, f_kn"
 
 
 _found: dict[str, tuple] = {}  # what find() fetched, for the read() that follows it (one round of queries per run)
@@ -384,9 +387,9 @@ def create(ref: str, curve: Curve) -> None:
 
 
 def _insert_trial(cur, curve_id: int, seq: int, trial: Trial, user: str, host: str, run: dict | None) -> None:
-    cur.execute("INSERT INTO rbcnc_trials (curve_id, seq, d, r, at, program, note, force, recorded_by, recorded_host, "
-                "run_record) VALUES (%s, %s, %s, %s, %s, %s, %s, %s, %s, %s, %s)",
-                (curve_id, seq, trial.d, trial.R, trial.at, trial.program, trial.note, trial.force, user, host,
+    cur.execute("INSERT INTO rbcnc_trials (curve_id, seq, d, r, at, program, note, force, f_kn, recorded_by, "
+                "recorded_host, run_record) VALUES (%s, %s, %s, %s, %s, %s, %s, %s, %s, %s, %s, %s)",
+                (curve_id, seq, trial.d, trial.R, trial.at, trial.program, trial.note, trial.force, trial.F, user, host,
                  None if run is None else json.dumps(run)))
 
 
@@ -411,9 +414,9 @@ def record(ref: str, trial: Trial, expect: tuple | None = None, run: dict | None
             _insert_trial(cur, row[0], len(trials) + 1, trial, user, host, run)
             curve.trials.append(trial)
             return curve, None
-        cur.execute("UPDATE rbcnc_trials SET d = %s, r = %s, at = %s, program = %s, note = %s, force = %s, "
+        cur.execute("UPDATE rbcnc_trials SET d = %s, r = %s, at = %s, program = %s, note = %s, force = %s, f_kn = %s, "
                     "recorded_by = %s, recorded_host = %s, run_record = %s, recorded_at = now() WHERE curve_id = %s AND seq = %s",
-                    (trial.d, trial.R, trial.at, trial.program, trial.note, trial.force, user, host,
+                    (trial.d, trial.R, trial.at, trial.program, trial.note, trial.force, trial.F, user, host,
                      None if run is None else json.dumps(run), row[0], earlier + 1))
     replaced, curve.trials[earlier] = curve.trials[earlier], trial
     return curve, replaced

@@ -25,7 +25,7 @@ FORMAT = 1
 LOCK_TIMEOUT = 60.0  # s
 MAX_CURVE_BYTES = 16 * 1024 * 1024
 KEYS = ("rbcnc-curve", "machine", "material", "section", "model", "prior", "n_trials", "trials_sha256", "trials", "fit")
-TRIAL_KEYS = ("d", "R", "at", "program", "note", "force")
+TRIAL_KEYS = ("d", "R", "at", "program", "note", "force", "F")
 
 
 class CurveFileError(FormingError):
@@ -51,8 +51,20 @@ def trials_digest(trials) -> str:
     import json
 
     rows = [[float(round(t.d, 6)), float(round(t.R, 6)), t.at, t.program, t.note] + ([True] if t.force else [])
-            for t in trials]  # as the file holds them
+            + ([{"F": float(round(t.F, 4))}] if t.F is not None else []) for t in trials]  # as the file holds them
     return hashlib.sha256(json.dumps(rows, separators=(",", ":")).encode()).hexdigest()
+
+
+MAX_FORCE_KN = 10_000.0  # a side-roll force past this is no reading of a profile bending machine
+
+
+def _force(value, index: int, path: str) -> float | None:
+    if value is None:
+        return None
+    force = _number(value, f"trial {index} F", path, positive=True)
+    if force > MAX_FORCE_KN:
+        raise CurveFileError(f"{path}: trial {index} F={force:g} kN is no side-roll force (at most {MAX_FORCE_KN:g})")
+    return force
 
 
 def _flag(value, where: str, path: str) -> bool:
@@ -121,6 +133,7 @@ def curve_from_doc(doc: dict, path: str = "<curve>", max_feed: float | None = No
                 None if row.get("program") is None else str(row["program"]),
                 None if row.get("note") is None else str(row["note"]),
                 _flag(row.get("force", False), f"trial {index} force", path),
+                _force(row.get("F"), index, path),
             )
         )
     prior = doc.get("prior")

@@ -41,6 +41,16 @@ class CurveChoice:
     def describe(self) -> str:
         return self.path if self.path else "physical prior (no curve file)"
 
+    def controller(self):
+        """The force loop's controller for this curve (forming/control.py): its fitted parameters and
+        the machine's force gain from the trials that carry their force."""
+        from rbcnc.forming.control import controller_for
+
+        model = self.model
+        params = model.physics.params if model.physics is not None else (0.0, 0.0, 0.0, 0.0, 0.0)
+        measured = tuple((t.d, t.F * 1000.0) for t in model.trials if t.F is not None)
+        return controller_for(model.prior, params, measured)
+
 
 def check_identity(curve: Curve, shown: str, machine: str, material: Material, section: Section, col: int) -> None:
     """E508 unless ``curve`` was learnt on this machine, material and section."""

@@ -151,6 +151,35 @@ def _feed_for(draft: Draft, radius: float, rcol: int, what: str) -> tuple[float,
                              load.side_roll_force_kn, load.drive_torque, choice.model, prediction)
 
 
+def _band(draft: Draft, roll: str, feed: float, radius: float) -> canon.Adjust | None:
+    """The band the force loop may move ``feed`` in (None: this machine measures nothing, or its profile
+    allows no correction): ±``bending.correction_band``, within the side roll's travel, the upper roll's
+    limit and the side-roll force limit, so that every value the loop may send is one the check passed."""
+    machine = draft.machine
+    if not machine.adjusts_feeds:
+        return None
+    from rbcnc.forming.control import band
+    from rbcnc.forming.geometry import contact_distance, loaded_radius
+    from rbcnc.forming.springback import bend
+
+    prior = draft.model(0).model.prior
+    most = min(prior.max_feed(), machine.axes[roll].max)
+    low, high = band(feed, machine.correction_band, most)
+    limit = machine.side_roll_force_kn * 1000.0
+
+    def force(d: float) -> float:
+        return bend(prior.section, prior.material, 1 / loaded_radius(d, prior.depth, prior.rolls)).moment \
+            / contact_distance(d, prior.rolls)
+
+    if high > feed and force(high) > limit:  # the top of the band pushes past the cylinder: lower it
+        lo, hi = feed, high
+        for _ in range(30):
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if force(mid) <= limit else (lo, mid)
+        high = lo
+    return canon.Adjust(roll, radius, round(low, 6), round(max(high, feed), 6))
+
+
 def _rolls_down(draft: Draft, col: int, origin: str) -> None:
     draft.move(col, canon.RAPID, {"X1": 0.0, "X2": 0.0}, origin=origin)
 
@@ -180,7 +209,8 @@ def _prebend(draft: Draft, col: int, end: int, radius: float, rcol: int, margin:
     rate = draft.feed_rate()
     _rolls_down(draft, col, f"{what}: side rolls down")
     draft.move(col, canon.RAPID, {"Z": start}, origin=f"{what}: end to its margin position")
-    draft.move(col, canon.RAPID, {roll: feed}, origin=f"{what}: {roll} up to the feed for R", explain=explanation)
+    draft.move(col, canon.RAPID, {roll: feed}, origin=f"{what}: {roll} up to the feed for R", explain=explanation,
+               adjust=_band(draft, roll, feed, radius))
     draft.move(col, canon.FEED, {"Z": finish}, feed=rate, origin=f"{what}: drive the end through", explain=explanation)
     draft.move(col, canon.RAPID, {roll: 0.0}, origin=f"{what}: {roll} down")
     low, high = sorted((start, finish))
@@ -247,7 +277,8 @@ def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length:
             continue  # a first pass so light that it would spring back straight is skipped
         forward = k % 2 == 1
         roll, other = ("X2", "X1") if forward else ("X1", "X2")
-        draft.move(col, canon.RAPID, {other: 0.0, roll: feed}, origin=f"{label}: {roll} up", explain=explanation)
+        draft.move(col, canon.RAPID, {other: 0.0, roll: feed}, origin=f"{label}: {roll} up", explain=explanation,
+                   adjust=_band(draft, roll, feed, pass_radius))
         target = finish if forward else start
         draft.move(col, canon.FEED, {"Z": target}, feed=rate, origin=f"{label}", explain=explanation)
     _rolls_down(draft, col, f"{what}: side rolls down")

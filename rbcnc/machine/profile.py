@@ -89,6 +89,17 @@ class MachineProfile:
     drive_torque_nm: float = 500.0  # limits.drive_torque_Nm: what the upper roll's drive can give
     leading_allowance: float = 60.0  # handling.leading_allowance, mm of stock before a drawn part (import)
     trailing_allowance: float = 60.0  # handling.trailing_allowance, mm after it
+    correction_band: float = 0.0  # bending.correction_band: ± share of a planned feed the force loop may move it
+
+    @property
+    def measures_force(self) -> bool:
+        """The drives report their torque (drive-link v1.1): the loop at the machine can correct feeds."""
+        return "torque" in self.link.offsets
+
+    @property
+    def adjusts_feeds(self) -> bool:
+        """Feeds get a band: the machine measures and its profile allows a correction."""
+        return self.measures_force and self.correction_band > 0
 
     def limits(self, axis: str) -> AxisLimits:
         return self.axes[axis]
@@ -113,6 +124,7 @@ WIDE_OBJECTS = ("target", "velocity", "acceleration", "actual")  # 32-bit: two r
 OPTIONAL_OFFSETS = {"watchdog": 14}  # drive-link v1.1: left out -> the default; null -> the drives have none
 MEASURING_OFFSETS = ("torque",)  # drive-link v1.1: left out (or null) -> the drives report none
 FORCE_PER_PERMILLE = {"Z": 1.0, "X1": 20.0, "X2": 20.0, "U": 20.0, "P": 20.0}  # N·m for Z, N for the others
+CORRECTION_BAND = 0.10  # ±10 % of a planned feed: a batch ±25 % in yield, at the largest radii (docs/forming.md)
 END_STATES = ("disabled", "enabled")  # shutdown (no torque, the default) or left in operation enabled
 
 
@@ -206,7 +218,7 @@ _KEYS = {
     "rolls": ("upper_diameter", "lower_diameter", "side_diameter", "side_inclination_deg", "side_x0"),
     "axes": AXES,
     "clamp": ("default_force", "feeding_minimum", "open_position"),
-    "bending": ("default_feed", "min_margin", "max_passes", "prebend_overlap"),
+    "bending": ("default_feed", "min_margin", "max_passes", "prebend_overlap", "correction_band"),
     "link": ("unit", "word_order", "block_size", "bases", "offsets", "window", "scale", "timing", "end_state",
              "force_per_permille"),
     "link.timing": ("poll", "step_timeout", "deadline_factor", "deadline_slack", "master_gap", "stop_timeout",
@@ -355,6 +367,7 @@ def build_profile(doc, path: str) -> MachineProfile:
                                       positive=True),
         leading_allowance=_allowance(read, doc, "leading_allowance", bending),
         trailing_allowance=_allowance(read, doc, "trailing_allowance", bending),
+        correction_band=read.optional(bending, "correction_band", "bending", CORRECTION_BAND, low=0, high=0.5),
     )
 
 

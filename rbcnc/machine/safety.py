@@ -61,6 +61,16 @@ class Monitor:
                 limits = self.profile.axes[axis]
                 unit = "kN" if axis == "P" else "mm"
                 found.append(Problem("E513", f"{axis}={target:g} is past its travel ({limits.min:g} … {limits.max:g} {unit})", None, axis))
+        adjust = op.adjust
+        if adjust is not None:  # the loop may send any feed of the band: both ends within the travel
+            low, high = bounds.get(adjust.axis, (0.0, -1.0))
+            if not (low <= adjust.low <= adjust.high <= high and adjust.low <= targets.get(adjust.axis, adjust.low)
+                    <= adjust.high):
+                limits = self.profile.axes.get(adjust.axis)
+                shown = f"{limits.min:g} … {limits.max:g} mm" if limits is not None else "no such axis"
+                found.append(Problem("E513", f"the band {adjust.axis}={adjust.low:g} … {adjust.high:g} the loop may "
+                                     f"send is past its travel ({shown}) or does not hold the planned feed", None,
+                                     adjust.axis))
         z = targets.get("Z")
         if z is not None and abs(z - pos["Z"]) > EPS:
             if not self.clamped():

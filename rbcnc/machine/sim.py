@@ -148,12 +148,14 @@ class SimResult:
     part: FormedPart | None = None
     messages: list[tuple[int, str]] = field(default_factory=list)
     stops: list[tuple[int, bool]] = field(default_factory=list)  # (line, optional)
+    applied: list = field(default_factory=list)  # forming.control.Applied: what the force loop did
 
 
 class SimulatedMachine:
-    def __init__(self, profile: MachineProfile, workpiece: Workpiece | None = None) -> None:
+    def __init__(self, profile: MachineProfile, workpiece: Workpiece | None = None, controller=None) -> None:
         self.profile = profile
         self.workpiece = workpiece
+        self.controller = controller if profile.adjusts_feeds else None  # forming.control.Controller
         self.monitor = Monitor(profile, workpiece.length if workpiece else None)
         self._forming = _Forming(profile, workpiece) if workpiece is not None else None
 
@@ -174,6 +176,8 @@ class SimulatedMachine:
             if problems:
                 result.problem, result.failed_op = problems[0], op
                 break
+            if op.adjust is not None and self.controller is not None and self._forming is not None:
+                op = self._adjusted(index, op, result)
             seconds = op_duration(op, self.position, self.profile)
             if self._forming is not None:
                 self._forming.follow(op, self.position, self.monitor.clamped())
@@ -192,6 +196,34 @@ class SimulatedMachine:
         if self._forming is not None:
             result.part = self._forming.part()
         return result
+
+    def side_roll_force(self, feed: float) -> float:
+        """N: what the side roll reads at rest at ``feed`` on this piece (its own yield, the plant's physics)."""
+        piece = self.workpiece
+        assert piece is not None
+        if piece.physics == "plant":
+            plant = plant_for(self.profile.rolls, piece.section, piece.material, self.profile.side_roll_stiffness)
+            return plant.state(feed).side_roll_force
+        from rbcnc.forming.forces import forces
+        from rbcnc.forming.prior import Prior
+
+        return forces(Prior(self.profile.rolls, piece.section, piece.material), feed).side_roll_force
+
+    def _adjusted(self, index: int, op: Op, result: SimResult) -> Op:
+        """The force loop at this move, as the drive link runs it: the roll to its planned feed, the force
+        read there, the controller's feed sent (the band was checked with the op)."""
+        from rbcnc.forming.control import Applied, Reading
+
+        adjust = op.adjust
+        assert adjust is not None
+        planned = op.target(adjust.axis)
+        if planned is None:
+            return op
+        correction = self.controller.correct(adjust.radius, planned, adjust.low, adjust.high,
+                                             Reading(self.side_roll_force(planned), 1))
+        after = self.side_roll_force(correction.feed)
+        result.applied.append(Applied(index, op.line, adjust.axis, correction, after))
+        return op._replace(axes=tuple((a, correction.feed if a == adjust.axis else v) for a, v in op.axes))
 
 
 class _Forming:

@@ -35,6 +35,8 @@ bending:
   max_passes: 20               # the most passes one G72 may ask for (rbcnc choice)
   prebend_overlap: 20.0        # mm a pre-bend drives past the side roll's reach, so that rolling
                                #   takes over where the pre-bend stops (rbcnc choice)
+  correction_band: 0.10        # the force loop may move a planned feed by up to ±10 % (rbcnc choice;
+                               #   0 turns the loop off): check and dry-run check both ends
 
 max_dwell: 600.0               # s: the longest G4 a program may ask for (rbcnc choice)
 max_cycle_time: 3600.0         # s: a program estimated to run longer is warned of (W505) (rbcnc choice)

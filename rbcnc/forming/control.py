@@ -1,0 +1,240 @@
+"""The loop at the machine: from the force a side roll reads on the piece to the feed that bends it right.
+
+A curve knows the batch it was learnt on; the piece in the rolls may be another (a weaker coil,
+a new heat).  Its side roll tells: at rest on the clamped piece at the planned feed d0 it pushes
+with F = M0/L(d0), the section's moment at the pinch over the roll's lever (forming/forces.py),
+and M0 is the piece's own yield at work (closed-loop roll bending, Hardt et al. 1982).
+
+The controller is pure (readings and plan in, a set-point and its reason out); the simulator and
+the drive link call the same one, so that what ``verify`` shows is what the drives do:
+
+1. the curve's model (the physics fit's parameters, or the prior's) places d0: the pinch
+   curvature κ0 whose loaded shape the side roll at d0 makes, and the force it would read,
+   F_model(d0, yield);
+2. the machine's force gain g — what this machine's readings are against that model, for the
+   curve's own batch — comes from the trials that carry their force (``F``, kN; every measuring
+   run records it).  Without such a trial nothing is corrected: the model alone reads forces 6–10 %
+   off a real machine's (its loaded shape and hardening are not the machine's), which is a yield
+   6–10 % off, worse than the prior's feed (bench/first_part.py);
+3. the piece's yield y is the one whose model force at d0 is F/g (a root in y, all else held:
+   the machine's constants are the curve's, only the material is this piece's);
+4. the new feed keeps everything the curve learnt and changes the material only:
+   d1 = d0 · feed(R, y) / feed(R, y_curve), clamped into the band the check checked.
+
+A reading that is missing, too small to be a bend, outside the band of plausible yields or
+unsteady is no ground to move a roll: the feed stays as planned and the reason says why.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from functools import lru_cache
+from typing import TYPE_CHECKING
+
+from .geometry import contact_distance, loaded_radius
+from .materials import FormingError
+from .physics_fit import ln_feed
+from .solve import root
+from .springback import bend, elastic_limit_curvature
+
+if TYPE_CHECKING:
+    from .prior import Prior
+
+PLAUSIBLE = math.log(1.35)  # a piece's yield more than 35 % off the curve's batch: a reading, not a material
+STEADY = 0.03  # the readings' spread (relative standard deviation of their mean) a correction may rest on
+LEAST_FORCE = 50.0  # N: a side roll reading less touches no piece worth correcting for
+
+
+@dataclass(frozen=True, slots=True)
+class Reading:
+    """What the machine measured for one adjustable move, at rest at the planned feed."""
+
+    force: float | None  # N, the mean of the samples (None: nothing read)
+    samples: int = 0
+    spread: float = 0.0  # the standard deviation of the mean, relative to it
+    age: float = 0.0  # s from the last sample to the correction
+
+
+@dataclass(frozen=True, slots=True)
+class Correction:
+    """The controller's answer: the feed to send, and why."""
+
+    feed: float  # mm, within the band
+    planned: float  # mm
+    reason: str
+    corrected: bool  # False: the planned feed, and ``reason`` says why
+    yield_factor: float | None = None  # the piece's yield against the curve's batch
+    force: float | None = None  # N, read
+    expected: float | None = None  # N, what the curve's batch would read at the planned feed
+    clamped: bool = False  # the band stopped it
+
+    def to_json(self) -> dict:
+        return {"feed": round(self.feed, 4), "planned": round(self.planned, 4), "corrected": self.corrected,
+                "reason": self.reason, "yield_factor": None if self.yield_factor is None else round(self.yield_factor, 5),
+                "force_N": None if self.force is None else round(self.force, 1),
+                "expected_N": None if self.expected is None else round(self.expected, 1), "clamped": self.clamped}
+
+
+def _material(prior: Prior, params: tuple[float, ...]):
+    m = prior.material
+    return replace(m, yield_stress=m.yield_stress * math.exp(params[0]), hardening=m.hardening * math.exp(params[1]))
+
+
+def _pinch_curvature(prior: Prior, feed: float, params: tuple[float, ...]) -> tuple[float, float]:
+    """(κ0, M0) of the model at side-roll feed ``feed``: the pinch curvature whose loaded shape,
+    κ_geo = κ0 − pinch·M0/EI − concentration·κ_f, is the circle through the rolls at feed/scale."""
+    material = _material(prior, params)
+    section = prior.section
+    ei = material.modulus * section.inertia
+    geometric = 1.0 / loaded_radius(feed / math.exp(params[4]), section.depth, prior.rolls)
+
+    def shape(k0: float) -> float:
+        state = bend(section, material, k0)
+        return k0 - params[2] * state.moment / ei - params[3] * state.finished_curvature - geometric
+
+    low = geometric * 0.2
+    high = geometric * 3.0 + elastic_limit_curvature(section, material)
+    while shape(high) < 0:
+        high *= 2
+        if high > 1.0:
+            raise FormingError("the model places no pinch curvature at this feed")
+    while shape(low) > 0:
+        low /= 2
+    k0 = root(shape, low, high, xtol=1e-12, rtol=1e-10)
+    return k0, bend(section, material, k0).moment
+
+
+def model_force(prior: Prior, feed: float, params: tuple[float, ...]) -> float:
+    """N: the side-roll force the model says a piece needs at ``feed``."""
+    _, moment = _pinch_curvature(prior, feed, params)
+    return moment / contact_distance(feed, prior.rolls)
+
+
+@dataclass(frozen=True, slots=True)
+class Controller:
+    """One curve's model at one machine: turns a reading into a feed."""
+
+    prior: Prior
+    params: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)  # the physics fit's (zeros: the prior's)
+    gain: tuple[float, float] = (0.0, 0.0)  # ln g = gain[0] + gain[1]·ln(d / 10 mm): the machine's readings
+    gain_trials: int = 0  # how many trials with a force the gain rests on
+
+    def force_gain(self, feed: float) -> float:
+        return math.exp(self.gain[0] + self.gain[1] * math.log(feed / 10.0))
+
+    def expected_force(self, feed: float) -> float:
+        """N: what a piece of the curve's batch reads at ``feed`` on this machine."""
+        return model_force(self.prior, feed, self.params) * self.force_gain(feed)
+
+    def piece_yield(self, feed: float, force: float) -> float | None:
+        """ln of the piece's yield against the curve's batch (None: no yield within reach explains it)."""
+        target = math.log(force / self.force_gain(feed))
+        base = self.params
+
+        def gap(u: float) -> float:
+            return math.log(model_force(self.prior, feed, (base[0] + u, *base[1:]))) - target
+
+        try:
+            g_low, g_high = gap(-PLAUSIBLE), gap(PLAUSIBLE)
+        except (FormingError, ValueError):
+            return None
+        if g_low > 0 or g_high < 0:
+            return None
+        return root(gap, -PLAUSIBLE, PLAUSIBLE, xtol=1e-7, rtol=0.0)
+
+    def correct(self, radius: float, planned: float, low: float, high: float, reading: Reading) -> Correction:
+        """The feed for finished radius ``radius`` on this piece, from ``reading`` at the ``planned`` feed."""
+        def keep(why: str, **more) -> Correction:
+            return Correction(planned, planned, why, False, **more)
+
+        force = reading.force
+        if self.gain_trials == 0:
+            return keep("the curve holds no trial with a force yet, so nothing says what this machine reads for "
+                        "its batch: the planned feed (record a radius for this run and the next part is corrected)",
+                        force=force)
+        if force is None or not math.isfinite(force) or reading.samples == 0:
+            return keep("no force was read: the planned feed")
+        if abs(force) < LEAST_FORCE:
+            return keep(f"the side roll reads {force:.0f} N, too little to be bending a piece: the planned feed",
+                        force=force)
+        if reading.spread > STEADY:
+            return keep(f"the force readings scatter ±{100 * reading.spread:.1f} % (more than "
+                        f"{100 * STEADY:g} %): the planned feed", force=force)
+        try:
+            expected = self.expected_force(planned)
+        except (FormingError, ValueError):
+            return keep("the model places no force at this feed: the planned feed", force=force)
+        u = self.piece_yield(planned, abs(force))
+        if u is None:
+            return keep(f"the side roll reads {force:.0f} N where this batch reads {expected:.0f} N: more than "
+                        f"{100 * math.expm1(PLAUSIBLE):.0f} % off, a doubtful reading: the planned feed",
+                        force=force, expected=expected)
+        base = self.params
+        try:
+            ratio = math.exp(ln_feed(self.prior, radius, (base[0] + u, *base[1:])) - ln_feed(self.prior, radius, base))
+        except (FormingError, ValueError):
+            return keep("the model has no feed for this piece's yield: the planned feed", force=force,
+                        expected=expected)
+        wanted = planned * ratio
+        feed = min(max(wanted, low), high)
+        clamped = feed != wanted
+        why = (f"reads {force / 1000:.3f} kN, this batch {expected / 1000:.3f} kN: yield ×{math.exp(u):.3f}, "
+               f"feed {planned:.3f} -> {feed:.3f} mm")
+        if clamped:
+            why += f" (the band {low:.3f} … {high:.3f} mm stopped it at {feed:.3f}; it asked {wanted:.3f})"
+        return Correction(feed, planned, why, True, math.exp(u), force, expected, clamped)
+
+
+def fit_gain(prior: Prior, params: tuple[float, ...], measured: list[tuple[float, float]]) -> tuple[tuple[float, float], int]:
+    """ln g = c0 + c1·ln(d/10) from trials (feed mm, force N): constant with one, a line (its slope
+    pulled toward 0) with more.  The machine's readings against the model for the curve's batch."""
+    points = []
+    for feed, force in measured:
+        if not (feed > 0 and force > LEAST_FORCE):
+            continue
+        try:
+            points.append((math.log(feed / 10.0), math.log(force / model_force(prior, feed, params))))
+        except (FormingError, ValueError):
+            continue
+    if not points:
+        return (0.0, 0.0), 0
+    n = len(points)
+    mean_x = sum(x for x, _ in points) / n
+    mean_y = sum(y for _, y in points) / n
+    sxx = sum((x - mean_x) ** 2 for x, _ in points)
+    sxy = sum((x - mean_x) * (y - mean_y) for x, y in points)
+    slope = sxy / (sxx + 0.02) if n >= 2 else 0.0  # the ridge: a slope needs trials a good way apart
+    return (mean_y - slope * mean_x, slope), n
+
+
+@lru_cache(maxsize=64)
+def controller_for(prior: Prior, params: tuple[float, ...], measured: tuple[tuple[float, float], ...]) -> Controller:
+    """The controller of one curve (cached: a console or language server builds it per compile)."""
+    gain, count = fit_gain(prior, params, list(measured))
+    return Controller(prior, params, gain, count)
+
+
+def band(planned: float, share: float, most: float) -> tuple[float, float]:
+    """The band a correction may move a feed in: ±``share`` of it, within 0 … ``most``."""
+    return max(planned * (1 - share), 0.0), min(planned * (1 + share), most)
+
+
+@dataclass(frozen=True, slots=True)
+class Applied:
+    """What the loop did at one adjustable move of a run: the correction, and the force read after it."""
+
+    index: int  # the op's place in the canon
+    line: int
+    axis: str
+    correction: Correction
+    force_after: float | None = None  # N, read at rest at the feed sent (a trial's F)
+
+    def to_json(self) -> dict:
+        return {"index": self.index, "line": self.line, "axis": self.axis, **self.correction.to_json(),
+                "force_after_N": None if self.force_after is None else round(self.force_after, 1)}
+
+
+def last_by_line(applied: list[Applied]) -> dict[int, Applied]:
+    """The last correction of each source line: the feed its segment's last pass was bent at."""
+    return {a.line: a for a in applied}
