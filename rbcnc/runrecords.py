@@ -49,7 +49,6 @@ def build(compiled: Compiled, where: str, physics: str | None = None, journal: s
     force loop did (forming.control.Applied), so that each segment's feed is the one its last pass was
     bent at, with the force read there."""
     from rbcnc.forming.control import last_by_line
-
     from rbcnc.forming.curve import material_data
     from rbcnc.machine.link.journal import canon_digest
 
