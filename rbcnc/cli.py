@@ -759,7 +759,8 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
     lines = _source_lines(program) if program else []
     link = DriveLink(compiled.setup.machine, endpoint, interactive=sys.stdin.isatty() and not as_json,
                      confirm=lambda: click.confirm("continue?", default=True),
-                     say=lambda text: console.print(_escape(text), soft_wrap=True))
+                     say=lambda text: console.print(_escape(text), soft_wrap=True),
+                     controller=compiled.curve.controller() if compiled.curve is not None else None)
     record = None
     if program:  # what is bent, for `rbcnc record` (a homing run bends nothing): the program as it was checked
         from rbcnc import runrecords
@@ -789,7 +790,7 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
     record_path = None
     if record is not None:
         try:
-            record_path = runrecords.append(program, record)
+            record_path = runrecords.append(program, runrecords.with_loop(record, compiled, link.applied))
         except OSError as exc:
             console.print(f"the part is done, but its run record could not be written: {_escape(str(exc))}",
                           soft_wrap=True)

@@ -46,13 +46,17 @@ def default_journal(program: str) -> str:
     return os.path.splitext(os.path.abspath(program))[0] + ".journal.jsonl"
 
 
-def _state_before(compiled: Compiled, first: int) -> dict:
-    """Every axis' position once operations 0 … first-1 are done."""
+def _state_before(compiled: Compiled, first: int, adjusted: dict | None = None) -> dict:
+    """Every axis' position once operations 0 … first-1 are done (``adjusted``: index -> (axis, feed),
+    the corrections a journal says the force loop made: a resumed part keeps them)."""
     if compiled.setup is None:
         raise SetupError("the program did not compile: nothing was sent to the drives")
     monitor = Monitor(compiled.setup.machine)
-    for op in compiled.ops[:first]:
+    for index, op in enumerate(compiled.ops[:first]):
         monitor.apply(op)
+        if adjusted and index in adjusted and op.adjust is not None and adjusted[index][0] == op.adjust.axis:
+            axis, feed = adjusted[index]
+            monitor.position[axis] = min(max(feed, op.adjust.low), op.adjust.high)
     return dict(monitor.position)
 
 
@@ -126,7 +130,7 @@ def _resume_plan(compiled: Compiled, program: str, url: str, path: str, program_
     first = record.next_index()
     if record.finished() or first >= len(ops):
         raise SetupError(f"{path} says the part was finished: nothing to resume")
-    state = _state_before(compiled, first)
+    state = _state_before(compiled, first, record.adjusted())
     on_the_way = {}
     if record.sent_without_done(first) is not None:
         on_the_way = {axis: (state[axis], target) for axis, target in ops[first].axes}

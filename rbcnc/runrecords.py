@@ -85,6 +85,17 @@ def build(compiled: Compiled, where: str, physics: str | None = None, journal: s
     }
 
 
+def with_loop(record: dict[str, Any], compiled: Compiled, applied: list) -> dict[str, Any]:
+    """``record`` (built before a linked run) with what the force loop did in it: each segment's feed as sent."""
+    if not applied:
+        return record
+    from rbcnc.forming.control import last_by_line
+
+    sent = last_by_line(applied)
+    return {**record, "segments": [_segment(s, sent.get(s.line)) for s in compiled.segments],
+            "loop": [a.to_json() for a in applied]}
+
+
 def _segment(segment, applied) -> dict[str, Any]:
     row = {"line": segment.line, "kind": segment.kind, "target_radius": segment.target_radius, "feed": segment.feed,
            "passes": segment.passes, "from": segment.start, "to": segment.end}

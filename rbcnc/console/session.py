@@ -270,7 +270,8 @@ class RunManager:
         from rbcnc.machine.link.client import DriveLink, LinkError, parse_url
 
         compiled = prepared.compiled
-        link = DriveLink(compiled.setup.machine, parse_url(url), interactive=True, say=run.say, handle_signals=False)
+        link = DriveLink(compiled.setup.machine, parse_url(url), interactive=True, say=run.say, handle_signals=False,
+                         controller=compiled.curve.controller() if compiled.curve is not None else None)
         link.confirm = lambda: run.hold(link.op.line if link.op else 0)  # the link polls the drives meanwhile
         last = [0.0]
 
@@ -295,6 +296,7 @@ class RunManager:
                     "Resume finishes the part from its journal" if advice and "--resume" in advice else advice)
             return
         try:
+            record = runrecords.with_loop(record, compiled, link.applied)
             run.record_path = runrecords.append(compiled.path, record)
             run.record = record
         except OSError as exc:

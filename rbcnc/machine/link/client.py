@@ -130,8 +130,10 @@ class DriveLink:
     """Runs the canon on the drives."""
 
     def __init__(self, profile: MachineProfile, endpoint: Endpoint, interactive: bool = False, confirm=None,
-                 say=None, handle_signals: bool = True) -> None:
+                 say=None, handle_signals: bool = True, controller=None) -> None:
         self.profile = profile
+        self.controller = controller if profile.adjusts_feeds else None  # forming.control.Controller
+        self.applied: list = []  # forming.control.Applied: what the force loop did this run
         self.timing = profile.link.timing
         self.map = RegisterMap.of(profile, endpoint.unit)
         self.bus = Bus(endpoint, self.map)
@@ -667,6 +669,62 @@ class DriveLink:
                     f"{target:.3f} (window ±{window:g})", axis)
         return status
 
+    SAMPLES = 24  # force readings averaged at rest (the drives' noise and their 1 ‰ steps)
+    SAMPLE_TIME = 0.25  # s: the most the loop reads for, at rest, before it decides
+
+    def _read_force(self, axis: str):
+        """The side roll's force at rest: the mean of up to ``SAMPLES`` polls, with their spread and age
+        (each poll is watched as every wait is: a fault or a limit stops the run here too)."""
+        from rbcnc.forming.control import Reading
+
+        values: list[float] = []
+        started = time.monotonic()
+        while len(values) < self.SAMPLES and time.monotonic() - started < self.SAMPLE_TIME:
+            status = self.check_drives()
+            force = status[axis].force
+            if force is not None:
+                values.append(force)
+            time.sleep(self.timing.poll)
+        if not values or not self.measures:
+            return Reading(None)
+        mean = sum(values) / len(values)
+        if len(values) > 1 and mean != 0:
+            variance = sum((v - mean) ** 2 for v in values) / (len(values) - 1)
+            spread = math.sqrt(variance / len(values)) / abs(mean)
+        else:
+            spread = 0.0 if len(values) > 1 else 1.0
+        return Reading(mean, len(values), spread, time.monotonic() - started)
+
+    def _close_loop(self, op: Op, index: int, position: dict) -> None:
+        """The force loop at an adjustable move (forming/control.py): read the piece at the planned feed,
+        send the controller's feed (journalled first, refused outside the band), read it again there."""
+        from rbcnc.forming.control import Applied
+
+        adjust = op.adjust
+        assert adjust is not None and self.controller is not None
+        planned = position[adjust.axis]
+        reading = self._read_force(adjust.axis)
+        correction = self.controller.correct(adjust.radius, planned, adjust.low, adjust.high, reading)
+        feed = correction.feed
+        if not adjust.low - 1e-9 <= feed <= adjust.high + 1e-9:
+            raise LinkError(f"refused: the force loop asked {adjust.axis}={feed:.3f}, outside its checked band "
+                            f"{adjust.low:.3f} … {adjust.high:.3f} (this is a bug; please report it)", adjust.axis)
+        if self.journal:
+            self.journal.write(event="adjust", index=index, line=op.line, axis=adjust.axis,
+                               samples=reading.samples, spread=round(reading.spread, 5), **correction.to_json())
+        moved = abs(feed - planned) >= self.profile.rolls.accuracy / 2
+        if moved:
+            self._move(Op(canon.RAPID, op.line, axes=((adjust.axis, feed),)), ((adjust.axis, feed),), position, index)
+            position[adjust.axis] = feed
+        after = self._read_force(adjust.axis).force if moved else reading.force
+        if self.journal:
+            self.journal.write(event="adjusted", index=index, line=op.line, axis=adjust.axis, feed=round(feed, 6),
+                               force_after_N=None if after is None else round(after, 1))
+        applied = Applied(index, op.line, adjust.axis, correction, after)
+        self.applied.append(applied)
+        if correction.corrected or not any(a.correction.reason == correction.reason for a in self.applied[:-1]):
+            self.say(f"force loop (line {op.line}, {adjust.axis}): {correction.reason}")
+
     def _execute(self, op: Op, position: dict, index: int) -> None:
         if op.kind in (canon.RAPID, canon.FEED, canon.CLAMP, canon.UNCLAMP):
             self._move(op, op.axes, position, index)
@@ -787,6 +845,8 @@ class DriveLink:
             self.peak = {}
             self._execute(op, monitor.position, index)
             monitor.apply(op)
+            if op.adjust is not None and self.controller is not None and self.measures:
+                self._close_loop(op, index, monitor.position)
             if self.journal:
                 measured = {"forces": _rounded(self.last_force), "peak": _rounded(self.peak)} \
                     if self.measures and self.peak else {}

@@ -16,6 +16,7 @@ from __future__ import annotations
 import errno
 import hashlib
 import json
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -198,6 +199,18 @@ class JournalRecord:
 
     def ended(self) -> bool:
         return any(e.get("event") == "end" for e in self.events)
+
+    def adjusted(self) -> dict[int, tuple[str, float]]:
+        """index -> (axis, feed) of every correction the force loop sent and saw done (a resume keeps them)."""
+        found: dict[int, tuple[str, float]] = {}
+        for e in self.events:
+            if e.get("event") != "adjusted":
+                continue
+            index, axis, feed = e.get("index"), e.get("axis"), e.get("feed")
+            if isinstance(index, int) and not isinstance(index, bool) and axis in ("X1", "X2") \
+                    and isinstance(feed, (int, float)) and not isinstance(feed, bool) and math.isfinite(feed):
+                found[index] = (axis, float(feed))
+        return found
 
     def finished(self) -> bool:
         """The part is done: the end line is there, or every operation the start line counted is done
