@@ -37,9 +37,10 @@ class Adjust(NamedTuple):
     radius: float  # mm: the finished radius the feed aims at (a pass's own)
     low: float  # mm
     high: float  # mm
+    measure: bool = False  # the pass this feed rolls is measured (gauge or operator); the radius sets the next
 
     def to_json(self) -> dict[str, Any]:
-        return {"axis": self.axis, "radius": self.radius, "low": self.low, "high": self.high}
+        return {"axis": self.axis, "radius": self.radius, "low": self.low, "high": self.high, "measure": self.measure}
 
 
 class Op(NamedTuple):
@@ -113,7 +114,7 @@ def format_op(op: Op) -> str:
         parts.append(f"({op.message})")
     if op.adjust is not None:
         a = op.adjust
-        parts.append(f"adjust {a.axis}={_num(a.low)}..{_num(a.high)} R={_num(a.radius)}")
+        parts.append(f"adjust {a.axis}={_num(a.low)}..{_num(a.high)} R={_num(a.radius)}" + (" measure" * a.measure))
     return " ".join(parts).rstrip()
 
 

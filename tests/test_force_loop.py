@@ -170,7 +170,12 @@ def test_every_feed_onto_the_piece_carries_a_band_that_holds_the_planned_feed(tm
         assert op.adjust.low == pytest.approx(feed * 0.9, abs=1e-6)
         assert op.adjust.high == pytest.approx(feed * 1.1, abs=1e-6)
         assert op.kind == canon.RAPID
-    assert [round(op.adjust.radius) for op in bands] == [1000, 2000, 1000, 1000]
+    assert [round(op.adjust.radius) for op in bands][::2] == [1000, 1000]
+    assert [op.adjust.measure for op in bands] == [False, True, False, False]  # the pass before the last
+    measured, last = bands[1], bands[2]
+    # a brand-new curve (the prior): the measured pass rolls 10 % below the last pass's feed, on the open side
+    assert measured.target("X2") == pytest.approx(0.9 * last.target("X1"), rel=1e-6)
+    assert measured.adjust.radius > 1100
     assert "adjust X2=" in canon.trace(compiled.ops)
     assert json.loads(json.dumps(bands[0].to_json()))["adjust"]["axis"] == "X2"
 
@@ -299,3 +304,58 @@ def test_the_link_closes_the_loop_on_the_drives_and_a_recorded_radius_carries_th
     trial = parse_curve(next(curves.glob("*.yaml")).read_bytes()).trials[-1]
     assert trial.d == pytest.approx(g72["feed"], abs=1e-5)  # the feed sent, not the planned one
     assert trial.F == pytest.approx(g72["force_after_N"] / 1000, abs=1e-3)
+
+
+# ---------------------------------------------------------------------- measured passes
+def _gauged(tmp_path):
+    doc = yaml.safe_load(open(PROFILE.source))
+    doc["gauge"] = {"distance_mm": 450, "chord_mm": 300, "accuracy_mm": 0.5}
+    out = tmp_path / "gauged.yaml"
+    out.write_text(yaml.safe_dump(doc))
+    return out
+
+
+@pytest.mark.parametrize("radius, q", [(900, 2), (3000, 2), (1800, 3)])
+@pytest.mark.parametrize("batch", [0.92, 1.08])
+def test_a_brand_new_machine_and_curve_bend_right_from_a_measured_pass(tmp_path, radius, q, batch):
+    from rbcnc.runs import execute
+
+    compiled = _compiled(tmp_path, _gauged(tmp_path), r=radius, q=q)
+    assert compiled.curve.path is None  # no curve at all: the prior
+    closed = execute(compiled, batch=batch)
+    opened = execute(compiled, batch=batch, feedback=False)
+    g72 = next(s for s in closed.segments if s.kind == "G72")
+    plain = next(s for s in opened.segments if s.kind == "G72")
+    assert abs(g72.error_pct) < 0.5 < abs(plain.error_pct)
+    assert len(closed.sim.measured) == q - 1 and all(m.source == "gauge" for m in closed.sim.measured)
+    # every measured pass stayed on the open side: a bend is never opened again
+    assert all(m.radius > radius for m in closed.sim.measured)
+
+
+def test_the_operator_measures_a_pass_and_a_doubtful_entry_falls_back(tmp_path):
+    from rbcnc.machine.sim import SimulatedMachine
+    from rbcnc.runs import _workpiece
+
+    compiled = _compiled(tmp_path, r=1800, q=2)  # the built-in machine: no gauge
+    piece, _ = _workpiece(compiled, None, None)
+    asked = []
+
+    def operator(line, aim, value=None):
+        asked.append((line, aim))
+        return value
+
+    def run(entry):
+        machine = SimulatedMachine(compiled.setup.machine, piece, compiled.curve.controller(), "ask",
+                                   lambda line, aim: operator(line, aim, entry(machine, aim)))
+        return machine.run(compiled.ops)
+
+    true = run(lambda machine, aim: machine.finished_radius(machine.loop.rolling.sent))
+    assert asked and asked[0][0] == 6 and true.measured[0].source == "operator"
+    last = [a for a in true.applied if a.line == 6][-1].correction
+    assert last.corrected and "operator measured" in last.reason
+    wild = run(lambda machine, aim: aim * 3)  # a misread: three times the aim
+    last = [a for a in wild.applied if a.line == 6][-1].correction
+    assert not last.corrected and "doubtful" in last.reason
+    nothing = run(lambda machine, aim: None)  # the operator skipped it
+    last = [a for a in nothing.applied if a.line == 6][-1].correction
+    assert "no radius was measured" in last.reason

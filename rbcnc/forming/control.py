@@ -41,7 +41,10 @@ from .springback import bend, elastic_limit_curvature
 if TYPE_CHECKING:
     from .prior import Prior
 
-PLAUSIBLE = math.log(1.35)  # a piece's yield more than 35 % off the curve's batch: a reading, not a material
+PLAUSIBLE_RADIUS = math.log(1.3)  # a measured pass more than 30 % off its aim: a misread, not a bend
+PLAUSIBLE = math.log(1.35)
+EXPLAINS = 0.7  # the range of ln yield a measured radius may call on (the physics fit's bound): it stands for the
+# machine's error too, which on a brand-new machine and curve is the larger part  # a piece's yield more than 35 % off the curve's batch: a reading, not a material
 STEADY = 0.03  # the readings' spread (relative standard deviation of their mean) a correction may rest on
 LEAST_FORCE = 50.0  # N: a side roll reading less touches no piece worth correcting for
 
@@ -109,6 +112,24 @@ def model_force(prior: Prior, feed: float, params: tuple[float, ...]) -> float:
     """N: the side-roll force the model says a piece needs at ``feed``."""
     _, moment = _pinch_curvature(prior, feed, params)
     return moment / contact_distance(feed, prior.rolls)
+
+
+@dataclass(frozen=True, slots=True)
+class PassMeasure:
+    """A radius measured after a pass (the gauge's, or the operator's), and what that pass was."""
+
+    line: int
+    aim: float  # mm: the finished radius the pass aimed at
+    planned: float  # mm: its planned feed
+    sent: float  # mm: the feed it was rolled at
+    radius: float | None  # mm measured (None: nothing was)
+    source: str  # "gauge" or "operator"
+    force: float | None = None  # N read at rest at ``sent``
+
+    def to_json(self) -> dict:
+        return {"line": self.line, "aim": round(self.aim, 3), "planned": round(self.planned, 4),
+                "sent": round(self.sent, 4), "radius": None if self.radius is None else round(self.radius, 3),
+                "source": self.source, "force_N": None if self.force is None else round(self.force, 1)}
 
 
 @dataclass(frozen=True, slots=True)
@@ -184,6 +205,86 @@ class Controller:
         if clamped:
             why += f" (the band {low:.3f} … {high:.3f} mm stopped it at {feed:.3f}; it asked {wanted:.3f})"
         return Correction(feed, planned, why, True, math.exp(u), force, expected, clamped)
+
+
+    def from_measurement(self, radius: float, planned: float, low: float, high: float,
+                         measured: PassMeasure) -> Correction:
+        """The next pass's feed from the radius measured after a pass: the piece bent R_m at the feed d_p sent."""
+        def keep(why: str) -> Correction:
+            return Correction(planned, planned, why, False)
+
+        measured_radius = measured.radius
+        if measured_radius is None or not math.isfinite(measured_radius) or not measured_radius > 0:
+            return keep(f"no radius was measured after the pass before the last ({measured.source})")
+        if abs(math.log(measured_radius / measured.aim)) > PLAUSIBLE_RADIUS:
+            return keep(f"the {measured.source} measured R{measured_radius:.1f} after a pass aimed at "
+                        f"R{measured.aim:.1f}: more than {100 * math.expm1(PLAUSIBLE_RADIUS):.0f} % off, a doubtful "
+                        "reading")
+        base = self.params
+        # the one number that explains the measurement: the yield of a piece that, with everything else the curve
+        # learnt, bends R_m at the feed sent (the model's local correction carried as it is); then the feed for the
+        # target on that piece.  A yield carries across radii as the physics does; a plain feed ratio (the
+        # simplest choice) leaves 0.3-0.5 % at a tenth of the feed away (bench/first_part.py)
+        target = math.log(measured.sent / measured.planned) + ln_feed(self.prior, measured.aim, base)
+
+        def gap(u: float) -> float:
+            return ln_feed(self.prior, measured_radius, (base[0] + u, *base[1:])) - target
+
+        try:
+            try:
+                u = root(gap, -EXPLAINS, EXPLAINS, xtol=1e-7, rtol=0.0)
+                ratio = math.exp(ln_feed(self.prior, radius, (base[0] + u, *base[1:]))
+                                 - ln_feed(self.prior, radius, base))
+            except (FormingError, ValueError):  # no yield of the model's range explains it: the plain feed ratio
+                ratio = math.exp(target - ln_feed(self.prior, measured_radius, base))
+        except (FormingError, ValueError):
+            return keep(f"the model has no feed for the measured R{measured_radius:.1f}")
+        wanted = planned * ratio
+        feed = min(max(wanted, low), high)
+        clamped = feed != wanted
+        why = (f"the {measured.source} measured R{measured_radius:.1f} after the pass aimed at R{measured.aim:.1f}: "
+               f"feed {planned:.3f} -> {feed:.3f} mm")
+        if clamped:
+            why += f" (the band {low:.3f} … {high:.3f} mm stopped it; it asked {wanted:.3f})"
+        return Correction(feed, planned, why, True, clamped=clamped)
+
+
+class PassLoop:
+    """One run's adjustable moves, as the simulator and the drive link meet them: which correction each
+    gets (a measured pass before it sets the last pass; else the force), and what was measured."""
+
+    def __init__(self, controller: Controller) -> None:
+        self.controller = controller
+        self.rolling: PassMeasure | None = None  # the measured pass under way (no radius yet)
+        self.pending: dict[int, PassMeasure] = {}  # line -> the measured pass its next feed takes
+        self.measured: list[PassMeasure] = []
+
+    def decide(self, line: int, radius: float, planned: float, low: float, high: float, measure: bool,
+               reading: Reading) -> Correction:
+        previous = self.pending.pop(line, None)
+        if previous is not None:
+            by_radius = self.controller.from_measurement(radius, planned, low, high, previous)
+            if by_radius.corrected:
+                return by_radius
+            by_force = self.controller.correct(radius, planned, low, high, reading)
+            return replace(by_force, reason=f"{by_radius.reason}; {by_force.reason}")
+        return self.controller.correct(radius, planned, low, high, reading)
+
+    def rolled(self, line: int, radius: float, planned: float, sent: float, measure: bool) -> None:
+        """A pass starts at ``sent``: when it is a measured one, its radius is asked for once it is rolled."""
+        self.rolling = PassMeasure(line, radius, planned, sent, None, "") if measure else None
+
+    def wants(self, line: int) -> bool:
+        """The pass just rolled at ``line`` is one to measure."""
+        return self.rolling is not None and self.rolling.line == line
+
+    def took(self, radius: float | None, source: str, force: float | None = None) -> PassMeasure:
+        assert self.rolling is not None
+        done = replace(self.rolling, radius=radius, source=source, force=force)
+        self.rolling = None
+        self.pending[done.line] = done
+        self.measured.append(done)
+        return done
 
 
 def fit_gain(prior: Prior, params: tuple[float, ...], measured: list[tuple[float, float]]) -> tuple[tuple[float, float], int]:

@@ -12,8 +12,9 @@ at the pinch, measured from the leading end E1 (G70 puts LENGTH/2 there).
   over where the pre-bend stops; the roll goes down.
 - G72: Q passes over L mm from the current position, alternating direction
   (the first forward), pass k at the feed for a finished curvature of k/Q of
-  the target (the last at R exactly), the exit-side roll up and the other
-  down; both down after the last pass, and Z at the far end of the span.
+  the target (the last at R exactly; on a machine that measures, the pass
+  before the last 3 % above R and measured: ``pass_radii``), the exit-side
+  roll up and the other down; both down after the last pass, and Z at the far end of the span.
   R0 feeds L mm straight.
 
 Each planner works on a :class:`~rbcnc.interp.draft.Draft` only: a cycle
@@ -151,7 +152,29 @@ def _feed_for(draft: Draft, radius: float, rcol: int, what: str) -> tuple[float,
                              load.side_roll_force_kn, load.drive_torque, choice.model, prediction)
 
 
-def _band(draft: Draft, roll: str, feed: float, radius: float) -> canon.Adjust | None:
+# How far below the target's feed a measured pass rolls on a machine that measures, by how much the curve
+# knows: a pass tighter than the target cannot be opened again, so the measured pass must stay on the open side
+# of the curve's error.  In feed, not radius: near the elastic limit a feed error of a few per cent is a radius
+# error of ten.  The prior alone is 2-9 % off in feed on a machine it was not fitted to (bench/first_part.py).
+FEED_MARGIN = {"prior": 0.10, "one-trial": 0.05, "fit": 0.02}
+
+
+def pass_feeds(passes: int, margin: float | None) -> list[tuple[float, float | None]]:
+    """Each pass's aim, as (share of the target's curvature, or None) and (share of the target's feed, or None).
+    As planned (``margin`` None): pass k of Q at k/Q of the target's curvature, the last at R.  On a machine that
+    measures: the pass before the last at (1 − margin) of the target's feed; with three passes or more, the one
+    before it there and the pass before the last at 1 − FEED_MARGIN["fit"] of it (its feed already corrected by a
+    measurement); the passes before share the curvature."""
+    if margin is None or passes == 1:
+        return [(k / passes, None) for k in range(1, passes + 1)]
+    if passes == 2:
+        return [(0.0, 1.0 - margin), (1.0, None)]
+    first = passes - 2
+    return ([(0.0, 1.0 - margin) if k == first else (k / (first + 1), None) for k in range(1, first + 1)]
+            + [(0.0, 1.0 - FEED_MARGIN["fit"]), (1.0, None)])
+
+
+def _band(draft: Draft, roll: str, feed: float, radius: float, measure: bool = False) -> canon.Adjust | None:
     """The band the force loop may move ``feed`` in (None: this machine measures nothing, or its profile
     allows no correction): ±``bending.correction_band``, within the side roll's travel, the upper roll's
     limit and the side-roll force limit, so that every value the loop may send is one the check passed."""
@@ -177,7 +200,7 @@ def _band(draft: Draft, roll: str, feed: float, radius: float) -> canon.Adjust |
             mid = (lo + hi) / 2
             lo, hi = (mid, hi) if force(mid) <= limit else (lo, mid)
         high = lo
-    return canon.Adjust(roll, radius, round(low, 6), round(max(high, feed), 6))
+    return canon.Adjust(roll, radius, round(low, 6), round(max(high, feed), 6), measure)
 
 
 def _rolls_down(draft: Draft, col: int, origin: str) -> None:
@@ -265,10 +288,21 @@ def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length:
         draft.add_segment(col, Segment(block.line, block.column(col), "G72", 0.0, start, finish, None, 1))
         return
     feed = None
-    for k in range(1, passes + 1):
-        share = k / passes
-        pass_radius = radius / share
+    measuring = machine.adjusts_feeds and passes > 1
+    model = draft.model(rcol).model
+    margin = FEED_MARGIN.get(model.regime, FEED_MARGIN["prior"]) if measuring else None
+    target_feed = None
+    for k, (share, feed_share) in enumerate(pass_feeds(passes, margin), 1):
         label = f"{what} pass {k}/{passes}"
+        if feed_share is None:
+            pass_radius = radius / share
+        else:  # a measured pass: a feed a margin below the target's, and the radius the curve says it gives
+            if target_feed is None:
+                target_feed, _ = _feed_for(draft, radius, rcol, f"{what} pass {passes}/{passes}")
+            try:
+                pass_radius = model.radius_for(target_feed * feed_share).value
+            except FormingError:
+                continue  # so light that it springs back straight: skipped, as a light first pass is
         try:
             feed, explanation = _feed_for(draft, pass_radius, rcol, label)
         except BlockError:
@@ -278,7 +312,7 @@ def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length:
         forward = k % 2 == 1
         roll, other = ("X2", "X1") if forward else ("X1", "X2")
         draft.move(col, canon.RAPID, {other: 0.0, roll: feed}, origin=f"{label}: {roll} up", explain=explanation,
-                   adjust=_band(draft, roll, feed, pass_radius))
+                   adjust=_band(draft, roll, feed, pass_radius, measuring and k < passes))
         target = finish if forward else start
         draft.move(col, canon.FEED, {"Z": target}, feed=rate, origin=f"{label}", explain=explanation)
     _rolls_down(draft, col, f"{what}: side rolls down")

@@ -67,6 +67,20 @@ class LinkTiming:
 
 
 @dataclass(frozen=True, slots=True)
+class Gauge:
+    """A radius meter downstream of the exit side roll (drive-link v1.1): it reads the finished profile."""
+
+    distance: float  # mm along the profile from the pinch to the gauge's centre
+    chord: float  # mm the gauge measures over
+    accuracy: float  # mm on the radius, as its maker states it
+    base: int = 160  # link.bases.gauge: the gauge's register block
+
+    STATUS = 1  # offset of the status word (bit 10: the reading is valid)
+    RADIUS = 10  # offset of the radius, i32 in 0.001 mm (0: straight or no reading)
+    VALID = 1 << 10
+
+
+@dataclass(frozen=True, slots=True)
 class MachineProfile:
     name: str
     source: str  # file it was loaded from
@@ -90,6 +104,7 @@ class MachineProfile:
     leading_allowance: float = 60.0  # handling.leading_allowance, mm of stock before a drawn part (import)
     trailing_allowance: float = 60.0  # handling.trailing_allowance, mm after it
     correction_band: float = 0.0  # bending.correction_band: ± share of a planned feed the force loop may move it
+    gauge: Gauge | None = None  # gauge: a radius meter downstream of the rolls (measured passes)
 
     @property
     def measures_force(self) -> bool:
@@ -210,7 +225,8 @@ def _kind(value) -> str:
 
 _KEYS = {
     "": ("rbcnc-machine", "name", "description", "rolls", "position_accuracy", "axes", "clamp", "bending", "link",
-         "max_dwell", "max_cycle_time", "verify", "simulation", "limits", "handling"),
+         "max_dwell", "max_cycle_time", "verify", "simulation", "limits", "handling", "gauge"),
+    "gauge": ("distance_mm", "chord_mm", "accuracy_mm"),
     "limits": ("side_roll_force_kN", "drive_torque_Nm"),
     "handling": ("leading_allowance", "trailing_allowance"),
     "verify": ("straight_sagitta",),
@@ -223,7 +239,7 @@ _KEYS = {
              "force_per_permille"),
     "link.timing": ("poll", "step_timeout", "deadline_factor", "deadline_slack", "master_gap", "stop_timeout",
                     "watchdog"),
-    "link.bases": AXES,
+    "link.bases": (*AXES, "gauge"),
     "link.offsets": _LINK_OFFSETS + tuple(OPTIONAL_OFFSETS) + MEASURING_OFFSETS,
     "link.force_per_permille": AXES,
     "link.window": AXES,
@@ -368,7 +384,26 @@ def build_profile(doc, path: str) -> MachineProfile:
         leading_allowance=_allowance(read, doc, "leading_allowance", bending),
         trailing_allowance=_allowance(read, doc, "trailing_allowance", bending),
         correction_band=read.optional(bending, "correction_band", "bending", CORRECTION_BAND, low=0, high=0.5),
+        gauge=_gauge(read, doc, link_doc),
     )
+
+
+def _gauge(read: _Reader, doc: dict, link_doc: dict) -> Gauge | None:
+    """The optional ``gauge:`` section, and its register block (``link.bases.gauge``, default 160),
+    which may not overlap an axis' block."""
+    if doc.get("gauge") is None:
+        return None
+    table = _optional_table(read, doc, "gauge")
+    bases = link_doc.get("bases") if isinstance(link_doc.get("bases"), dict) else {}
+    base = int(read.optional(bases, "gauge", "link.bases", 160, low=0, high=65535 - 12, whole=True))
+    size = int(link_doc.get("block_size", 32)) if isinstance(link_doc.get("block_size", 32), int) else 32
+    for axis in AXES:
+        start = bases.get(axis)
+        if isinstance(start, (int, float)) and start < base + 12 and base < start + size:
+            read.fail("link.bases.gauge", f"the gauge's registers {base} … {base + 11} overlap {axis}'s block")
+    return Gauge(read.number(table, "distance_mm", "gauge", positive=True, high=10_000),
+                 read.number(table, "chord_mm", "gauge", positive=True, high=10_000),
+                 read.number(table, "accuracy_mm", "gauge", positive=True, high=1_000), base)
 
 
 def _allowance(read: _Reader, doc: dict, key: str, bending: dict) -> float:

@@ -149,13 +149,22 @@ class SimResult:
     messages: list[tuple[int, str]] = field(default_factory=list)
     stops: list[tuple[int, bool]] = field(default_factory=list)  # (line, optional)
     applied: list = field(default_factory=list)  # forming.control.Applied: what the force loop did
+    measured: list = field(default_factory=list)  # forming.control.PassMeasure: the radii measured after passes
 
 
 class SimulatedMachine:
-    def __init__(self, profile: MachineProfile, workpiece: Workpiece | None = None, controller=None) -> None:
+    def __init__(self, profile: MachineProfile, workpiece: Workpiece | None = None, controller=None,
+                 measure: str = "gauge", ask=None) -> None:
+        from rbcnc.forming.control import PassLoop
+
         self.profile = profile
         self.workpiece = workpiece
         self.controller = controller if profile.adjusts_feeds else None  # forming.control.Controller
+        self.loop = PassLoop(self.controller) if self.controller is not None else None
+        self._force_after: float | None = None  # N at the feed the last adjustable move sent
+        # a measured pass: "gauge" where the profile has one, "ask" the operator (``ask(line, aim)``), "off"
+        self.measure = measure
+        self.ask = ask
         self.monitor = Monitor(profile, workpiece.length if workpiece else None)
         self._forming = _Forming(profile, workpiece) if workpiece is not None else None
 
@@ -182,6 +191,8 @@ class SimulatedMachine:
             if self._forming is not None:
                 self._forming.follow(op, self.position, self.monitor.clamped())
             self.monitor.apply(op)
+            if self.loop is not None and op.kind == canon.FEED and self.loop.wants(op.line):
+                self._measure_pass(op, result)
             result.durations.append(seconds)
             result.cycle_time += seconds
             result.completed = index + 1
@@ -196,6 +207,34 @@ class SimulatedMachine:
         if self._forming is not None:
             result.part = self._forming.part()
         return result
+
+    def _measure_pass(self, op: Op, result: SimResult) -> None:
+        """The radius of the pass just rolled: the gauge's (the plant's finished radius at the feed sent, on
+        this piece), or the operator's; none when the run measures nothing."""
+        assert self.loop is not None and self.loop.rolling is not None
+        rolling = self.loop.rolling
+        radius, source = None, "gauge"
+        if self.measure == "gauge" and self.profile.gauge is not None and self.workpiece is not None:
+            radius = self.finished_radius(rolling.sent)
+        elif self.measure == "ask" and self.ask is not None:
+            radius, source = self.ask(op.line, rolling.aim), "operator"
+        else:  # nothing measures here: the last pass runs from the force, as planned
+            self.loop.rolling = None
+            return
+        result.measured.append(self.loop.took(radius, source, self._force_after))
+
+    def finished_radius(self, feed: float) -> float | None:
+        """mm: what this piece springs back to from ``feed`` (None: straight)."""
+        piece = self.workpiece
+        assert piece is not None
+        if piece.physics == "plant":
+            plant = plant_for(self.profile.rolls, piece.section, piece.material, self.profile.side_roll_stiffness)
+            kappa = plant.state(feed).finished_curvature
+        else:
+            from rbcnc.forming.prior import Prior
+
+            kappa = 1 / (Prior(self.profile.rolls, piece.section, piece.material).finished_radius(feed) or math.inf)
+        return 1 / kappa if kappa > 0 else None
 
     def side_roll_force(self, feed: float) -> float:
         """N: what the side roll reads at rest at ``feed`` on this piece (its own yield, the plant's physics)."""
@@ -219,10 +258,13 @@ class SimulatedMachine:
         planned = op.target(adjust.axis)
         if planned is None:
             return op
-        correction = self.controller.correct(adjust.radius, planned, adjust.low, adjust.high,
-                                             Reading(self.side_roll_force(planned), 1))
+        assert self.loop is not None
+        correction = self.loop.decide(op.line, adjust.radius, planned, adjust.low, adjust.high, adjust.measure,
+                                      Reading(self.side_roll_force(planned), 1))
         after = self.side_roll_force(correction.feed)
         result.applied.append(Applied(index, op.line, adjust.axis, correction, after))
+        self.loop.rolled(op.line, adjust.radius, planned, correction.feed, adjust.measure)
+        self._force_after = after
         return op._replace(axes=tuple((a, correction.feed if a == adjust.axis else v) for a, v in op.axes))
 
 
