@@ -7,6 +7,7 @@ Exit codes: 0 ok; 1 the program has errors (or warnings under --strict);
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
 
@@ -202,15 +203,34 @@ def _compile_failed(compiled) -> bool:
     return bool(compiled.errors)
 
 
-def _progress_run(compiled, scatter, seed, physics, quiet, batch=1.0, feedback=True):
+def _ask_radius(line: int, aim: float) -> float | None:
+    """The operator's radius of the pass just rolled (run --measure ask): a number of mm, or Enter for none."""
+    for _ in range(3):
+        text = click.prompt(f"line {line}: the pass aimed at R{aim:.1f} is rolled; its measured radius in mm "
+                            "(Enter: none)", default="", show_default=False, err=True)
+        if not text.strip():
+            return None
+        try:
+            value = float(text.replace(",", "."))
+        except ValueError:
+            value = math.nan
+        if math.isfinite(value) and value > 0:
+            return value
+        click.echo("a radius in mm, e.g. 1031.5; or Enter for none", err=True)
+    return None
+
+
+def _progress_run(compiled, scatter, seed, physics, quiet, batch=1.0, feedback=True, measure="gauge"):
     """Run on the simulated machine, with a progress bar (block and source line) unless quiet."""
     from rbcnc import runs
 
-    if quiet or compiled.errors:
-        return runs.execute(compiled, scatter, seed, physics=physics, batch=batch, feedback=feedback)
+    ask = _ask_radius if measure == "ask" else None
+    if quiet or compiled.errors or ask is not None:  # a prompt and a live bar do not share a terminal
+        return runs.execute(compiled, scatter, seed, physics=physics, batch=batch, feedback=feedback,
+                            measure=measure, ask=ask)
     with _block_progress(compiled, "starting") as update:
         return runs.execute(compiled, scatter, seed, lambda index, op, clock: update(index, op, f"machine {clock:6.1f} s"),
-                            physics, batch=batch, feedback=feedback)
+                            physics, batch=batch, feedback=feedback, measure=measure)
 
 
 @contextlib.contextmanager
@@ -246,16 +266,17 @@ def _source_lines(path) -> list[str]:
 
 
 def _render_loop(console, applied) -> None:
-    """What the force loop did: each correction, or the planned feeds and why (said once when all agree)."""
-    if not applied:
-        return
-    kept = [a for a in applied if not a.correction.corrected]
-    if kept and len({a.correction.reason for a in kept}) == 1 and len(kept) == len(applied):
-        console.print(f"[yellow]force loop[/yellow]: {_escape(kept[0].correction.reason)}", soft_wrap=True)
-        return
+    """What the force loop did: each correction, and each reason a feed stayed as planned once, with its lines."""
+    kept: dict[str, list[str]] = {}
     for a in applied:
-        colour = "cyan" if a.correction.corrected else "yellow"
-        console.print(f"[{colour}]force loop[/{colour}] line {a.line} {a.axis}: {_escape(a.correction.reason)}",
+        if a.correction.corrected:
+            console.print(f"[cyan]force loop[/cyan] line {a.line} {a.axis}: {_escape(a.correction.reason)}",
+                          soft_wrap=True)
+        else:
+            kept.setdefault(a.correction.reason, []).append(str(a.line))
+    for reason, lines in kept.items():
+        where = "line" if len(set(lines)) == 1 else "lines"
+        console.print(f"[yellow]force loop[/yellow] {where} {', '.join(dict.fromkeys(lines))}: {_escape(reason)}",
                       soft_wrap=True)
 
 
@@ -343,6 +364,9 @@ _sim_options = [
                       "show); 'prior', the compiler's model (what the program intends)."),
     click.option("--batch", "batch", type=click.FloatRange(min=0.5, max=1.5), default=1.0, show_default=True,
                  help="The simulated piece's yield × this: another batch than the material's nominal one."),
+    click.option("--measure", type=click.Choice(["gauge", "ask", "off"]), default="gauge", show_default=True,
+                 help="How a measured pass is measured: the profile's gauge (where it has one), the operator at a "
+                      "prompt (ask), or not at all (off: every pass as planned, from the force)."),
     click.option("--feedback/--no-feedback", default=True, show_default=True,
                  help="Where the machine measures its side-roll force (drive-link v1.1 torque), let the force "
                       "loop correct each feed within bending.correction_band, as the drives would."),
@@ -369,22 +393,25 @@ def sim_options(func):
 @click.option("--reset-faults", is_flag=True, help="With --link: reset drive faults before enabling (logged in the journal).")
 @click.option("--verbose", is_flag=True, help="With --link: show the Modbus driver's own text on a failure.")
 @run_options
-def run(file, as_json, scatter, seed, physics, batch, feedback, learn, link_url, journal_path, resume, from_block, reset_faults, verbose,
+def run(file, as_json, scatter, seed, physics, batch, measure, feedback, learn, link_url, journal_path, resume, from_block, reset_faults, verbose,
         block_delete, max_iterations, curves, max_work, allow_paths):
     """Run a program on the simulated machine, or on drives with --link (checked first: a bad program never runs)."""
     from rbcnc import runs
     from rbcnc.interp.compile import compile_file
 
     options = _options(block_delete, max_iterations, curves, max_work, allow_paths)
+    if measure == "ask" and (as_json or not sys.stdin.isatty()):
+        raise click.UsageError("--measure ask asks the operator at a terminal: not with --json or without one")
     if link_url is not None:
-        _run_on_link(file, link_url, journal_path, options, as_json, resume, from_block, reset_faults, verbose)
+        _run_on_link(file, link_url, journal_path, options, as_json, resume, from_block, reset_faults, verbose,
+                     measure, feedback)
         return
     if resume or from_block is not None or reset_faults or journal_path:
         raise click.UsageError("--resume, --from-block, --reset-faults and --journal go with --link")
     compiled = compile_file(file, options)
     if _compile_failed(compiled):
         sys.exit(EXIT_ERRORS)
-    outcome = _progress_run(compiled, scatter, seed, physics, as_json, batch, feedback)
+    outcome = _progress_run(compiled, scatter, seed, physics, as_json, batch, feedback, measure)
     recorded = None
     from rbcnc.forming.materials import FormingError
 
@@ -431,7 +458,7 @@ def run(file, as_json, scatter, seed, physics, batch, feedback, learn, link_url,
               metavar="MM", help="With --against: exit 1 beyond this (default: TOLERANCE of the part's size, the "
                                  "diagonal of its bounding box).")
 @run_options
-def verify(file, as_json, scatter, seed, physics, batch, feedback, plot_file, parts, min_cpk, drawing, layer, units, contour, max_deviation,
+def verify(file, as_json, scatter, seed, physics, batch, measure, feedback, plot_file, parts, min_cpk, drawing, layer, units, contour, max_deviation,
            block_delete, max_iterations, curves, max_work, allow_paths):
     """Compile, simulate and judge every segment against TOLERANCE (exit 0 when all are within)."""
     from rbcnc import runs
@@ -447,7 +474,9 @@ def verify(file, as_json, scatter, seed, physics, batch, feedback, plot_file, pa
         _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, seed, physics, plot_file, as_json,
                         units, batch, feedback)
         return
-    outcome = runs.execute(compiled, scatter, seed, physics=physics, batch=batch, feedback=feedback)
+    if measure == "ask":
+        raise click.UsageError("--measure ask goes with rbcnc run: verify measures with the gauge, or not at all")
+    outcome = runs.execute(compiled, scatter, seed, physics=physics, batch=batch, feedback=feedback, measure=measure)
     if plot_file and outcome.sim is not None and outcome.sim.part is not None:
         try:
             runs.plot_part(outcome, plot_file)
@@ -728,7 +757,7 @@ def _new_curve_note(path: str) -> str:
 
 
 def _run_on_link(file, url, journal_path, options, as_json, resume=None, from_block=None, reset_faults=False,
-                 verbose=False) -> None:
+                 verbose=False, measure="gauge", feedback=True) -> None:
     from rbcnc import linked
     from rbcnc.machine.link.client import parse_url
 
@@ -745,10 +774,12 @@ def _run_on_link(file, url, journal_path, options, as_json, resume=None, from_bl
             _compile_failed(exc.compiled)
         _fail(str(exc))
     _compile_failed(prepared.compiled)  # the check's warnings (W502: feeds from the prior) before the drives move
-    _drive(prepared.compiled, prepared.plan, endpoint, url, file, prepared.journal_path, as_json, verbose)
+    _drive(prepared.compiled, prepared.plan, endpoint, url, file, prepared.journal_path, as_json, verbose, measure,
+           feedback)
 
 
-def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbose) -> None:
+def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbose, measure="gauge",
+           feedback=True) -> None:
     """Run on the drives and report; every stop is reported after the link has stopped the machine."""
     import time
 
@@ -760,7 +791,8 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
     link = DriveLink(compiled.setup.machine, endpoint, interactive=sys.stdin.isatty() and not as_json,
                      confirm=lambda: click.confirm("continue?", default=True),
                      say=lambda text: console.print(_escape(text), soft_wrap=True),
-                     controller=compiled.curve.controller() if compiled.curve is not None else None)
+                     controller=compiled.curve.controller() if compiled.curve is not None and feedback else None,
+                     measure=measure, ask=_ask_radius if measure == "ask" else None)
     record = None
     if program:  # what is bent, for `rbcnc record` (a homing run bends nothing): the program as it was checked
         from rbcnc import runrecords

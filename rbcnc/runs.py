@@ -136,7 +136,7 @@ def simulate(path: str, options: Options | None = None, scatter_pct: float | Non
 
 def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | None = None, progress=None,
             physics: str = "plant", piece_yield: float | None = None, feedback: bool = True,
-            batch: float = 1.0) -> RunOutcome:
+            batch: float = 1.0, measure: str = "gauge", ask=None) -> RunOutcome:
     """Run a compiled program on the simulated machine (nothing runs if it has errors)."""
     outcome = RunOutcome(compiled, physics=physics)
     if compiled.errors or compiled.setup is None:
@@ -147,7 +147,7 @@ def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | No
         return outcome
     piece, outcome.yield_factor = _workpiece(compiled, scatter_pct, seed, physics, piece_yield, batch)
     controller = compiled.curve.controller() if compiled.curve is not None and feedback else None
-    machine = SimulatedMachine(compiled.setup.machine, piece, controller)
+    machine = SimulatedMachine(compiled.setup.machine, piece, controller, measure, ask)
     outcome.sim = machine.run(compiled.ops, progress)
     part = outcome.sim.part
     if part is not None and outcome.sim.problem is None:

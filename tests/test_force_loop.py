@@ -359,3 +359,36 @@ def test_the_operator_measures_a_pass_and_a_doubtful_entry_falls_back(tmp_path):
     nothing = run(lambda machine, aim: None)  # the operator skipped it
     last = [a for a in nothing.applied if a.line == 6][-1].correction
     assert "no radius was measured" in last.reason
+
+
+def test_the_link_reads_the_gauge_after_a_measured_pass_and_sets_the_last_from_it(drives, tmp_path):
+    """A brand-new machine and curve (no trial at all): the drive-sim's gauge reads its own plant's piece."""
+    machine = _gauged(tmp_path)
+    program = tmp_path / "p.rbp"
+    program.write_text(f'MACHINE "{machine.name}"\n' + PROGRAM.format(r=1800, q=2))
+    sim = drives("--material", "6063-T5", "--section", "Z H=40 B=20 T=2", "--yield-factor", "0.92", speedup=200,
+                 machine=machine)
+    journal = tmp_path / "j.jsonl"
+    proc = rbcnc("run", "p.rbp", "--link", sim.url, "--journal", str(journal), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    events = [json.loads(line) for line in journal.read_text().splitlines()]
+    measured = [e for e in events if e["event"] == "measured"]
+    assert len(measured) == 1 and measured[0]["source"] == "gauge"
+    piece = plant(0.92)
+    # the gauge read what the piece springs back to at the feed the pass was rolled at
+    assert measured[0]["radius"] == pytest.approx(1 / piece.state(measured[0]["sent"]).finished_curvature, rel=2e-3)
+    assert measured[0]["radius"] > 1800  # the open side
+    last = [e for e in events if e["event"] == "adjusted" and e["line"] == 7][-1]
+    formed = 1 / piece.state(last["feed"]).finished_curvature
+    assert abs(formed - 1800) / 1800 < 0.005
+    assert "the gauge measured" in proc.stderr
+
+
+def test_a_rack_without_the_gauge_runs_the_passes_from_the_force_and_says_so(drives, tmp_path):
+    machine = _gauged(tmp_path)
+    program = tmp_path / "p.rbp"
+    program.write_text(f'MACHINE "{machine.name}"\n' + PROGRAM.format(r=1800, q=2))
+    sim = drives("--material", "6063-T5", "--section", "Z H=40 B=20 T=2", "--strict-reads", speedup=200)  # no gauge
+    proc = rbcnc("run", "p.rbp", "--link", sim.url, "--journal", str(tmp_path / "j.jsonl"), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("refuses reads of the gauge") == 1

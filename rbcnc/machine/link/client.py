@@ -130,10 +130,18 @@ class DriveLink:
     """Runs the canon on the drives."""
 
     def __init__(self, profile: MachineProfile, endpoint: Endpoint, interactive: bool = False, confirm=None,
-                 say=None, handle_signals: bool = True, controller=None) -> None:
+                 say=None, handle_signals: bool = True, controller=None, measure: str = "gauge", ask=None) -> None:
+        from rbcnc.forming.control import PassLoop
+
         self.profile = profile
         self.controller = controller if profile.adjusts_feeds else None  # forming.control.Controller
+        self.loop = PassLoop(self.controller) if self.controller is not None else None
         self.applied: list = []  # forming.control.Applied: what the force loop did this run
+        # a measured pass: "gauge" where the profile has one, "ask" the operator (``ask(line, aim)``), "off"
+        self.measure = measure
+        self.ask = ask
+        self.no_gauge = False  # the rack refused the gauge's registers: said once, passes run from the force
+        self.force_after: float | None = None
         self.timing = profile.link.timing
         self.map = RegisterMap.of(profile, endpoint.unit)
         self.bus = Bus(endpoint, self.map)
@@ -701,10 +709,11 @@ class DriveLink:
         from rbcnc.forming.control import Applied
 
         adjust = op.adjust
-        assert adjust is not None and self.controller is not None
+        assert adjust is not None and self.loop is not None
         planned = position[adjust.axis]
         reading = self._read_force(adjust.axis)
-        correction = self.controller.correct(adjust.radius, planned, adjust.low, adjust.high, reading)
+        correction = self.loop.decide(op.line, adjust.radius, planned, adjust.low, adjust.high, adjust.measure,
+                                      reading)
         feed = correction.feed
         if not adjust.low - 1e-9 <= feed <= adjust.high + 1e-9:
             raise LinkError(f"refused: the force loop asked {adjust.axis}={feed:.3f}, outside its checked band "
@@ -722,8 +731,76 @@ class DriveLink:
                                force_after_N=None if after is None else round(after, 1))
         applied = Applied(index, op.line, adjust.axis, correction, after)
         self.applied.append(applied)
+        self.loop.rolled(op.line, adjust.radius, planned, feed, adjust.measure)
+        self.force_after = after
         if correction.corrected or not any(a.correction.reason == correction.reason for a in self.applied[:-1]):
             self.say(f"force loop (line {op.line}, {adjust.axis}): {correction.reason}")
+
+    GAUGE_SAMPLES = 5  # gauge readings that must agree (within twice its accuracy) before one is taken
+
+    def _read_gauge(self) -> float | None:
+        """The gauge's radius at rest after a pass: the median of ``GAUGE_SAMPLES`` valid readings that agree
+        (None, said, when it gives none or they scatter; a rack that refuses its registers has no gauge)."""
+        gauge = self.profile.gauge
+        if gauge is None or self.no_gauge:
+            return None
+        values: list[float] = []
+        started = time.monotonic()
+        while len(values) < self.GAUGE_SAMPLES and time.monotonic() - started < self.SAMPLE_TIME:
+            try:
+                words = self.bus.read(gauge.base, gauge.RADIUS + 2, "gauge")
+            except RefusedRequest:
+                self.no_gauge = True
+                self.say("the drive rack refuses reads of the gauge's registers (link.bases.gauge): this machine "
+                         "measures no radius; the passes run from the force")
+                return None
+            self.check_drives()
+            if words[gauge.STATUS] & gauge.VALID:
+                radius = self.map.from_words(words[gauge.RADIUS:gauge.RADIUS + 2]) / 1000.0
+                if radius > 0:
+                    values.append(radius)
+            time.sleep(self.timing.poll)
+        if not values:
+            self.say("the gauge gave no valid reading after the pass (status bit 10 clear, or 0): the next pass "
+                     "runs from the force")
+            return None
+        if max(values) - min(values) > 2 * gauge.accuracy:
+            self.say(f"the gauge's readings scatter {min(values):.2f} … {max(values):.2f} mm, more than twice its "
+                     f"accuracy ({gauge.accuracy:g} mm): the next pass runs from the force")
+            return None
+        return sorted(values)[len(values) // 2]
+
+    def _answer(self, question):
+        """The operator's answer to ``question()`` (a radius or None) with the drives watched meanwhile, as at an M0."""
+        answer: list = []
+
+        def ask() -> None:
+            try:
+                answer.append(question())
+            except BaseException:  # noqa: BLE001 - an input that ends (EOF, an abort) answers nothing
+                answer.append(None)
+
+        asking = threading.Thread(target=ask, name="rbcnc-measure", daemon=True)
+        asking.start()
+        while asking.is_alive():
+            self.check_drives()
+            asking.join(self.keepalive)
+        return answer[0] if answer else None
+
+    def _measure_pass(self, op: Op, index: int) -> None:
+        """After a measured pass: its radius from the gauge or the operator, journalled, for the next pass."""
+        assert self.loop is not None and self.loop.rolling is not None
+        aim = self.loop.rolling.aim
+        if self.measure == "gauge" and self.profile.gauge is not None:
+            radius, source = self._read_gauge(), "gauge"
+        elif self.measure == "ask" and self.ask is not None:
+            radius, source = self._answer(lambda: self.ask(op.line, aim)), "operator"
+        else:
+            self.loop.rolling = None
+            return
+        done = self.loop.took(radius, source, self.force_after)
+        if self.journal:
+            self.journal.write(event="measured", index=index, **done.to_json())
 
     def _execute(self, op: Op, position: dict, index: int) -> None:
         if op.kind in (canon.RAPID, canon.FEED, canon.CLAMP, canon.UNCLAMP):
@@ -845,8 +922,10 @@ class DriveLink:
             self.peak = {}
             self._execute(op, monitor.position, index)
             monitor.apply(op)
-            if op.adjust is not None and self.controller is not None and self.measures:
+            if op.adjust is not None and self.loop is not None and self.measures:
                 self._close_loop(op, index, monitor.position)
+            elif self.loop is not None and op.kind == canon.FEED and self.loop.wants(op.line):
+                self._measure_pass(op, index)
             if self.journal:
                 measured = {"forces": _rounded(self.last_force), "peak": _rounded(self.peak)} \
                     if self.measures and self.peak else {}

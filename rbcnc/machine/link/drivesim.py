@@ -103,6 +103,7 @@ class Piece:
         self.feeds = np.linspace(0.0, max(profile.axes["X1"].max, profile.axes["X2"].max) * 1.05, 800)
         states = [plant.state(float(d)) for d in self.feeds]
         self.side_force = np.array([st.side_roll_force for st in states])  # N
+        self.finished = np.array([st.finished_curvature for st in states])  # 1/mm, after springback
         self.drive_torque = np.array([st.drive_force * profile.rolls.upper_diameter / 2 / 1000 for st in states])  # N·m
         self.np = np
 
@@ -111,6 +112,52 @@ class Piece:
 
     def drive(self, feed: float) -> float:
         return float(self.np.interp(feed, self.feeds, self.drive_torque)) if feed > 0 else 0.0
+
+    def finished_radius(self, feed: float) -> float | None:
+        """mm the piece springs back to from ``feed`` (None: straight)."""
+        kappa = float(self.np.interp(feed, self.feeds, self.finished)) if feed > 0 else 0.0
+        return 1.0 / kappa if kappa > 0 else None
+
+
+class Track:
+    """What the rolls did to the piece, for the gauge: the largest exit-side feed each millimetre of material
+    took at the pinch (Z is the material coordinate there; a forward pass leaves on the X2 side)."""
+
+    def __init__(self, low: float, high: float) -> None:
+        import numpy as np
+
+        self.np = np
+        self.low = low
+        self.feed = np.zeros(int(high - low) + 1)
+        self.z: float | None = None
+        self.forward = True
+
+    def follow(self, z: float, feeds: dict[str, float], clamped: bool) -> None:
+        if self.z is None or z == self.z:
+            self.z = z
+            return
+        self.forward = z > self.z
+        side = feeds["X2" if self.forward else "X1"]
+        if clamped and side > 0:
+            a, b = sorted((self.z, z))
+            i, j = int(math.floor(a - self.low)), int(math.ceil(b - self.low)) + 1
+            segment = self.feed[max(i, 0):max(j, 0)]
+            self.np.maximum(segment, side, out=segment)
+        self.z = z
+
+    def under(self, distance: float, chord: float) -> tuple[float, float] | None:
+        """The feeds (lowest, highest) the material under the gauge took: ``distance`` downstream of the pinch,
+        over ``chord``; None before any pass, or where some of it was not bent."""
+        if self.z is None:
+            return None
+        centre = self.z - distance if self.forward else self.z + distance
+        i, j = int(round(centre - chord / 2 - self.low)), int(round(centre + chord / 2 - self.low)) + 1
+        if i < 0 or j > len(self.feed):
+            return None
+        window = self.feed[i:j]
+        if not len(window) or float(window.min()) <= 0:
+            return None
+        return float(window.min()), float(window.max())
 
 
 CLAMPED_KN = 0.5  # the clamp holds the piece from this force on: the side rolls then bend it
@@ -180,6 +227,12 @@ class DriveRack:
         # every axis' whole block is served (a client may read all 32 registers of a block)
         top = max(self.map.bases[a] + profile.link.block_size for a in AXES)
         top = max(top, max(self.map.address(a, name) + 2 for a in AXES for name in self.map.offsets))
+        self.gauge = profile.gauge  # a radius meter downstream of the rolls (drive-link v1.1), served with a piece
+        if self.gauge is not None:
+            top = max(top, self.gauge.base + self.gauge.RADIUS + 2)
+            self.readable.update(range(self.gauge.base, self.gauge.base + self.gauge.RADIUS + 2))
+        z_axis = profile.axes["Z"]
+        self.track = Track(z_axis.min, z_axis.max) if piece is not None else None
         self.size = top
 
     def now(self) -> float:
@@ -334,7 +387,24 @@ class DriveRack:
                 out["Z"] = self.piece.drive(max(drives["X1"].position, drives["X2"].position))
         return out
 
+    def _publish_gauge(self, regs: list[int]) -> None:
+        """The gauge's block: valid (status bit 10) with the finished radius of the material under it, when all
+        of its chord took one feed (within 1 %); else invalid and 0."""
+        gauge = self.gauge
+        assert gauge is not None
+        radius = None
+        if self.track is not None and self.piece is not None:
+            under = self.track.under(gauge.distance, gauge.chord)
+            if under is not None and under[1] - under[0] <= 0.01 * under[1]:
+                radius = self.piece.finished_radius((under[0] + under[1]) / 2)
+        status = gauge.VALID if radius is not None and radius < 2_000_000 else 0
+        regs[gauge.base + gauge.STATUS] = status
+        counts = round(radius * 1000) if status else 0
+        regs[gauge.base + gauge.RADIUS:gauge.base + gauge.RADIUS + 2] = self.map.to_words(counts)
+
     def _publish(self, regs: list[int]) -> None:
+        if self.gauge is not None:
+            self._publish_gauge(regs)
         m = self.map
         forces = self.forces() if m.has("torque") else {}
         per = self.profile.link.force_per_permille
@@ -361,6 +431,10 @@ class DriveRack:
         now = self.now()
         for drive in self.drives.values():
             self._advance(drive, now)
+        if self.track is not None:
+            drives = self.drives
+            self.track.follow(drives["Z"].position, {side: drives[side].position for side in ("X1", "X2")},
+                              drives["P"].position >= CLAMPED_KN)
         if set_values is not None and function_code in (6, 16):
             if self.log is not None:
                 self._log_write(address - start, list(set_values))
