@@ -775,11 +775,11 @@ def _run_on_link(file, url, journal_path, options, as_json, resume=None, from_bl
         _fail(str(exc))
     _compile_failed(prepared.compiled)  # the check's warnings (W502: feeds from the prior) before the drives move
     _drive(prepared.compiled, prepared.plan, endpoint, url, file, prepared.journal_path, as_json, verbose, measure,
-           feedback)
+           feedback, options)
 
 
 def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbose, measure="gauge",
-           feedback=True) -> None:
+           feedback=True, options=None) -> None:
     """Run on the drives and report; every stop is reported after the link has stopped the machine."""
     import time
 
@@ -822,13 +822,28 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
     record_path = None
     if record is not None:
         try:
-            record_path = runrecords.append(program, runrecords.with_loop(record, compiled, link.applied))
+            record = runrecords.with_loop(record, compiled, link.applied, link.loop.measured if link.loop else [])
+            record_path = runrecords.append(program, record)
         except OSError as exc:
             console.print(f"the part is done, but its run record could not be written: {_escape(str(exc))}",
                           soft_wrap=True)
+    passes = None
+    if record_path is not None and record.get("measured"):
+        from rbcnc import runs
+        from rbcnc.forming.materials import FormingError
+
+        try:
+            passes = runs.record_passes(record, options)
+        except (OSError, FormingError, runs.RecordError) as exc:
+            console.print(f"the radii measured after passes could not be recorded into the curve: {_escape(str(exc))}",
+                          soft_wrap=True)
+        if passes is not None and not as_json:
+            for line, feed, radius in passes.trials:
+                console.print(f"recorded: line {line}, a measured pass: d {feed:.3f} mm -> R {radius:.2f} mm into "
+                              f"{_escape(passes.curve_path)}", soft_wrap=True)
     if as_json:
         _print_json({"ok": True, "moves": len(compiled.ops), "first": plan.first, "wall_s": elapsed, "journal": journal_path,
-                     "run_record": record_path})
+                     "run_record": record_path, "passes_recorded": None if passes is None else passes.to_json()})
     else:
         click.echo(f"done: operations {plan.first} … {len(compiled.ops) - 1} on {endpoint} in {elapsed:.1f} s"
                    + (f"; journal {journal_path}" if journal_path else ""))

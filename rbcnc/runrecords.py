@@ -44,7 +44,7 @@ def _sha256(path: str) -> str | None:
 
 
 def build(compiled: Compiled, where: str, physics: str | None = None, journal: str | None = None,
-          applied: list | None = None) -> dict[str, Any]:
+          applied: list | None = None, measured: list | None = None) -> dict[str, Any]:
     """The record of a run of ``compiled`` (``where``: "sim" or the link's URL); ``applied``: what the
     force loop did (forming.control.Applied), so that each segment's feed is the one its last pass was
     bent at, with the force read there."""
@@ -82,18 +82,20 @@ def build(compiled: Compiled, where: str, physics: str | None = None, journal: s
         "curve": curve_data,
         "segments": [_segment(s, sent.get(s.line)) for s in compiled.segments],
         "loop": [a.to_json() for a in applied or []],
+        "measured": [m.to_json() for m in measured or []],
     }
 
 
-def with_loop(record: dict[str, Any], compiled: Compiled, applied: list) -> dict[str, Any]:
-    """``record`` (built before a linked run) with what the force loop did in it: each segment's feed as sent."""
+def with_loop(record: dict[str, Any], compiled: Compiled, applied: list, measured: list | None = None) -> dict[str, Any]:
+    """``record`` (built before a linked run) with what the force loop did in it: each segment's feed as sent,
+    and the radii measured after passes."""
     if not applied:
         return record
     from rbcnc.forming.control import last_by_line
 
     sent = last_by_line(applied)
     return {**record, "segments": [_segment(s, sent.get(s.line)) for s in compiled.segments],
-            "loop": [a.to_json() for a in applied]}
+            "loop": [a.to_json() for a in applied], "measured": [m.to_json() for m in measured or []]}
 
 
 def _segment(segment, applied) -> dict[str, Any]:

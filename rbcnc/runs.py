@@ -300,6 +300,44 @@ def record_from_run(record: dict[str, Any], radii: dict[int, float], options: Op
     return Recorded(target, created, done, replaced)
 
 
+def record_passes(record: dict[str, Any], options: Options | None = None) -> Recorded | None:
+    """Each radius measured after a pass in this run (gauge or operator) into the run's curve, with the feed it
+    was rolled at and the force read there: an in-process measurement needs no ``rbcnc record``.  Keyed by run,
+    line and pass, so a record file replayed records nothing twice."""
+    from rbcnc.forming.curve import Trial
+    from rbcnc.forming.store import AlreadyRecorded, now_iso, record_once
+
+    rows = [m for m in record.get("measured") or [] if isinstance(m, dict)]
+    usable = []
+    for row in rows:
+        radius, sent, line = row.get("radius"), row.get("sent"), row.get("line")
+        if isinstance(line, int) and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                                         and v > 0 for v in (radius, sent)):
+            usable.append(row)
+    if not usable:
+        return None
+    target, created = _curve_target(record, options)
+    program = os.path.basename(str(record.get("program")))
+    done: list[tuple[int, float, float]] = []
+    count: dict[int, int] = {}
+    for row in usable:
+        line = row["line"]
+        count[line] = count.get(line, 0) + 1
+        key = f"{run_note(record, line)}, pass {count[line]}"
+        force = row.get("force_N")
+        force_kn = force / 1000.0 if isinstance(force, (int, float)) and not isinstance(force, bool) \
+            and math.isfinite(force) and 0 < force <= 1e7 else None
+        trial = Trial(float(row["sent"]), float(row["radius"]), now_iso(), program,
+                      f"{key}: measured by the {row.get('source') or 'gauge'}", F=force_kn)
+        try:
+            record_once(target, trial, key, run={"when": record.get("when"), "program": record.get("program"),
+                                                 "line": line})
+        except AlreadyRecorded:
+            continue
+        done.append((line, trial.d, trial.R))
+    return Recorded(target, created, done)
+
+
 def run_note(record: dict[str, Any], line: int, note: str | None = None) -> str:
     """A trial's note: the run (its record's time) and the G72 line it measures, then the operator's own note,
     so the history of parts finds each run's measurements."""
@@ -329,9 +367,18 @@ def keep_record(outcome: RunOutcome, options: Options | None = None,
 
     if outcome.sim is None or outcome.sim.problem is not None:
         return None, None
-    record = runrecords.build(outcome.compiled, "sim", outcome.physics, applied=outcome.sim.applied)
+    record = runrecords.build(outcome.compiled, "sim", outcome.physics, applied=outcome.sim.applied,
+                              measured=outcome.sim.measured)
     path = runrecords.append(outcome.compiled.path, record)
-    return path, learn(outcome, record, options) if learn_radii else None
+    if not learn_radii:
+        return path, None
+    learnt = learn(outcome, record, options)
+    passes = record_passes(record, options)
+    if passes is not None and passes.trials:
+        if learnt is None:
+            return path, passes
+        learnt.trials.extend(passes.trials)
+    return path, learnt
 
 
 def record_measurement(path: str, radius: float, line: int | None = None, options: Options | None = None,

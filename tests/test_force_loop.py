@@ -382,6 +382,13 @@ def test_the_link_reads_the_gauge_after_a_measured_pass_and_sets_the_last_from_i
     formed = 1 / piece.state(last["feed"]).finished_curvature
     assert abs(formed - 1800) / 1800 < 0.005
     assert "the gauge measured" in proc.stderr
+    # an in-process measurement goes into the curve with no `rbcnc record`: the pass's feed, radius and force
+    trials = parse_curve(next((tmp_path / "curves").glob("*.yaml")).read_bytes()).trials
+    assert len(trials) == 1 and "pass 1: measured by the gauge" in trials[0].note
+    assert trials[0].d == pytest.approx(measured[0]["sent"], abs=1e-4)
+    assert trials[0].R == pytest.approx(measured[0]["radius"], abs=1e-3) and trials[0].F > 1.0
+    record = json.loads((tmp_path / "p.runs.jsonl").read_text().splitlines()[-1])
+    assert record["measured"][0]["radius"] == pytest.approx(measured[0]["radius"], abs=1e-3)
 
 
 def test_a_rack_without_the_gauge_runs_the_passes_from_the_force_and_says_so(drives, tmp_path):
