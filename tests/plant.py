@@ -95,6 +95,14 @@ class Plant:
 
     def _bend(self, feed: float, yield_stress: float) -> float:
         """True finished radius of one piece bent at side-roll feed ``feed``."""
+        return self._bend_and_force(feed, yield_stress)[0]
+
+    def bend_with_force(self, feed: float, yield_factor: float = 1.0) -> tuple[float, float]:
+        """(finished radius mm, side-roll force N at rest at ``feed``) of a piece of this yield, no noise:
+        what a machine with torque feedback and a gauge would read (bench/first_part.py)."""
+        return self._bend_and_force(feed, self.yield_nominal * yield_factor)
+
+    def _bend_and_force(self, feed: float, yield_stress: float) -> tuple[float, float]:
         kappas = np.geomspace(1e-6, 2e-2, 160)
         moments = np.array([self._moment(k, yield_stress) for k in kappas])
 
@@ -121,7 +129,7 @@ class Plant:
             effective = new_effective
         k_pinch = float(curvature_at(m_pinch))
         finished = k_pinch - m_pinch / (self.modulus * self.inertia)
-        return math.inf if finished <= 0 else 1 / finished
+        return (math.inf if finished <= 0 else 1 / finished), force
 
     def bend(self, feed: float) -> float:
         """Bend a new piece at ``feed`` and measure its radius, as a shop would."""

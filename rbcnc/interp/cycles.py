@@ -157,6 +157,22 @@ def _feed_for(draft: Draft, radius: float, rcol: int, what: str) -> tuple[float,
 # of the curve's error.  In feed, not radius: near the elastic limit a feed error of a few per cent is a radius
 # error of ten.  The prior alone is 2-9 % off in feed on a machine it was not fitted to (bench/first_part.py).
 FEED_MARGIN = {"prior": 0.10, "one-trial": 0.05, "fit": 0.02}
+BATCH = 0.15  # and at least the feed a batch this much weaker needs less: a curve knows the batches it has bent
+
+
+def measured_margin(model, radius: float) -> float:
+    """The feed margin of a measured pass at ``radius``: the curve's own (FEED_MARGIN) or what a batch BATCH
+    weaker would take off the feed there, whichever is more (near the elastic limit the second is larger)."""
+    from rbcnc.forming.physics_fit import ln_feed
+
+    margin = FEED_MARGIN.get(model.regime, FEED_MARGIN["prior"])
+    params = model.physics.params if model.physics is not None else (0.0,) * 5
+    try:
+        weaker = ln_feed(model.prior, radius, (params[0] + math.log(1 - BATCH), *params[1:]))
+        batch = -math.expm1(weaker - ln_feed(model.prior, radius, params))
+    except (FormingError, ValueError):
+        batch = 0.0
+    return min(max(margin, batch), 0.3)
 
 
 def pass_feeds(passes: int, margin: float | None) -> list[tuple[float, float | None]]:
@@ -290,7 +306,7 @@ def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length:
     feed = None
     measuring = machine.adjusts_feeds and passes > 1
     model = draft.model(rcol).model
-    margin = FEED_MARGIN.get(model.regime, FEED_MARGIN["prior"]) if measuring else None
+    margin = measured_margin(model, radius) if measuring else None
     target_feed = None
     for k, (share, feed_share) in enumerate(pass_feeds(passes, margin), 1):
         label = f"{what} pass {k}/{passes}"
