@@ -828,7 +828,7 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
             console.print(f"the part is done, but its run record could not be written: {_escape(str(exc))}",
                           soft_wrap=True)
     passes = None
-    if record_path is not None and record.get("measured"):
+    if record_path is not None and record is not None and record.get("measured"):
         from rbcnc import runs
         from rbcnc.forming.materials import FormingError
 

@@ -176,5 +176,5 @@ def bent_segments(record: dict[str, Any]) -> list[Bent]:
         force = item.get("force_N")
         usable = isinstance(force, (int, float)) and not isinstance(force, bool) and math.isfinite(force) \
             and 0 < force <= 1e7
-        found.append(Bent(line, "G72", float(target), float(feed), float(force) if usable else None))
+        found.append(Bent(line, "G72", float(target), float(feed), float(force) if usable and force else None))
     return found

@@ -19,6 +19,7 @@ from rbcnc.forming.store import DamagedStore, describe, find_in_store, read_curv
 from .errors import BlockError
 
 if TYPE_CHECKING:
+    from rbcnc.forming.control import Controller
     from rbcnc.forming.materials import Material
     from rbcnc.forming.sections import Section
 
@@ -41,7 +42,7 @@ class CurveChoice:
     def describe(self) -> str:
         return self.path if self.path else "physical prior (no curve file)"
 
-    def controller(self):
+    def controller(self) -> Controller:
         """The force loop's controller for this curve (forming/control.py): its fitted parameters and
         the machine's force gain from the trials that carry their force."""
         from rbcnc.forming.control import controller_for

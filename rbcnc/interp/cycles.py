@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import math
 
+from typing import TYPE_CHECKING
+
 from rbcnc import canon
 from rbcnc.forming.materials import FormingError
 
@@ -32,6 +34,9 @@ from .draft import Draft, Span, WordMap
 from .errors import BlockError
 from .records import Explanation, Segment
 from .setup import SetupState
+
+if TYPE_CHECKING:
+    from rbcnc.forming.curve import Model
 
 
 def _positive(words: WordMap, letter: str, code: int, what: str, scale: float = 1.0) -> float | None:
@@ -160,7 +165,7 @@ FEED_MARGIN = {"prior": 0.10, "one-trial": 0.05, "fit": 0.02}
 BATCH = 0.15  # and at least the feed a batch this much weaker needs less: a curve knows the batches it has bent
 
 
-def measured_margin(model, radius: float) -> float:
+def measured_margin(model: Model, radius: float) -> float:
     """The feed margin of a measured pass at ``radius``: the curve's own (FEED_MARGIN) or what a batch BATCH
     weaker would take off the feed there, whichever is more (near the elastic limit the second is larger)."""
     from rbcnc.forming.physics_fit import ln_feed
@@ -181,13 +186,16 @@ def pass_feeds(passes: int, margin: float | None) -> list[tuple[float, float | N
     measures: the pass before the last at (1 − margin) of the target's feed; with three passes or more, the one
     before it there and the pass before the last at 1 − FEED_MARGIN["fit"] of it (its feed already corrected by a
     measurement); the passes before share the curvature."""
+    plan: list[tuple[float, float | None]]
     if margin is None or passes == 1:
-        return [(k / passes, None) for k in range(1, passes + 1)]
+        plan = [(k / passes, None) for k in range(1, passes + 1)]
+        return plan
     if passes == 2:
-        return [(0.0, 1.0 - margin), (1.0, None)]
+        plan = [(0.0, 1.0 - margin), (1.0, None)]
+        return plan
     first = passes - 2
-    return ([(0.0, 1.0 - margin) if k == first else (k / (first + 1), None) for k in range(1, first + 1)]
-            + [(0.0, 1.0 - FEED_MARGIN["fit"]), (1.0, None)])
+    plan = [(0.0, 1.0 - margin) if k == first else (k / (first + 1), None) for k in range(1, first + 1)]
+    return plan + [(0.0, 1.0 - FEED_MARGIN["fit"]), (1.0, None)]
 
 
 def _band(draft: Draft, roll: str, feed: float, radius: float, measure: bool = False) -> canon.Adjust | None:

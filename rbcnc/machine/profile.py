@@ -394,7 +394,8 @@ def _gauge(read: _Reader, doc: dict, link_doc: dict) -> Gauge | None:
     if doc.get("gauge") is None:
         return None
     table = _optional_table(read, doc, "gauge")
-    bases = link_doc.get("bases") if isinstance(link_doc.get("bases"), dict) else {}
+    found = link_doc.get("bases")
+    bases: dict = found if isinstance(found, dict) else {}
     base = int(read.optional(bases, "gauge", "link.bases", 160, low=0, high=65535 - 12, whole=True))
     size = int(link_doc.get("block_size", 32)) if isinstance(link_doc.get("block_size", 32), int) else 32
     for axis in AXES:

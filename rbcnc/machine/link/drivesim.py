@@ -399,7 +399,7 @@ class DriveRack:
                 radius = self.piece.finished_radius((under[0] + under[1]) / 2)
         status = gauge.VALID if radius is not None and radius < 2_000_000 else 0
         regs[gauge.base + gauge.STATUS] = status
-        counts = round(radius * 1000) if status else 0
+        counts = round(radius * 1000) if status and radius is not None else 0
         regs[gauge.base + gauge.RADIUS:gauge.base + gauge.RADIUS + 2] = self.map.to_words(counts)
 
     def _publish(self, regs: list[int]) -> None:
