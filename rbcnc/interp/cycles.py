@@ -24,7 +24,6 @@ that fails any check leaves nothing behind.
 from __future__ import annotations
 
 import math
-
 from typing import TYPE_CHECKING
 
 from rbcnc import canon
