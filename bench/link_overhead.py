@@ -8,6 +8,9 @@ set-points, the bit-4 edge, the acknowledge, target reached with every drive's
 statusword (and the controlword and target read back) watched, the window
 check, and two journal lines (sent, done) flushed and fsynced.
 
+Then the force loop's cost on a real part (the Z-frame, every adjustable feed read at rest and corrected)
+against the same run without it.
+
 Then the stop latency: `rbcnc run --link` of the Z-frame in a subprocess
 against a drive-sim at speedup 5 with `--log`; a signal in the middle of a Z
 feed, and the time from the signal to the last quick stop the drive-sim logged
@@ -74,6 +77,7 @@ def main() -> None:
     first, second = figures.values()
     print(f"  force feedback costs {(first - second) * 1000:+.2f} ms a move (target <= 5 ms more; the overhead "
           "target <= 5 ms; includes the start checks and enabling)")
+    loop_cost(args.speedup)
     import signal
 
     for sig, target in ((signal.SIGINT, 100), (signal.SIGQUIT, 300), (signal.SIGKILL, 500)):
@@ -84,7 +88,29 @@ def main() -> None:
               f"(target <= {target} ms)")
 
 
-def run_moves(profile, ops, speedup: float, piece: list[str]) -> tuple[float, int]:
+def loop_cost(speedup: float) -> None:
+    """The force loop's cost on a real part: the Z-frame (7 adjustable feeds in 29 operations) with a controller
+    that corrects every feed (the model's own gain, as if one trial carried its force) against none."""
+    from rbcnc.forming.control import Controller
+    from rbcnc.interp.compile import compile_file
+
+    compiled = compile_file(str(ROOT / "programs" / "z-frame.rbp"))
+    ops = compiled.ops
+    adjustable = sum(op.adjust is not None for op in ops)
+    piece = ["--material", "6063-T5", "--section", "Z H=40 B=20 T=2"]
+    controller = Controller(compiled.curve.model.prior, gain_trials=1)
+    runs = {}
+    for name, loop in (("with the loop", controller), ("without", None)):
+        walls = [run_moves(compiled.setup.machine, ops, speedup, piece, loop)[0] for _ in range(3)]
+        runs[name] = sorted(walls)[1]
+    extra = runs["with the loop"] - runs["without"]
+    print(f"the force loop on the Z-frame ({len(ops)} operations, {adjustable} adjustable feeds), median of 3: "
+          f"{runs['with the loop']:.3f} s against {runs['without']:.3f} s wall: {extra * 1000 / len(ops):+.2f} ms an "
+          f"operation, {extra * 1000 / adjustable:+.1f} ms an adjustable feed (its force read at rest, 12 polls, one "
+          "more set-point, 6 polls there)")
+
+
+def run_moves(profile, ops, speedup: float, piece: list[str], controller=None) -> tuple[float, int]:
     from rbcnc.machine.link.client import DriveLink, StartPlan, parse_url
 
     with socket.socket() as sock:
@@ -98,7 +124,7 @@ def run_moves(profile, ops, speedup: float, piece: list[str]) -> tuple[float, in
         assert "listening" in sim.stderr.readline()
         threading.Thread(target=sim.stderr.read, daemon=True).start()
         folder = tempfile.mkdtemp()
-        link = DriveLink(profile, parse_url(f"modbus://127.0.0.1:{port}"))
+        link = DriveLink(profile, parse_url(f"modbus://127.0.0.1:{port}"), controller=controller)
         started = time.perf_counter()
         link.run(ops, StartPlan(journal_path=os.path.join(folder, "bench.journal.jsonl"), header={"rbcnc_journal": 1}))
         return time.perf_counter() - started, link.set_points_sent

@@ -178,6 +178,7 @@ class DriveLink:
         self.last_force: dict[str, float] = {}
         self.moving: tuple[str, ...] = ()  # the axes of the move under way
         self._range: dict[str, tuple[int, int]] = {}  # axis -> the lowest and highest reading during the move
+        self._readings: dict[str, int] = {}  # axis -> how many readings during the move
         self.heard_torque = False  # any reading but 0 so far
 
     @property
@@ -259,7 +260,8 @@ class DriveLink:
         self.measures = False
         self.plans, self.plan_level = self.map.read_plans(), 0
 
-    STUCK_MOVE = 1.0  # mm: a side roll that moves this far under load changes the force it reads
+    STUCK_MOVE = 1.0  # mm: a side roll that moves this far under load changes the force it reads …
+    STUCK_READINGS = 5  # … over at least this many readings during the move
 
     def _forces(self, status: dict[str, AxisStatus]) -> None:
         """The forces read: kept for the journal and the observer, and checked — a side roll pushing past
@@ -276,6 +278,7 @@ class DriveLink:
             if axis in self.moving:
                 low, high = self._range.get(axis, (torque, torque))
                 self._range[axis] = (min(low, torque), max(high, torque))
+                self._readings[axis] = self._readings.get(axis, 0) + 1
             if axis in ("X1", "X2") and abs(force) > limit:
                 raise LinkError(f"side roll {axis} pushes {abs(force) / 1000:.1f} kN, past the machine's limit "
                                 f"{self.profile.side_roll_force_kn:g} kN (limits.side_roll_force_kN)", axis)
@@ -285,11 +288,13 @@ class DriveLink:
         throughout has a stuck sensor or feedback (it would hide an overload): the run stops."""
         for axis, distance in moved.items():
             low, high = self._range.get(axis, (0, 0))
+            if self._readings.get(axis, 0) < self.STUCK_READINGS:
+                continue  # a move too quick for the polls to see the force change: no ground to call it stuck
             if axis in ("X1", "X2") and distance >= self.STUCK_MOVE and low == high and abs(low) > 5:
                 raise LinkError(f"the torque reading of side roll {axis} did not change while it moved "
                                 f"{distance:.1f} mm under load ({low} ‰ throughout): its sensor or feedback is "
                                 "stuck", axis)
-        self._range = {}
+        self._range, self._readings = {}, {}
 
     def _watch(self, status: dict[str, AxisStatus]) -> None:
         """What every poll checks: faults; once enabled, every drive still
@@ -677,22 +682,37 @@ class DriveLink:
                     f"{target:.3f} (window ±{window:g})", axis)
         return status
 
-    SAMPLES = 24  # force readings averaged at rest (the drives' noise and their 1 ‰ steps)
+    SAMPLES = 12  # force readings averaged at rest (the drives' noise and their 1 ‰ steps) …
+    SAMPLES_AFTER = 6  # … and at the feed sent, for the trial's force (its noise averages over the trials)
     SAMPLE_TIME = 0.25  # s: the most the loop reads for, at rest, before it decides
 
-    def _read_force(self, axis: str):
-        """The side roll's force at rest: the mean of up to ``SAMPLES`` polls, with their spread and age
-        (each poll is watched as every wait is: a fault or a limit stops the run here too)."""
+    WATCH_EVERY = 4  # while it samples one torque register, every 4th poll reads and watches every drive
+
+    def _read_force(self, axis: str, samples: int = SAMPLES):
+        """The side roll's force at rest: the mean of ``samples`` readings of its torque register, with their
+        spread and age.  Every ``WATCH_EVERY``-th poll, the first and the last read and watch every drive as
+        each wait does (a fault, a limit, a foreign write or a requested stop is seen within a few ms); the
+        others read the one register, which feeds the watchdog as well."""
         from rbcnc.forming.control import Reading
 
         values: list[float] = []
         started = time.monotonic()
-        while len(values) < self.SAMPLES and time.monotonic() - started < self.SAMPLE_TIME:
-            status = self.check_drives()
-            force = status[axis].force
+        address = self.map.address(axis, "torque")
+        per = self.profile.link.force_per_permille[axis]
+        count = 0
+        while len(values) < samples and time.monotonic() - started < self.SAMPLE_TIME and self.measures:
+            if count % self.WATCH_EVERY == 0:
+                force = self.check_drives()[axis].force
+            else:
+                raw = self.map.signed16(self.bus.read(address, 1, axis)[0])
+                force = raw * per
+                if abs(force) > self.profile.side_roll_force_kn * 1000.0:  # stopped as every poll would
+                    self._forces({axis: AxisStatus(0, 0.0, 0, None, None, raw, force)})
+            count += 1
             if force is not None:
                 values.append(force)
-            time.sleep(self.timing.poll)
+        if values:
+            self.check_drives()
         if not values or not self.measures:
             return Reading(None)
         mean = sum(values) / len(values)
@@ -725,7 +745,7 @@ class DriveLink:
         if moved:
             self._move(Op(canon.RAPID, op.line, axes=((adjust.axis, feed),)), ((adjust.axis, feed),), position, index)
             position[adjust.axis] = feed
-        after = self._read_force(adjust.axis).force if moved else reading.force
+        after = self._read_force(adjust.axis, self.SAMPLES_AFTER).force if moved else reading.force
         if self.journal:
             self.journal.write(event="adjusted", index=index, line=op.line, axis=adjust.axis, feed=round(feed, 6),
                                force_after_N=None if after is None else round(after, 1))
