@@ -191,7 +191,24 @@ def compile_command(file, fmt, explain, block_delete, max_iterations, curves, ma
                 f"      ; {why.what}: R{why.radius:.6g} -> d {why.feed:.3f} mm  [{why.regime}] {why.fit}; curve: {why.curve}; "
                 f"side roll {why.side_roll_force_kn:.2f} kN, drive {why.drive_torque_nm:.0f} N·m{expect}"
             )
+        if explain and op.adjust is not None:
+            lines.append("      ; " + _loop_explained(result, op.adjust))
     click.echo("".join(line + "\n" for line in lines), nl=False)
+
+
+def _loop_explained(result, adjust) -> str:
+    """What the loop at the machine will measure at an adjustable feed, and what it may do with it."""
+    machine = result.setup.machine
+    controller = result.curve.controller() if result.curve is not None else None
+    trials = controller.gain_trials if controller is not None else 0
+    text = (f"the loop reads {adjust.axis}'s force at rest here and may send {adjust.low:.3f} … {adjust.high:.3f} mm "
+            f"(bending.correction_band ±{100 * machine.correction_band:g} %, both ends checked); ")
+    text += (f"the machine's force gain rests on {trials} trial(s) with a force" if trials else
+             "no trial of the curve carries a force yet: it reads and records, and corrects from the next part")
+    if adjust.measure:
+        how = "by the gauge" if machine.gauge is not None else "when the operator gives its radius (run --measure ask)"
+        text += f"; this pass is measured {how}, and its radius sets the next pass"
+    return text
 
 
 def _compile_failed(compiled) -> bool:

@@ -102,7 +102,11 @@ def test_run_measure_record_and_the_next_part_gets_new_feeds(tmp_path):
     assert len(trials) == 2 and "1 012.50" in trials[1][0] + "".join(trials[1])
     assert "line 14: tape, J.S." in curve.text
     nxt = feeds(curve.text, "next-feeds")
-    assert [row[:3] for row in nxt] == [row[:3] for row in before] and len(nxt) == 5  # the same radii …
+    # the same moves; the measured passes aim nearer the target as the curve learns (docs/forming.md, "Measured
+    # passes"), the others at the same radii …
+    assert [row[:2] for row in nxt] == [row[:2] for row in before] and len(nxt) == 5
+    assert [row[2] for row in nxt if "pass 1/3" not in row[1] and "pass 2/3" not in row[1]] == \
+        [row[2] for row in before if "pass 1/3" not in row[1] and "pass 2/3" not in row[1]]
     assert all(new[3] != old[3] for new, old in zip(nxt, before))  # … each with the feed the curve learnt
     assert again.status_code == 409  # recorded once: the same part is not counted twice
     rows = cells(history.text, "history")

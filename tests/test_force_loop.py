@@ -399,3 +399,13 @@ def test_a_rack_without_the_gauge_runs_the_passes_from_the_force_and_says_so(dri
     proc = rbcnc("run", "p.rbp", "--link", sim.url, "--journal", str(tmp_path / "j.jsonl"), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.count("refuses reads of the gauge") == 1
+
+
+def test_compile_explain_says_what_the_loop_will_measure(tmp_path):
+    (tmp_path / "p.rbp").write_text(PROGRAM.format(r=1800, q=2))
+    proc = rbcnc("compile", "--explain", "p.rbp", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    said = [line for line in proc.stdout.splitlines() if "the loop reads" in line]
+    assert len(said) == 4  # G71 E1, two passes, G71 E2
+    assert "no trial of the curve carries a force yet" in said[0]
+    assert "measured when the operator gives its radius" in said[1] and "measured" not in said[2]
