@@ -22,7 +22,10 @@ reports their mean, 90th percentile and worst run.  Goals (issue 16): first part
 bends 2–10 <= 0.3 %.  ``--floor`` prints the part-to-part floor beside each row: bends 2–10 of
 a model that knew the plant's nominal piece exactly (the yield scatter alone).
 
-Run: python bench/curve_convergence.py [--seeds N] [--models physics,local,powerlaw] [--floor] [--random N]
+``--loop``: the same on a machine that measures (issue 23): each piece is read by the force loop at the
+curve's feed and bent at the corrected one, and its trial carries the feed sent and the force read there.
+
+Run: python bench/curve_convergence.py [--seeds N] [--models physics,local,powerlaw] [--floor] [--random N] [--loop]
 """
 
 from __future__ import annotations
@@ -84,12 +87,35 @@ class ProjectPlant:
         kappa = self._curvature(feed, 1 + self.scatter * self.rng.standard_normal())
         return 1 / kappa * (1 + self.noise * self.rng.standard_normal())
 
+    # the force loop (--loop): a piece drawn first, read at one feed, bent at another
+    def draw(self) -> float:
+        return 1 + self.scatter * self.rng.standard_normal()
+
+    def force(self, feed: float, factor: float) -> float:
+        return float(np.interp(factor, self.FACTORS, [p.state(feed).side_roll_force for p in self.plants]))
+
+    def measured(self, feed: float, factor: float) -> float:
+        return 1 / self._curvature(feed, factor) * (1 + self.noise * self.rng.standard_normal())
+
     def true_radius(self, feed: float) -> float:
         return 1 / self._curvature(feed, 1.0)
 
 
+class _LoopTestPlant(TestPlant):
+    """tests/plant.py, for the force loop: a piece drawn first, read at one feed, bent at another."""
+
+    def draw(self) -> float:
+        return 1 + self.yield_scatter * self.rng.standard_normal()
+
+    def force(self, feed: float, factor: float) -> float:
+        return self.bend_with_force(feed, factor)[1]
+
+    def measured(self, feed: float, factor: float) -> float:
+        return self.bend_with_force(feed, factor)[0] * (1 + self.noise * self.rng.standard_normal())
+
+
 def _test_plant(seed: int, **variant) -> TestPlant:
-    plant = TestPlant(seed)
+    plant = _LoopTestPlant(seed)
     for name, value in variant.items():
         setattr(plant, name, value)
     return plant
@@ -153,6 +179,31 @@ def run(model: str, plant, kind: str, seed: int, prior: Prior) -> list[float]:
     return errors
 
 
+FORCE_NOISE = 40.0 / math.sqrt(12)  # N: the link's mean of 12 readings with 2 ‰ (40 N) of noise each
+
+
+def run_loop(model: str, plant, kind: str, seed: int, prior: Prior) -> list[float]:
+    """As ``run``, on a machine that measures: each piece read at the curve's feed, bent at the force loop's
+    (forming/control.py), its trial recorded with the feed sent and the force read there."""
+    from rbcnc.forming.control import Reading, band, controller_for
+
+    curve = Curve("jing2023", "6063-T5", dict(SECTION), model=model)
+    noise = random.Random(seed + 77)
+    errors = []
+    for target in targets(kind, seed):
+        fitted = Model(curve, prior)
+        planned = fitted.feed_for(target).value
+        params = fitted.physics.params if fitted.physics is not None else (0.0,) * 5
+        loop = controller_for(prior, params, tuple((t.d, t.F * 1000) for t in fitted.trials if t.F is not None))
+        factor = plant.draw()
+        reading = Reading(plant.force(planned, factor) + noise.gauss(0, FORCE_NOISE), 12)
+        feed = loop.correct(target, planned, *band(planned, 0.10, 60.0), reading).feed
+        radius = plant.measured(feed, factor)
+        errors.append(abs(radius - target) / target * 100)
+        curve.trials.append(Trial(feed, radius, F=(plant.force(feed, factor) + noise.gauss(0, FORCE_NOISE)) / 1000))
+    return errors
+
+
 def floor(plant, kind: str, seed: int) -> float:
     """Bends 2-10 of a model that knew the plant's nominal piece: the same pieces (the plant's random
     draws in the same order), each bent at the feed that forms a nominal piece to its target."""
@@ -175,7 +226,11 @@ def main() -> None:
     parser.add_argument("--floor", action="store_true",
                         help="also the part-to-part floor (slow: the plant solved for each target)")
     parser.add_argument("--random", type=int, default=0, help="also this many plants drawn at random")
+    parser.add_argument("--loop", action="store_true",
+                        help="a machine that measures: each piece read by the force loop and its feed corrected, "
+                             "its trial recorded with its force (forming/control.py)")
     args = parser.parse_args()
+    runner = run_loop if args.loop else run
     models = args.models.split(",")
     prior = Prior(ROLLS, SEC, MATERIAL)
     started = time.perf_counter()
@@ -192,7 +247,7 @@ def main() -> None:
         for kind in SEQUENCES:
             cells = []
             for model in models:
-                found = summary([run(model, make(seed, **variant), kind, seed, prior) for seed in range(args.seeds)])
+                found = summary([runner(model, make(seed, **variant), kind, seed, prior) for seed in range(args.seeds)])
                 for slot, value in enumerate(found):
                     worst[model][slot] = max(worst[model][slot], value)
                     means[model][slot] += value
@@ -213,7 +268,7 @@ def main() -> None:
         print(f"{args.random} random plants, jumping and rising (mean | 90th percentile | worst run of bends 2-10):")
         plants = [random_plant(index) for index in range(args.random)]
         for model in models:
-            runs = [run(model, reseeded(plant, index), kind, index, prior)
+            runs = [runner(model, reseeded(plant, index), kind, index, prior)
                     for index, plant in enumerate(plants) for kind in ("jumping", "rising")]
             per_run = np.array(runs)[:, 1:].mean(axis=1)
             first, early, late = summary(runs)
