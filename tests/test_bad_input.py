@@ -64,6 +64,7 @@ def test_too_many_errors_stop_reading(tmp_path):
     assert len(codes(report)) <= 201
 
 
+@pytest.mark.slow
 def test_400000_lines_are_checked(tmp_path):
     path = tmp_path / "huge.rbp"
     body = b"".join(b"G1 Z%d X1=%d.5\n" % (i % 900, (i % 900) // 20) for i in range(400_000))

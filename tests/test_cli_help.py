@@ -67,6 +67,7 @@ def _examples(path):
     return [EXAMPLE.match(line).groups() for line in text.split("Examples:")[-1].splitlines() if EXAMPLE.match(line)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", [p for p, _ in commands() if p], ids=lambda p: " ".join(p))
 def test_every_example_in_every_help_runs_and_exits_as_it_says(path, tmp_path, drives):
     shutil.copytree(ROOT / "programs", tmp_path / "programs")

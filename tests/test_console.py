@@ -294,6 +294,7 @@ def _quick_stops(sim, after=0.0):
             if entry["t"] >= after and entry["set"] and entry["set"][0].get("means") == "quick stop"}
 
 
+@pytest.mark.slow
 def test_stop_on_the_drives_goes_through_the_links_stop_path_and_resume_finishes(drives, tmp_path):
     sim = drives(speedup=5, log=tmp_path / "sim.log")
     folder = shop_folder(tmp_path)
@@ -363,6 +364,7 @@ def test_a_refused_start_on_the_drives_says_why(drives, tmp_path):
 
 
 # ---------------------------------------------------------------------- rbcnc serve itself
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGUSR1])
 def test_serve_prints_its_url_and_a_signal_stops_a_run_on_the_drives(drives, tmp_path, sig):
     sim = drives(speedup=5, log=tmp_path / "sim.log")
@@ -390,6 +392,7 @@ def test_serve_prints_its_url_and_a_signal_stops_a_run_on_the_drives(drives, tmp
     assert events[-1]["event"] == "stopped" and "shut down" in events[-1]["reason"]
 
 
+@pytest.mark.slow
 def test_stop_goes_first_with_thirty_plots_in_flight(drives, tmp_path):
     """Stop is answered on the event loop, never behind page work; heavy pages take their turn in a bounded
     pool and are told 503 when it is full; the link takes the Stop at its next poll."""
@@ -492,6 +495,7 @@ def test_the_console_doc_lists_every_serve_option():
     assert table == options
 
 
+@pytest.mark.slow
 def test_a_simulated_runs_record_is_of_the_program_as_it_started(tmp_path):
     import hashlib
 

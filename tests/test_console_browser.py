@@ -16,6 +16,8 @@ import pytest
 from .consolekit import M0_LINE, Served
 from .linkkit import PROGRAMS
 
+pytestmark = pytest.mark.slow  # a real browser: left out of the fast subset (-m 'not slow')
+
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 ARTIFACTS = pathlib.Path(os.environ.get("RBCNC_ARTIFACTS") or pathlib.Path(__file__).parent.parent / ".artifacts" / "console")
 FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",

@@ -163,6 +163,7 @@ def cli(*args):
     return subprocess.run([sys.executable, "-m", "rbcnc.cli", *map(str, args)], capture_output=True, text=True, timeout=120)
 
 
+@pytest.mark.slow
 def test_curve_commands_end_to_end(tmp_path):
     path = tmp_path / "z.yaml"
     made = cli("curve", "new", path, "--machine", "jing2023", "--material", "6063-T5", "--section", "Z H=40 B=20 T=2")
@@ -257,6 +258,7 @@ def test_the_physics_model_is_the_default_and_old_files_read_as_it(tmp_path):
     assert "model: local" in local.read_text()
 
 
+@pytest.mark.slow
 def test_curve_show_reports_the_fitted_parameters_with_their_uncertainty(tmp_path):
     path = tmp_path / "z.yaml"
     cli("curve", "new", path, "--material", "6063-T5", "--section", "Z H=40 B=20 T=2")

@@ -56,6 +56,7 @@ def import_to(tmp_path, drawing, *extra):
     return proc, out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("build", ["lines-and-arcs", "lwpolyline", "polyline"])
 def test_lines_arcs_and_bulged_polylines_round_trip_within_5_hundredths(tmp_path, build):
     drawing = tmp_path / "part.dxf"
@@ -106,6 +107,7 @@ def test_curved_ends_are_pre_bent_and_an_inch_drawing_is_converted(tmp_path):
     assert data["max_deviation_mm"] <= 0.1, data
 
 
+@pytest.mark.slow
 def test_splines_and_ellipses_become_the_fewest_arcs_within_the_tolerance(tmp_path):
     doc = ezdxf.new("R2010")
     doc.header["$INSUNITS"] = 4
@@ -134,6 +136,7 @@ def test_splines_and_ellipses_become_the_fewest_arcs_within_the_tolerance(tmp_pa
     assert proc.returncode == 0 and rbcnc("check", program).returncode == 0, proc.stderr
 
 
+@pytest.mark.slow
 def test_a_face_contour_is_moved_to_the_neutral_axis_and_layers_select_the_part(tmp_path):
     pen = Pen(layer="PART").line(200).arc(1000, 45).line(200)
     pen.msp.add_line((0, -500), (300, -500), dxfattribs={"layer": "FRAME"})  # something else on another layer
@@ -153,6 +156,7 @@ def _write(path, data):
     return path
 
 
+@pytest.mark.slow
 def test_malformed_drawings_are_clear_errors_with_the_place(tmp_path):
     cases = {
         "junk": (_write(tmp_path / "junk.dxf", bytes(range(256)) * 40), "not"),
@@ -187,6 +191,7 @@ def test_malformed_drawings_are_clear_errors_with_the_place(tmp_path):
             assert wanted in proc.stderr, (name, proc.stderr)
 
 
+@pytest.mark.slow
 def test_a_drawing_past_the_entity_limit_is_refused_before_it_is_read_and_bad_numbers_are_named(tmp_path):
     from rbcnc.drawing.reader import MAX_ENTITIES
 
@@ -209,6 +214,7 @@ def test_a_drawing_past_the_entity_limit_is_refused_before_it_is_read_and_bad_nu
         assert "has a coordinate or radius that is" in proc.stderr and "LINE" in proc.stderr, (name, proc.stderr)
 
 
+@pytest.mark.slow
 def test_files_written_by_other_programs(tmp_path):
     ok, program = import_to(tmp_path, DRAWINGS / "minimal-r12.dxf")
     assert ok.returncode == 0 and "unitless (taken as mm)" in program.read_text()
@@ -223,6 +229,7 @@ def test_files_written_by_other_programs(tmp_path):
         assert proc.returncode == 1 and wanted in proc.stderr and "Traceback" not in proc.stderr, (name, proc.stderr)
 
 
+@pytest.mark.slow
 def test_export_writes_the_centre_line_and_both_faces(tmp_path):
     dxf, svg = tmp_path / "z.dxf", tmp_path / "z.svg"
     assert rbcnc("export", ROOT / "programs" / "z-frame.rbp", "--physics", "prior", "-o", dxf).returncode == 0
@@ -242,6 +249,7 @@ def test_export_writes_the_centre_line_and_both_faces(tmp_path):
     assert rbcnc("export", ROOT / "programs" / "z-frame.rbp", "-o", tmp_path / "z.pdf").returncode == 1
 
 
+@pytest.mark.slow
 def test_verify_against_judges_the_drawing_as_drawn_not_the_imports_reading(tmp_path):
     """An R1000 arc drawn as 225 short straights (0.4° a joint, as CAM and Inkscape flatten): whatever the
     import makes of it, the part it bends is judged against those straights themselves."""
@@ -327,6 +335,7 @@ def test_what_cad_programs_write_mirrored_arcs_repeated_vertices_and_a_ring_of_t
     assert "overlap" not in proc.stderr, proc.stderr
 
 
+@pytest.mark.slow
 def test_a_part_in_mm_under_a_metres_header_is_refused_naming_the_units_and_units_override(tmp_path):
     pen = Pen(units=6).line(150).arc(1200, 40).line(150)  # ezdxf's new drawing says metres; drawn in mm
     drawing = pen.save(tmp_path / "metres.dxf")

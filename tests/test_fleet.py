@@ -12,6 +12,8 @@ import pytest
 from .linkkit import PROGRAMS, free_port
 from .pgkit import ROLE_PASSWORD, binaries
 
+pytestmark = pytest.mark.slow  # a PostgreSQL server of its own: left out of the fast subset (-m 'not slow')
+
 if binaries() is None:
     if os.environ.get("RBCNC_CI"):
         raise RuntimeError("CI needs PostgreSQL for the fleet store's tests (.ci/run installs the postgresql package)")

@@ -246,6 +246,7 @@ def rbcnc(*args, cwd):
                           cwd=cwd)
 
 
+@pytest.mark.slow
 def test_the_simulator_corrects_a_weaker_batch_once_the_curve_holds_forces(tmp_path):
     for radius in (1000, 1500, 2200, 3000):
         (tmp_path / f"p{radius}.rbp").write_text(PROGRAM.format(r=radius, q=1))
@@ -391,6 +392,7 @@ def test_the_link_reads_the_gauge_after_a_measured_pass_and_sets_the_last_from_i
     assert record["measured"][0]["radius"] == pytest.approx(measured[0]["radius"], abs=1e-3)
 
 
+@pytest.mark.slow
 def test_a_rack_without_the_gauge_runs_the_passes_from_the_force_and_says_so(drives, tmp_path):
     machine = _gauged(tmp_path)
     program = tmp_path / "p.rbp"

@@ -181,6 +181,7 @@ def test_radius_for_feed_inverts_feed_for_radius():
         model.radius_for(70)
 
 
+@pytest.mark.slow
 def test_adaptive_loop_converges_on_a_plant_with_other_physics():
     import random
 

@@ -2,6 +2,7 @@
 
 import math
 
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -65,6 +66,7 @@ def test_curve_feed_falls_as_the_radius_grows(trials, model_name):
         assert feeds == sorted(feeds, reverse=True)
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(sections(), materials, st.lists(st.tuples(st.floats(0.05, 0.95), st.floats(0.93, 1.07)), min_size=1, max_size=5))
 def test_the_physics_model_fits_any_section_as_a_plausible_machine(sec, mat, trials):

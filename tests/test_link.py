@@ -107,6 +107,7 @@ def _kill_during_run(drives, tmp_path, sig):
     return proc.returncode, err, events
 
 
+@pytest.mark.slow
 def test_connection_dropping_stops_the_run(drives, tmp_path):
     code, err, events = _kill_during_run(drives, tmp_path, signal.SIGKILL)
     assert code == 1 and "no answer" in err
@@ -115,6 +116,7 @@ def test_connection_dropping_stops_the_run(drives, tmp_path):
     assert done == list(range(len(done))) and len(done) >= 3  # says exactly which moves completed
 
 
+@pytest.mark.slow
 def test_drive_that_stops_answering_stops_the_run(drives, tmp_path):
     code, err, events = _kill_during_run(drives, tmp_path, signal.SIGSTOP)
     assert code == 1 and "no answer" in err

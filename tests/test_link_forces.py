@@ -67,6 +67,7 @@ def test_a_side_roll_force_past_the_limit_stops_the_run_as_a_fault_does(drives, 
     assert stopped["event"] == "stopped" and set(stopped["quick_stop"]) == {"Z", "X1", "X2", "U", "P"}
 
 
+@pytest.mark.slow
 def test_a_torque_reading_that_stops_changing_while_its_side_roll_moves_stops_the_run(drives, tmp_path):
     sim = drives(*PIECE, "--stuck-torque", "X1", speedup=20)
     proc, events = run_link(z_frame(tmp_path), sim.url, tmp_path)

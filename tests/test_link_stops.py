@@ -17,6 +17,8 @@ from rbcnc.machine.link import journal as journals
 
 from .linkkit import PROFILE, final_targets, free_port, z_frame
 
+pytestmark = pytest.mark.slow  # real drives stopped, killed and frozen: left out of the fast subset (-m 'not slow')
+
 CLI = [sys.executable, "-m", "rbcnc.cli"]
 
 

@@ -123,6 +123,7 @@ def test_hover_on_parameters_sections_and_radii(client, tmp_path):
     assert "d " in radius and "mm" in radius and "reachable" in radius
 
 
+@pytest.mark.slow
 def test_a_burst_of_changes_is_checked_once_for_the_newest_version(client, tmp_path):
     uri = f"file://{tmp_path}/big.rbp"
     body = "".join(f"G1 Z{i % 50} X1={i % 7 * 0.1:.1f} F1000\n" for i in range(20_000))

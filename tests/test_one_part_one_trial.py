@@ -7,6 +7,7 @@ import subprocess
 import sys
 import threading
 
+import pytest
 import yaml
 
 from .consolekit import client, post, shop_folder, wait_state
@@ -71,6 +72,7 @@ def test_a_double_click_on_record_in_the_console_records_one_trial(tmp_path):
     assert len(trials(curve)) == 1
 
 
+@pytest.mark.slow
 def test_a_damaged_curve_in_the_store_is_an_error_wherever_the_store_is_read(tmp_path):
     curve = learnt(tmp_path)
     good = curve.read_text()

@@ -52,6 +52,7 @@ def rbcnc(*args):
                           timeout=60)
 
 
+@pytest.mark.slow
 def test_record_warns_keeps_the_bend_and_force_keeps_it_in(tmp_path):
     curve = tmp_path / "z.yaml"
     rbcnc("curve", "new", curve, "--material", "6063-T5", "--section", "Z H=40 B=20 T=2")

@@ -118,6 +118,7 @@ def test_many_parts_agree_with_one_part_at_a_time():
     assert [g72.errors[i] for i in order] == sorted(g72.errors)  # more yield: more springback, a larger radius
 
 
+@pytest.mark.slow
 def test_capability_statistics_and_the_cli(tmp_path):
     import numpy as np
 

@@ -138,6 +138,7 @@ def test_a_program_that_fails_its_check_does_not_run(tmp_path):
     assert proc.returncode == 1 and proc.stdout == "" and "E510" in proc.stderr
 
 
+@pytest.mark.slow
 def test_learning_loop_on_the_simulator(tmp_path):
     program = tmp_path / "z.rbp"
     program.write_text((PROGRAMS / "z-frame.rbp").read_text())
@@ -155,6 +156,7 @@ def test_learning_loop_on_the_simulator(tmp_path):
     assert rbcnc("verify", program).returncode == 0
 
 
+@pytest.mark.slow
 def test_record_takes_the_feed_from_the_run_record_never_from_a_fresh_compile(tmp_path):
     program = tmp_path / "three.rbp"
     program.write_text((PROGRAMS / "three-radius-frame.rbp").read_text())
@@ -296,6 +298,7 @@ def test_a_run_record_cut_short_by_a_crash_does_not_swallow_the_next(tmp_path):
     assert runrecords.bent_segments(runrecords.latest(str(program)))
 
 
+@pytest.mark.slow
 def test_the_whole_part_a_straight_no_block_asks_for_is_warned_and_listed(tmp_path):
     """A two-radius tube frame written from the language reference: G72 L600 stops 260 mm short of the
     trailing pre-bend, which leaves a straight between two R900 zones."""

@@ -194,6 +194,7 @@ def test_a_yaml_alias_bomb_is_refused_at_once(tmp_path):
     assert not any((tmp_path / "cache").rglob("*.json"))  # nothing cached before validation
 
 
+@pytest.mark.slow
 def test_a_megabyte_of_lines_all_differing_in_shape_is_bounded_by_the_work_budget(tmp_path):
     program = tmp_path / "shapes.rbp"
     lines = [f"#<p{i}> = {i}" for i in range(90_000)]  # no two alike once the numbers are lifted out
@@ -205,6 +206,7 @@ def test_a_megabyte_of_lines_all_differing_in_shape_is_bounded_by_the_work_budge
     assert peak < 1024
 
 
+@pytest.mark.slow
 def test_nested_loops_are_bounded_by_the_work_budget(tmp_path):
     body = "\n".join(f"G1 Z{i % 2} F1000" for i in range(40))
     program = tmp_path / "loops.rbp"
