@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from .geometry import contact_distance, loaded_radius
-from .springback import bend
+from .springback import bend, interpolate, table_for
 
 if TYPE_CHECKING:
     from .prior import Prior
@@ -43,6 +43,11 @@ def forces(prior: Prior, feed: float) -> Forces:
     kappa = 1.0 / loaded_radius(feed, section.depth, prior.rolls)
     moment = bend(section, material, kappa).moment
     ei = material.modulus * section.inertia
+    table = table_for(section, material)
+    if kappa <= table.kappas[-1]:  # the work from the table (past its end: the integral, below)
+        work = interpolate(table.kappas, table.work, kappa)
+        torque = work * prior.rolls.upper_diameter / 2 / 1000.0
+        return Forces(moment / contact_distance(feed, prior.rolls), torque, moment)
     work = 0.0
     previous_k, previous_m = 0.0, 0.0
     for step in range(1, STEPS + 1):

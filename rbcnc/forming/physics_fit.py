@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING
 
 from .geometry import feed_for_loaded_radius
 from .materials import FormingError
-from .springback import bend, loaded_for_finished
+from .springback import bend, loaded_for_finished, solve_loaded
 
 if TYPE_CHECKING:
     from .curve import Trial
@@ -75,7 +75,7 @@ class PhysicsFit:
     nominal: Prior
 
     def feed_for(self, radius: float) -> float:
-        return math.exp(ln_feed(self.nominal, radius, self.params))
+        return math.exp(ln_feed(self.nominal, radius, self.params, exact=False))  # one material, many radii
 
     def sd_ln_feed(self, radius: float) -> float:
         """The fit's standard deviation of ln d at ``radius`` (from the parameters' covariance)."""
@@ -124,11 +124,12 @@ def _material(nominal: Prior, params):
     return replace(m, yield_stress=m.yield_stress * math.exp(params[0]), hardening=m.hardening * math.exp(params[1]))
 
 
-def _state(nominal: Prior, radius: float, params) -> tuple[float, float, float]:
-    """(κ0, M0/EI, κ_f) of the fitted material at finished radius ``radius``."""
+def _state(nominal: Prior, radius: float, params, exact: bool = True) -> tuple[float, float, float]:
+    """(κ0, M0/EI, κ_f) of the fitted material at finished radius ``radius`` (``exact``: a root solve, for a
+    material tried once; else through the material's table, for one used for many radii)."""
     material = _material(nominal, params)
     section = nominal.section
-    kappa0 = loaded_for_finished(section, material, 1 / radius)
+    kappa0 = (solve_loaded if exact else loaded_for_finished)(section, material, 1 / radius)
     elastic = bend(section, material, kappa0).moment / (material.modulus * section.inertia)
     return kappa0, elastic, 1 / radius
 
@@ -143,9 +144,9 @@ def _shape(kappa0: float, elastic: float, finished: float, params) -> float:
     return kappa0 - params[2] * elastic - params[3] * finished
 
 
-def ln_feed(nominal: Prior, radius: float, params) -> float:
-    """ln d for the finished radius ``radius`` with the parameters ``params``."""
-    kappa0, elastic, finished = _state(nominal, radius, params)
+def ln_feed(nominal: Prior, radius: float, params, exact: bool = True) -> float:
+    """ln d for the finished radius ``radius`` with the parameters ``params`` (``exact``: see ``_state``)."""
+    kappa0, elastic, finished = _state(nominal, radius, params, exact)
     return _ln_geometric(nominal, _shape(kappa0, elastic, finished, params)) + params[4]
 
 
@@ -158,7 +159,7 @@ def _value_and_gradient(nominal: Prior, radius: float, params) -> tuple[float, l
     section = nominal.section
     ei = material.modulus * section.inertia
     finished = 1 / radius
-    kappa0 = loaded_for_finished(section, material, finished)
+    kappa0 = solve_loaded(section, material, finished)
     moment = bend(section, material, kappa0).moment
     elastic = moment / ei
     kappa = _shape(kappa0, elastic, finished, params)

@@ -10,7 +10,7 @@ closed form to rounding.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from .materials import FormingError
 
@@ -31,28 +31,38 @@ class Section:
     kind: str
     dims: tuple[tuple[str, float], ...]  # in KINDS order
     bands: tuple[tuple[float, float, float], ...]  # (y0, y1, width)
+    # depth, area, centroid, inertia: summed over the bands once (the springback integration asks for them
+    # tens of thousands of times in a program of many radii)
+    _props: tuple[float, float, float, float] = field(init=False, repr=False, compare=False, hash=False)
+
+    def __post_init__(self) -> None:
+        bands = self.bands
+        area = sum((y1 - y0) * w for y0, y1, w in bands)
+        centroid = sum((y1 * y1 - y0 * y0) / 2 * w for y0, y1, w in bands) / area if area > 0 else 0.0
+        inertia = sum(w * ((y1 - centroid) ** 3 - (y0 - centroid) ** 3) / 3 for y0, y1, w in bands)
+        depth = max((b[1] for b in bands), default=0.0)
+        object.__setattr__(self, "_props", (depth, area, centroid, inertia))
 
     @property
     def depth(self) -> float:
-        return max(b[1] for b in self.bands)
+        return self._props[0]
 
     def dim(self, name: str) -> float:
         return dict(self.dims)[name]
 
     @property
     def area(self) -> float:
-        return sum((y1 - y0) * w for y0, y1, w in self.bands)
+        return self._props[1]
 
     @property
     def centroid(self) -> float:
         """Elastic neutral axis, from the inner face."""
-        return sum((y1 * y1 - y0 * y0) / 2 * w for y0, y1, w in self.bands) / self.area
+        return self._props[2]
 
     @property
     def inertia(self) -> float:
         """Second moment of area about the elastic neutral axis, mm⁴."""
-        c = self.centroid
-        return sum(w * ((y1 - c) ** 3 - (y0 - c) ** 3) / 3 for y0, y1, w in self.bands)
+        return self._props[3]
 
     @property
     def plastic_axis(self) -> float:

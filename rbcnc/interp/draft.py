@@ -14,7 +14,7 @@ lookahead and ``move``/``emit``; they see nothing else of the interpreter.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -53,6 +53,37 @@ class Span:
     line: int
     finish: float  # Z where it stopped
     assumed_margin: float | None  # the G71 E2's straight edge it assumed (None: no G71 E2 found)
+
+
+class Segments(list["Segment"]):
+    """The committed segments, in program order, indexed by where they lie on the stock (100 mm buckets): a
+    new segment is checked for overlap against its neighbours only, not against every earlier one (a drawing's
+    2 000 arcs were 2 000² comparisons, a millisecond a block)."""
+
+    BUCKET = 100.0
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._buckets: dict[int, list[int]] = {}
+
+    def append(self, segment: Segment) -> None:
+        index = len(self)
+        super().append(segment)
+        low, high = sorted((segment.start, segment.end))
+        for bucket in range(int(low // self.BUCKET), int(high // self.BUCKET) + 1):
+            self._buckets.setdefault(bucket, []).append(index)
+
+    def extend(self, segments: Iterable[Segment]) -> None:
+        for segment in segments:
+            self.append(segment)
+
+    def near(self, start: float, end: float) -> list[Segment]:
+        """The segments that may overlap start … end, in program order."""
+        low, high = sorted((start, end))
+        found: set[int] = set()
+        for bucket in range(int(low // self.BUCKET), int(high // self.BUCKET) + 1):
+            found.update(self._buckets.get(bucket, ()))
+        return [self[i] for i in sorted(found)]
 
 
 def sequence_number(block: Block) -> int | None:
@@ -174,7 +205,9 @@ class Draft:
 
     def add_segment(self, col: int, segment: Segment) -> None:
         """Keep the segment; warn when it re-bends stock an earlier segment formed."""
-        for earlier in (*self.earlier_segments, *self.segments):
+        earlier_ones = self.earlier_segments
+        near = earlier_ones.near(segment.start, segment.end) if isinstance(earlier_ones, Segments) else earlier_ones
+        for earlier in (*near, *self.segments):
             overlap = min(earlier.end, segment.end) - max(earlier.start, segment.start)
             if overlap > 1.0 and earlier.target_radius != segment.target_radius:
                 shown = "straight" if earlier.target_radius == 0 else f"R{earlier.target_radius:g}"

@@ -26,7 +26,7 @@ from rbcnc.lang.suggest import did_you_mean
 
 from . import setup as setup_statements
 from .codes import AXIS_WORDS, G_CODES, INCH, LENGTH_AXES, M_CODES, TABLE, Code, owners
-from .draft import Draft, Modal, Span, WordMap, sequence_number
+from .draft import Draft, Modal, Segments, Span, WordMap, sequence_number
 from .errors import BlockError
 from .expressions import Evaluator, numbered_index
 from .params import Parameters
@@ -37,7 +37,7 @@ if TYPE_CHECKING:  # (curves and cycles are imported by the first cycle: start-u
     from rbcnc.machine.profile import MachineProfile
 
     from .curves import CurveChoice
-    from .records import Explanation, Segment
+    from .records import Explanation
 
 MAX_CALL_DEPTH = 64
 MAX_DIAGNOSTICS = 10_000  # kept per run (text output prints the first 200 per file)
@@ -106,7 +106,7 @@ class Interpreter:
         self._main_loops: dict[int, int] = {}
         self.curve: CurveChoice | None = None  # chosen at the first cycle that needs a radius
         self.explanations: dict[int, Explanation] = {}  # op index -> its explanation
-        self.segments: list[Segment] = []  # in program order
+        self.segments: Segments = Segments()  # in program order, indexed by where they lie
         self.pc = 0
         self.current_block: Block | None = None
 
