@@ -179,7 +179,7 @@ def run(model: str, plant, kind: str, seed: int, prior: Prior) -> list[float]:
     return errors
 
 
-FORCE_NOISE = 40.0 / math.sqrt(12)  # N: the link's mean of 12 readings with 2 ‰ (40 N) of noise each
+FORCE_NOISE = 40.0 / math.sqrt(24)  # N: the link's mean of 24 readings with 2 ‰ (40 N) of noise each
 
 
 def run_loop(model: str, plant, kind: str, seed: int, prior: Prior) -> list[float]:
@@ -196,7 +196,7 @@ def run_loop(model: str, plant, kind: str, seed: int, prior: Prior) -> list[floa
         params = fitted.physics.params if fitted.physics is not None else (0.0,) * 5
         loop = controller_for(prior, params, tuple((t.d, t.F * 1000) for t in fitted.trials if t.F is not None))
         factor = plant.draw()
-        reading = Reading(plant.force(planned, factor) + noise.gauss(0, FORCE_NOISE), 12)
+        reading = Reading(plant.force(planned, factor) + noise.gauss(0, FORCE_NOISE), 24)
         feed = loop.correct(target, planned, *band(planned, 0.10, 60.0), reading).feed
         radius = plant.measured(feed, factor)
         errors.append(abs(radius - target) / target * 100)

@@ -18,7 +18,7 @@ Three first parts, each at R900, R1800 and R3000:
 Each with neither loop, the force loop alone (one pass), measured passes alone (G72 Q2: the pass before
 the last measured by the gauge), both, and both with three passes (two measured).  The executor is the one the simulator and the drive link
 use (``forming.control.PassLoop``): the same code decides.  Every reading is noisy as the machine's:
-the trial pieces scatter 1 % in yield and are measured to 0.05 %, the force is the mean of 12 readings
+the trial pieces scatter 1 % in yield and are measured to 0.05 %, the force is the mean of 24 readings
 with 40 N noise, the gauge reads to its stated accuracy (0.5 mm).  Reported: mean and worst
 |R − target| / target over the radii and ``--seeds`` seeds.
 
@@ -54,7 +54,7 @@ SECTION = parse_section("Z H=40 B=20 T=2")
 RADII = (900, 1800, 3000)
 CALIBRATION = (1000, 1500, 2200, 3000, 1200, 2600)  # the six parts the curve was learnt from
 BAND = PROFILE.correction_band
-FORCE_NOISE = 40.0 / math.sqrt(12)  # N: 2 ‰ of 20 N a reading, the mean of 12 (the link's SAMPLES)
+FORCE_NOISE = 40.0 / math.sqrt(24)  # N: 2 ‰ of 20 N a reading, the mean of 24 (the link's SAMPLES)
 GAUGE_ACCURACY = 0.5  # mm
 MEASUREMENT = 0.0005  # a trial's measured radius, relative
 
@@ -131,7 +131,7 @@ def bend(plant, model: Model, factor: float, radius: float, mode: str, rng: rand
     def read(feed: float) -> Reading:
         if not force_on:
             return Reading(None)
-        return Reading(plant.piece(factor, feed)[1] + rng.gauss(0, FORCE_NOISE), 12)
+        return Reading(plant.piece(factor, feed)[1] + rng.gauss(0, FORCE_NOISE), 24)
 
     sent = []
     margin = measured_margin(model, radius) if passes > 1 else None

@@ -106,7 +106,7 @@ def loop_cost(speedup: float) -> None:
     extra = runs["with the loop"] - runs["without"]
     print(f"the force loop on the Z-frame ({len(ops)} operations, {adjustable} adjustable feeds), median of 3: "
           f"{runs['with the loop']:.3f} s against {runs['without']:.3f} s wall: {extra * 1000 / len(ops):+.2f} ms an "
-          f"operation, {extra * 1000 / adjustable:+.1f} ms an adjustable feed (its force read at rest, 12 polls, one "
+          f"operation, {extra * 1000 / adjustable:+.1f} ms an adjustable feed (its force read at rest, 24 polls, one "
           "more set-point, 6 polls there)")
 
 

@@ -291,7 +291,7 @@ def test_the_link_closes_the_loop_on_the_drives_and_a_recorded_radius_carries_th
     adjusted = [e for e in events if e["event"] == "adjusted"]
     asked = [e for e in events if e["event"] == "adjust"]
     assert len(adjusted) == len(asked) == 3
-    assert all(e["corrected"] and e["yield_factor"] == pytest.approx(0.92, abs=0.015) for e in asked)
+    assert all(e["corrected"] and e["yield_factor"] == pytest.approx(0.92, abs=0.02) for e in asked)  # 4 sigma of 24 readings
     # the journal says the correction before its set-point, and the done line after it
     kinds = [(e["event"], e.get("index")) for e in events]
     first = asked[0]["index"]

@@ -682,7 +682,7 @@ class DriveLink:
                     f"{target:.3f} (window ±{window:g})", axis)
         return status
 
-    SAMPLES = 12  # force readings averaged at rest (the drives' noise and their 1 ‰ steps) …
+    SAMPLES = 24  # force readings averaged at rest (the drives' noise and their 1 ‰ steps) …
     SAMPLES_AFTER = 6  # … and at the feed sent, for the trial's force (its noise averages over the trials)
     SAMPLE_TIME = 0.25  # s: the most the loop reads for, at rest, before it decides
 
