@@ -212,6 +212,10 @@ def find_outliers(trials: list[Trial], prior: Prior) -> dict[int, str]:
     return found
 
 
+FEEDS: dict[tuple, Prediction] = {}  # (model content, radius) -> its feed, in this process
+FEEDS_KEPT = 50_000
+
+
 class Model:
     """Predictions from a curve's trials and its physical prior."""
 
@@ -231,6 +235,8 @@ class Model:
 
             self.physics = fit(self.trials, prior)
         self._corrections: list[tuple[float, float]] | None = None
+        # what the model's answers depend on, whole: two compiles of one curve share their feeds (FEEDS)
+        self.key = (prior, curve.model, tuple((t.d, t.R, t.F, t.force) for t in curve.trials))
 
     @property
     def regime(self) -> str:
@@ -301,6 +307,18 @@ class Model:
         return base * math.exp(r), base, r
 
     def feed_for(self, radius: float) -> Prediction:
+        """The feed for ``radius`` (remembered in this process by the model's content: a language server or a
+        console compiles one program again and again; never kept in a file)."""
+        key = (self.key, radius)
+        found = FEEDS.get(key)
+        if found is None:
+            found = self._feed_for(radius)
+            if len(FEEDS) >= FEEDS_KEPT:
+                FEEDS.clear()
+            FEEDS[key] = found
+        return found
+
+    def _feed_for(self, radius: float) -> Prediction:
         if not radius > 0 or not math.isfinite(radius):
             raise FormingError(f"a radius must be positive, not {radius:g} mm")
         regime = self.regime

@@ -13,6 +13,7 @@ upper roll's radius.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 from .geometry import contact_distance, loaded_radius
@@ -35,8 +36,10 @@ class Forces:
         return self.side_roll_force / 1000.0
 
 
+@lru_cache(maxsize=32768)
 def forces(prior: Prior, feed: float) -> Forces:
-    """The side-roll force and the drive torque of bending at side-roll ``feed`` (mm)."""
+    """The side-roll force and the drive torque of bending at side-roll ``feed`` (mm), remembered in this
+    process (a language server compiles a program of thousands of radii again at every change)."""
     if feed <= 0:
         return Forces(0.0, 0.0, 0.0)
     section, material = prior.section, prior.material

@@ -24,6 +24,7 @@ that fails any check leaves nothing behind.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 from rbcnc import canon
@@ -36,6 +37,7 @@ from .setup import SetupState
 
 if TYPE_CHECKING:
     from rbcnc.forming.curve import Model
+    from rbcnc.forming.prior import Prior
 
 
 def _positive(words: WordMap, letter: str, code: int, what: str, scale: float = 1.0) -> float | None:
@@ -204,14 +206,20 @@ def _band(draft: Draft, roll: str, feed: float, radius: float, measure: bool = F
     machine = draft.machine
     if not machine.adjusts_feeds:
         return None
+    prior = draft.model(0).model.prior
+    most = min(prior.max_feed(), machine.axes[roll].max)
+    low, high = _band_ends(prior, feed, machine.correction_band, most, machine.side_roll_force_kn * 1000.0)
+    return canon.Adjust(roll, radius, low, high, measure)
+
+
+@lru_cache(maxsize=32768)
+def _band_ends(prior: Prior, feed: float, share: float, most: float, limit: float) -> tuple[float, float]:
+    """The band's ends (remembered in this process, as the feeds are)."""
     from rbcnc.forming.control import band
     from rbcnc.forming.geometry import contact_distance, loaded_radius
     from rbcnc.forming.springback import bend
 
-    prior = draft.model(0).model.prior
-    most = min(prior.max_feed(), machine.axes[roll].max)
-    low, high = band(feed, machine.correction_band, most)
-    limit = machine.side_roll_force_kn * 1000.0
+    low, high = band(feed, share, most)
 
     def force(d: float) -> float:
         return bend(prior.section, prior.material, 1 / loaded_radius(d, prior.depth, prior.rolls)).moment \
@@ -223,7 +231,7 @@ def _band(draft: Draft, roll: str, feed: float, radius: float, measure: bool = F
             mid = (lo + hi) / 2
             lo, hi = (mid, hi) if force(mid) <= limit else (lo, mid)
         high = lo
-    return canon.Adjust(roll, radius, round(low, 6), round(max(high, feed), 6), measure)
+    return round(low, 6), round(max(high, feed), 6)
 
 
 def _rolls_down(draft: Draft, col: int, origin: str) -> None:
