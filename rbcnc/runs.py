@@ -401,30 +401,76 @@ def record_measurement(path: str, radius: float, line: int | None = None, option
 
 
 def plot_part(outcome: RunOutcome, out: str) -> str:
-    """The formed part over the target contour, and the curvature along the length, as ``out`` (PNG/SVG)."""
+    """The formed part over the target contour, and the curvature along the length, as ``out`` (PNG/SVG:
+    SVG written directly, PNG through matplotlib)."""
     from rbcnc import figures
 
-    figures.image_format(out)
+    if figures.image_format(out) == "svg":
+        from rbcnc.atomicfile import write_atomic
+
+        write_atomic(out, part_svg(outcome).encode())
+        return out
     return figures.save(part_figure(outcome), out)
+
+
+def _target_curvature(outcome: RunOutcome, part):
+    import numpy as np
+
+    target = np.zeros_like(part.s)
+    for segment in outcome.compiled.segments:
+        if segment.target_radius > 0:
+            mask = (part.s >= segment.start) & (part.s <= segment.end)
+            target[mask] = 1.0 / segment.target_radius
+    return target
+
+
+def _segment_notes(outcome: RunOutcome) -> list[tuple[float, float, str]]:
+    from rbcnc.forming.reach import signed_pct
+
+    notes = []
+    for judged in outcome.segments:
+        label = "straight" if judged.target_radius == 0 else (
+            f"R{judged.radius:.1f} ({signed_pct(judged.error_pct or 0.0, 2)})" if judged.radius else "springs back")
+        notes.append(((judged.start + judged.end) / 2, 1000 / judged.target_radius if judged.target_radius else 0.0,
+                      label))
+    return notes
+
+
+def part_svg(outcome: RunOutcome) -> str:
+    """The picture of :func:`part_figure` as SVG text, drawn without matplotlib (svgchart.py)."""
+    from rbcnc.forming.geometry import contour
+    from rbcnc.svgchart import Chart
+
+    part = outcome.sim.part if outcome.sim is not None else None
+    if part is None:
+        raise ValueError("no formed part to plot: the run did not finish")
+    target = _target_curvature(outcome, part)
+    tx, ty = contour(part.s, target)
+    verdict = "within" if outcome.ok else "NOT within"
+    chart = Chart()
+    shape = chart.panel(title=f"{os.path.basename(outcome.compiled.path)}: {verdict} ±{outcome.tolerance:g} %",
+                        xlabel="x (mm)", ylabel="y (mm)", equal=True)
+    shape.line(tx, ty, "--", "grey", "target contour")
+    shape.line(part.x, part.y, "-", "C0", "formed part (simulated)")
+    curvature = chart.panel(xlabel="along the profile from the leading end (mm)", ylabel="curvature (1/m)")
+    curvature.line(part.s, target * 1000, "--", "grey", "target")
+    curvature.line(part.s, part.curvature * 1000, "-", "C0", "finished (after springback)")
+    curvature.line(part.s, part.loaded_curvature * 1000, ":", "C1", "loaded")
+    curvature.notes.extend(_segment_notes(outcome))
+    return chart.svg()
 
 
 def part_figure(outcome: RunOutcome):
     """The picture of :func:`plot_part` (a matplotlib figure)."""
-    import numpy as np
 
     from rbcnc import figures
     from rbcnc.forming.geometry import contour
-    from rbcnc.forming.reach import signed_pct
 
     plt = figures.pyplot()
     part = outcome.sim.part if outcome.sim is not None else None
     if part is None:
         raise ValueError("no formed part to plot: the run did not finish")
-    target_curvature = np.zeros_like(part.s)
-    for segment in outcome.compiled.segments:
-        if segment.target_radius > 0:
-            mask = (part.s >= segment.start) & (part.s <= segment.end)
-            target_curvature[mask] = 1.0 / segment.target_radius
+    target_curvature = _target_curvature(outcome, part)
     tx, ty = contour(part.s, target_curvature)
     fig, (ax_shape, ax_curv) = plt.subplots(2, 1, figsize=(10, 8))
     ax_shape.plot(tx, ty, "--", color="grey", label="target contour")
@@ -439,11 +485,8 @@ def part_figure(outcome: RunOutcome):
     ax_curv.plot(part.s, target_curvature * 1000, "--", color="grey", label="target")
     ax_curv.plot(part.s, part.curvature * 1000, "-", color="C0", label="finished (after springback)")
     ax_curv.plot(part.s, part.loaded_curvature * 1000, ":", color="C1", label="loaded")
-    for judged in outcome.segments:
-        label = "straight" if judged.target_radius == 0 else (
-            f"R{judged.radius:.1f} ({signed_pct(judged.error_pct or 0.0, 2)})" if judged.radius else "springs back")
-        ax_curv.annotate(label, ((judged.start + judged.end) / 2, 1000 / judged.target_radius if judged.target_radius else 0),
-                         textcoords="offset points", xytext=(0, 8), ha="center", fontsize=8)
+    for x, y, label in _segment_notes(outcome):
+        ax_curv.annotate(label, (x, y), textcoords="offset points", xytext=(0, 8), ha="center", fontsize=8)
     ax_curv.set_xlabel("along the profile from the leading end (mm)")
     ax_curv.set_ylabel("curvature (1/m)")
     ax_curv.legend()

@@ -80,3 +80,26 @@ def test_a_fit_trying_many_materials_builds_no_table_and_answers_do_not_depend_o
     assert len(set(springback._tables) - before) == 1
     springback._tables.clear()
     assert prior.feed_for(1234.5) == first  # bit for bit, whichever call built the table
+
+
+def test_verify_plot_svg_is_drawn_without_matplotlib(tmp_path):
+    """An SVG plot is written directly (svgchart.py): parseable, both panels' lines, the verdict; no matplotlib."""
+    import subprocess
+    import sys
+    import xml.etree.ElementTree as ET
+
+    out = tmp_path / "part.svg"
+    code = ("import sys; from rbcnc import runs; o = runs.simulate('programs/z-frame.rbp'); "
+            f"runs.plot_part(o, {str(out)!r}); print('matplotlib' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "False"
+    root = ET.parse(out).getroot()
+    lines = [e for e in root.iter() if e.tag.endswith("polyline")]
+    assert len(lines) == 5 and all(len(e.get("points").split()) > 100 for e in lines)
+    texts = " ".join(e.text or "" for e in root.iter() if e.tag.endswith("text"))
+    assert "z-frame.rbp" in texts and "formed part (simulated)" in texts and "R972.6" in texts
+    png = tmp_path / "part.png"
+    proc = subprocess.run([sys.executable, "-m", "rbcnc.cli", "verify", "programs/z-frame.rbp", "--plot", str(png)],
+                          capture_output=True, text=True, timeout=120)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -451,11 +451,11 @@ def _simulate(compiled, physics: str):
 
 
 def _verify_svg(outcome) -> bytes | None:
-    from rbcnc import figures, runs
+    from rbcnc import runs
 
     if outcome.sim is None or outcome.sim.part is None or outcome.sim.problem is not None:
         return None
-    return figures.render(runs.part_figure(outcome), "svg")
+    return runs.part_svg(outcome).encode()
 
 
 def _history(path: str, store) -> list[dict[str, Any]]:
