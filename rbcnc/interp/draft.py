@@ -56,11 +56,11 @@ class Span:
 
 
 class Segments(list["Segment"]):
-    """The committed segments, in program order, indexed by where they lie on the stock (100 mm buckets): a
+    """The committed segments, in program order, indexed by where they lie on the stock (10 mm buckets): a
     new segment is checked for overlap against its neighbours only, not against every earlier one (a drawing's
     2 000 arcs were 2 000² comparisons, a millisecond a block)."""
 
-    BUCKET = 100.0
+    BUCKET = 10.0
 
     def __init__(self) -> None:
         super().__init__()
