@@ -58,11 +58,12 @@ def post(http, url, data=None, files=None, origin=ORIGIN, **kwargs):
     return http.post(url, data=data, files=files, headers=headers, follow_redirects=False, **kwargs)
 
 
-def wait_state(http, states, timeout=30.0):
+def wait_state(http, states, timeout=30.0, seen=None):
+    """The run's state once it is one of ``states`` (``seen``: and its version at least this)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         state = http.get("/run/state").json()
-        if state["state"] in states:
+        if state["state"] in states and (seen is None or state["version"] >= seen):
             return state
         time.sleep(0.02)
     raise AssertionError(f"the run did not reach {states}: {state}")

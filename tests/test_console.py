@@ -351,6 +351,37 @@ def test_an_m0_on_the_drives_holds_them_until_continue(drives, tmp_path):
     assert done["state"] == "done", done
 
 
+def test_a_measured_pass_on_the_drives_waits_for_the_operators_radius(drives, tmp_path):
+    """The built-in machine has no gauge: asked to (the Run form's box), the console waits for the radius of each
+    measured pass (the Z-frame's three passes measure the first two), with the drives polled meanwhile (their
+    watchdog fed)."""
+    sim = drives("--material", "6063-T5", "--section", "Z H=40 B=20 T=2", speedup=200)
+    folder = shop_folder(tmp_path)
+    http, _ = client(folder, link=sim.url)
+    with http:
+        http.get("/")
+        post(http, "/programs/z-frame.rbp/run", {"on": "link", "measure": "ask"})
+        first = wait_state(http, ("measure", "done", "stopped", "failed"))
+        page = http.get("/run")
+        time.sleep(0.4)  # twice the drives' watchdog: the link keeps talking to them while the operator measures
+        wrong = post(http, "/run/measure", {"radius": "about a metre"})
+        taken = post(http, "/run/measure", {"radius": f"{first['asking']['aim'] * 0.99:.1f}"})
+        second = wait_state(http, ("measure", "done", "stopped", "failed"), seen=first["version"] + 1)
+        skipped = post(http, "/run/measure", {"radius": ""})
+        done = wait_state(http, ("done", "stopped", "failed"), timeout=60)
+    assert first["state"] == "measure" and first["line"] == 14 and first["asking"]["aim"] > 1000, first
+    assert 'id="pass"' in page.text and "its radius sets the next pass" in page.text
+    assert wrong.status_code == 400 and "a radius in mm" in wrong.json()["why"]
+    assert taken.status_code == 200 and taken.json()["ok"]
+    assert second["state"] == "measure" and second["asking"]["aim"] < first["asking"]["aim"], second
+    assert skipped.json() == {"ok": True, "radius": None}
+    assert done["state"] == "done", done
+    events = [json.loads(line) for line in (folder / "z-frame.journal.jsonl").read_text().splitlines()]
+    measured = [e for e in events if e["event"] == "measured"]
+    assert [(e["source"], e["radius"] is None) for e in measured] == [("operator", False), ("operator", True)]
+    assert measured[0]["radius"] == pytest.approx(first["asking"]["aim"] * 0.99, abs=0.06)
+
+
 def test_a_refused_start_on_the_drives_says_why(drives, tmp_path):
     sim = drives("--position", "X1=5", speedup=200)
     http, _ = client(shop_folder(tmp_path), link=sim.url)

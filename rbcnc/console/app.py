@@ -239,7 +239,7 @@ def create_app(settings: Settings) -> Starlette:
                 if settings.link is None:
                     return refused(request, "this console has no drive link (start it with --link URL)", 400)
                 await asyncio.to_thread(manager.start_link, name, path, settings.link, None,
-                                        form.get("reset_faults") == "1")
+                                        form.get("reset_faults") == "1", form.get("measure") == "ask")
             else:
                 manager.start_sim(name, checked.compiled)
         except RunBusy as exc:
@@ -266,7 +266,7 @@ def create_app(settings: Settings) -> Starlette:
             return refused(request, f"{name} has no journal to resume from", 404)
         try:
             await asyncio.to_thread(manager.start_link, name, path, settings.link, journal,
-                                    form.get("reset_faults") == "1")
+                                    form.get("reset_faults") == "1", form.get("measure") == "ask")
         except RunBusy as exc:
             return refused(request, str(exc))
         except linked.SetupError as exc:
@@ -278,6 +278,26 @@ def create_app(settings: Settings) -> Starlette:
         if current is None or not current.press_continue():
             return JSONResponse({"ok": False, "why": "no run is holding at an M0"}, status_code=409)
         return JSONResponse({"ok": True})
+
+    async def press_measure(request: Request) -> Response:
+        current = manager.current
+        if current is None or current.state != "measure":
+            return JSONResponse({"ok": False, "why": "no pass is waiting for its radius"}, status_code=409)
+        form = await request.form()
+        value = form.get("radius")
+        text = value.strip() if isinstance(value, str) else ""
+        radius = None
+        if text:
+            try:
+                radius = float(text.replace(",", "."))
+            except ValueError:
+                radius = math.nan
+            if not (math.isfinite(radius) and 0 < radius < 1e7):
+                return JSONResponse({"ok": False, "why": "a radius in mm, e.g. 1031.5; or nothing, to skip"},
+                                    status_code=400)
+        if not current.press_measure(radius):
+            return JSONResponse({"ok": False, "why": "no pass is waiting for its radius"}, status_code=409)
+        return JSONResponse({"ok": True, "radius": radius})
 
     async def press_stop(request: Request) -> Response:
         current = manager.current
@@ -390,6 +410,7 @@ def create_app(settings: Settings) -> Starlette:
         Route("/run/state", run_state),
         Route("/run/events", run_events),
         Route("/run/continue", press_continue, methods=["POST"]),
+        Route("/run/measure", press_measure, methods=["POST"]),
         Route("/run/stop", press_stop, methods=["POST"]),
         Route("/run/record", record, methods=["POST"]),
         Route("/upload", upload, methods=["POST"]),

@@ -25,7 +25,7 @@ from rbcnc.interp.interpreter import Options
 from .folder import source_lines
 
 TICK = 0.05  # seconds between progress updates of a simulated run (20 a second)
-ACTIVE = ("starting", "running", "m0", "stopping")
+ACTIVE = ("starting", "running", "m0", "measure", "stopping")
 
 
 class RunBusy(RuntimeError):
@@ -61,6 +61,9 @@ class ConsoleRun:
     version: int = 0
     _changed: threading.Condition = field(default_factory=threading.Condition, repr=False)
     _continue: threading.Event = field(default_factory=threading.Event, repr=False)
+    asking: dict[str, Any] | None = None  # a measured pass waiting for the operator's radius: its line and aim
+    _answer: list = field(default_factory=list, repr=False)
+    _answered: threading.Event = field(default_factory=threading.Event, repr=False)
     _stop: threading.Event = field(default_factory=threading.Event, repr=False)
     link: Any = field(default=None, repr=False)
     thread: threading.Thread | None = field(default=None, repr=False)
@@ -92,7 +95,7 @@ class ConsoleRun:
                     "index": self.index, "total": self.total, "line": self.line, "source": text[:200],
                     "positions": dict(self.positions), "forces": dict(self.forces), "messages": [list(m) for m in self.messages[-5:]],
                     "report": self.report, "next_step": self.next_step, "version": self.version,
-                    "journal": self.journal_path, "record": self.record_path,
+                    "journal": self.journal_path, "record": self.record_path, "asking": self.asking,
                     "elapsed_s": (self.finished or time.time()) - self.started}
 
     def at(self, index: int, op: Op, positions: dict[str, float] | None = None,
@@ -142,6 +145,28 @@ class ConsoleRun:
         self._publish(state="running")
         return True
 
+    def measure(self, line: int, aim: float) -> float | None:
+        """A measured pass (run --measure ask at the console): wait for the operator's radius from the run
+        page's form (None: skipped, or Stop).  On the drives the link waits in a thread of its own and keeps
+        polling them meanwhile, as at an M0."""
+        self._answered.clear()
+        self._answer.clear()
+        self._publish(state="measure", line=line, asking={"line": line, "aim": round(aim, 1)})
+        while not self._answered.wait(0.05):
+            if self._stop.is_set():
+                self._publish(asking=None)
+                return None
+        self._publish(state="running", asking=None)
+        return self._answer[0] if self._answer else None
+
+    def press_measure(self, radius: float | None) -> bool:
+        """The operator's radius for the pass waiting (None: skip it; the next pass runs from the force)."""
+        if self.state != "measure":
+            return False
+        self._answer.append(radius)
+        self._answered.set()
+        return True
+
     def end(self, state: str, report: str | None = None, next_step: str | None = None) -> None:
         self._publish(state=state, report=report, next_step=next_step, finished=time.time())
 
@@ -180,7 +205,7 @@ class RunManager:
         return self._start(run, self._play, compiled)
 
     def start_link(self, program: str, path: str, url: str, resume: str | None = None,
-                   reset_faults: bool = False) -> ConsoleRun:
+                   reset_faults: bool = False, ask: bool = False) -> ConsoleRun:
         from rbcnc import linked
 
         run = self._claim(program, path, url, 0, resumed=resume is not None)
@@ -191,7 +216,7 @@ class RunManager:
             raise
         run.total = len(prepared.compiled.ops)
         run.journal_path = prepared.journal_path
-        return self._start(run, self._drive, prepared, url)
+        return self._start(run, self._drive, prepared, url, ask)
 
     def shutdown(self, reason: str) -> None:
         """Stop whatever runs (the drives through the link's stop path) and wait for it."""
@@ -212,7 +237,8 @@ class RunManager:
         if sim is None or compiled.setup is None:
             run.end("failed", "the program did not pass the checker: nothing ran")
             return
-        record = runrecords.build(compiled, "sim", self.physics)  # now: the program as it was checked
+        # now: the program as it was checked, with the feeds the force loop sent and the radii it measured
+        record = runrecords.build(compiled, "sim", self.physics, applied=sim.applied, measured=sim.measured)
         monitor = Monitor(compiled.setup.machine)
         run._publish(state="running", positions=dict(monitor.position))
         ended = sim.completed if sim.problem is not None else len(compiled.ops)
@@ -265,13 +291,18 @@ class RunManager:
             time.sleep(min(TICK, max(0.0, (1.0 - share) * seconds / self.speedup)))
 
     # ------------------------------------------------------------------ the drives
-    def _drive(self, run: ConsoleRun, prepared, url: str) -> None:
+    def _drive(self, run: ConsoleRun, prepared, url: str, ask: bool = False) -> None:
         from rbcnc import linked, runrecords
         from rbcnc.machine.link.client import DriveLink, LinkError, parse_url
 
         compiled = prepared.compiled
-        link = DriveLink(compiled.setup.machine, parse_url(url), interactive=True, say=run.say, handle_signals=False,
-                         controller=compiled.curve.controller() if compiled.curve is not None else None)
+        machine = compiled.setup.machine
+        link = DriveLink(machine, parse_url(url), interactive=True, say=run.say, handle_signals=False,
+                         controller=compiled.curve.controller() if compiled.curve is not None else None,
+                         # a measured pass: the gauge where the machine has one; else the operator, when the Run
+                         # form asked for it (the radius in the run page's form); else as planned
+                         measure="gauge" if machine.gauge is not None else ("ask" if ask else "off"),
+                         ask=run.measure)
         link.confirm = lambda: run.hold(link.op.line if link.op else 0)  # the link polls the drives meanwhile
         last = [0.0]
 

@@ -2,8 +2,9 @@
 // Plain JavaScript, no build step, nothing from a CDN.
 "use strict";
 
-function post(url) {
-  return fetch(url, { method: "POST", credentials: "same-origin", headers: { "X-Requested-With": "rbcnc-console" } })
+function post(url, body) {
+  return fetch(url, { method: "POST", credentials: "same-origin", body: body,
+                      headers: { "X-Requested-With": "rbcnc-console" } })
     .then(function (response) { return response.json(); });
 }
 
@@ -40,6 +41,8 @@ function follow() {
     show("forces", state.forces && Object.keys(state.forces).length > 0);
     show("continue", state.state === "m0");
     show("hold", state.state === "m0");
+    show("pass", state.state === "measure");
+    if (state.asking) { text("pass-line", state.asking.line); text("pass-aim", state.asking.aim); }
     live.dataset.version = state.version;
   };
   source.addEventListener("end", function () {
@@ -52,6 +55,19 @@ document.addEventListener("DOMContentLoaded", function () {
   var cont = document.getElementById("continue");
   if (cont) {
     cont.addEventListener("click", function () { cont.disabled = true; post("/run/continue").finally(function () { cont.disabled = false; }); });
+  }
+  var pass = document.getElementById("pass");
+  if (pass) {  // a measured pass: the operator's radius, or none
+    var answer = function (radius) {
+      var body = new FormData();
+      body.append("radius", radius);
+      post("/run/measure", body).then(function (reply) {
+        text("pass-why", reply.ok ? "" : reply.why);
+        if (reply.ok) { document.getElementById("pass-radius").value = ""; }
+      });
+    };
+    pass.addEventListener("submit", function (event) { event.preventDefault(); answer(document.getElementById("pass-radius").value); });
+    document.getElementById("pass-skip").addEventListener("click", function () { answer(""); });
   }
   var stop = document.getElementById("stop");
   if (stop) {
