@@ -55,7 +55,42 @@ def main() -> None:
     print(f"  first diagnostics on open   {first * 1000:7.1f} ms")
     print(f"  after a change: median      {statistics.median(times) * 1000:7.1f} ms, p95 {p95 * 1000:.1f} ms "
           "(target <= 50 ms)")
+    radii(args.changes)
     burst()
+
+
+def radii(changes: int) -> None:
+    """One-line changes in a program of 2 000 radii (bench/radii_speed.py's): a radius moved by a tenth of a mm
+    (issue 27: median <= 150 ms)."""
+    from radii_speed import HEAD
+
+    from tests.lspkit import Client
+
+    lines = (HEAD + "".join(f"G72 R{900 + 2100 * i / 2000:.1f} A0.05\n" for i in range(2000)) + "M30\n").split("\n")
+    folder = pathlib.Path(tempfile.mkdtemp())
+    uri = f"file://{folder}/radii.rbp"
+    client = Client().start(folder)
+    client.open(uri, "\n".join(lines))
+    started = time.perf_counter()
+    client.diagnostics(uri, 1, timeout=120)
+    first = time.perf_counter() - started
+    rng = random.Random(11)
+    times = []
+    for version in range(2, changes + 2):
+        row = rng.randrange(6, 2000)
+        radius = float(lines[row].split()[1][1:]) + 0.1
+        lines[row] = f"G72 R{radius:.1f} A0.05"
+        started = time.perf_counter()
+        client.change(uri, "\n".join(lines), version)
+        client.diagnostics(uri, version, timeout=120)
+        times.append(time.perf_counter() - started)
+    client.stop()
+    times.sort()
+    p95 = times[int(0.95 * (len(times) - 1))]
+    print(f"rbcnc lsp, a program of 2 000 radii, {len(times)} one-line changes")
+    print(f"  first diagnostics on open   {first * 1000:7.1f} ms")
+    print(f"  after a change: median      {statistics.median(times) * 1000:7.1f} ms, p95 {p95 * 1000:.1f} ms "
+          "(target: median <= 150 ms)")
 
 
 def burst(changes: int = 100, rows: int = 20_000) -> None:

@@ -109,7 +109,7 @@ def test_a_controller_killed_or_frozen_mid_move_is_stopped_by_the_drives_watchdo
             assert state[axis]["statusword"] & 0x004F == 0x0008 and state[axis]["error"] == 0x8130, (axis, state[axis])
         fired = [e for e in sim.writes() if e.get("event") == "watchdog"]
         assert sorted(e["axis"] for e in fired) == sorted(("Z", "X1", "X2", "U", "P"))
-        assert all(e["silent_s"] > 0.2 for e in fired)  # the master's silence, not anything it said
+        assert all(e["silent_s"] >= 0.2 for e in fired)  # the master's silence (logged to 0.1 ms), not anything it said
         time.sleep(0.3)
         assert sim.registers()["Z"]["actual"] == state["Z"]["actual"] != sent["axes"]["Z"]  # Z stands short of its target
         assert events_of(journal)[-1]["event"] == "sent"  # the controller never got to say a thing
