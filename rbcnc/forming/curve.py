@@ -212,6 +212,22 @@ def find_outliers(trials: list[Trial], prior: Prior) -> dict[int, str]:
     return found
 
 
+class ContentKey:
+    """A tuple as a dictionary key whose hash is worked out once (a curve's trials are hashed at every radius)."""
+
+    __slots__ = ("value", "_hash")
+
+    def __init__(self, value: tuple) -> None:
+        self.value = value
+        self._hash = hash(value)
+
+    def __hash__(self) -> int:
+        return self._hash
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, ContentKey) and self._hash == other._hash and self.value == other.value
+
+
 FEEDS: dict[tuple, Prediction] = {}  # (model content, radius) -> its feed, in this process
 FEEDS_KEPT = 50_000
 
@@ -236,7 +252,7 @@ class Model:
             self.physics = fit(self.trials, prior)
         self._corrections: list[tuple[float, float]] | None = None
         # what the model's answers depend on, whole: two compiles of one curve share their feeds (FEEDS)
-        self.key = (prior, curve.model, tuple((t.d, t.R, t.F, t.force) for t in curve.trials))
+        self.key = ContentKey((prior, curve.model, tuple((t.d, t.R, t.F, t.force) for t in curve.trials)))
 
     @property
     def regime(self) -> str:

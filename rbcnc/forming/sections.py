@@ -34,6 +34,10 @@ class Section:
     # depth, area, centroid, inertia: summed over the bands once (the springback integration asks for them
     # tens of thousands of times in a program of many radii)
     _props: tuple[float, float, float, float] = field(init=False, repr=False, compare=False, hash=False)
+    _hash: int = field(init=False, repr=False, compare=False, hash=False)
+
+    def __hash__(self) -> int:  # once: a tube's 400 bands are a key of every table and cache
+        return self._hash
 
     def __post_init__(self) -> None:
         bands = self.bands
@@ -42,6 +46,7 @@ class Section:
         inertia = sum(w * ((y1 - centroid) ** 3 - (y0 - centroid) ** 3) / 3 for y0, y1, w in bands)
         depth = max((b[1] for b in bands), default=0.0)
         object.__setattr__(self, "_props", (depth, area, centroid, inertia))
+        object.__setattr__(self, "_hash", hash((self.kind, self.dims, bands)))
 
     @property
     def depth(self) -> float:
