@@ -40,14 +40,23 @@ def wait_for_done(journal, count, timeout=30):
     raise AssertionError(f"fewer than {count} operations done in {timeout} s")
 
 
-def wait_for_sent_feed(journal, timeout=30):
-    """Until a long Z feed (the first G72 pass) has been sent and not yet reached."""
+def wait_for_sent_feed(journal, timeout=30, sim=None):
+    """Until a Z feed has been sent and not yet reached (``sim`` with a log: and its target is at the drive —
+    the journal line is written ahead of the set-point, and a loaded machine may take a while between them)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if journal.exists():
             lines = [json.loads(x) for x in journal.read_text().splitlines() if x.strip()]
             if lines and lines[-1]["event"] == "sent" and lines[-1]["kind"] == "feed":
-                return lines[-1]
+                sent = lines[-1]
+                if sim is None or not sim.log:
+                    return sent
+                while time.monotonic() < deadline:
+                    written = [w for e in sim.writes() for w in e.get("set", []) if w["axis"] == "Z"
+                               and w["object"] == "target"]
+                    if written and written[-1]["units"] == sent["axes"]["Z"]:
+                        return sent
+                    time.sleep(0.002)
         time.sleep(0.005)
     raise AssertionError("no feed was sent")
 

@@ -103,3 +103,22 @@ def test_verify_plot_svg_is_drawn_without_matplotlib(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "rbcnc.cli", "verify", "programs/z-frame.rbp", "--plot", str(png)],
                           capture_output=True, text=True, timeout=120)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_canon_is_the_same_whatever_this_process_compiled_before(tmp_path):
+    """A resume compares the canon's digest with the journal's: the tables and caches must never make a program
+    compile differently after other programs (a fresh process against one that compiled others first)."""
+    import subprocess
+    import sys
+
+    from rbcnc.interp.compile import compile_file, compile_source
+    from rbcnc.machine.link.journal import canon_digest
+
+    many = "".join(f"G72 R{900 + 7 * i:.1f} A0.05\n" for i in range(300))
+    compile_source('MATERIAL "6063-T5"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH=4000\nG70\nG0 Z100\n' + many + "M30\n")
+    here = canon_digest(compile_file("programs/three-radius-frame.rbp").ops)
+    code = ("from rbcnc.interp.compile import compile_file; from rbcnc.machine.link.journal import canon_digest; "
+            "print(canon_digest(compile_file('programs/three-radius-frame.rbp').ops))")
+    fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert fresh.returncode == 0, fresh.stderr
+    assert fresh.stdout.strip() == here
