@@ -49,12 +49,8 @@ def main() -> None:
         client.diagnostics(uri, version)
         times.append(time.perf_counter() - started)
     client.stop()
-    times.sort()
-    p95 = times[int(0.95 * (len(times) - 1))]
-    print(f"rbcnc lsp, a 2 000-line program, {len(times)} one-line changes (a real client over stdio)")
-    print(f"  first diagnostics on open   {first * 1000:7.1f} ms")
-    print(f"  after a change: median      {statistics.median(times) * 1000:7.1f} ms, p95 {p95 * 1000:.1f} ms "
-          "(target <= 50 ms)")
+    report(f"a 2 000-line program, {len(times)} one-line changes (a real client over stdio)", first, times,
+           "p95 <= 50 ms")
     radii(args.changes)
     burst()
 
@@ -85,12 +81,16 @@ def radii(changes: int) -> None:
         client.diagnostics(uri, version, timeout=120)
         times.append(time.perf_counter() - started)
     client.stop()
-    times.sort()
+    report(f"a program of 2 000 radii, {len(times)} one-line changes", first, times, "median <= 150 ms")
+
+
+def report(what: str, first: float, times: list[float], target: str) -> None:
+    times = sorted(times)
     p95 = times[int(0.95 * (len(times) - 1))]
-    print(f"rbcnc lsp, a program of 2 000 radii, {len(times)} one-line changes")
+    print(f"rbcnc lsp, {what}")
     print(f"  first diagnostics on open   {first * 1000:7.1f} ms")
     print(f"  after a change: median      {statistics.median(times) * 1000:7.1f} ms, p95 {p95 * 1000:.1f} ms "
-          "(target: median <= 150 ms)")
+          f"(target: {target})")
 
 
 def burst(changes: int = 100, rows: int = 20_000) -> None:

@@ -197,13 +197,9 @@ class Controller:
         except (FormingError, ValueError):
             return keep("the model has no feed for this piece's yield: the planned feed", force=force,
                         expected=expected)
-        wanted = planned * ratio
-        feed = min(max(wanted, low), high)
-        clamped = feed != wanted
+        feed, clamped, stopped = _within(planned * ratio, low, high)
         why = (f"reads {force / 1000:.3f} kN, this batch {expected / 1000:.3f} kN: yield ×{math.exp(u):.3f}, "
-               f"feed {planned:.3f} -> {feed:.3f} mm")
-        if clamped:
-            why += f" (the band {low:.3f} … {high:.3f} mm stopped it at {feed:.3f}; it asked {wanted:.3f})"
+               f"feed {planned:.3f} -> {feed:.3f} mm{stopped}")
         return Correction(feed, planned, why, True, math.exp(u), force, expected, clamped)
 
 
@@ -239,14 +235,18 @@ class Controller:
                 ratio = math.exp(target - ln_feed(self.prior, measured_radius, base))
         except (FormingError, ValueError):
             return keep(f"the model has no feed for the measured R{measured_radius:.1f}")
-        wanted = planned * ratio
-        feed = min(max(wanted, low), high)
-        clamped = feed != wanted
+        feed, clamped, stopped = _within(planned * ratio, low, high)
         why = (f"the {measured.source} measured R{measured_radius:.1f} after the pass aimed at R{measured.aim:.1f}: "
-               f"feed {planned:.3f} -> {feed:.3f} mm")
-        if clamped:
-            why += f" (the band {low:.3f} … {high:.3f} mm stopped it; it asked {wanted:.3f})"
+               f"feed {planned:.3f} -> {feed:.3f} mm{stopped}")
         return Correction(feed, planned, why, True, clamped=clamped)
+
+
+def _within(wanted: float, low: float, high: float) -> tuple[float, bool, str]:
+    """The feed asked for, clamped into the band: (feed, clamped, what to add to the reason)."""
+    feed = min(max(wanted, low), high)
+    if feed == wanted:
+        return feed, False, ""
+    return feed, True, f" (the band {low:.3f} … {high:.3f} mm stopped it at {feed:.3f}; it asked {wanted:.3f})"
 
 
 class PassLoop:

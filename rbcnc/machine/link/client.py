@@ -495,21 +495,9 @@ class DriveLink:
 
     def _hold(self, confirm) -> bool:
         """Wait for the operator's answer with the drives watched: ``confirm`` runs in a thread of its own
-        while this one keeps polling — every poll feeds the watchdog, sees a fault and takes a stop."""
-        answer: list[bool] = []
-
-        def ask() -> None:
-            try:
-                answer.append(bool(confirm()))
-            except BaseException:  # noqa: BLE001 - an input that ends (EOF, an abort) is a no
-                answer.append(False)
-
-        asking = threading.Thread(target=ask, name="rbcnc-m0", daemon=True)
-        asking.start()
-        while asking.is_alive():
-            self.check_drives()
-            asking.join(self.keepalive)
-        return bool(answer and answer[0])
+        while this one keeps polling — every poll feeds the watchdog, sees a fault and takes a stop.  An
+        input that ends (EOF, an abort) is a no."""
+        return bool(self._answer(lambda: bool(confirm())))
 
     def enable(self) -> dict[str, AxisStatus]:
         """Mode profile position, then shutdown → switch on → enable operation on every drive."""
@@ -791,7 +779,8 @@ class DriveLink:
         return sorted(values)[len(values) // 2]
 
     def _answer(self, question):
-        """The operator's answer to ``question()`` (a radius or None) with the drives watched meanwhile, as at an M0."""
+        """The operator's answer to ``question()`` (None when the input ends), asked in a thread of its own
+        while this one keeps polling the drives: an M0's Continue, a measured pass's radius."""
         answer: list = []
 
         def ask() -> None:
@@ -800,7 +789,7 @@ class DriveLink:
             except BaseException:  # noqa: BLE001 - an input that ends (EOF, an abort) answers nothing
                 answer.append(None)
 
-        asking = threading.Thread(target=ask, name="rbcnc-measure", daemon=True)
+        asking = threading.Thread(target=ask, name="rbcnc-operator", daemon=True)
         asking.start()
         while asking.is_alive():
             self.check_drives()
