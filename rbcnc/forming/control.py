@@ -96,14 +96,20 @@ def _pinch_curvature(prior: Prior, feed: float, params: tuple[float, ...]) -> tu
         state = bend(section, material, k0)
         return k0 - params[2] * state.moment / ei - params[3] * state.finished_curvature - geometric
 
+    if not (feed > 0 and geometric > 0 and math.isfinite(geometric)):
+        raise FormingError("no pinch curvature without a feed")
     low = geometric * 0.2
     high = geometric * 3.0 + elastic_limit_curvature(section, material)
     while shape(high) < 0:
         high *= 2
         if high > 1.0:
             raise FormingError("the model places no pinch curvature at this feed")
-    while shape(low) > 0:
+    for _ in range(60):
+        if shape(low) <= 0:
+            break
         low /= 2
+    else:
+        raise FormingError("the model places no pinch curvature at this feed")
     k0 = root(shape, low, high, xtol=1e-12, rtol=1e-10)
     return k0, bend(section, material, k0).moment
 

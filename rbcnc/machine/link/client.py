@@ -142,6 +142,7 @@ class DriveLink:
         self.ask = ask
         self.no_gauge = False  # the rack refused the gauge's registers: said once, passes run from the force
         self.force_after: float | None = None
+        self.single_reads = True  # the force loop samples one torque register (until a rack refuses that)
         self.timing = profile.link.timing
         self.map = RegisterMap.of(profile, endpoint.unit)
         self.bus = Bus(endpoint, self.map)
@@ -689,10 +690,14 @@ class DriveLink:
         per = self.profile.link.force_per_permille[axis]
         count = 0
         while len(values) < samples and time.monotonic() - started < self.SAMPLE_TIME and self.measures:
-            if count % self.WATCH_EVERY == 0:
+            if count % self.WATCH_EVERY == 0 or not self.single_reads:
                 force = self.check_drives()[axis].force
             else:
-                raw = self.map.signed16(self.bus.read(address, 1, axis)[0])
+                try:
+                    raw = self.map.signed16(self.bus.read(address, 1, axis)[0])
+                except RefusedRequest:  # a rack that serves only whole blocks: every sample a full poll
+                    self.single_reads = False
+                    continue
                 force = raw * per
                 if abs(force) > self.profile.side_roll_force_kn * 1000.0:  # stopped as every poll would
                     self._forces({axis: AxisStatus(0, 0.0, 0, None, None, raw, force)})
