@@ -242,12 +242,16 @@ def main() -> None:
     print(header)
     worst = {m: [0.0, 0.0, 0.0] for m in models}
     means = {m: [0.0, 0.0, 0.0] for m in models}
+    second = {m: [] for m in models}  # (bend 1, bend 2) of every jumping run: is bend 2 ever worse?
     rows = 0
     for plant_name, (make, variant) in PLANTS.items():
         for kind in SEQUENCES:
             cells = []
             for model in models:
-                found = summary([runner(model, make(seed, **variant), kind, seed, prior) for seed in range(args.seeds)])
+                runs = [runner(model, make(seed, **variant), kind, seed, prior) for seed in range(args.seeds)]
+                if kind == "jumping":
+                    second[model].extend((run[0], run[1]) for run in runs)
+                found = summary(runs)
                 for slot, value in enumerate(found):
                     worst[model][slot] = max(worst[model][slot], value)
                     means[model][slot] += value
@@ -264,6 +268,10 @@ def main() -> None:
         m = [v / rows for v in means[model]]
         print(f"  {model:>9}: worst row: first part {first:.2f} %, bends 2-10 {early:.3f} %, bends 4-10 {late:.3f} % "
               f"({verdict}); mean row: {m[0]:.2f} %, {m[1]:.3f} %, {m[2]:.3f} %")
+        pairs = second[model]
+        worse = sum(1 for one, two in pairs if two > one)
+        print(f"  {model:>9}: jumping radii (900 -> 1400): bend 2 worse than bend 1 in {worse} of {len(pairs)} runs; "
+              f"bend 2 {np.mean([two for _, two in pairs]):.3f} % mean, {max(two for _, two in pairs):.3f} % worst")
     if args.random:
         print(f"{args.random} random plants, jumping and rising (mean | 90th percentile | worst run of bends 2-10):")
         plants = [random_plant(index) for index in range(args.random)]

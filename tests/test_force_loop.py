@@ -411,3 +411,24 @@ def test_compile_explain_says_what_the_loop_will_measure(tmp_path):
     assert len(said) == 4  # G71 E1, two passes, G71 E2
     assert "no trial of the curve carries a force yet" in said[0]
     assert "measured when the operator gives its radius" in said[1] and "measured" not in said[2]
+
+
+def test_a_skipped_measurement_leaves_the_earlier_one_and_the_last_pass_ends_the_block():
+    from rbcnc.forming.control import PassLoop
+
+    model = learnt()
+    loop = PassLoop(controller(model))
+    reading = Reading(None)
+    d1, d2, d3 = (model.feed_for(r).value for r in (1300.0, 1030.0, 1000.0))
+    loop.decide(7, 1300.0, d1, d1 * 0.9, d1 * 1.1, True, reading)
+    loop.rolled(7, 1300.0, d1, d1, True)
+    loop.took(1290.0, "operator")
+    second = loop.decide(7, 1030.0, d2, d2 * 0.9, d2 * 1.1, True, reading)
+    assert second.corrected and "R1290.0" in second.reason
+    loop.rolled(7, 1030.0, d2, second.feed, True)
+    loop.took(None, "operator")  # skipped: the first measurement still stands for the last pass
+    last = loop.decide(7, 1000.0, d3, d3 * 0.9, d3 * 1.1, False, reading)
+    assert last.corrected and "R1290.0" in last.reason
+    again = loop.decide(7, 1300.0, d1, d1 * 0.9, d1 * 1.1, True, reading)  # the block again (a loop): afresh
+    assert not again.corrected and "measured" not in again.reason
+    assert [m.radius for m in loop.measured] == [1290.0, None]

@@ -267,7 +267,9 @@ class PassLoop:
 
     def decide(self, line: int, radius: float, planned: float, low: float, high: float, measure: bool,
                reading: Reading) -> Correction:
-        previous = self.pending.pop(line, None)
+        # the latest measurement of this block sets each pass after it; the last pass (not measured) ends the
+        # block's, so that a loop's next time through this line starts afresh
+        previous = self.pending.get(line) if measure else self.pending.pop(line, None)
         if previous is not None:
             by_radius = self.controller.from_measurement(radius, planned, low, high, previous)
             if by_radius.corrected:
@@ -288,7 +290,8 @@ class PassLoop:
         assert self.rolling is not None
         done = replace(self.rolling, radius=radius, source=source, force=force)
         self.rolling = None
-        self.pending[done.line] = done
+        if radius is not None or done.line not in self.pending:  # a skipped one leaves the earlier standing
+            self.pending[done.line] = done
         self.measured.append(done)
         return done
 
