@@ -739,6 +739,8 @@ class DriveLink:
             self._move(Op(canon.RAPID, op.line, axes=((adjust.axis, feed),)), ((adjust.axis, feed),), position, index)
             position[adjust.axis] = feed
         after = self._read_force(adjust.axis, self.SAMPLES_AFTER).force if moved else reading.force
+        if after is not None:
+            after = abs(after)  # "signed as the drive reports it" (drive-link v1.1): a trial keeps the magnitude
         if self.journal:
             self.journal.write(event="adjusted", index=index, line=op.line, axis=adjust.axis, feed=round(feed, 6),
                                force_after_N=None if after is None else round(after, 1))
