@@ -220,20 +220,30 @@ def _compile_failed(compiled) -> bool:
     return bool(compiled.errors)
 
 
+ASK_AGAIN = 0.05  # an operator's radius this far off the pass's aim is asked for once more (a typo bends the part)
+
+
 def _ask_radius(line: int, aim: float) -> float | None:
-    """The operator's radius of the pass just rolled (run --measure ask): a number of mm, or Enter for none."""
-    for _ in range(3):
-        text = click.prompt(f"line {line}: the pass aimed at R{aim:.1f} is rolled; its measured radius in mm "
-                            "(Enter: none)", default="", show_default=False, err=True)
+    """The operator's radius of the pass just rolled (run --measure ask): a number of mm, or Enter for none.
+    One more than ASK_AGAIN off the aim is taken when it is entered twice (1100 typed for 1010 is asked again)."""
+    pending = None
+    question = f"line {line}: the pass aimed at R{aim:.1f} is rolled; its measured radius in mm (Enter: none)"
+    for _ in range(4):
+        text = click.prompt(question, default="", show_default=False, err=True)
         if not text.strip():
             return None
         try:
             value = float(text.replace(",", "."))
         except ValueError:
             value = math.nan
-        if math.isfinite(value) and value > 0:
+        if not (math.isfinite(value) and value > 0):
+            click.echo("a radius in mm, e.g. 1031.5; or Enter for none", err=True)
+            continue
+        if abs(value / aim - 1) <= ASK_AGAIN or value == pending:
             return value
-        click.echo("a radius in mm, e.g. 1031.5; or Enter for none", err=True)
+        pending = value
+        question = (f"R{value:g} is {100 * (value / aim - 1):+.1f} % off the pass's aim (R{aim:.1f}): enter it again "
+                    "to take it, or the right value (Enter: none)")
     return None
 
 

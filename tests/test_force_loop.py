@@ -432,3 +432,45 @@ def test_a_skipped_measurement_leaves_the_earlier_one_and_the_last_pass_ends_the
     again = loop.decide(7, 1300.0, d1, d1 * 0.9, d1 * 1.1, True, reading)  # the block again (a loop): afresh
     assert not again.corrected and "measured" not in again.reason
     assert [m.radius for m in loop.measured] == [1290.0, None]
+
+
+def test_run_measure_ask_takes_the_operators_radius_at_a_terminal_and_asks_again_when_far_off(tmp_path):
+    """`rbcnc run --measure ask` on a real terminal (a pty): a wrong entry is asked again, a radius far off the
+    pass's aim must be entered twice, Enter skips."""
+    import os
+    import pty
+    import select
+    import time
+
+    (tmp_path / "p.rbp").write_text(PROGRAM.format(r=1800, q=3))
+    master, slave = pty.openpty()
+    proc = subprocess.Popen([sys.executable, "-m", "rbcnc.cli", "run", "p.rbp", "--measure", "ask"], cwd=tmp_path,
+                            stdin=slave, stdout=slave, stderr=slave, close_fds=True)
+    os.close(slave)
+    answers = [b"about a metre\n", b"2500\n", b"2500\n", b"\n"]
+    sent = 0
+    output = b""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([master], [], [], 0.2)
+        if ready:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:
+                break
+            if not chunk:
+                break
+            output += chunk
+            while sent < len(answers) and output.count(b"(Enter: none)") > sent:  # a question waits
+                os.write(master, answers[sent])
+                sent += 1
+        elif proc.poll() is not None:
+            break
+    if proc.poll() is None:
+        proc.kill()
+    proc.wait(30)
+    os.close(master)
+    text = output.decode(errors="replace")
+    assert "a radius in mm, e.g. 1031.5" in text
+    assert "off the pass's aim" in text and "enter it again to take it" in text
+    assert "the operator measured R2500.0" in text
