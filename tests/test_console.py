@@ -365,6 +365,7 @@ def test_a_measured_pass_on_the_drives_waits_for_the_operators_radius(drives, tm
         page = http.get("/run")
         time.sleep(0.4)  # twice the drives' watchdog: the link keeps talking to them while the operator measures
         wrong = post(http, "/run/measure", {"radius": "about a metre"})
+        far = post(http, "/run/measure", {"radius": f"{first['asking']['aim'] * 1.2:.1f}"})  # a typo? asked again
         taken = post(http, "/run/measure", {"radius": f"{first['asking']['aim'] * 0.99:.1f}"})
         second = wait_state(http, ("measure", "done", "stopped", "failed"), seen=first["version"] + 1)
         skipped = post(http, "/run/measure", {"radius": ""})
@@ -372,6 +373,7 @@ def test_a_measured_pass_on_the_drives_waits_for_the_operators_radius(drives, tm
     assert first["state"] == "measure" and first["line"] == 14 and first["asking"]["aim"] > 1000, first
     assert 'id="pass"' in page.text and "its radius sets the next pass" in page.text
     assert wrong.status_code == 400 and "a radius in mm" in wrong.json()["why"]
+    assert far.status_code == 409 and "enter it again to take it" in far.json()["why"]
     assert taken.status_code == 200 and taken.json()["ok"]
     assert second["state"] == "measure" and second["asking"]["aim"] < first["asking"]["aim"], second
     assert skipped.json() == {"ok": True, "radius": None}

@@ -295,8 +295,9 @@ def create_app(settings: Settings) -> Starlette:
             if not (math.isfinite(radius) and 0 < radius < 1e7):
                 return JSONResponse({"ok": False, "why": "a radius in mm, e.g. 1031.5; or nothing, to skip"},
                                     status_code=400)
-        if not current.press_measure(radius):
-            return JSONResponse({"ok": False, "why": "no pass is waiting for its radius"}, status_code=409)
+        why = current.press_measure(radius)
+        if why is not None:
+            return JSONResponse({"ok": False, "why": why}, status_code=409)
         return JSONResponse({"ok": True, "radius": radius})
 
     async def press_stop(request: Request) -> Response:

@@ -64,6 +64,7 @@ class ConsoleRun:
     asking: dict[str, Any] | None = None  # a measured pass waiting for the operator's radius: its line and aim
     _answer: list = field(default_factory=list, repr=False)
     _answered: threading.Event = field(default_factory=threading.Event, repr=False)
+    _unsure: float | None = field(default=None, repr=False)  # a far-off radius entered once
     _stop: threading.Event = field(default_factory=threading.Event, repr=False)
     link: Any = field(default=None, repr=False)
     thread: threading.Thread | None = field(default=None, repr=False)
@@ -159,13 +160,22 @@ class ConsoleRun:
         self._publish(state="running", asking=None)
         return self._answer[0] if self._answer else None
 
-    def press_measure(self, radius: float | None) -> bool:
-        """The operator's radius for the pass waiting (None: skip it; the next pass runs from the force)."""
+    ASK_AGAIN = 0.05  # a radius this far off the pass's aim is taken when it is entered twice (a typo)
+
+    def press_measure(self, radius: float | None) -> str | None:
+        """The operator's radius for the pass waiting (None: skip it; the next pass runs from the force).
+        None when taken; else why not (no pass waits, or a radius far off the aim entered once)."""
         if self.state != "measure":
-            return False
+            return "no pass is waiting for its radius"
+        aim = (self.asking or {}).get("aim")
+        if radius is not None and aim and abs(radius / aim - 1) > self.ASK_AGAIN and radius != self._unsure:
+            self._unsure = radius
+            return (f"R{radius:g} is {100 * (radius / aim - 1):+.1f} % off the pass's aim (R{aim:g}): enter it again "
+                    "to take it, or the right value")
+        self._unsure = None
         self._answer.append(radius)
         self._answered.set()
-        return True
+        return None
 
     def end(self, state: str, report: str | None = None, next_step: str | None = None) -> None:
         self._publish(state=state, report=report, next_step=next_step, finished=time.time())
