@@ -126,7 +126,7 @@ def test_splines_and_ellipses_become_the_fewest_arcs_within_the_tolerance(tmp_pa
     arcs_tight = tight_program.read_text().count("(segment")
     assert 2 <= arcs_loose < arcs_tight < 40
     verify = json.loads(rbcnc("verify", tight_program, "--physics", "prior", "--against", drawing, "--json").stdout)
-    assert verify["max_deviation_mm"] < 2.0
+    assert verify["max_deviation_mm"] < 0.25  # issue 25: the stretches fitted together (0.59 mm one by one)
     spline = ezdxf.new("R2010")
     spline.header["$INSUNITS"] = 4
     spline.modelspace().add_spline_control_frame([(0, 0), (400, 20), (800, 120), (1200, 320)])
@@ -134,6 +134,18 @@ def test_splines_and_ellipses_become_the_fewest_arcs_within_the_tolerance(tmp_pa
     spline.saveas(spline_path)
     proc, program = import_to(tmp_path, spline_path)
     assert proc.returncode == 0 and rbcnc("check", program).returncode == 0, proc.stderr
+    # a parabola through fit points, its flattest end a short straight: fitted together with it (0.85 mm before)
+    parabola = ezdxf.new("R2010")
+    parabola.header["$INSUNITS"] = 4
+    parabola.modelspace().add_spline(fit_points=[(x, x * x / 4000.0) for x in range(0, 1501, 100)])
+    parabola_path = tmp_path / "parabola.dxf"
+    parabola.saveas(parabola_path)
+    folder = tmp_path / "parabola"
+    folder.mkdir()
+    proc, program = import_to(folder, parabola_path, "--tolerance-mm", "0.2")
+    assert proc.returncode == 0, proc.stderr
+    verify = json.loads(rbcnc("verify", program, "--physics", "prior", "--against", parabola_path, "--json").stdout)
+    assert verify["max_deviation_mm"] < 0.25
 
 
 @pytest.mark.slow

@@ -64,7 +64,8 @@ def segments(drawing: Drawing, tolerance_mm: float = 0.2) -> list[Segment]:
 
     def flush_run() -> None:
         if run:
-            found.extend(_fit_free(run, tolerance_mm))
+            whole = len(run) == len(drawing.pieces)  # the run is the whole part: its start may move too
+            found.extend(_refined(run, _fit_free(run, tolerance_mm), whole))
             run.clear()
 
     for number, piece in enumerate(drawing.pieces):
@@ -155,6 +156,112 @@ def _fit_free(run: list[Piece], tolerance: float) -> list[Segment]:
             out.append(Segment("arc", length, radius, turn, handles, source))
         start = best
     return out
+
+
+REFINE_MOST = 60  # stretches: a run cut into more is left as fitted (each step of the fit costs them all)
+
+
+def _refined(run: list[Piece], stretches: list[Segment], whole: bool) -> list[Segment]:
+    """The stretches fitted together: their curvatures and lengths moved by least squares so that the chained
+    centre line follows every point of the run (the stretches fitted one by one add up their heading errors: a
+    quarter ellipse ended 0.59 mm from its drawing at a tolerance of 0.2 mm, 0.20 mm fitted together).  The
+    run starts where it is drawn, along its first tangent (it continues the entity before it), and ends along
+    its last one; a run that is the whole part may also move its start, as a rigid fit would.  A straight
+    stretch stays straight.  Kept only when it is closer, bends the same way and keeps every stretch; else the
+    stretches as fitted."""
+    import numpy as np
+
+    n = len(stretches)
+    if n < 2 or n > REFINE_MOST:
+        return stretches
+    points = np.array([run[0].start] + [p.end for p in run], dtype=float)
+    s_points = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+    total = float(s_points[-1])
+    signed = np.array([s.turn / s.radius if s.kind == "arc" else 0.0 for s in stretches])
+    bent = np.nonzero(signed)[0]
+    m = len(bent)
+    if m == 0:
+        return stretches
+    lengths = np.array([s.length for s in stretches])
+    lengths *= total / lengths.sum()
+    start_heading, end_heading = run[0].heading_at_start(), run[-1].heading_at_end()
+    x0, y0 = points[0]
+
+    def unpack(params):
+        kappa = np.zeros(n)
+        kappa[bent] = params[:m]
+        share = np.abs(params[m:m + n])
+        return kappa, share * total / share.sum()
+
+    def residuals(params):
+        kappa, length = unpack(params)
+        pose = params[m + n:] if whole else (x0, y0, start_heading)
+        at, heading = _chained(kappa, length, s_points, *pose)
+        ending = (heading - end_heading + math.pi) % (2 * math.pi) - math.pi
+        return np.concatenate([(at - points).ravel(), [ending * total * (0.1 if whole else 1.0)]])
+
+    params = np.concatenate([signed[bent], lengths] + ([[x0, y0, start_heading]] if whole else []))
+    scale = np.concatenate([np.abs(signed[bent]), lengths] + ([[1.0, 1.0, 1e-3]] if whole else []))
+    first = residuals(params)
+    current = first
+    for _ in range(15):  # Gauss-Newton, each step halved until it helps
+        jacobian = np.empty((len(current), len(params)))
+        for j in range(len(params)):
+            moved = params.copy()
+            moved[j] += 1e-6 * scale[j]
+            jacobian[:, j] = (residuals(moved) - current) / (1e-6 * scale[j])
+        step = np.linalg.lstsq(jacobian, -current, rcond=None)[0]
+        factor = 1.0
+        while factor > 1e-3 and np.sum(residuals(params + factor * step) ** 2) >= np.sum(current**2):
+            factor /= 2
+        if factor <= 1e-3:
+            break
+        params = params + factor * step
+        current = residuals(params)
+        if np.max(np.abs(factor * step) / scale) < 1e-9:
+            break
+    kappa, length = unpack(params)
+    sweeps = np.degrees(np.abs(kappa[bent]) * length[bent])
+    if np.any(np.sign(kappa[bent]) != np.sign(signed[bent])) or np.any(length < 1e-3 * total / n) \
+            or np.any(1 / np.abs(kappa[bent]) > STRAIGHT_RADIUS) or np.any(sweeps < 0.01):
+        return stretches  # it would bend a stretch the other way, straighten or drop one: not the drawing's shape
+
+    def worst(values) -> float:
+        return float(np.max(np.hypot(values[:-1:2], values[1:-1:2])))
+
+    if worst(current) >= worst(first):
+        return stretches
+    return [Segment("arc", float(L), float(1 / abs(k)), int(np.sign(k)), s.handles, s.source) if k else
+            Segment("straight", float(L), 0.0, 0, s.handles, s.source)
+            for k, L, s in zip(kappa, length, stretches)]
+
+
+def _chained(kappa, length, s, x0: float, y0: float, heading0: float):
+    """Points at arc lengths ``s`` of constant-curvature stretches (0: straight) chained from (x0, y0) along
+    ``heading0``, and the heading at the end."""
+    import numpy as np
+
+    edges = np.concatenate([[0.0], np.cumsum(length)])
+    xs, ys, hs = [x0], [y0], [heading0]
+    for k, L in zip(kappa, length):
+        x, y, h = xs[-1], ys[-1], hs[-1]
+        if k:
+            xs.append(x + (math.sin(h + k * L) - math.sin(h)) / k)
+            ys.append(y - (math.cos(h + k * L) - math.cos(h)) / k)
+        else:
+            xs.append(x + L * math.cos(h))
+            ys.append(y + L * math.sin(h))
+        hs.append(h + k * L)
+    index = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, len(length) - 1)
+    t = s - edges[index]
+    k = np.asarray(kappa)[index]
+    h = np.asarray(hs)[index]
+    straight = k == 0
+    safe = np.where(straight, 1.0, k)
+    at = np.column_stack([
+        np.asarray(xs)[index] + np.where(straight, t * np.cos(h), (np.sin(h + safe * t) - np.sin(h)) / safe),
+        np.asarray(ys)[index] + np.where(straight, t * np.sin(h), -(np.cos(h + safe * t) - np.cos(h)) / safe)])
+    return at, hs[-1]
 
 
 def _circle(points: list[tuple[float, float]]) -> tuple[float | None, int]:
