@@ -149,6 +149,10 @@ def render_github(results: list[Compiled]) -> str:
     return "\n".join(lines)
 
 
+def _number(value) -> str:
+    return f"{value:.3f}" if isinstance(value, (int, float)) and not isinstance(value, bool) else "?"
+
+
 def render_journal(record, console) -> None:
     """A run journal for people: one row per event, and what it says about the part."""
     import datetime
@@ -174,6 +178,20 @@ def render_journal(record, console) -> None:
             what = f"{event.get('axis')}: {event.get('error')}"
         elif kind in ("start", "resume"):
             what = f"from operation {event.get('first', 0)} on {event.get('endpoint')}"
+        elif kind == "adjust":  # the force loop's decision (forming/control.py)
+            what = f"{event.get('axis')}: {str(event.get('reason'))[:200]}"
+        elif kind == "adjusted":
+            force = event.get("force_after_N")
+            what = f"{event.get('axis')}={_number(event.get('feed'))} sent" + (
+                f", reads {force / 1000:.3f} kN" if isinstance(force, (int, float)) else "")
+        elif kind == "measured":
+            radius = event.get("radius")
+            what = (f"R{_number(radius)} by the {event.get('source')}" if isinstance(radius, (int, float))
+                    else f"no radius ({event.get('source')})") + f", the pass aimed at R{_number(event.get('aim'))}"
+        elif kind == "watchdog":
+            armed = event.get("armed")
+            what = f"armed {event.get('ms')} ms on " + (" ".join(map(str, armed)) if isinstance(armed, list) and armed
+                                                          else "no drive")
         else:
             what = ""
         index = event.get("index")

@@ -296,6 +296,8 @@ def test_the_link_closes_the_loop_on_the_drives_and_a_recorded_radius_carries_th
     kinds = [(e["event"], e.get("index")) for e in events]
     first = asked[0]["index"]
     assert kinds.index(("adjust", first)) < kinds.index(("adjusted", first)) < kinds.index(("done", first))
+    shown = rbcnc("journal", "show", str(journal), cwd=tmp_path).stdout
+    assert "yield ×0.9" in shown and " sent, reads " in shown  # journal show says what the loop did
     piece = plant(0.92)
     g72 = next(e for e in adjusted if e["line"] == 6)
     formed = 1 / piece.state(g72["feed"]).finished_curvature
