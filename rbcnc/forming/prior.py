@@ -11,11 +11,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 from .geometry import RollGeometry, check_feed, feed_for_loaded_radius, loaded_radius, min_loaded_radius
 from .materials import FormingError, Material
 from .sections import Section
 from .springback import bend, elastic_limit_curvature, loaded_for_finished
+
+
+@lru_cache(maxsize=256)
+def _max_feed(rolls: RollGeometry, depth: float) -> float:
+    return min(rolls.travel, feed_for_loaded_radius(min_loaded_radius(depth, rolls), depth, rolls))
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,7 +52,7 @@ class Prior:
 
     def max_feed(self) -> float:
         """The largest usable feed: full travel, or the upper roll's limit."""
-        return min(self.rolls.travel, feed_for_loaded_radius(min_loaded_radius(self.depth, self.rolls), self.depth, self.rolls))
+        return _max_feed(self.rolls, self.depth)
 
     def elastic_feed(self) -> float:
         """The feed at which the outer fibre just yields."""
