@@ -193,8 +193,7 @@ def run_loop(model: str, plant, kind: str, seed: int, prior: Prior) -> list[floa
     for target in targets(kind, seed):
         fitted = Model(curve, prior)
         planned = fitted.feed_for(target).value
-        params = fitted.physics.params if fitted.physics is not None else (0.0,) * 5
-        loop = controller_for(prior, params, tuple((t.d, t.F * 1000) for t in fitted.trials if t.F is not None))
+        loop = controller_for(prior, fitted.params, tuple((t.d, t.F * 1000) for t in fitted.trials if t.F is not None))
         factor = plant.draw()
         reading = Reading(plant.force(planned, factor) + noise.gauss(0, FORCE_NOISE), 24)
         feed = loop.correct(target, planned, *band(planned, 0.10, 60.0), reading).feed

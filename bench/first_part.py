@@ -116,8 +116,7 @@ def calibrate(plant, rng: random.Random, material_name: str) -> Model:
 
 
 def controller(model: Model):
-    params = model.physics.params if model.physics is not None else (0.0,) * 5
-    return controller_for(model.prior, params, tuple((t.d, t.F * 1000) for t in model.trials if t.F is not None))
+    return controller_for(model.prior, model.params, tuple((t.d, t.F * 1000) for t in model.trials if t.F is not None))
 
 
 def bend(plant, model: Model, factor: float, radius: float, mode: str, rng: random.Random) -> float:

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING
 
 from .geometry import contact_distance, loaded_radius
 from .materials import FormingError
-from .physics_fit import ln_feed
+from .physics_fit import fitted_material, ln_feed
 from .solve import root
 from .springback import bend, elastic_limit_curvature
 
@@ -42,9 +42,9 @@ if TYPE_CHECKING:
     from .prior import Prior
 
 PLAUSIBLE_RADIUS = math.log(1.3)  # a measured pass more than 30 % off its aim: a misread, not a bend
-PLAUSIBLE = math.log(1.35)
+PLAUSIBLE = math.log(1.35)  # a piece's yield more than 35 % off the curve's batch: a reading, not a material
 EXPLAINS = 0.7  # the range of ln yield a measured radius may call on (the physics fit's bound): it stands for the
-# machine's error too, which on a brand-new machine and curve is the larger part  # a piece's yield more than 35 % off the curve's batch: a reading, not a material
+# machine's error too, which on a brand-new machine and curve is the larger part
 STEADY = 0.03  # the readings' spread (relative standard deviation of their mean) a correction may rest on
 LEAST_FORCE = 50.0  # N: a side roll reading less touches no piece worth correcting for
 
@@ -79,15 +79,10 @@ class Correction:
                 "expected_N": None if self.expected is None else round(self.expected, 1), "clamped": self.clamped}
 
 
-def _material(prior: Prior, params: tuple[float, ...]):
-    m = prior.material
-    return replace(m, yield_stress=m.yield_stress * math.exp(params[0]), hardening=m.hardening * math.exp(params[1]))
-
-
 def _pinch_curvature(prior: Prior, feed: float, params: tuple[float, ...]) -> tuple[float, float]:
     """(κ0, M0) of the model at side-roll feed ``feed``: the pinch curvature whose loaded shape,
     κ_geo = κ0 − pinch·M0/EI − concentration·κ_f, is the circle through the rolls at feed/scale."""
-    material = _material(prior, params)
+    material = fitted_material(prior, params)
     section = prior.section
     ei = material.modulus * section.inertia
     geometric = 1.0 / loaded_radius(feed / math.exp(params[4]), section.depth, prior.rolls)
@@ -207,7 +202,6 @@ class Controller:
         why = (f"reads {force / 1000:.3f} kN, this batch {expected / 1000:.3f} kN: yield ×{math.exp(u):.3f}, "
                f"feed {planned:.3f} -> {feed:.3f} mm{stopped}")
         return Correction(feed, planned, why, True, math.exp(u), force, expected, clamped)
-
 
     def from_measurement(self, radius: float, planned: float, low: float, high: float,
                          measured: PassMeasure) -> Correction:

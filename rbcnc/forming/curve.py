@@ -255,6 +255,11 @@ class Model:
         self.key = ContentKey((prior, curve.model, tuple((t.d, t.R, t.F, t.force) for t in curve.trials)))
 
     @property
+    def params(self) -> tuple[float, ...]:
+        """The physics fit's parameters (physics_fit.PARAMS), or the prior's (all 0) without a fit."""
+        return self.physics.params if self.physics is not None else (0.0,) * 5
+
+    @property
     def regime(self) -> str:
         n = len(self.trials)
         if n == 0:

@@ -119,7 +119,8 @@ class PhysicsFit:
         return out
 
 
-def _material(nominal: Prior, params):
+def fitted_material(nominal: Prior, params):
+    """The material the parameters describe: the nominal one with their yield and hardening factors."""
     m = nominal.material
     return replace(m, yield_stress=m.yield_stress * math.exp(params[0]), hardening=m.hardening * math.exp(params[1]))
 
@@ -127,7 +128,7 @@ def _material(nominal: Prior, params):
 def _state(nominal: Prior, radius: float, params, exact: bool = True) -> tuple[float, float, float]:
     """(κ0, M0/EI, κ_f) of the fitted material at finished radius ``radius`` (``exact``: a root solve, for a
     material tried once; else through the material's table, for one used for many radii)."""
-    material = _material(nominal, params)
+    material = fitted_material(nominal, params)
     section = nominal.section
     kappa0 = (solve_loaded if exact else loaded_for_finished)(section, material, 1 / radius)
     elastic = bend(section, material, kappa0).moment / (material.modulus * section.inertia)
@@ -155,7 +156,7 @@ def _value_and_gradient(nominal: Prior, radius: float, params) -> tuple[float, l
     springback: at a fixed finished curvature κ0 − m = κ_f (m = M(κ0)/EI), a parameter θ moves
     m by dm/dθ = (∂M/∂θ)/EI / (1 − M'(κ0)/EI), and κ_geo by (1 − pinch)·dm/dθ; the shape ones
     through the geometry's slope; the scale exactly."""
-    material = _material(nominal, params)
+    material = fitted_material(nominal, params)
     section = nominal.section
     ei = material.modulus * section.inertia
     finished = 1 / radius
@@ -171,7 +172,7 @@ def _value_and_gradient(nominal: Prior, radius: float, params) -> tuple[float, l
         moved = list(params)
         moved[index] += STEP
         if tangent < 0.999:
-            dm = (bend(section, _material(nominal, moved), kappa0).moment - moment) / ei / STEP / (1 - tangent)
+            dm = (bend(section, fitted_material(nominal, moved), kappa0).moment - moment) / ei / STEP / (1 - tangent)
             grad.append(slope * (1 - params[2]) * dm)
         else:  # at the elastic limit the closed form is singular: re-solve the springback
             k0, el, fin = _state(nominal, radius, moved)

@@ -48,9 +48,8 @@ class CurveChoice:
         from rbcnc.forming.control import controller_for
 
         model = self.model
-        params = model.physics.params if model.physics is not None else (0.0, 0.0, 0.0, 0.0, 0.0)
         measured = tuple((t.d, t.F * 1000.0) for t in model.trials if t.F is not None)
-        return controller_for(model.prior, params, measured)
+        return controller_for(model.prior, model.params, measured)
 
 
 def check_identity(curve: Curve, shown: str, machine: str, material: Material, section: Section, col: int) -> None:

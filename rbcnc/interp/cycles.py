@@ -13,8 +13,9 @@ at the pinch, measured from the leading end E1 (G70 puts LENGTH/2 there).
 - G72: Q passes over L mm from the current position, alternating direction
   (the first forward), pass k at the feed for a finished curvature of k/Q of
   the target (the last at R exactly; on a machine that measures, the pass
-  before the last 3 % above R and measured: ``pass_radii``), the exit-side
-  roll up and the other down; both down after the last pass, and Z at the far end of the span.
+  before the last a margin below the target's feed, and measured:
+  ``pass_feeds``), the exit-side roll up and the other down; both down after
+  the last pass, and Z at the far end of the span.
   R0 feeds L mm straight.
 
 Each planner works on a :class:`~rbcnc.interp.draft.Draft` only: a cycle
@@ -172,7 +173,7 @@ def measured_margin(model: Model, radius: float) -> float:
     from rbcnc.forming.physics_fit import ln_feed
 
     margin = FEED_MARGIN.get(model.regime, FEED_MARGIN["prior"])
-    params = model.physics.params if model.physics is not None else (0.0,) * 5
+    params = model.params
     try:
         weaker = ln_feed(model.prior, radius, (params[0] + math.log(1 - BATCH), *params[1:]))
         batch = -math.expm1(weaker - ln_feed(model.prior, radius, params))
@@ -216,14 +217,12 @@ def _band(draft: Draft, roll: str, feed: float, radius: float, measure: bool = F
 def _band_ends(prior: Prior, feed: float, share: float, most: float, limit: float) -> tuple[float, float]:
     """The band's ends (remembered in this process, as the feeds are)."""
     from rbcnc.forming.control import band
-    from rbcnc.forming.geometry import contact_distance, loaded_radius
-    from rbcnc.forming.springback import bend
+    from rbcnc.forming.forces import forces
 
     low, high = band(feed, share, most)
 
     def force(d: float) -> float:
-        return bend(prior.section, prior.material, 1 / loaded_radius(d, prior.depth, prior.rolls)).moment \
-            / contact_distance(d, prior.rolls)
+        return forces(prior, d).side_roll_force
 
     if high > feed and force(high) > limit:  # the top of the band pushes past the cylinder: lower it
         lo, hi = feed, high

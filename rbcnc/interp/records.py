@@ -52,4 +52,3 @@ class Explanation:
                 "what": self.what, "side_roll_force_kN": self.side_roll_force_kn, "drive_torque_Nm": self.drive_torque_nm,
                 "spread_mm": None if spread is None else spread["spread_mm"],
                 "spread": None if spread is None else spread["spread"]}
-

@@ -161,7 +161,6 @@ class SimulatedMachine:
         self.workpiece = workpiece
         self.controller = controller if profile.adjusts_feeds else None  # forming.control.Controller
         self.loop = PassLoop(self.controller) if self.controller is not None else None
-        self._force_after: float | None = None  # N at the feed the last adjustable move sent
         # a measured pass: "gauge" where the profile has one, "ask" the operator (``ask(line, aim)``), "off"
         self.measure = measure
         self.ask = ask
@@ -221,32 +220,39 @@ class SimulatedMachine:
         else:  # nothing measures here: the last pass runs from the force, as planned
             self.loop.rolling = None
             return
-        result.measured.append(self.loop.took(radius, source, self._force_after))
+        force = result.applied[-1].force_after if result.applied else None  # at the feed this pass was sent
+        result.measured.append(self.loop.took(radius, source, force))
+
+    def _plant_state(self, feed: float):
+        """This piece bent at ``feed`` by the plant (None with ``physics="prior"``: the compiler's model)."""
+        piece = self.workpiece
+        assert piece is not None
+        if piece.physics != "plant":
+            return None
+        return plant_for(self.profile.rolls, piece.section, piece.material, self.profile.side_roll_stiffness).state(feed)
+
+    def _prior(self):
+        from rbcnc.forming.prior import Prior
+
+        piece = self.workpiece
+        assert piece is not None
+        return Prior(self.profile.rolls, piece.section, piece.material)
 
     def finished_radius(self, feed: float) -> float | None:
         """mm: what this piece springs back to from ``feed`` (None: straight)."""
-        piece = self.workpiece
-        assert piece is not None
-        if piece.physics == "plant":
-            plant = plant_for(self.profile.rolls, piece.section, piece.material, self.profile.side_roll_stiffness)
-            kappa = plant.state(feed).finished_curvature
-        else:
-            from rbcnc.forming.prior import Prior
-
-            kappa = 1 / (Prior(self.profile.rolls, piece.section, piece.material).finished_radius(feed) or math.inf)
-        return 1 / kappa if kappa > 0 else None
+        state = self._plant_state(feed)
+        if state is None:
+            return self._prior().finished_radius(feed)
+        return 1 / state.finished_curvature if state.finished_curvature > 0 else None
 
     def side_roll_force(self, feed: float) -> float:
         """N: what the side roll reads at rest at ``feed`` on this piece (its own yield, the plant's physics)."""
-        piece = self.workpiece
-        assert piece is not None
-        if piece.physics == "plant":
-            plant = plant_for(self.profile.rolls, piece.section, piece.material, self.profile.side_roll_stiffness)
-            return plant.state(feed).side_roll_force
-        from rbcnc.forming.forces import forces
-        from rbcnc.forming.prior import Prior
+        state = self._plant_state(feed)
+        if state is None:
+            from rbcnc.forming.forces import forces
 
-        return forces(Prior(self.profile.rolls, piece.section, piece.material), feed).side_roll_force
+            return forces(self._prior(), feed).side_roll_force
+        return state.side_roll_force
 
     def _adjusted(self, index: int, op: Op, result: SimResult) -> Op:
         """The force loop at this move, as the drive link runs it: the roll to its planned feed, the force
@@ -264,7 +270,6 @@ class SimulatedMachine:
         after = self.side_roll_force(correction.feed)
         result.applied.append(Applied(index, op.line, adjust.axis, correction, after))
         self.loop.rolled(op.line, adjust.radius, planned, correction.feed, adjust.measure)
-        self._force_after = after
         return op._replace(axes=tuple((a, correction.feed if a == adjust.axis else v) for a, v in op.axes))
 
 

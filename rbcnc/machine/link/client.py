@@ -141,7 +141,6 @@ class DriveLink:
         self.measure = measure
         self.ask = ask
         self.no_gauge = False  # the rack refused the gauge's registers: said once, passes run from the force
-        self.force_after: float | None = None
         self.single_reads = True  # the force loop samples one torque register (until a rack refuses that)
         self.timing = profile.link.timing
         self.map = RegisterMap.of(profile, endpoint.unit)
@@ -747,7 +746,6 @@ class DriveLink:
         applied = Applied(index, op.line, adjust.axis, correction, after)
         self.applied.append(applied)
         self.loop.rolled(op.line, adjust.radius, planned, feed, adjust.measure)
-        self.force_after = after
         if correction.corrected or not any(a.correction.reason == correction.reason for a in self.applied[:-1]):
             self.say(f"force loop (line {op.line}, {adjust.axis}): {correction.reason}")
 
@@ -814,7 +812,8 @@ class DriveLink:
         else:
             self.loop.rolling = None
             return
-        done = self.loop.took(radius, source, self.force_after)
+        force = self.applied[-1].force_after if self.applied else None  # at the feed this pass was sent
+        done = self.loop.took(radius, source, force)
         if self.journal:
             self.journal.write(event="measured", index=index, **done.to_json())
 
