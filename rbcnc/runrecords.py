@@ -48,11 +48,9 @@ def build(compiled: Compiled, where: str, physics: str | None = None, journal: s
     """The record of a run of ``compiled`` (``where``: "sim" or the link's URL); ``applied``: what the
     force loop did (forming.control.Applied), so that each segment's feed is the one its last pass was
     bent at, with the force read there."""
-    from rbcnc.forming.control import last_by_line
     from rbcnc.forming.curve import material_data
     from rbcnc.machine.link.journal import canon_digest
 
-    sent = last_by_line(applied or [])
     setup = compiled.setup
     if setup is None:
         raise RunRecordError(f"{compiled.path} did not compile: nothing was run")
@@ -80,22 +78,23 @@ def build(compiled: Compiled, where: str, physics: str | None = None, journal: s
         "section": section,
         "material_data": material_data(setup.material) if setup.material is not None else None,
         "curve": curve_data,
-        "segments": [_segment(s, sent.get(s.line)) for s in compiled.segments],
-        "loop": [a.to_json() for a in applied or []],
-        "measured": [m.to_json() for m in measured or []],
+        **_loop(compiled, applied or [], measured or []),
     }
 
 
 def with_loop(record: dict[str, Any], compiled: Compiled, applied: list, measured: list | None = None) -> dict[str, Any]:
     """``record`` (built before a linked run) with what the force loop did in it: each segment's feed as sent,
     and the radii measured after passes."""
-    if not applied:
-        return record
+    return {**record, **_loop(compiled, applied, measured or [])} if applied else record
+
+
+def _loop(compiled: Compiled, applied: list, measured: list) -> dict[str, Any]:
+    """The record's segments (with the feed each was bent at), the loop's corrections and the measured passes."""
     from rbcnc.forming.control import last_by_line
 
     sent = last_by_line(applied)
-    return {**record, "segments": [_segment(s, sent.get(s.line)) for s in compiled.segments],
-            "loop": [a.to_json() for a in applied], "measured": [m.to_json() for m in measured or []]}
+    return {"segments": [_segment(s, sent.get(s.line)) for s in compiled.segments],
+            "loop": [a.to_json() for a in applied], "measured": [m.to_json() for m in measured]}
 
 
 def _segment(segment, applied) -> dict[str, Any]:
@@ -173,8 +172,12 @@ def bent_segments(record: dict[str, Any]) -> list[Bent]:
             continue
         if not isinstance(feed, (int, float)) or not math.isfinite(feed) or not feed > 0:
             raise RunRecordError(f"the run record's segment at line {line} has no usable feed")
-        force = item.get("force_N")
-        usable = isinstance(force, (int, float)) and not isinstance(force, bool) and math.isfinite(force) \
-            and 0 < force <= 1e7
-        found.append(Bent(line, "G72", float(target), float(feed), float(force) if usable and force else None))
+        found.append(Bent(line, "G72", float(target), float(feed), usable_force(item.get("force_N"))))
     return found
+
+
+def usable_force(value: Any) -> float | None:
+    """A record's force (N), when it is one: a finite positive number (a hand-edited record may hold anything)."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and 0 < value <= 1e7:
+        return float(value)
+    return None

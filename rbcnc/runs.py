@@ -307,6 +307,8 @@ def record_passes(record: dict[str, Any], options: Options | None = None) -> Rec
     from rbcnc.forming.curve import Trial
     from rbcnc.forming.store import AlreadyRecorded, now_iso, record_once
 
+    from .runrecords import usable_force
+
     rows = [m for m in record.get("measured") or [] if isinstance(m, dict)]
     usable = []
     for row in rows:
@@ -324,9 +326,8 @@ def record_passes(record: dict[str, Any], options: Options | None = None) -> Rec
         line = row["line"]
         count[line] = count.get(line, 0) + 1
         key = f"{run_note(record, line)}, pass {count[line]}"
-        force = row.get("force_N")
-        force_kn = force / 1000.0 if isinstance(force, (int, float)) and not isinstance(force, bool) \
-            and math.isfinite(force) and 0 < force <= 1e7 else None
+        force = usable_force(row.get("force_N"))
+        force_kn = None if force is None else force / 1000.0
         trial = Trial(float(row["sent"]), float(row["radius"]), now_iso(), program,
                       f"{key}: measured by the {row.get('source') or 'gauge'}", F=force_kn)
         try:

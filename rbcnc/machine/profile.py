@@ -357,6 +357,7 @@ def build_profile(doc, path: str) -> MachineProfile:
     bending = read.table(doc, "bending")
     p_max = axes["P"].max
     link_doc = read.table(doc, "link")
+    link = _link(read, link_doc)
     return MachineProfile(
         name=str(name),
         source=path,
@@ -368,7 +369,7 @@ def build_profile(doc, path: str) -> MachineProfile:
         open_position=read.number(clamp, "open_position", "clamp", low=axes["U"].min, high=axes["U"].max),
         default_bending_feed=read.number(bending, "default_feed", "bending", positive=True),
         min_margin=read.number(bending, "min_margin", "bending", low=0),
-        link=_link(read, link_doc),
+        link=link,
         max_dwell=read.optional(doc, "max_dwell", "", 600.0, positive=True),
         max_passes=int(read.optional(bending, "max_passes", "bending", 20, low=1, high=1000, whole=True)),
         prebend_overlap=read.optional(bending, "prebend_overlap", "bending", 20.0, low=0, high=1000),
@@ -384,24 +385,21 @@ def build_profile(doc, path: str) -> MachineProfile:
         leading_allowance=_allowance(read, doc, "leading_allowance", bending),
         trailing_allowance=_allowance(read, doc, "trailing_allowance", bending),
         correction_band=read.optional(bending, "correction_band", "bending", CORRECTION_BAND, low=0, high=0.5),
-        gauge=_gauge(read, doc, link_doc),
+        gauge=_gauge(read, doc, read.table(link_doc, "bases"), link),
     )
 
 
-def _gauge(read: _Reader, doc: dict, link_doc: dict) -> Gauge | None:
+def _gauge(read: _Reader, doc: dict, bases_doc: dict, link: LinkMap) -> Gauge | None:
     """The optional ``gauge:`` section, and its register block (``link.bases.gauge``, default 160),
-    which may not overlap an axis' block."""
+    which may not overlap an axis' block of the link map read already."""
     if doc.get("gauge") is None:
         return None
     table = _optional_table(read, doc, "gauge")
-    found = link_doc.get("bases")
-    bases: dict = found if isinstance(found, dict) else {}
-    base = int(read.optional(bases, "gauge", "link.bases", 160, low=0, high=65535 - 12, whole=True))
-    size = int(link_doc.get("block_size", 32)) if isinstance(link_doc.get("block_size", 32), int) else 32
-    for axis in AXES:
-        start = bases.get(axis)
-        if isinstance(start, (int, float)) and start < base + 12 and base < start + size:
-            read.fail("link.bases.gauge", f"the gauge's registers {base} … {base + 11} overlap {axis}'s block")
+    size = Gauge.RADIUS + 2  # the registers the gauge's block holds
+    base = int(read.optional(bases_doc, "gauge", "link.bases", 160, low=0, high=65535 - size, whole=True))
+    for axis, start in link.bases.items():
+        if start < base + size and base < start + link.block_size:
+            read.fail("link.bases.gauge", f"the gauge's registers {base} … {base + size - 1} overlap {axis}'s block")
     return Gauge(read.number(table, "distance_mm", "gauge", positive=True, high=10_000),
                  read.number(table, "chord_mm", "gauge", positive=True, high=10_000),
                  read.number(table, "accuracy_mm", "gauge", positive=True, high=1_000), base)
