@@ -7,7 +7,6 @@ Exit codes: 0 ok; 1 the program has errors (or warnings under --strict);
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import sys
 
@@ -220,26 +219,23 @@ def _compile_failed(compiled) -> bool:
     return bool(compiled.errors)
 
 
-ASK_AGAIN = 0.05  # an operator's radius this far off the pass's aim is asked for once more (a typo bends the part)
-
-
 def _ask_radius(line: int, aim: float) -> float | None:
     """The operator's radius of the pass just rolled (run --measure ask): a number of mm, or Enter for none.
-    One more than ASK_AGAIN off the aim is taken when it is entered twice (1100 typed for 1010 is asked again)."""
+    One far off the aim is taken when it is entered twice (1100 typed for 1010 is asked again)."""
+    from rbcnc.forming.control import far_off, operator_radius
+
     pending = None
     question = f"line {line}: the pass aimed at R{aim:.1f} is rolled; its measured radius in mm (Enter: none)"
     for _ in range(4):
         text = click.prompt(question, default="", show_default=False, err=True)
-        if not text.strip():
-            return None
         try:
-            value = float(text.replace(",", "."))
+            value = operator_radius(text)
         except ValueError:
-            value = math.nan
-        if not (math.isfinite(value) and value > 0):
             click.echo("a radius in mm, e.g. 1031.5; or Enter for none", err=True)
             continue
-        if abs(value / aim - 1) <= ASK_AGAIN or value == pending:
+        if value is None:
+            return None
+        if not far_off(value, aim) or value == pending:
             return value
         pending = value
         question = (f"R{value:g} is {100 * (value / aim - 1):+.1f} % off the pass's aim (R{aim:.1f}): enter it again "

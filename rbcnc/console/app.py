@@ -283,18 +283,14 @@ def create_app(settings: Settings) -> Starlette:
         current = manager.current
         if current is None or current.state != "measure":
             return JSONResponse({"ok": False, "why": "no pass is waiting for its radius"}, status_code=409)
+        from rbcnc.forming.control import operator_radius
+
         form = await request.form()
         value = form.get("radius")
-        text = value.strip() if isinstance(value, str) else ""
-        radius = None
-        if text:
-            try:
-                radius = float(text.replace(",", "."))
-            except ValueError:
-                radius = math.nan
-            if not (math.isfinite(radius) and 0 < radius < 1e7):
-                return JSONResponse({"ok": False, "why": "a radius in mm, e.g. 1031.5; or nothing, to skip"},
-                                    status_code=400)
+        try:
+            radius = operator_radius(value if isinstance(value, str) else "")
+        except ValueError as exc:
+            return JSONResponse({"ok": False, "why": str(exc)}, status_code=400)
         why = current.press_measure(radius)
         if why is not None:
             return JSONResponse({"ok": False, "why": why}, status_code=409)

@@ -160,15 +160,15 @@ class ConsoleRun:
         self._publish(state="running", asking=None)
         return self._answer[0] if self._answer else None
 
-    ASK_AGAIN = 0.05  # a radius this far off the pass's aim is taken when it is entered twice (a typo)
-
     def press_measure(self, radius: float | None) -> str | None:
         """The operator's radius for the pass waiting (None: skip it; the next pass runs from the force).
         None when taken; else why not (no pass waits, or a radius far off the aim entered once)."""
+        from rbcnc.forming.control import far_off
+
         if self.state != "measure":
             return "no pass is waiting for its radius"
         aim = (self.asking or {}).get("aim")
-        if radius is not None and aim and abs(radius / aim - 1) > self.ASK_AGAIN and radius != self._unsure:
+        if radius is not None and aim and far_off(radius, aim) and radius != self._unsure:
             self._unsure = radius
             return (f"R{radius:g} is {100 * (radius / aim - 1):+.1f} % off the pass's aim (R{aim:g}): enter it again "
                     "to take it, or the right value")

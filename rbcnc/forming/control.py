@@ -290,6 +290,30 @@ class PassLoop:
         return done
 
 
+ASK_AGAIN = 0.05  # an operator's radius this far off the pass's aim is taken when entered twice (a typo bends the part)
+NOT_A_RADIUS = "a radius in mm, e.g. 1031.5; or nothing, to skip"
+
+
+def operator_radius(text: str) -> float | None:
+    """An operator's entry for a measured pass: a radius in mm (a decimal comma too), None for nothing;
+    ValueError (``NOT_A_RADIUS``) for anything else."""
+    text = text.strip()
+    if not text:
+        return None
+    try:
+        value = float(text.replace(",", "."))
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and 0 < value < 1e7):
+        raise ValueError(NOT_A_RADIUS)
+    return value
+
+
+def far_off(radius: float, aim: float) -> bool:
+    """The operator's radius is more than ``ASK_AGAIN`` off the pass's aim: ask for it again."""
+    return abs(radius / aim - 1) > ASK_AGAIN
+
+
 def fit_gain(prior: Prior, params: tuple[float, ...], measured: list[tuple[float, float]]) -> tuple[tuple[float, float], int]:
     """ln g = c0 + c1·ln(d/10) from trials (feed mm, force N): constant with one, a line (its slope
     pulled toward 0) with more.  The machine's readings against the model for the curve's batch."""
