@@ -13,7 +13,7 @@ and do.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from dataclasses import dataclass, fields, is_dataclass, replace
 from typing import Any
 
 
@@ -165,18 +165,13 @@ class Block:
     numbers: tuple[float, ...]
     source: str = ""  # the source line, to map columns back (only on demand)
     messages: tuple[Message, ...] = ()  # operator messages (MSG, …) of this line
-    _offsets: tuple[tuple[int, int], ...] | None = field(default=None, repr=False, compare=False)
 
     @property
     def offsets(self) -> tuple[tuple[int, int], ...]:
-        """(shape column, extra width) of each hole: where the shape is shorter (worked out at the first ask:
-        a cycle's segment asks for its column at every block)."""
-        found = self._offsets
-        if found is None:
-            from .shape import shape_of
+        """(shape column, extra width) of each hole: where the shape is shorter."""
+        from .shape import shape_of
 
-            found = self._offsets = shape_of(self.source).offsets if self.numbers else ()
-        return found
+        return shape_of(self.source).offsets if self.numbers else ()
 
     def literal(self, node: Hole | Const) -> float:
         """The value of a number in this block: a hole (this line's number) or a constant.
