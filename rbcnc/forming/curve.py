@@ -228,8 +228,18 @@ class ContentKey:
         return isinstance(other, ContentKey) and self._hash == other._hash and self.value == other.value
 
 
-FEEDS: dict[tuple, Prediction] = {}  # (model content, radius) -> its feed, in this process
+FEEDS: dict[tuple, Prediction] = {}  # (what, model content, radius or feed) -> its answer, in this process
 FEEDS_KEPT = 50_000
+
+
+def _remembered(key: tuple, work) -> Prediction:
+    found = FEEDS.get(key)
+    if found is None:
+        found = work()
+        if len(FEEDS) >= FEEDS_KEPT:
+            FEEDS.clear()
+        FEEDS[key] = found
+    return found
 
 
 class Model:
@@ -330,14 +340,7 @@ class Model:
     def feed_for(self, radius: float) -> Prediction:
         """The feed for ``radius`` (remembered in this process by the model's content: a language server or a
         console compiles one program again and again; never kept in a file)."""
-        key = (self.key, radius)
-        found = FEEDS.get(key)
-        if found is None:
-            found = self._feed_for(radius)
-            if len(FEEDS) >= FEEDS_KEPT:
-                FEEDS.clear()
-            FEEDS[key] = found
-        return found
+        return _remembered(("feed", self.key, radius), lambda: self._feed_for(radius))
 
     def _feed_for(self, radius: float) -> Prediction:
         if not radius > 0 or not math.isfinite(radius):
@@ -359,7 +362,11 @@ class Model:
         return Prediction(value, regime, self.curve.model, len(self.trials), detail)
 
     def radius_for(self, feed: float) -> Prediction:
-        """The finished radius a feed gives (None-free: raises when it springs back straight)."""
+        """The finished radius a feed gives (None-free: raises when it springs back straight); remembered as
+        :meth:`feed_for` is (a measured pass asks it at every G72 of two passes or more)."""
+        return _remembered(("radius", self.key, feed), lambda: self._radius_for(feed))
+
+    def _radius_for(self, feed: float) -> Prediction:
         check_feed(feed, self.prior.rolls)
         regime = self.regime
         model = self.curve.model

@@ -12,6 +12,7 @@ feed past travel, never an internal error.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 from .materials import FormingError
@@ -54,8 +55,10 @@ def signed_pct(value: float, digits: int = 3) -> str:
     return f"{text} %"
 
 
+@lru_cache(maxsize=256)
 def reachable(prior: Prior, tolerance_pct: float = 1.0) -> tuple[float, float]:
-    """(smallest, largest) finished radius the machine can make and hold to ``tolerance_pct``."""
+    """(smallest, largest) finished radius the machine can make and hold to ``tolerance_pct`` (worked out once
+    per prior and tolerance in a process: every radius from a feed asks for it, tens of root solves)."""
     accuracy = prior.rolls.accuracy
     top = prior.max_feed()
     smallest = prior.finished_radius(top)

@@ -174,9 +174,9 @@ def measured_margin(model: Model, radius: float) -> float:
 
     margin = FEED_MARGIN.get(model.regime, FEED_MARGIN["prior"])
     params = model.params
-    try:
-        weaker = ln_feed(model.prior, radius, (params[0] + math.log(1 - BATCH), *params[1:]))
-        batch = -math.expm1(weaker - ln_feed(model.prior, radius, params))
+    try:  # two materials, each for every radius of the program: through their tables (exact=False)
+        weaker = ln_feed(model.prior, radius, (params[0] + math.log(1 - BATCH), *params[1:]), exact=False)
+        batch = -math.expm1(weaker - ln_feed(model.prior, radius, params, exact=False))
     except (FormingError, ValueError):
         batch = 0.0
     return min(max(margin, batch), 0.3)
