@@ -22,9 +22,9 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--parts", type=int, default=1000)
     args = parser.parse_args()
-    from rbcnc import capability
     from rbcnc.forming.plant import plant_for
     from rbcnc.interp.compile import compile_file
+    from rbcnc.jobs import capability
 
     program = ROOT / "programs" / "z-frame.rbp"
     compiled = compile_file(str(program))

@@ -22,9 +22,9 @@ sys.path.insert(0, str(ROOT))
 
 
 def main() -> None:
-    from rbcnc import runs
     from rbcnc.interp.compile import compile_file
     from rbcnc.interp.interpreter import Options
+    from rbcnc.jobs import runs
 
     folder = pathlib.Path(tempfile.mkdtemp())
     source = (ROOT / "programs" / "z-frame.rbp").read_text()

@@ -43,7 +43,8 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
 import numpy as np  # noqa: E402
 from scipy.optimize import brentq  # noqa: E402
 
-from rbcnc.forming.curve import Curve, Model, Trial  # noqa: E402
+from rbcnc.forming.bends import Trial  # noqa: E402
+from rbcnc.forming.curve import Curve, Model
 from rbcnc.forming.materials import material  # noqa: E402
 from rbcnc.forming.plant import Plant as ProjectPlantModel  # noqa: E402
 from rbcnc.forming.prior import Prior  # noqa: E402

@@ -25,8 +25,8 @@ def main() -> None:
     args = parser.parse_args()
     from rich.console import Console
 
-    from rbcnc import report
     from rbcnc.interp.compile import compile_source
+    from rbcnc.report import checks as report
 
     source = "N10 G4 P0\n" * args.blocks
     result = compile_source(source, "many.rbp")

@@ -50,9 +50,9 @@ def best(func, runs: int = 3) -> float:
 
 
 def main() -> None:
-    from rbcnc import runs
     from rbcnc.drawing import compare, part, program, reader
     from rbcnc.interp.compile import compile_source
+    from rbcnc.jobs import runs
 
     folder = pathlib.Path(tempfile.mkdtemp())
     path = folder / "long.dxf"

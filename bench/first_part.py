@@ -39,8 +39,9 @@ import time
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
 
+from rbcnc.forming.bends import Trial  # noqa: E402
 from rbcnc.forming.control import LEAST_FORCE, PassLoop, Reading, band, controller_for  # noqa: E402
-from rbcnc.forming.curve import Curve, Model, Trial  # noqa: E402
+from rbcnc.forming.curve import Curve, Model
 from rbcnc.forming.materials import material  # noqa: E402
 from rbcnc.forming.plant import Plant as ProjectPlantModel  # noqa: E402
 from rbcnc.forming.prior import Prior  # noqa: E402

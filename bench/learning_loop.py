@@ -27,8 +27,8 @@ def main() -> None:
     parser.add_argument("--parts", type=int, default=8)
     parser.add_argument("--model", default="physics", help="the curve model to learn with (physics, local, powerlaw)")
     args = parser.parse_args()
-    from rbcnc import runs
     from rbcnc.interp.interpreter import Options
+    from rbcnc.jobs import runs
 
     print("adaptive loop on the plant (--physics plant): largest |radius error| of a verify after each learnt part")
     for name in ("z-frame.rbp", "three-radius-frame.rbp"):

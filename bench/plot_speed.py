@@ -1,6 +1,6 @@
 """Benchmark: `rbcnc verify --plot` beside `rbcnc verify` (issue 27), fresh processes, best of 5.
 
-An SVG plot is drawn directly (rbcnc/svgchart.py, no matplotlib); a PNG goes through matplotlib.  Goal:
+An SVG plot is drawn directly (rbcnc/report/svgchart.py, no matplotlib); a PNG goes through matplotlib.  Goal:
 `verify --plot PART.svg` within 1.5x `verify`.
 
 Run: python bench/plot_speed.py [--program programs/z-frame.rbp]

@@ -14,7 +14,7 @@ import time
 import click
 import pytest
 
-from rbcnc.cli import main
+from rbcnc.cli.main import main
 
 from .golden import HERE
 
@@ -23,12 +23,20 @@ CLI = [sys.executable, "-m", "rbcnc.cli"]
 EXAMPLE = re.compile(r"^\s+\$ (rbcnc .*?)(?:\s+#\s*(.*))?$")
 
 
+def command(path):
+    """The command at ``path``, through click's own lookup (the top level imports a command's module when asked)."""
+    cmd = main
+    for name in path:
+        cmd = cmd.get_command(click.Context(cmd), name)
+    return cmd
+
+
 def commands():
     def walk(cmd, path):
         yield path, cmd
         if isinstance(cmd, click.Group):
-            for name, sub in sorted(cmd.commands.items()):
-                yield from walk(sub, path + [name])
+            for name in cmd.list_commands(click.Context(cmd)):
+                yield from walk(command(path + [name]), path + [name])
 
     return list(walk(main, []))
 
@@ -41,7 +49,7 @@ def rbcnc(*args, cwd=None, env=None, timeout=120):
 def test_the_top_level_list_has_one_complete_sentence_per_command():
     listing = rbcnc("--help").stdout
     rows = [line.strip() for line in listing.split("Commands:")[1].splitlines() if line.strip()]
-    assert len(rows) == len(main.commands)
+    assert len(rows) == len(main.list_commands(click.Context(main))) == 21
     for row in rows:
         name, summary = row.split(None, 1)
         assert summary.endswith(".") and "..." not in summary and summary[0].isupper(), row
@@ -49,9 +57,7 @@ def test_the_top_level_list_has_one_complete_sentence_per_command():
 
 @pytest.mark.parametrize("path", [p for p, _ in commands()], ids=lambda p: " ".join(p) or "rbcnc")
 def test_every_help_parses_and_every_option_says_what_it_does(path):
-    cmd = main
-    for name in path:
-        cmd = cmd.commands[name]
+    cmd = command(path)
     proc = rbcnc(*path, "--help")
     assert proc.returncode == 0 and proc.stdout.startswith("Usage:"), proc.stderr
     for param in cmd.params:

@@ -520,11 +520,11 @@ def test_serve_refuses_bad_options(tmp_path):
 def test_the_console_doc_lists_every_serve_option():
     import pathlib
 
-    from rbcnc.cli import main
+    from rbcnc.cli.servers import serve_command
 
     doc = (pathlib.Path(__file__).parent.parent / "docs" / "console.md").read_text()
     table = set(re.findall(r"^\| `(--[a-z-]+)[^`]*`", doc, re.M)) | set(re.findall(r"^\| `--sim` / `(--link)", doc, re.M))
-    options = {opt for param in main.commands["serve"].params for opt in param.opts if opt.startswith("--")} - {"--help"}
+    options = {opt for param in serve_command.params for opt in param.opts if opt.startswith("--")} - {"--help"}
     assert table == options
 
 

@@ -11,17 +11,10 @@ import textwrap
 import pytest
 from filelock import FileLock
 
-from rbcnc.forming.curve import Curve, Trial
-from rbcnc.forming.store import (
-    CurveFileError,
-    create_curve,
-    find_in_store,
-    parse_curve,
-    read_curve,
-    record_trial,
-    render_curve,
-    store_name,
-)
+from rbcnc.forming.bends import Trial
+from rbcnc.forming.curve import Curve
+from rbcnc.store.curves import create_curve, find_in_store, read_curve, record_trial, store_name
+from rbcnc.store.document import CurveFileError, parse_curve, render_curve
 
 SPEC_EXAMPLE = """rbcnc-curve: 1
 machine: jing2023

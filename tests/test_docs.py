@@ -82,6 +82,6 @@ def test_every_profile_field_is_documented():
 @pytest.mark.parametrize("source", [p for p in examples() if not EXPECT.match(p.values[0])
                                     and not p.values[0].startswith("; layout: free")])  # shows what any layout reads
 def test_every_example_in_the_docs_is_in_the_projects_own_layout(source):
-    from rbcnc.fmt import format_text
+    from rbcnc.editor.fmt import format_text
 
     assert format_text(source) == source  # what the docs show passes rbcnc fmt --check (and its pre-commit hook)

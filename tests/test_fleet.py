@@ -37,9 +37,9 @@ def store(server, monkeypatch):
     """A new database, upgraded, with the test role's password where libpq looks for it."""
     monkeypatch.setenv("PGPASSWORD", ROLE_PASSWORD)
     url = server.database()
-    from rbcnc.forming import pgstore
+    from rbcnc.store import postgres
 
-    pgstore.upgrade(url)
+    postgres.upgrade(url)
     return url
 
 
@@ -56,33 +56,33 @@ def new_z40(ref):
 
 # ---------------------------------------------------------------------- migrations
 def test_upgrade_from_empty_and_from_every_earlier_version_is_idempotent(server, monkeypatch):
-    from rbcnc.forming import pgstore
+    from rbcnc.store import postgres
 
     monkeypatch.setenv("PGPASSWORD", ROLE_PASSWORD)
-    for start in range(0, pgstore.LATEST + 1):
+    for start in range(0, postgres.LATEST + 1):
         url = server.database()
         if start:
-            assert pgstore.upgrade(url, to=start) == (0, start)
+            assert postgres.upgrade(url, to=start) == (0, start)
         first = rbcnc("db", "upgrade", url)
         again = rbcnc("db", "upgrade", url)
         assert first.returncode == 0 and again.returncode == 0, first.stderr
-        expected = "up to date" if start == pgstore.LATEST else f"schema version {start} -> {pgstore.LATEST}"
+        expected = "up to date" if start == postgres.LATEST else f"schema version {start} -> {postgres.LATEST}"
         assert expected in first.stdout and "up to date" in again.stdout
         with server.connect("postgres", "admin-pw-for-tests", url.rsplit("/", 1)[1]) as conn:
             versions = [row[0] for row in conn.execute("SELECT version FROM rbcnc_schema ORDER BY version")]
             columns = {row[0] for row in conn.execute(
                 "SELECT column_name FROM information_schema.columns WHERE table_name = 'rbcnc_trials'")}
-        assert versions == list(range(1, pgstore.LATEST + 1))
+        assert versions == list(range(1, postgres.LATEST + 1))
         assert {"recorded_by", "recorded_host", "recorded_role", "run_record"} <= columns
 
 
 def test_a_database_behind_the_schema_is_refused_with_the_next_step(server, monkeypatch):
-    from rbcnc.forming import pgstore
+    from rbcnc.store import postgres
 
     monkeypatch.setenv("PGPASSWORD", ROLE_PASSWORD)
     url = server.database()
     empty = rbcnc("curve", "show", f"{url}#z40")
-    pgstore.upgrade(url, to=1)
+    postgres.upgrade(url, to=1)
     older = rbcnc("curve", "show", f"{url}#z40")
     for answer in (empty, older):
         assert answer.returncode == 1 and f"run rbcnc db upgrade {url}" in answer.stderr
@@ -198,8 +198,8 @@ def test_bad_credentials_and_passwords_never_shown(store, tmp_path):
 WRITER = r"""
 import os, sys, time
 sys.path.insert(0, os.getcwd())
-from rbcnc.forming.curve import Trial
-from rbcnc.forming.store import record_trial
+from rbcnc.forming.bends import Trial
+from rbcnc.store.curves import record_trial
 ref, me, count, hold = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 if hold:
     import psycopg
@@ -358,14 +358,14 @@ def test_one_round_of_queries_per_compile_not_per_pass(store, monkeypatch, tmp_p
 
 def test_a_connection_the_server_closed_is_replaced(store, server, monkeypatch):
     """A long-lived process (the console) keeps its connection; when the server drops it, the next use reconnects."""
-    from rbcnc.forming import pgstore
-    from rbcnc.forming.curve import Trial
+    from rbcnc.forming.bends import Trial
+    from rbcnc.store import postgres
 
     new_z40(f"{store}#z40")
-    pgstore.read(f"{store}#z40")
+    postgres.read(f"{store}#z40")
     database = store.rsplit("/", 1)[1]
     with server.admin.cursor() as cur:
         cur.execute("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = %s AND pid <> "
                     "pg_backend_pid()", (database,))
-    pgstore.record(f"{store}#z40", Trial(19.3, 1004.0))
-    assert [t.R for t in pgstore.read(f"{store}#z40").trials] == [1004.0]
+    postgres.record(f"{store}#z40", Trial(19.3, 1004.0))
+    assert [t.R for t in postgres.read(f"{store}#z40").trials] == [1004.0]

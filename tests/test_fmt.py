@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rbcnc.canon import trace
-from rbcnc.fmt import format_text
+from rbcnc.editor.fmt import format_text
 from rbcnc.interp.compile import compile_source
 
 from .golden import BAD, OK

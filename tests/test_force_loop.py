@@ -10,17 +10,18 @@ import pytest
 import yaml
 
 from rbcnc import canon
+from rbcnc.forming.bends import Trial
 from rbcnc.forming.control import LEAST_FORCE, Controller, Reading, band, controller_for, model_force
-from rbcnc.forming.curve import Curve, Model, Trial
+from rbcnc.forming.curve import Curve, Model
 from rbcnc.forming.materials import material
 from rbcnc.forming.plant import Plant
 from rbcnc.forming.prior import Prior
 from rbcnc.forming.sections import parse_section
-from rbcnc.forming.store import create_curve as write_curve
-from rbcnc.forming.store import parse_curve
 from rbcnc.interp.compile import compile_source
-from rbcnc.linked import _state_before
+from rbcnc.jobs.linked import _state_before
 from rbcnc.machine.safety import check_ops
+from rbcnc.store.curves import create_curve as write_curve
+from rbcnc.store.document import parse_curve
 
 from .linkkit import PROFILE
 
@@ -276,7 +277,7 @@ def test_the_link_closes_the_loop_on_the_drives_and_a_recorded_radius_carries_th
     model = learnt()
     curves = tmp_path / "curves"
     curves.mkdir()
-    from rbcnc.forming.store import store_curve
+    from rbcnc.store.curves import store_curve
 
     write_curve(store_curve(str(curves), "jing2023", "6063-T5", SECTION.to_json()), model.curve)
     program = tmp_path / "p.rbp"
@@ -321,7 +322,7 @@ def _gauged(tmp_path):
 @pytest.mark.parametrize("radius, q", [(900, 2), (3000, 2), (1800, 3)])
 @pytest.mark.parametrize("batch", [0.92, 1.08])
 def test_a_brand_new_machine_and_curve_bend_right_from_a_measured_pass(tmp_path, radius, q, batch):
-    from rbcnc.runs import execute
+    from rbcnc.jobs.runs import execute
 
     compiled = _compiled(tmp_path, _gauged(tmp_path), r=radius, q=q)
     assert compiled.curve.path is None  # no curve at all: the prior
@@ -336,8 +337,8 @@ def test_a_brand_new_machine_and_curve_bend_right_from_a_measured_pass(tmp_path,
 
 
 def test_the_operator_measures_a_pass_and_a_doubtful_entry_falls_back(tmp_path):
+    from rbcnc.jobs.runs import _workpiece
     from rbcnc.machine.sim import SimulatedMachine
-    from rbcnc.runs import _workpiece
 
     compiled = _compiled(tmp_path, r=1800, q=2)  # the built-in machine: no gauge
     piece, _ = _workpiece(compiled, None, None)

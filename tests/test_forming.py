@@ -2,10 +2,12 @@ import math
 
 import pytest
 
-from rbcnc.forming.curve import FIT, ONE_TRIAL, PRIOR, Curve, Model, Trial, fit_powerlaw
+from rbcnc.forming.bends import FIT, ONE_TRIAL, PRIOR, Trial
+from rbcnc.forming.curve import Curve, Model, fit_powerlaw
 from rbcnc.forming.geometry import RollGeometry, feed_for_loaded_radius, loaded_radius, min_loaded_radius
 from rbcnc.forming.materials import FormingError, material
 from rbcnc.forming.prior import Prior
+from rbcnc.forming.reach import reachable
 from rbcnc.forming.sections import parse_section, section
 from rbcnc.forming.springback import bend, elastic_limit_curvature
 from rbcnc.machine.profile import load_profile
@@ -108,14 +110,14 @@ def test_material_library_and_overrides():
 
 
 def test_prior_inverts_itself_and_knows_its_range():
-    low, high = PRIOR_Z.reachable()
+    low, high = reachable(PRIOR_Z)
     assert 150 < low < 300 and 5_000 < high < 100_000
     # the upper end: where ± the side rolls' accuracy moves the radius by the TOLERANCE
     accuracy = PRIOR_Z.rolls.accuracy
     feed = PRIOR_Z.feed_for(high)
     spread = (PRIOR_Z.finished_radius(feed - accuracy) - PRIOR_Z.finished_radius(feed + accuracy)) / 2 / high
     assert spread == pytest.approx(0.01, rel=1e-3)
-    assert PRIOR_Z.reachable(0.5)[1] < high < PRIOR_Z.reachable(2.0)[1]
+    assert reachable(PRIOR_Z, 0.5)[1] < high < reachable(PRIOR_Z, 2.0)[1]
     for radius in (low * 1.01, 900, 1000, 3000, 20_000):
         assert PRIOR_Z.finished_radius(PRIOR_Z.feed_for(radius)) == pytest.approx(radius, rel=1e-9)
     assert PRIOR_Z.finished_radius(1.0) is None  # elastic: springs back straight

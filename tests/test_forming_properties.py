@@ -6,9 +6,11 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from rbcnc.forming.curve import Curve, Model, Trial
+from rbcnc.forming.bends import Trial
+from rbcnc.forming.curve import Curve, Model
 from rbcnc.forming.materials import library
 from rbcnc.forming.prior import Prior
+from rbcnc.forming.reach import reachable
 from rbcnc.forming.sections import section
 from rbcnc.machine.profile import load_profile
 
@@ -73,7 +75,7 @@ def test_the_physics_model_fits_any_section_as_a_plausible_machine(sec, mat, tri
     """Bends of sections and materials the widths were not chosen on: the fit stays finite, is a machine
     on which more feed always bends tighter (whatever the trials), and passes through a single trial."""
     prior = Prior(ROLLS, sec, mat)
-    smallest, largest = prior.reachable()  # radii a program may ask for on this machine
+    smallest, largest = reachable(prior)  # radii a program may ask for on this machine
     assume(largest > smallest * 1.5)
     recorded = []
     for share, k in trials:

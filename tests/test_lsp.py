@@ -183,7 +183,7 @@ def test_protocol_edges_an_unopened_document_and_positions_in_utf16(tmp_path):
 
 
 def test_hover_on_a_material_name_and_a_feed_rate():
-    from rbcnc.lsp import hover_text
+    from rbcnc.editor.lsp import hover_text
 
     text = 'MATERIAL "6063-T5"\nG1 Z10 F3000\n'
     assert "yield 145 MPa" in hover_text(text, "x.rbp", 0, 9)  # on the opening quote

@@ -8,7 +8,8 @@ import sys
 
 import pytest
 
-from rbcnc.forming.curve import Curve, Model, Trial
+from rbcnc.forming.bends import Trial
+from rbcnc.forming.curve import Curve, Model
 from rbcnc.forming.materials import material
 from rbcnc.forming.prior import Prior
 from rbcnc.forming.sections import section

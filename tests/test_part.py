@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from rbcnc.runs import simulate
+from rbcnc.jobs.runs import simulate
 
 from .golden import HERE
 
@@ -102,8 +102,8 @@ def test_forces_follow_the_closed_forms_and_a_heavy_bend_is_over_capacity(tmp_pa
 def test_many_parts_agree_with_one_part_at_a_time():
     """The vectorised N-part simulation gives each piece the radius a single run of that
     piece (the same program, the same yield factor) gives."""
-    from rbcnc import capability, runs
     from rbcnc.interp.compile import compile_file
+    from rbcnc.jobs import capability, runs
 
     compiled = compile_file(str(PROGRAMS / "z-frame.rbp"))
     nominal = runs.execute(compiled)
@@ -122,7 +122,7 @@ def test_many_parts_agree_with_one_part_at_a_time():
 def test_capability_statistics_and_the_cli(tmp_path):
     import numpy as np
 
-    from rbcnc.capability import SegmentCapability
+    from rbcnc.jobs.capability import SegmentCapability
 
     errors = np.array([0.1, -0.1, 0.2, 0.0, -0.2])
     summary = SegmentCapability(14, "G72", 1000.0, errors, np.abs(errors) <= 0.15).summary(0.5)

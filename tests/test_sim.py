@@ -12,10 +12,10 @@ from rbcnc import canon
 from rbcnc.canon import Op
 from rbcnc.forming.geometry import contact_distance
 from rbcnc.interp.compile import compile_source
+from rbcnc.jobs.runs import simulate
 from rbcnc.machine.motion import trapezoid_time
 from rbcnc.machine.profile import load_profile
 from rbcnc.machine.sim import SimulatedMachine
-from rbcnc.runs import simulate
 
 PROGRAMS = pathlib.Path(__file__).parent.parent / "programs"
 PROFILE = load_profile()
@@ -245,8 +245,8 @@ def test_the_plant_is_independent_of_the_test_plant_and_close_to_it():
 def test_the_learning_loop_closes_on_the_plant(tmp_path):
     """Parts bent on the plant (with the material's scatter) and learnt: by the 4th the
     three-radius frame verifies within ±0.5 % on every segment (bench/learning_loop.py)."""
-    from rbcnc import runs
     from rbcnc.interp.interpreter import Options
+    from rbcnc.jobs import runs
 
     program = tmp_path / "three.rbp"
     program.write_text((PROGRAMS / "three-radius-frame.rbp").read_text())
@@ -277,17 +277,17 @@ def test_the_cycle_time_estimate_is_the_sum_of_the_operations_times():
 
 
 def test_a_run_record_cut_short_by_a_crash_does_not_swallow_the_next(tmp_path):
-    from rbcnc import runrecords, runs
+    from rbcnc.jobs import run_records, runs
 
     program = tmp_path / "z.rbp"
     program.write_text((PROGRAMS / "z-frame.rbp").read_text())
     runs.keep_record(runs.simulate(str(program)))
-    with open(runrecords.path_for(str(program)), "ab") as handle:
+    with open(run_records.path_for(str(program)), "ab") as handle:
         handle.write(b'{"rbcnc_run": 1, "program": "cut')  # the process died mid-line
     runs.keep_record(runs.simulate(str(program)))
     import json as _json
 
-    lines = pathlib.Path(runrecords.path_for(str(program))).read_text().splitlines()
+    lines = pathlib.Path(run_records.path_for(str(program))).read_text().splitlines()
     whole = []
     for line in lines:
         try:
@@ -295,7 +295,7 @@ def test_a_run_record_cut_short_by_a_crash_does_not_swallow_the_next(tmp_path):
         except ValueError:
             pass
     assert len(lines) == 3 and len(whole) == 2  # the second run's record stands on a line of its own
-    assert runrecords.bent_segments(runrecords.latest(str(program)))
+    assert run_records.bent_segments(run_records.latest(str(program)))
 
 
 @pytest.mark.slow

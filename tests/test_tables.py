@@ -67,7 +67,7 @@ def test_forces_from_the_table_match_the_integral(section_text, material_name):
 
 
 def test_a_fit_trying_many_materials_builds_no_table_and_answers_do_not_depend_on_history():
-    from rbcnc.forming.curve import Trial
+    from rbcnc.forming.bends import Trial
     from rbcnc.forming.physics_fit import fit
 
     section, base = parse_section("Z H=40 B=20 T=2"), material("6063-T5")
@@ -89,7 +89,7 @@ def test_verify_plot_svg_is_drawn_without_matplotlib(tmp_path):
     import xml.etree.ElementTree as ET
 
     out = tmp_path / "part.svg"
-    code = ("import sys; from rbcnc import runs; o = runs.simulate('programs/z-frame.rbp'); "
+    code = ("import sys; from rbcnc.jobs import runs; o = runs.simulate('programs/z-frame.rbp'); "
             f"runs.plot_part(o, {str(out)!r}); print('matplotlib' in sys.modules)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr

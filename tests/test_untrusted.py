@@ -12,8 +12,10 @@ import sys
 
 import pytest
 
-from rbcnc.forming.curve import Curve, Trial
-from rbcnc.forming.store import CurveFileError, create_curve, read_curve, record_trial
+from rbcnc.forming.bends import Trial
+from rbcnc.forming.curve import Curve
+from rbcnc.store.curves import create_curve, read_curve, record_trial
+from rbcnc.store.document import CurveFileError
 
 CLI = [sys.executable, "-m", "rbcnc.cli"]
 PROFILE = pathlib.Path(__file__).parent.parent / "rbcnc" / "machine" / "profiles" / "jing2023.yaml"
@@ -166,7 +168,7 @@ def test_a_cache_folder_owned_by_another_user_is_not_used(world):
     def plant():
         (cache / "rbcnc").mkdir(mode=0o700)
     as_other_user(plant)
-    from rbcnc import usercache
+    from rbcnc.files import cache as usercache
 
     old = os.environ.get("XDG_CACHE_HOME")
     os.environ["XDG_CACHE_HOME"] = str(cache)

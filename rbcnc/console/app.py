@@ -154,9 +154,9 @@ def create_app(settings: Settings) -> Starlette:
 
     async def shown_curve(request: Request) -> tuple[str, dict | Response, str | None]:
         """The curve a URL names, as ``curve show`` gives it (or the page that says why not)."""
-        from rbcnc import curve_tools
         from rbcnc.forming.materials import FormingError
-        from rbcnc.forming.pgstore import NoSuchCurve
+        from rbcnc.jobs import curves as curve_tools
+        from rbcnc.store.postgres import NoSuchCurve
 
         name = request.path_params["name"]
         try:
@@ -181,7 +181,8 @@ def create_app(settings: Settings) -> Starlette:
         return page(request, "curve.html", name=name, curve=shown, next_feeds=nxt, program=program_name)
 
     async def curve_plot(request: Request) -> Response:
-        from rbcnc import curve_tools, figures
+        from rbcnc.jobs import curves as curve_tools
+        from rbcnc.report import figures
 
         _, shown, ref = await shown_curve(request)
         if isinstance(shown, Response) or ref is None:
@@ -245,7 +246,7 @@ def create_app(settings: Settings) -> Starlette:
         except RunBusy as exc:
             return refused(request, str(exc))
         except Exception as exc:  # noqa: BLE001 - linked.SetupError: the start was refused, nothing sent
-            from rbcnc import linked
+            from rbcnc.jobs import linked
 
             if isinstance(exc, linked.SetupError):
                 return refused(request, str(exc), 422)
@@ -259,7 +260,7 @@ def create_app(settings: Settings) -> Starlette:
         if settings.link is None:
             return refused(request, "this console has no drive link (start it with --link URL)", 400)
         form = await request.form()
-        from rbcnc import linked
+        from rbcnc.jobs import linked
 
         journal = linked.default_journal(path)
         if not os.path.exists(journal):
@@ -335,8 +336,8 @@ def create_app(settings: Settings) -> Starlette:
             current.record = bent
             return refused(request, f"the program's curve {os.path.basename(target)} is outside the console's curve "
                                     "store: record it with rbcnc record", 422)
-        from rbcnc import runs
         from rbcnc.forming.materials import FormingError
+        from rbcnc.jobs import runs
 
         try:
             done = await asyncio.to_thread(runs.record_from_run, bent, radii, options, note)
@@ -376,7 +377,7 @@ def create_app(settings: Settings) -> Starlette:
             return page(request, "error.html", 422, title="Not kept",
                         message=f"{name} does not pass the checker ({_errors(compiled.errors)}): it was not kept.",
                         diagnostics=compiled.diagnostics[:50])
-        from rbcnc.atomicfile import write_atomic
+        from rbcnc.files.atomic import write_atomic
 
         try:
             await asyncio.to_thread(write_atomic, path, data)
@@ -435,13 +436,13 @@ def _where(settings: Settings) -> str:
 
 
 def _shop(value: float, digits: int) -> str:
-    from rbcnc.forming.reach import shop
+    from rbcnc.text.numbers import shop
 
     return shop(value, digits)
 
 
 def _signed(value: float) -> str:
-    from rbcnc.forming.reach import signed_pct
+    from rbcnc.text.numbers import signed_pct
 
     return signed_pct(value, 2)
 
@@ -463,13 +464,13 @@ def _radii(compiled) -> list[dict[str, Any]]:
 
 
 def _simulate(compiled, physics: str):
-    from rbcnc import runs
+    from rbcnc.jobs import runs
 
     return runs.execute(compiled, physics=physics)
 
 
 def _verify_svg(outcome) -> bytes | None:
-    from rbcnc import runs
+    from rbcnc.jobs import runs
 
     if outcome.sim is None or outcome.sim.part is None or outcome.sim.problem is not None:
         return None
@@ -478,12 +479,12 @@ def _verify_svg(outcome) -> bytes | None:
 
 def _history(path: str, store) -> list[dict[str, Any]]:
     """The program's parts, newest first: each run record with the radii measured on it."""
-    from rbcnc import runrecords
+    from rbcnc.jobs import run_records
 
     records = []
     try:
-        with open(runrecords.path_for(path), "rb") as handle:
-            data = handle.read(runrecords.MAX_BYTES)
+        with open(run_records.path_for(path), "rb") as handle:
+            data = handle.read(run_records.MAX_BYTES)
     except OSError:
         return []
     want = os.path.abspath(path)
@@ -492,7 +493,7 @@ def _history(path: str, store) -> list[dict[str, Any]]:
             record = json.loads(raw)
         except ValueError:
             continue
-        if isinstance(record, dict) and record.get("rbcnc_run") == runrecords.FORMAT and record.get("program") == want:
+        if isinstance(record, dict) and record.get("rbcnc_run") == run_records.FORMAT and record.get("program") == want:
             records.append(record)
     everything = store.all_trials() if records else []
     rows = []
@@ -516,7 +517,7 @@ def _history(path: str, store) -> list[dict[str, Any]]:
 
 def _journal_summary(path: str, events: bool = False) -> dict[str, Any] | None:
     """The program's last drive-link journal: how far it got, why it stopped, whether it can be resumed."""
-    from rbcnc import linked
+    from rbcnc.jobs import linked
     from rbcnc.machine.link import journal as journals
 
     journal = linked.default_journal(path)

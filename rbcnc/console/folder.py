@@ -50,13 +50,13 @@ class CurveStore:
     (names are its curves' names); nothing outside it is shown or recorded into."""
 
     def __init__(self, where: str) -> None:
-        from rbcnc.forming.store import is_database
+        from rbcnc.store.curves import is_database
 
         self.database = is_database(where)
         if self.database:
-            from rbcnc.forming import pgstore
+            from rbcnc.store import postgres
 
-            self.where = pgstore.parse(where).store
+            self.where = postgres.parse(where).store
         else:
             self.where = os.path.realpath(where)
 
@@ -64,9 +64,9 @@ class CurveStore:
         """The curve called ``name`` in the store; NotInFolder for anything else."""
         if not self.database:
             return inside(self.where, name, ".yaml")
-        from rbcnc.forming import pgstore
+        from rbcnc.store import postgres
 
-        if not name or len(name) > pgstore.NAME_LIMIT or any(ord(c) < 32 for c in name):
+        if not name or len(name) > postgres.NAME_LIMIT or any(ord(c) < 32 for c in name):
             raise NotInFolder(name)
         return f"{self.where}#{name}"
 
@@ -81,10 +81,10 @@ class CurveStore:
     def revision(self) -> object:
         """Changes whenever a curve of the store changes (a check against it may then differ)."""
         if self.database:
-            from rbcnc.forming import pgstore
+            from rbcnc.store import postgres
 
             try:
-                return pgstore.revision(self.where)
+                return postgres.revision(self.where)
             except Exception:  # noqa: BLE001 - the check itself will say what is wrong with the store
                 return None
         try:
@@ -95,14 +95,14 @@ class CurveStore:
     def all_trials(self) -> list:
         """Every trial of every curve in the store (for the history of parts)."""
         from rbcnc.forming.materials import FormingError
-        from rbcnc.forming.store import read_curve
+        from rbcnc.store.curves import read_curve
 
         refs: list[str] = []
         if self.database:
-            from rbcnc.forming import pgstore
+            from rbcnc.store import postgres
 
             try:
-                refs = [f"{self.where}#{name}" for name in pgstore.names(self.where)]
+                refs = [f"{self.where}#{name}" for name in postgres.names(self.where)]
             except FormingError:
                 return []
         else:

@@ -17,8 +17,8 @@ from .security import LOOPBACK_NAMES, is_loopback, new_token
 
 def settings_for(host: str, port: int, programs: str, curves: str | None, link: str | None, token: str | None,
                  physics: str = "plant", speedup: float = 1.0) -> Settings:
-    from rbcnc.forming.store import is_database
     from rbcnc.interp.curves import store_folder
+    from rbcnc.store.curves import is_database
 
     loopback = is_loopback(host)
     curves_dir = curves or store_folder(os.path.abspath(programs), None)

@@ -216,7 +216,7 @@ class RunManager:
 
     def start_link(self, program: str, path: str, url: str, resume: str | None = None,
                    reset_faults: bool = False, ask: bool = False) -> ConsoleRun:
-        from rbcnc import linked
+        from rbcnc.jobs import linked
 
         run = self._claim(program, path, url, 0, resumed=resume is not None)
         try:
@@ -239,7 +239,7 @@ class RunManager:
 
     # ------------------------------------------------------------------ the simulated machine
     def _play(self, run: ConsoleRun, compiled: Compiled) -> None:
-        from rbcnc import runrecords, runs
+        from rbcnc.jobs import run_records, runs
         from rbcnc.machine.safety import Monitor
 
         outcome = runs.execute(compiled, physics=self.physics)
@@ -248,7 +248,7 @@ class RunManager:
             run.end("failed", "the program did not pass the checker: nothing ran")
             return
         # now: the program as it was checked, with the feeds the force loop sent and the radii it measured
-        record = runrecords.build(compiled, "sim", self.physics, applied=sim.applied, measured=sim.measured)
+        record = run_records.build(compiled, "sim", self.physics, applied=sim.applied, measured=sim.measured)
         monitor = Monitor(compiled.setup.machine)
         run._publish(state="running", positions=dict(monitor.position))
         ended = sim.completed if sim.problem is not None else len(compiled.ops)
@@ -276,7 +276,7 @@ class RunManager:
             return
         run._publish(positions=dict(monitor.position))
         try:
-            path = runrecords.append(compiled.path, record)
+            path = run_records.append(compiled.path, record)
         except OSError as exc:
             run.end("done", f"the part is done, but its run record could not be written: {exc.strerror or exc}")
             return
@@ -302,7 +302,7 @@ class RunManager:
 
     # ------------------------------------------------------------------ the drives
     def _drive(self, run: ConsoleRun, prepared, url: str, ask: bool = False) -> None:
-        from rbcnc import linked, runrecords
+        from rbcnc.jobs import linked, run_records
         from rbcnc.machine.link.client import DriveLink, LinkError, parse_url
 
         compiled = prepared.compiled
@@ -325,7 +325,7 @@ class RunManager:
 
         link.observer = observe
         run.link = link
-        record = runrecords.build(compiled, url, None, prepared.journal_path)  # the program as it was checked
+        record = run_records.build(compiled, url, None, prepared.journal_path)  # the program as it was checked
         if run._stop.is_set():
             link.request_stop("stopped by the operator at the console")
         try:
@@ -337,8 +337,8 @@ class RunManager:
                     "Resume finishes the part from its journal" if advice and "--resume" in advice else advice)
             return
         try:
-            record = runrecords.with_loop(record, compiled, link.applied)
-            run.record_path = runrecords.append(compiled.path, record)
+            record = run_records.with_loop(record, compiled, link.applied)
+            run.record_path = run_records.append(compiled.path, record)
             run.record = record
         except OSError as exc:
             run.end("done", f"the part is done, but its run record could not be written: {exc.strerror or exc}")

@@ -146,7 +146,7 @@ def _rigid_fit(moving: Any, fixed: Any) -> Any:
 
 
 def plot(comparison: Comparison, out: str, title: str) -> str:
-    from rbcnc import figures
+    from rbcnc.report import figures
 
     figures.image_format(out)
     plt = figures.pyplot()

@@ -32,7 +32,7 @@ def write(part: Any, section: Any, out: str) -> str:
 
         import ezdxf
 
-        from rbcnc.atomicfile import write_atomic
+        from rbcnc.files.atomic import write_atomic
 
         doc = ezdxf.new("R2010")
         doc.header["$INSUNITS"] = 4
@@ -49,7 +49,7 @@ def write(part: Any, section: Any, out: str) -> str:
     if lower.endswith(".svg"):
         import numpy as np
 
-        from rbcnc.atomicfile import write_atomic
+        from rbcnc.files.atomic import write_atomic
 
         every = np.vstack(list(lines.values()))
         x0, y0 = every.min(axis=0) - 10

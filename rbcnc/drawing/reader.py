@@ -151,7 +151,7 @@ def read(path: str, layer: str | None = None, units: str | None = None, blocks: 
     if layer is not None:  # DXF layer names are case-insensitive: "part" is layer PART
         layer = next((name for name in layers if name.casefold() == layer.casefold()), layer)
     if layer is not None and layer not in layers:
-        from rbcnc.lang.suggest import did_you_mean
+        from rbcnc.text.suggest import did_you_mean
 
         guess = did_you_mean(layer, layers)
         raise DrawingError(f"{path}: no entity on layer {layer!r}; {guess + ' ' if guess else ''}"

@@ -26,43 +26,23 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from rbcnc.text.numbers import shop
+
+from .bends import FIT, ONE_TRIAL, PRIOR, Prediction, Trial
 from .geometry import check_feed
 from .materials import FormingError
 from .prior import Prior
+from .reach import out_of_reach, reachable
 from .solve import root
 
 MODELS = ("physics", "local", "powerlaw")
 DEFAULT_MODEL = "physics"
 # ``default`` is what curve files of rbcnc before the physics model say: the default model
 ALIASES = {"default": DEFAULT_MODEL}
-PRIOR, ONE_TRIAL, FIT = "prior", "one-trial", "fit"
 
 BANDWIDTH = 0.7  # kernel width, in ln R (a factor of 2 in radius), far from any trial
 MIN_BANDWIDTH = 0.15  # … and where a trial sits at the target
 SLOPE_RIDGE = 0.01  # penalty on the correction's slope (per unit ln R)
-
-
-@dataclass(frozen=True, slots=True)
-class Trial:
-    d: float  # side-roll feed, mm
-    R: float  # measured finished radius, mm
-    at: str | None = None  # ISO 8601 time
-    program: str | None = None
-    note: str | None = None
-    force: bool = False  # kept in the fit even when it looks wrong (curve record --force)
-    F: float | None = None  # kN: the side-roll force read at rest at d on this piece (a measuring machine's run)
-
-    def to_yaml(self) -> dict:
-        row: dict = {"d": round(self.d, 6), "R": round(self.R, 6)}
-        if self.F is not None:
-            row["F"] = round(self.F, 4)
-        for key in ("at", "program", "note"):
-            value = getattr(self, key)
-            if value is not None:
-                row[key] = value
-        if self.force:
-            row["force"] = True
-        return row
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,29 +89,6 @@ def fit_powerlaw(trials: list[Trial]) -> PowerFit | None:
     total = float(np.sum((v - v.mean()) ** 2))
     r2 = 1.0 - float(np.sum(residuals**2)) / total if total > 0 else 1.0
     return PowerFit(math.exp(ln_a), float(b), r2, len(trials), tuple(float(r) for r in residuals))
-
-
-@dataclass(frozen=True, slots=True)
-class Prediction:
-    value: float  # feed (mm) or radius (mm)
-    regime: str  # prior, one-trial, fit
-    model: str
-    trials: int
-    detail: dict = field(default_factory=dict)
-
-    def describe(self) -> str:
-        if self.regime == PRIOR:
-            return "physical prior (no trials)"
-        if self.model == "physics" and "fitted" in self.detail:
-            text = f"material and machine fitted to {self.trials} trial(s): {self.detail['fitted']}"
-            if "correction_pct" in self.detail:
-                text += f", local correction {self.detail['correction_pct']:+.3f} %"
-            return text
-        if self.regime == ONE_TRIAL:
-            return "physical prior scaled through the one trial"
-        if self.model == "powerlaw":
-            return f"power law d = {self.detail['a']:.6g}·R^{self.detail['b']:.5g} (R² {self.detail['r2']:.5f}, n = {self.trials})"
-        return f"prior corrected by {self.trials} trials (local fit, feed correction {self.detail['correction_pct']:+.3f} %)"
 
 
 @dataclass(slots=True)
@@ -373,7 +330,7 @@ class Model:
         n = len(self.trials)
         if regime == FIT and self.power is not None:
             return Prediction(self.power.radius(feed), regime, model, n, self._detail())
-        smallest, largest = self.prior.reachable()
+        smallest, largest = reachable(self.prior)
         lo, hi = math.log(smallest * 0.5), math.log(min(largest, smallest * 1e4))
 
         def gap(u: float) -> float:
@@ -396,3 +353,19 @@ class Model:
             except FormingError:
                 out.append(math.nan)
         return out
+
+
+def feed_within_reach(model: Model, radius: float, tolerance_pct: float = 1.0, inch: bool = False,
+                      reach: tuple[float, float] | None = None) -> Prediction:
+    """The feed for ``radius`` from ``model`` — only for a radius within reach, and a feed within travel."""
+    if not radius > 0 or not math.isfinite(radius):
+        raise FormingError(f"a radius must be positive, not {radius:g} mm")
+    low, high = reach if reach is not None else reachable(model.prior, tolerance_pct)
+    if not low <= radius <= high:
+        raise out_of_reach(radius, low, high, tolerance_pct, model.prior.rolls.accuracy, inch)
+    prediction = model.feed_for(radius)
+    travel = model.prior.rolls.travel
+    if not 0 < prediction.value <= travel:
+        raise FormingError(f"R{shop(radius)} needs a side-roll feed of {prediction.value:.3f} mm, outside the "
+                           f"travel 0 … {travel:g} mm: the curve's trials say this machine cannot bend it")
+    return prediction

@@ -31,7 +31,7 @@ class Material:
 
 @lru_cache(maxsize=1)
 def library() -> dict[str, Material]:
-    from rbcnc.safeyaml import load
+    from rbcnc.files.safeyaml import load
 
     source = resources.files("rbcnc.forming").joinpath("materials.yaml")
     doc = load(source.read_bytes(), "materials.yaml", 1 << 20)  # the one YAML reader, though this file ships with rbcnc
@@ -54,7 +54,7 @@ def material(
     """A library material by name (case-insensitive), with optional overrides."""
     found = library().get(name.strip().upper())
     if found is None:
-        from rbcnc.lang.suggest import did_you_mean
+        from rbcnc.text.suggest import did_you_mean
 
         names = [m.name for m in library().values()]
         guess = did_you_mean(name.strip(), names)

@@ -43,7 +43,7 @@ from .materials import FormingError
 from .springback import bend, loaded_for_finished, solve_loaded
 
 if TYPE_CHECKING:
-    from .curve import Trial
+    from .bends import Trial
     from .prior import Prior
 
 

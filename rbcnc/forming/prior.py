@@ -74,9 +74,3 @@ class Prior:
             raise FormingError(f"a radius must be positive, not {radius:g} mm")
         kappa = loaded_for_finished(self.section, self.material, 1 / radius)
         return feed_for_loaded_radius(1 / kappa, self.depth, self.rolls)
-
-    def reachable(self, tolerance_pct: float = 1.0) -> tuple[float, float]:
-        """(smallest, largest) finished radius the machine can make and hold (forming/reach.py)."""
-        from .reach import reachable
-
-        return reachable(self, tolerance_pct)

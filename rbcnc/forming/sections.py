@@ -92,7 +92,7 @@ def section(kind: str, dims: dict[str, float]) -> Section:
     """Build a section from its kind and dimension words (mm)."""
     kind = kind.strip().upper()
     if kind not in KINDS:
-        from rbcnc.lang.suggest import did_you_mean
+        from rbcnc.text.suggest import did_you_mean
 
         guess = did_you_mean(kind, KINDS)
         raise FormingError(f"unknown section kind {kind!r}; {guess + ' The' if guess else 'the'} kinds are {', '.join(KINDS)}")

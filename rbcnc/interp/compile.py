@@ -105,7 +105,7 @@ def _would_give(program: Program) -> dict[str, int]:
     """What each line with a syntax error would most likely have given (a setup
     statement, a motion mode, a feed): errors that follow from it are follow-ons."""
     from rbcnc.lang.parser import SETUP_KEYWORDS
-    from rbcnc.lang.suggest import close
+    from rbcnc.text.suggest import close
 
     found: dict[str, int] = {}
     for diag in program.diagnostics:

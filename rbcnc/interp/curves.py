@@ -11,17 +11,18 @@ import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from rbcnc.forming.curve import Curve, Model, identity, prior_material
+from rbcnc.forming.curve import Curve, Model, prior_material
 from rbcnc.forming.materials import FormingError
 from rbcnc.forming.prior import Prior
-from rbcnc.forming.store import DamagedStore, describe, find_in_store, read_curve
+from rbcnc.forming.reach import reachable
+from rbcnc.store.curves import find_in_store, read_curve
+from rbcnc.store.document import DamagedStore
 
 from .errors import BlockError
+from .setup import check_identity
 
 if TYPE_CHECKING:
     from rbcnc.forming.control import Controller
-    from rbcnc.forming.materials import Material
-    from rbcnc.forming.sections import Section
 
     from .setup import SetupState
 
@@ -36,7 +37,7 @@ class CurveChoice:
     def reachable(self, tolerance_pct: float = 1.0) -> tuple[float, float]:
         """The reachable finished radii to hold ``tolerance_pct``, worked out once per compile."""
         if self._reach is None or self._reach[0] != tolerance_pct:
-            self._reach = (tolerance_pct, self.model.prior.reachable(tolerance_pct))
+            self._reach = (tolerance_pct, reachable(self.model.prior, tolerance_pct))
         return self._reach[1]
 
     def describe(self) -> str:
@@ -50,17 +51,6 @@ class CurveChoice:
         model = self.model
         measured = tuple((t.d, t.F * 1000.0) for t in model.trials if t.F is not None)
         return controller_for(model.prior, model.params, measured)
-
-
-def check_identity(curve: Curve, shown: str, machine: str, material: Material, section: Section, col: int) -> None:
-    """E508 unless ``curve`` was learnt on this machine, material and section."""
-    if curve.key() != identity(machine, material.name, section.to_json()):
-        raise BlockError(
-            "E508",
-            col,
-            f"curve {shown} belongs to {describe(curve)}",
-            f"this program bends {material.name} {section.describe()} on {machine}",
-        )
 
 
 def store_folder(base_dir: str, curves_dir: str | None) -> str:

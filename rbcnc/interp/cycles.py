@@ -133,7 +133,7 @@ def plan_cycle(draft: Draft, code: int, col: int, words: WordMap) -> None:
 
 # ---------------------------------------------------------------------- helpers
 def _feed_for(draft: Draft, radius: float, rcol: int, what: str) -> tuple[float, Explanation]:
-    from rbcnc.forming.reach import feed_within_reach
+    from rbcnc.forming.curve import feed_within_reach
 
     choice = draft.model(rcol)
     tolerance = draft.setup.tolerance

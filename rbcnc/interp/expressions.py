@@ -14,12 +14,12 @@ from typing import TYPE_CHECKING, Any, NoReturn
 from rbcnc.lang.ast import Binary, Call, Const, Hole, NamedParam, NumParam, Unary
 
 from .errors import BlockError
+from .params import MAX_NUMBERED
 
 if TYPE_CHECKING:
     from .params import Parameters
 
 EQUAL_WITHIN = 1e-6
-MAX_NUMBERED = 5000
 
 
 def _checked(value: float, col: int) -> float:

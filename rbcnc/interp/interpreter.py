@@ -22,7 +22,7 @@ from rbcnc.canon import Op
 from rbcnc.lang.ast import Assign, Block, Hole, NamedParam, OWord, Setup, Words
 from rbcnc.lang.diagnostics import CallSite, Diagnostic
 from rbcnc.lang.parser import Program
-from rbcnc.lang.suggest import did_you_mean
+from rbcnc.text.suggest import did_you_mean
 
 from . import setup as setup_statements
 from .codes import AXIS_WORDS, G_CODES, INCH, LENGTH_AXES, M_CODES, TABLE, Code, owners

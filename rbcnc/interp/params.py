@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from .errors import BlockError
-from .expressions import MAX_NUMBERED
+
+MAX_NUMBERED = 5000
 
 CALL_LOCALS = 30  # #1…#30 are saved across a call and hold its arguments (LinuxCNC)
 
@@ -22,7 +23,7 @@ class Parameters:
         except KeyError:
             if not name:
                 raise BlockError("E304", col, "#<> has no name") from None
-            from rbcnc.lang.suggest import close
+            from rbcnc.text.suggest import close
 
             scope = "global" if name.startswith("_") else "local"
             near = close(name, [n for n in table if n.startswith("_") == name.startswith("_")], count=1)

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 from rbcnc.lang.ast import Field, Name, Setup, Str
 
 if TYPE_CHECKING:  # imported where used: a program without setup statements never needs them
+    from rbcnc.forming.curve import Curve
     from rbcnc.forming.materials import Material
     from rbcnc.forming.sections import Section
     from rbcnc.machine.profile import MachineProfile
@@ -76,7 +77,7 @@ def _fields(statement: Setup, value: Evaluate, allowed: tuple[str, ...]) -> tupl
             if item.name in fields:
                 raise BlockError("E503", item.col, f"{item.name}= is given twice")
             if item.name not in allowed:
-                from rbcnc.lang.suggest import did_you_mean
+                from rbcnc.text.suggest import did_you_mean
 
                 what = " ".join(a + "=" for a in allowed) or "no fields"
                 guess = did_you_mean(item.name + "=", [a + "=" for a in allowed], cutoff=0.5)
@@ -185,13 +186,26 @@ def apply(state: SetupState, statement: Setup, value: Evaluate, line: int, scale
     state.lines[keyword] = line
 
 
+def check_identity(curve: Curve, shown: str, machine: str, material: Material, section: Section, col: int) -> None:
+    """E508 unless ``curve`` was learnt on this machine, material and section."""
+    from rbcnc.forming.curve import identity
+    from rbcnc.store.document import describe
+
+    if curve.key() != identity(machine, material.name, section.to_json()):
+        raise BlockError(
+            "E508",
+            col,
+            f"curve {shown} belongs to {describe(curve)}",
+            f"this program bends {material.name} {section.describe()} on {machine}",
+        )
+
+
 def _check_curve(state: SetupState, full: str, shown: str, col: int) -> None:
     """A CURVE file must read, and belong to this machine, material and section when they are known."""
     from rbcnc.forming.materials import FormingError
-    from rbcnc.forming.store import read_curve
     from rbcnc.machine.profile import ProfileError
+    from rbcnc.store.curves import read_curve
 
-    from .curves import check_identity
 
     try:
         try:

@@ -222,7 +222,7 @@ _OWORD_KEYWORD = re.compile(r"[ \t]*(?:/[ \t]*)?(?:N[ \t]*\$[ \t]*)?O[ \t]*(?:<[
 
 def _explain(problem: SyntaxProblem, text: str) -> SyntaxProblem:
     """Say what a person most likely meant, where a syntax error has a usual cause."""
-    from .suggest import did_you_mean
+    from rbcnc.text.suggest import did_you_mean
 
     if problem.code != "E110":
         return problem

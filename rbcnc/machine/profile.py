@@ -173,12 +173,12 @@ MAX_PROFILE_BYTES = 1024 * 1024
 def _load(path: str) -> MachineProfile:
     """Read, bound and validate a profile.  Start-up: importing yaml costs more
     than the rest of a small check, so the validated document is kept as JSON
-    in the user's private cache (rbcnc/usercache.py), keyed by the SHA-256 of
+    in the user's private cache (rbcnc/files/cache.py), keyed by the SHA-256 of
     the file's bytes; it is validated again when read back."""
     import hashlib
     import json
 
-    from rbcnc import usercache
+    from rbcnc.files import cache as usercache
 
     data = _read_bytes(path)
     key = f"profile-{hashlib.sha256(data).hexdigest()}.json"
@@ -209,7 +209,7 @@ def _read_bytes(path: str) -> bytes:
 
 
 def _parse_yaml(data: bytes, path: str):
-    from rbcnc.safeyaml import YamlError, load
+    from rbcnc.files.safeyaml import YamlError, load
 
     try:
         return load(data, path, MAX_PROFILE_BYTES)
@@ -249,7 +249,7 @@ _AXIS_KEYS = ("min", "max", "rate", "accel")
 
 
 def _check_keys(read, doc: dict) -> None:
-    from rbcnc.safeyaml import unknown_keys
+    from rbcnc.files.safeyaml import unknown_keys
 
     for where, known in _KEYS.items():
         table: Any = doc

@@ -41,7 +41,7 @@ def render(fig, ext: str = "svg", dpi: int = 110) -> bytes:
 
 def save(fig, out: str, dpi: int = 110) -> str:
     """Write ``fig`` to ``out`` whole or not at all (temporary file, then rename)."""
-    from rbcnc.atomicfile import write_atomic
+    from rbcnc.files.atomic import write_atomic
 
     write_atomic(out, render(fig, image_format(out), dpi))
     return out

@@ -76,7 +76,7 @@ def hover_text(text: str, path: str, row: int, character: int, compiled: Any = N
     if lines[row].strip().upper().startswith("MATERIAL"):  # anywhere on the line, the name's quotes too
         quoted = re.search(r'"([^"]*)"', lines[row])
         if quoted:
-            from rbcnc import listings
+            from rbcnc.jobs import listings
 
             try:
                 (m,) = listings.materials(quoted.group(1))
@@ -170,8 +170,8 @@ def labels(text: str) -> dict[str, list[tuple[int, int, int, bool]]]:
 
 
 def completions(text: str) -> list[lsp.CompletionItem]:
-    from rbcnc import listings
     from rbcnc.interp.codes import TABLE
+    from rbcnc.jobs import listings
     from rbcnc.lang.parser import SETUP_KEYWORDS
 
     items = [lsp.CompletionItem(label=code.name, kind=lsp.CompletionItemKind.Keyword, detail=code.meaning)
@@ -388,7 +388,7 @@ def build_server() -> Any:
 
     @server.feature(lsp.TEXT_DOCUMENT_FORMATTING)
     def formatting(params: lsp.DocumentFormattingParams) -> list[lsp.TextEdit]:
-        from rbcnc.fmt import format_text
+        from rbcnc.editor.fmt import format_text
 
         opened = document(params.text_document.uri)
         source = opened.source
@@ -402,7 +402,7 @@ def build_server() -> Any:
     @server.feature(lsp.TEXT_DOCUMENT_RANGE_FORMATTING)
     def range_formatting(params: lsp.DocumentRangeFormattingParams) -> list[lsp.TextEdit]:
         """The lines of the range in the canonical layout (indentation and alignment from the whole program)."""
-        from rbcnc.fmt import format_text
+        from rbcnc.editor.fmt import format_text
 
         opened = document(params.text_document.uri)
         rows = opened.source.split("\n")

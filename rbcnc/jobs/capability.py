@@ -190,7 +190,7 @@ def plot(capability: Capability, out: str, title: str) -> str:
     """Histograms of each bent segment's radius error, with the tolerance."""
     import numpy as np
 
-    from rbcnc import figures
+    from rbcnc.report import figures
 
     figures.image_format(out)
     plt = figures.pyplot()

@@ -28,8 +28,11 @@ from dataclasses import dataclass
 from typing import Any
 from urllib.parse import unquote, urlsplit
 
-from .curve import Curve, Trial, identity
-from .materials import FormingError
+from rbcnc.forming.bends import Trial
+from rbcnc.forming.curve import Curve, identity
+from rbcnc.forming.materials import FormingError
+
+from .document import FORMAT, already_recorded, curve_from_doc, describe, measured_as
 
 CONNECT_TIMEOUT = 4  # s: an unreachable server is named within 5 s
 NAME_LIMIT = 200
@@ -289,8 +292,6 @@ def _identity_text(machine: str, material: str, section: dict) -> str:
 
 
 def _curve(row, trials, where: Location, max_feed: float | None) -> Curve:
-    from .store import FORMAT, curve_from_doc
-
     _, machine, material, section, model, prior = row
     doc = {"rbcnc-curve": FORMAT, "machine": machine, "material": material, "section": section, "model": model,
            "trials": [{"d": d, "R": r, **{k: v for k, v in (("at", at), ("program", program), ("note", note), ("F", f))
@@ -396,9 +397,7 @@ def _insert_trial(cur, curve_id: int, seq: int, trial: Trial, user: str, host: s
 def record(ref: str, trial: Trial, expect: tuple | None = None, run: dict | None = None, key: str | None = None,
            replace_earlier: bool = False) -> tuple[Curve, Trial | None]:
     """Add one measured bend: one transaction, the curve's row locked, whole or not at all; a
-    measurement already there (``key``, as store.record_once) refused or, asked, replaced."""
-    from .store import already_recorded, describe, measured_as
-
+    measurement already there (``key``, as curves.record_once) refused or, asked, replaced."""
     where = _named(ref)
     user, host = _who()
     with _Transaction(where) as cur:

@@ -4,7 +4,7 @@ A compiled program is a flat list of small immutable :class:`Op` records, each a
 canonical operation with the absolute targets of the axes it moves (mm; kN for
 P), its feed (mm/min) or duration, and the source line it came from.  Checking,
 dry-run, simulation and the drive link all consume this list and nothing else.
-Its text form (:func:`trace`) is stable and diffable, in the manner of
+Its text form (text.py) is stable and diffable, in the manner of
 LinuxCNC's ``rs274 -g``; golden tests live on it.
 """
 
@@ -92,31 +92,3 @@ class Op(NamedTuple):
 def ordered(targets: dict[str, float]) -> tuple[tuple[str, float], ...]:
     """Targets in the canonical axis order (so traces are stable)."""
     return tuple((axis, targets[axis]) for axis in AXES if axis in targets)
-
-
-def _num(value: float) -> str:
-    text = f"{value:.3f}"
-    return "0.000" if text == "-0.000" else text
-
-
-def format_op(op: Op) -> str:
-    """One line of the trace: ``  12 N20  FEED     Z=650.000 X1=12.500 F=2400.0``."""
-    seq = f"N{op.seq}" if op.seq is not None else ""
-    parts = [f"{op.line:5d} {seq:<6} {op.kind.upper():<8}"]
-    parts.extend(f"{axis}={_num(value)}" for axis, value in op.axes)
-    if op.feed is not None:
-        parts.append(f"F={op.feed:.1f}")
-    if op.seconds is not None:
-        parts.append(f"T={op.seconds:.3f}s")
-    if op.optional:
-        parts.append("optional")
-    if op.message is not None:
-        parts.append(f"({op.message})")
-    if op.adjust is not None:
-        a = op.adjust
-        parts.append(f"adjust {a.axis}={_num(a.low)}..{_num(a.high)} R={_num(a.radius)}" + (" measure" * a.measure))
-    return " ".join(parts).rstrip()
-
-
-def trace(ops: list[Op]) -> str:
-    return "".join(format_op(op) + "\n" for op in ops)

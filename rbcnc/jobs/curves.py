@@ -9,15 +9,25 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from rbcnc.forming.curve import DEFAULT_MODEL, Curve, Model, Trial, fit_powerlaw, material_data, prior_material
+from rbcnc.forming.bends import Trial
+from rbcnc.forming.curve import (
+    DEFAULT_MODEL,
+    Curve,
+    Model,
+    feed_within_reach,
+    fit_powerlaw,
+    material_data,
+    prior_material,
+)
 from rbcnc.forming.geometry import check_feed
 from rbcnc.forming.materials import FormingError, Material, material
 from rbcnc.forming.prior import Prior
-from rbcnc.forming.reach import feed_within_reach
+from rbcnc.forming.reach import reachable
 from rbcnc.forming.sections import Section, parse_section, section
 from rbcnc.forming.spread import radius_spread
-from rbcnc.forming.store import create_curve, now_iso, read_curve, record_trial
 from rbcnc.machine.profile import ProfileError, load_profile
+from rbcnc.store.curves import create_curve, read_curve, record_trial
+from rbcnc.store.document import now_iso
 
 
 def section_of(curve: Curve) -> Section:
@@ -81,7 +91,7 @@ def predict(path: str, radius: float | None = None, feed: float | None = None) -
     model = model_for(read_curve(path))
     if radius is not None:
         found = feed_within_reach(model, radius)
-        low, high = model.prior.reachable()
+        low, high = reachable(model.prior)
         spread = radius_spread(model, radius, found)
         return {"d": found.value, "radius": radius, "regime": found.regime, "model": found.model, "trials": found.trials,
                 "explanation": found.describe(), "reachable": [low, high], **spread}
@@ -133,7 +143,7 @@ def physical(machine: str, material_name: str, section_text: str, feed: float | 
 
 def plot(path: str, out: str) -> str:
     """The R–d curve with its trials and fit, and the residuals (the paper's Figs. 17, 18), as ``out``."""
-    from rbcnc import figures
+    from rbcnc.report import figures
 
     figures.image_format(out)  # before any work
     return figures.save(curve_figure(path), out, dpi=120)
@@ -143,12 +153,12 @@ def curve_figure(path: str):
     """The picture of :func:`plot` (a matplotlib figure)."""
     import numpy as np
 
-    from rbcnc import figures
+    from rbcnc.report import figures
 
     plt = figures.pyplot()
     curve = read_curve(path)
     model = model_for(curve)
-    low, high = model.prior.reachable()
+    low, high = reachable(model.prior)
     radii = [t.R for t in curve.trials]
     lo = max(low, min(radii) * 0.7) if radii else max(low, 300.0)
     hi = max(radii) * 1.3 if radii else min(high, 5000.0)
@@ -193,11 +203,11 @@ def pull(source: str, out: str) -> Curve:
 
 def _copy(source: str, target: str, database: str, direction: str) -> Curve:
     """``source`` into a new ``target`` (never over an existing one); ``database`` must name the database store."""
-    from rbcnc.forming import pgstore
-    from rbcnc.forming.store import is_database
+    from rbcnc.store import postgres
+    from rbcnc.store.curves import is_database
 
     if not is_database(database):
-        raise pgstore.StoreError(f"{direction} the database store: postgresql://USER@HOST:PORT/DB#NAME, not {database!r}")
+        raise postgres.StoreError(f"{direction} the database store: postgresql://USER@HOST:PORT/DB#NAME, not {database!r}")
     curve = read_curve(source)
     create_curve(target, curve)
     return curve
@@ -208,14 +218,14 @@ def history(path: str, radius: float | None = None) -> dict:
     they hold) and the feed the curve gave for ``radius`` after it."""
     import statistics
 
-    from rbcnc.forming.store import is_database
+    from rbcnc.store.curves import is_database
 
     curve = read_curve(path)
     rows: list[dict] = []
     if is_database(path):
-        from rbcnc.forming import pgstore
+        from rbcnc.store import postgres
 
-        for item in pgstore.history(path):
+        for item in postgres.history(path):
             rows.append({**item, "recorded": item["recorded_at"]})
     else:
         for seq, trial in enumerate(curve.trials, 1):

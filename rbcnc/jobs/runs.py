@@ -237,8 +237,8 @@ class Recorded:
 def _curve_target(record: dict[str, Any], options: Options | None) -> tuple[str, bool]:
     """The curve the run compiled with; a new store curve if it used the prior."""
     from rbcnc.forming.curve import DEFAULT_MODEL, Curve
-    from rbcnc.forming.store import create_curve, find_in_store, is_database, store_curve
     from rbcnc.interp.curves import store_folder
+    from rbcnc.store.curves import create_curve, find_in_store, is_database, store_curve
 
     curve = record.get("curve")
     if isinstance(curve, dict) and isinstance(curve.get("path"), str):
@@ -263,12 +263,12 @@ def record_from_run(record: dict[str, Any], radii: dict[int, float], options: Op
                     note: str | None = None, replace: bool = False) -> Recorded:
     """Record measured radii (by G72 line) against the feeds the run record says were bent: one part,
     one trial per line — a line of this run already in the curve is refused (``replace``: replaced)."""
-    from rbcnc.forming.curve import Trial
-    from rbcnc.forming.store import already_recorded, measured_as, now_iso, read_curve, record_once
+    from rbcnc.forming.bends import Trial
+    from rbcnc.jobs import run_records
+    from rbcnc.store.curves import read_curve, record_once
+    from rbcnc.store.document import already_recorded, measured_as, now_iso
 
-    from . import runrecords
-
-    bent = {segment.line: segment for segment in runrecords.bent_segments(record)}
+    bent = {segment.line: segment for segment in run_records.bent_segments(record)}
     for line, radius in radii.items():
         if line not in bent:
             lines = ", ".join(str(n) for n in bent)
@@ -304,10 +304,10 @@ def record_passes(record: dict[str, Any], options: Options | None = None) -> Rec
     """Each radius measured after a pass in this run (gauge or operator) into the run's curve, with the feed it
     was rolled at and the force read there: an in-process measurement needs no ``rbcnc record``.  Keyed by run,
     line and pass, so a record file replayed records nothing twice."""
-    from rbcnc.forming.curve import Trial
-    from rbcnc.forming.store import AlreadyRecorded, now_iso, record_once
-
-    from .runrecords import usable_force
+    from rbcnc.forming.bends import Trial
+    from rbcnc.jobs.run_records import usable_force
+    from rbcnc.store.curves import record_once
+    from rbcnc.store.document import AlreadyRecorded, now_iso
 
     rows = [m for m in record.get("measured") or [] if isinstance(m, dict)]
     usable = []
@@ -364,13 +364,13 @@ def keep_record(outcome: RunOutcome, options: Options | None = None,
                 learn_radii: bool = False) -> tuple[str | None, Recorded | None]:
     """After a simulated run that finished: append its run record, and with ``learn_radii``
     record its measured radii through the same path as ``rbcnc record``."""
-    from . import runrecords
+    from rbcnc.jobs import run_records
 
     if outcome.sim is None or outcome.sim.problem is not None:
         return None, None
-    record = runrecords.build(outcome.compiled, "sim", outcome.physics, applied=outcome.sim.applied,
+    record = run_records.build(outcome.compiled, "sim", outcome.physics, applied=outcome.sim.applied,
                               measured=outcome.sim.measured)
-    path = runrecords.append(outcome.compiled.path, record)
+    path = run_records.append(outcome.compiled.path, record)
     if not learn_radii:
         return path, None
     learnt = learn(outcome, record, options)
@@ -386,12 +386,12 @@ def record_measurement(path: str, radius: float, line: int | None = None, option
                        note: str | None = None, run_file: str | None = None, replace: bool = False) -> Recorded:
     """A radius measured on the part, for the G72 at ``line``: the feed comes from the
     latest run record of the program (never from a fresh compile)."""
-    from . import runrecords
+    from rbcnc.jobs import run_records
 
     try:
-        record = runrecords.latest(path, run_file)
-        bent = runrecords.bent_segments(record)
-    except runrecords.RunRecordError as exc:
+        record = run_records.latest(path, run_file)
+        bent = run_records.bent_segments(record)
+    except run_records.RunRecordError as exc:
         raise RecordError(str(exc)) from None
     if line is None:
         if len(bent) != 1:
@@ -404,10 +404,10 @@ def record_measurement(path: str, radius: float, line: int | None = None, option
 def plot_part(outcome: RunOutcome, out: str) -> str:
     """The formed part over the target contour, and the curvature along the length, as ``out`` (PNG/SVG:
     SVG written directly, PNG through matplotlib)."""
-    from rbcnc import figures
+    from rbcnc.report import figures
 
     if figures.image_format(out) == "svg":
-        from rbcnc.atomicfile import write_atomic
+        from rbcnc.files.atomic import write_atomic
 
         write_atomic(out, part_svg(outcome).encode())
         return out
@@ -426,7 +426,7 @@ def _target_curvature(outcome: RunOutcome, part):
 
 
 def _segment_notes(outcome: RunOutcome) -> list[tuple[float, float, str]]:
-    from rbcnc.forming.reach import signed_pct
+    from rbcnc.text.numbers import signed_pct
 
     notes = []
     for judged in outcome.segments:
@@ -440,7 +440,7 @@ def _segment_notes(outcome: RunOutcome) -> list[tuple[float, float, str]]:
 def part_svg(outcome: RunOutcome) -> str:
     """The picture of :func:`part_figure` as SVG text, drawn without matplotlib (svgchart.py)."""
     from rbcnc.forming.geometry import contour
-    from rbcnc.svgchart import Chart
+    from rbcnc.report.svgchart import Chart
 
     part = outcome.sim.part if outcome.sim is not None else None
     if part is None:
@@ -464,8 +464,8 @@ def part_svg(outcome: RunOutcome) -> str:
 def part_figure(outcome: RunOutcome):
     """The picture of :func:`plot_part` (a matplotlib figure)."""
 
-    from rbcnc import figures
     from rbcnc.forming.geometry import contour
+    from rbcnc.report import figures
 
     plt = figures.pyplot()
     part = outcome.sim.part if outcome.sim is not None else None

@@ -57,7 +57,7 @@ def build(compiled: Compiled, where: str, physics: str | None = None, journal: s
     curve = compiled.curve
     curve_data = None
     if curve is not None and curve.path is not None:
-        from rbcnc.forming.store import is_database
+        from rbcnc.store.curves import is_database
 
         where = curve.path if is_database(curve.path) else os.path.abspath(curve.path)
         curve_data = {"path": where, "sha256": None if is_database(curve.path) else _sha256(curve.path),

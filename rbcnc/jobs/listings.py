@@ -24,7 +24,7 @@ class UnknownName(ValueError):
 
 
 def _unknown(what: str, name: str, known: list[str]) -> UnknownName:
-    from rbcnc.lang.suggest import did_you_mean
+    from rbcnc.text.suggest import did_you_mean
 
     guess = did_you_mean(name, known)
     return UnknownName(f"unknown {what} {name!r}; {guess + ' ' if guess else ''}the {what}s are {', '.join(known)}")

@@ -1,0 +1,5 @@
+"""``python -m rbcnc``: the same as the ``rbcnc`` command."""
+
+from rbcnc.cli.main import entry
+
+entry()
