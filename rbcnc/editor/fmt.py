@@ -76,11 +76,11 @@ def _number(text: str) -> str:
 
 def _expr(node: Any, block: Block, numbers: tuple[str, ...], ctx: _Context, parent: int = 9, right: bool = False) -> str:
     if isinstance(node, Hole):
-        return _number(numbers[node.index])
+        return _number(numbers[node.slot])
     if isinstance(node, Const):
         return f"{node.value:g}" if node.value == int(node.value) else repr(node.value)
     if isinstance(node, NumParam):
-        inner = node.index
+        inner = node.number
         if isinstance(inner, (Hole, Const, NumParam, NamedParam)):
             return "#" + _expr(inner, block, numbers, ctx)
         return "#[" + _expr(inner, block, numbers, ctx) + "]"

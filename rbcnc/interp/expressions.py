@@ -152,13 +152,13 @@ class Evaluator:
     def value(self, node: Any, numbers: tuple[float, ...]) -> float:  # node: an Expr
         cls = node.__class__
         if cls is Hole:
-            return numbers[node.index]  # type: ignore[no-any-return]  # (node is Any: the hot path dispatches on class)
+            return numbers[node.slot]  # type: ignore[no-any-return]  # (node is Any: the hot path dispatches on class)
         if cls is Const:
             return node.value  # type: ignore[no-any-return]
         if cls is Binary:
             return binary(node.op, self.value(node.left, numbers), self.value(node.right, numbers), node.col)
         if cls is NumParam:
-            return self.params.numbered[numbered_index(self.value(node.index, numbers), node.col)]
+            return self.params.numbered[numbered_index(self.value(node.number, numbers), node.col)]
         if cls is NamedParam:
             return self.params.read_named(node.name, node.col)
         if cls is Unary:

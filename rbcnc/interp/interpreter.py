@@ -66,11 +66,9 @@ def node_count(node: Any) -> int:
     """Expression nodes in a block's AST (its share of the work budget)."""
     if node is None or isinstance(node, (str, int, float, bool)):
         return 0
-    if isinstance(node, (tuple, list)):
-        return sum(node_count(item) for item in node)
-    fields = getattr(node, "__dataclass_fields__", None)
+    fields = getattr(type(node), "_fields", None)  # an AST node (a NamedTuple)
     if fields is None:
-        return 0
+        return sum(node_count(item) for item in node) if isinstance(node, (tuple, list)) else 0
     return 1 + sum(node_count(getattr(node, name)) for name in fields)
 
 
@@ -217,7 +215,7 @@ class Interpreter:
         if isinstance(target, NamedParam):
             self.params.write_named(target.name, value, target.col)
         else:
-            index = numbered_index(self.evaluator.value(target.index, block.numbers), target.col)
+            index = numbered_index(self.evaluator.value(target.number, block.numbers), target.col)
             self.params.numbered[index] = value
 
     def _setup(self, block: Block, body: Setup) -> None:
@@ -253,7 +251,7 @@ class Interpreter:
         codes: dict[str, tuple[Code, int]] = {}
         for table, words, letter in ((G_CODES, prep.g, "G"), (M_CODES, prep.m, "M")):
             for node, col in words:
-                number = numbers[node.index] if node.__class__ is Hole else value(node, numbers)
+                number = numbers[node.slot] if node.__class__ is Hole else value(node, numbers)
                 code = table.get(int(number)) if number.is_integer() else None
                 if code is None:
                     raise _unknown_code(letter, number, col)
@@ -269,7 +267,7 @@ class Interpreter:
                 codes[group] = (code, col)
         words_in: dict[str, tuple[float, int]] = {}
         for letter, node, col in prep.other:
-            words_in[letter] = (numbers[node.index] if node.__class__ is Hole else value(node, numbers), col)
+            words_in[letter] = (numbers[node.slot] if node.__class__ is Hole else value(node, numbers), col)
         if prep.simple and not prep.m and "cycle" not in codes and "non-modal" not in codes:
             self._motion_block(block, codes, words_in)
         else:
@@ -310,7 +308,7 @@ class Interpreter:
             axes = _targets(words, scale, incremental, self.position, self.setup)
             col = motion[1] if motion else 0
             seq_node = block.template.seq
-            seq = None if seq_node is None else int(block.numbers[seq_node.index] if isinstance(seq_node, Hole)
+            seq = None if seq_node is None else int(block.numbers[seq_node.slot] if isinstance(seq_node, Hole)
                                                     else seq_node.value)
             if code == 0:
                 op = Op(canon.RAPID, block.line, axes, None, seq=seq, origin="G0", block=block,

@@ -7,63 +7,87 @@ numbers and its line number.  Numbers in a template are :class:`Hole` nodes
 indexing ``Block.numbers``; numbers that are part of the shape (``X1=``,
 ``#1=``) are :class:`Const`.  Columns in a template are columns of the shape;
 ``Block.column`` maps them back to the source line.  Nodes are few (one set
-per shape) and carry no __slots__, which keeps `import` fast; blocks are many
-and do.
+per shape) and are NamedTuples, which keeps `import` fast; blocks are many
+and are slotted.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, is_dataclass, replace
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, NamedTuple, TypeVar
+
+_N = TypeVar("_N")
 
 
-@dataclass(frozen=True)
-class Const:
+def _same(self: tuple[Any, ...], other: object) -> bool:
+    """Nodes are equal when they are of one kind and their fields are equal (never a Const and a Hole)."""
+    return type(self) is type(other) and tuple.__eq__(self, other)
+
+
+def _differ(self: tuple[Any, ...], other: object) -> bool:
+    return not _same(self, other)
+
+
+def _hash(self: tuple[Any, ...]) -> int:
+    return hash((type(self).__name__, tuple.__hash__(self)))
+
+
+def _node(cls: type[_N]) -> type[_N]:
+    """An AST node: a NamedTuple (immutable, made in microseconds at import where a frozen dataclass takes
+    most of a millisecond: 18 of them were a tenth of rbcnc's start-up) that equals only its own kind."""
+    cls.__eq__ = _same  # type: ignore[assignment,method-assign]
+    cls.__ne__ = _differ  # type: ignore[assignment,method-assign]
+    cls.__hash__ = _hash  # type: ignore[assignment,method-assign]
+    return cls
+
+
+@_node
+class Const(NamedTuple):
     value: float
     col: int
 
 
-@dataclass(frozen=True)
-class Hole:
-    """A number lifted out of the line: ``Block.numbers[index]``."""
+@_node
+class Hole(NamedTuple):
+    """A number lifted out of the line: ``Block.numbers[slot]``."""
 
-    index: int
+    slot: int
     col: int
 
 
-@dataclass(frozen=True)
-class NumParam:
-    """``#n``; ``index`` is an expression (``#[#1+1]``, ``##2`` are allowed)."""
+@_node
+class NumParam(NamedTuple):
+    """``#n``; ``number`` is an expression (``#[#1+1]``, ``##2`` are allowed)."""
 
-    index: Expr
+    number: Expr
     col: int
 
 
-@dataclass(frozen=True)
-class NamedParam:
+@_node
+class NamedParam(NamedTuple):
     """``#<name>``; ``name`` is normalised (blanks removed, lower case)."""
 
     name: str  # a leading "_" makes it global (docs/language.md)
     col: int
 
 
-@dataclass(frozen=True)
-class Unary:
+@_node
+class Unary(NamedTuple):
     op: str  # "-" or "+"
     operand: Expr
     col: int
 
 
-@dataclass(frozen=True)
-class Binary:
+@_node
+class Binary(NamedTuple):
     op: str  # "+", "-", "*", "/", "MOD", "**", "EQ" … "XOR"
     left: Expr
     right: Expr
     col: int
 
 
-@dataclass(frozen=True)
-class Call:
+@_node
+class Call(NamedTuple):
     """``FUNC[x]``, or ``ATAN[y]/[x]`` with two arguments."""
 
     func: str  # upper case
@@ -74,8 +98,8 @@ class Call:
 Expr = Const | Hole | NumParam | NamedParam | Unary | Binary | Call
 
 
-@dataclass(frozen=True)
-class Word:
+@_node
+class Word(NamedTuple):
     """``G1``, ``Z[#1*2]``, or an extended address ``X1=12.5`` (letter "X1")."""
 
     letter: str
@@ -83,32 +107,32 @@ class Word:
     col: int
 
 
-@dataclass(frozen=True)
-class Words:
+@_node
+class Words(NamedTuple):
     words: tuple[Word, ...]
 
 
-@dataclass(frozen=True)
-class Assign:
+@_node
+class Assign(NamedTuple):
     target: NumParam | NamedParam
     value: Expr
     col: int
 
 
-@dataclass(frozen=True)
-class Str:
+@_node
+class Str(NamedTuple):
     text: str
     col: int
 
 
-@dataclass(frozen=True)
-class Name:
+@_node
+class Name(NamedTuple):
     text: str  # upper case
     col: int
 
 
-@dataclass(frozen=True)
-class Field:
+@_node
+class Field(NamedTuple):
     """A named field of a setup statement: ``H=40``, ``YIELD=[#1]``."""
 
     name: str  # upper case
@@ -116,16 +140,16 @@ class Field:
     col: int
 
 
-@dataclass(frozen=True)
-class Setup:
+@_node
+class Setup(NamedTuple):
     keyword: str  # MACHINE, MATERIAL, SECTION, STOCK, CURVE, TOLERANCE
     head: Str | Name | None
     items: tuple[Field | Expr, ...]
     col: int
 
 
-@dataclass(frozen=True)
-class OWord:
+@_node
+class OWord(NamedTuple):
     """``O<label> keyword values…``; ``keyword`` is None for ``O1001`` alone."""
 
     label: Const | Hole | str  # a number node, or a normalised name "frame"
@@ -135,8 +159,8 @@ class OWord:
     keyword_col: int
 
 
-@dataclass(frozen=True)
-class Message:
+@_node
+class Message(NamedTuple):
     """An operator message ``(MSG, text)``."""
 
     text: str
@@ -146,8 +170,8 @@ class Message:
 Body = Words | Assign | Setup | OWord | None
 
 
-@dataclass(frozen=True)
-class Template:
+@_node
+class Template(NamedTuple):
     """The parse of one line shape."""
 
     body: Body
@@ -176,7 +200,7 @@ class Block:
     def literal(self, node: Hole | Const) -> float:
         """The value of a number in this block: a hole (this line's number) or a constant.
         The interpreter's hot paths inline this; everything else calls it."""
-        return self.numbers[node.index] if isinstance(node, Hole) else node.value
+        return self.numbers[node.slot] if isinstance(node, Hole) else node.value
 
     def column(self, shape_col: int) -> int:
         """The source column of a template column."""
@@ -195,16 +219,15 @@ def concrete(node: Any, block: Block) -> Any:
     For tests and tools; the interpreter reads templates directly.
     """
     if isinstance(node, Hole):
-        return Const(block.numbers[node.index], block.column(node.col))
-    if isinstance(node, tuple):
-        return tuple(concrete(item, block) for item in node)
-    if not is_dataclass(node) or isinstance(node, Block):
-        return node
+        return Const(block.numbers[node.slot], block.column(node.col))
+    names = getattr(type(node), "_fields", None)
+    if names is None:  # not a node
+        return tuple(concrete(item, block) for item in node) if isinstance(node, tuple) else node
     changes = {}
-    for f in fields(node):
-        value = getattr(node, f.name)
-        if f.name in ("col", "keyword_col", "seq_col") and isinstance(value, int) and value:
-            changes[f.name] = block.column(value)
-        elif is_dataclass(value) or isinstance(value, tuple):
-            changes[f.name] = concrete(value, block)
-    return replace(node, **changes)  # type: ignore[type-var]
+    for name in names:
+        value = getattr(node, name)
+        if name in ("col", "keyword_col", "seq_col") and isinstance(value, int) and value:
+            changes[name] = block.column(value)
+        elif isinstance(value, tuple):
+            changes[name] = concrete(value, block)
+    return node._replace(**changes)
