@@ -82,6 +82,17 @@ def radii(changes: int) -> None:
         times.append(time.perf_counter() - started)
     client.stop()
     report(f"a program of 2 000 radii, {len(times)} one-line changes", first, times, "median <= 150 ms")
+    from rbcnc.interp.compile import compile_source
+
+    text = "\n".join(lines)  # the peer in the same run: the last text compiled from the start, in process
+    compile_source(text, str(folder / "radii.rbp"))
+    whole = []
+    for _ in range(5):
+        started = time.perf_counter()
+        compile_source(text, str(folder / "radii.rbp"))
+        whole.append(time.perf_counter() - started)
+    print(f"  the same program compiled from the start, in process: median {statistics.median(whole) * 1000:.1f} ms "
+          "(the server resumes from the last checkpoint before the change: interp/resume.py)")
 
 
 def report(what: str, first: float, times: list[float], target: str) -> None:

@@ -95,7 +95,7 @@ def test_internal_error_is_a_diagnostic_not_a_traceback(monkeypatch):
     def broken(*args, **kwargs):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(compiling, "interpret", broken)
+    monkeypatch.setattr(compiling.Interpreter, "run", broken)
     result = compiling.compile_source("G0 Z1\n")
     assert [d.code for d in result.diagnostics] == ["E900"]
     assert "internal error" in result.diagnostics[0].message and result.internal_error

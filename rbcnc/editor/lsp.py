@@ -45,11 +45,13 @@ def word_at(line: str, character: int) -> tuple[str, int, int] | None:
     return None
 
 
-def check(text: str, path: str) -> tuple[list[lsp.Diagnostic], Any]:
-    """The checker's diagnostics as LSP diagnostics (each over its word), and the compile."""
+def check(text: str, path: str, previous: Any = None) -> tuple[list[lsp.Diagnostic], Any]:
+    """The checker's diagnostics as LSP diagnostics (each over its word), and the compile.  With the
+    document's ``previous`` compile, the changed text is compiled from the last checkpoint before the
+    change (interp/resume.py): the same diagnostics, sooner."""
     from rbcnc.interp.compile import compile_source
 
-    result = compile_source(text, path)
+    result = compile_source(text, path, keep=True, previous=previous)
     lines = text.split("\n")
     found = []
     for diag in result.diagnostics:
@@ -266,10 +268,11 @@ def build_server() -> Any:
         running.add(uri)
         loop = asyncio.get_running_loop()
         text, version = opened.source, opened.version
+        previous = compiled.get(uri)
 
         def work() -> None:
             try:
-                found = check(text, _path(uri))
+                found = check(text, _path(uri), previous)
             except Exception as exc:  # noqa: BLE001 - a bug in a check must not end the server
                 found = ([lsp.Diagnostic(range=_range(0, 0, 1), message=f"internal error: {type(exc).__name__}: "
                                          f"{exc} (this is a bug; please report it)", source=NAME)], None)
@@ -316,6 +319,10 @@ def build_server() -> Any:
     @server.feature(lsp.TEXT_DOCUMENT_DID_SAVE)
     def did_save(params: lsp.DidSaveTextDocumentParams) -> None:
         later(params.text_document.uri)
+
+    @server.feature(lsp.TEXT_DOCUMENT_DID_CLOSE)
+    def did_close(params: lsp.DidCloseTextDocumentParams) -> None:
+        compiled.pop(params.text_document.uri, None)  # its compile and checkpoints: the next open checks afresh
 
     @server.feature(lsp.TEXT_DOCUMENT_HOVER)
     def hover(params: lsp.HoverParams) -> lsp.Hover | None:

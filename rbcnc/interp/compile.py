@@ -17,7 +17,9 @@ from rbcnc.canon import Op
 from rbcnc.lang.diagnostics import Diagnostic
 from rbcnc.lang.parser import Program, parse_program
 
-from .interpreter import Interpreter, Options, interpret
+from . import resume as resume_points
+from .interpreter import Interpreter, Options
+from .resume import Kept
 from .setup import SetupState
 
 if TYPE_CHECKING:  # (the curve and profile modules are imported only by programs that need them)
@@ -39,6 +41,8 @@ class Compiled:
     explanations: dict[int, Explanation] = field(default_factory=dict)  # op index -> its explanation
     segments: list[Segment] = field(default_factory=list)
     curve: CurveChoice | None = None  # when a cycle needed one
+    kept: Kept | None = None  # with keep=True: what the compile of a changed text resumes from (interp/resume.py)
+    resumed_at: int | None = None  # the block this compile resumed from (None: compiled from the start)
 
     @property
     def errors(self) -> int:
@@ -53,7 +57,10 @@ class Compiled:
         return any(d.code == "E900" for d in self.diagnostics)
 
 
-def compile_source(data: bytes | str, path: str = "<string>", options: Options | None = None) -> Compiled:
+def compile_source(data: bytes | str, path: str = "<string>", options: Options | None = None,
+                   keep: bool = False, previous: Compiled | None = None) -> Compiled:
+    """Compile a program.  With ``keep`` the result keeps checkpoints, and a later compile of the changed text
+    given it as ``previous`` resumes from the last one before the change (the same result, sooner)."""
     result = Compiled(path)
     # The AST and canon hold no reference cycles; pausing the cyclic collector
     # while they are built saves a fifth of the time on large programs.
@@ -65,7 +72,18 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
         result.diagnostics.extend(program.diagnostics)
         if not program.truncated:  # a line with a syntax error is a rejected block: the rest still runs
             base_dir = os.path.dirname(os.path.abspath(path)) if path != "<string>" else os.getcwd()
-            interp = interpret(program, options, base_dir, _would_give(program))
+            would_give = _would_give(program)
+            options = options or Options()
+            kept = previous.kept if previous is not None else None
+            resume = resume_points.start(kept, program, path, options, would_give, options.curves_dir)
+            interp = Interpreter(program, options, base_dir, checkpoints=keep)
+            interp.rejected.update(would_give)
+            interp.run(resume)
+            if interp.checkpoints is not None:
+                result.kept = Kept(path, options, would_give, program.work, program.blocks, interp.ops,
+                                   interp.diagnostics, interp.explanations, interp.segments, interp.checkpoints,
+                                   interp.setup, interp.curve, dict(interp.rejected), interp.reads_to)
+            result.resumed_at = resume.checkpoint.pc if resume is not None else None
             result.ops = interp.ops
             result.setup = interp.setup
             result.explanations = interp.explanations

@@ -24,12 +24,14 @@ from rbcnc.lang.diagnostics import CallSite, Diagnostic
 from rbcnc.lang.parser import Program
 from rbcnc.text.suggest import did_you_mean
 
+from . import resume as resume_points
 from . import setup as setup_statements
 from .codes import AXIS_WORDS, G_CODES, INCH, LENGTH_AXES, M_CODES, TABLE, Code, owners
 from .draft import Draft, Modal, Segments, Span, WordMap, sequence_number
 from .errors import BlockError
 from .expressions import Evaluator, numbered_index
 from .params import Parameters
+from .resume import Checkpoint, Kept, Resume
 from .structure import Link, analyse, show
 from .words import WordsPrep, prepare
 
@@ -80,7 +82,8 @@ class _Stop(Exception):
 
 
 class Interpreter:
-    def __init__(self, program: Program, options: Options | None = None, base_dir: str = ".") -> None:
+    def __init__(self, program: Program, options: Options | None = None, base_dir: str = ".",
+                 checkpoints: bool = False) -> None:
         self.program = program
         self.options = options or Options()
         self.ops: list[Op] = []
@@ -107,6 +110,9 @@ class Interpreter:
         self.segments: Segments = Segments()  # in program order, indexed by where they lie
         self.pc = 0
         self.current_block: Block | None = None
+        self.reads_to = -1  # the furthest block read so far (run, or looked ahead at)
+        self.checkpoints: list[Checkpoint] | None = [] if checkpoints else None  # to resume a changed program from
+        self._rejoin: Resume | None = None  # resumed: the earlier compile, whose state this run may meet again
 
     # ------------------------------------------------------------------ diagnostics
     def call_chain(self) -> tuple[CallSite, ...]:
@@ -141,33 +147,49 @@ class Interpreter:
             raise _Stop
 
     # ------------------------------------------------------------------ running
-    def run(self) -> list[Op]:
+    def run(self, resume: Resume | None = None) -> list[Op]:
+        """Run the program; with ``resume`` (interp/resume.py), from a checkpoint of an earlier compile of it."""
+        if self.checkpoints is not None and not resume_points.straight(self.program):
+            self.checkpoints = None
         structure = analyse(self.program.blocks, self.options.block_delete)
         self.diagnostics.extend(structure.diagnostics)
         if structure.diagnostics:
             return self.ops
+        if resume is not None:
+            self._restore(resume.checkpoint, resume.kept)
+            self._rejoin = resume if resume.after is not None else None
         self.links = structure.links
         self.subs = structure.subs
         self.labels = structure.labels
         old_limit = sys.getrecursionlimit()
         sys.setrecursionlimit(max(old_limit, 20_000))  # deep (but bounded) expressions
         try:
-            self._loop()
+            self._loop(resume.checkpoint.pc if resume is not None else 0)
         except _Stop:
             pass
         finally:
             sys.setrecursionlimit(old_limit)
         return self.ops
 
-    def _loop(self) -> None:
+    def _loop(self, pc: int = 0) -> None:
         blocks = self.program.blocks
         count = len(blocks)
         block_delete = self.options.block_delete
         words_block = self._words
         weights = self._weights
         ops = self.ops
-        pc = 0
+        checkpoints = self.checkpoints
+        every = resume_points.spacing(self.program) if checkpoints is not None else 0
         while pc < count:
+            if checkpoints is not None and pc % every == 0 and (not checkpoints or checkpoints[-1].pc < pc):
+                rejoin = self._rejoin
+                if rejoin is not None and rejoin.after is not None and pc > rejoin.after and pc in rejoin.by_pc \
+                        and self._same_state(rejoin.by_pc[pc], rejoin.kept):
+                    self._take_rest(rejoin.by_pc[pc], rejoin.kept)
+                    raise _Stop
+                self._checkpoint(pc)
+            if pc > self.reads_to:
+                self.reads_to = pc
             block = blocks[pc]
             self.pc = pc
             self.current_block = block
@@ -513,6 +535,7 @@ class Interpreter:
         blocks = self.program.blocks
         value = self.evaluator.value
         machine = self.setup.machine
+        self.reads_to = len(blocks) - 1  # it may read to the end (a checkpoint before it then never resumes)
         for later in blocks[self.pc + 1 :]:
             body = later.template.body
             if body.__class__ is not Words:
@@ -536,6 +559,76 @@ class Interpreter:
             except BlockError:
                 continue
         return None, None
+
+    def _checkpoint(self, pc: int) -> None:
+        """Keep the state before block ``pc`` (interp/resume.py); the lists are kept as their lengths."""
+        assert self.checkpoints is not None
+        params, modal = self.params, self.modal
+        self.checkpoints.append(Checkpoint(
+            pc, self.reads_to, len(self.ops), len(self.diagnostics), len(self.segments), self._work,
+            self._ops_counted, self._budget, list(params.numbered), dict(params.globals),
+            [dict(frame) for frame in params.frames], Modal(modal.scale, modal.incremental, modal.motion, modal.feed),
+            self.setup, dict(self.position), self.moved, dict(self.rejected), self.open_span, self.curve,
+            set(self._seen), resume_points.world(self.setup, self.options.curves_dir, self.curve)))
+
+    def _restore(self, checkpoint: Checkpoint, kept: Kept) -> None:
+        """The state of ``checkpoint``, kept by an earlier compile of this program as it was before a change."""
+        self.ops.extend(kept.ops[:checkpoint.ops])
+        self.diagnostics.extend(kept.diagnostics[:checkpoint.diagnostics])
+        self.explanations = {index: why for index, why in kept.explanations.items() if index < checkpoint.ops}
+        for segment in kept.segments[:checkpoint.segments]:
+            self.segments.append(segment)
+        self._work = checkpoint.work + kept.work - self.program.work  # parsing the changed text spent its own
+        self._ops_counted = checkpoint.ops_counted
+        self._budget = checkpoint.budget
+        params = self.params
+        params.numbered = list(checkpoint.numbered)
+        params.globals = dict(checkpoint.globals)
+        params.frames = [dict(frame) for frame in checkpoint.frames]
+        modal = checkpoint.modal
+        self.modal = Modal(modal.scale, modal.incremental, modal.motion, modal.feed)
+        self.setup = checkpoint.setup
+        self.position = dict(checkpoint.position)
+        self.moved = checkpoint.moved
+        self.rejected = dict(checkpoint.rejected)
+        self.open_span = checkpoint.open_span
+        self.curve = checkpoint.curve
+        self._seen = set(checkpoint.seen)
+        self.reads_to = checkpoint.reads_to
+        if self.checkpoints is not None:
+            self.checkpoints = [kept_one for kept_one in kept.checkpoints if kept_one.pc <= checkpoint.pc]
+
+    def _same_state(self, old: Checkpoint, kept: Kept) -> bool:
+        """This run, past the change, is where the earlier compile was at ``old``: the rest runs as it ran."""
+        params, modal, was = self.params, self.modal, old.modal
+        return (len(self.ops) == old.ops and len(self.diagnostics) == old.diagnostics
+                and len(self.segments) == old.segments and self._ops_counted == old.ops_counted
+                and self._work == old.work + kept.work - self.program.work and self._budget == old.budget
+                and (modal.scale, modal.incremental, modal.motion, modal.feed) == (was.scale, was.incremental,
+                                                                                   was.motion, was.feed)
+                and self.position == old.position and self.moved == old.moved and self.open_span == old.open_span
+                and self.curve is old.curve and (self.setup is old.setup or self.setup == old.setup)
+                and self.rejected == old.rejected and params.numbered == old.numbered
+                and params.globals == old.globals and params.frames == old.frames and self._seen == old.seen)
+
+    def _take_rest(self, old: Checkpoint, kept: Kept) -> None:
+        """The rest of the earlier compile, from ``old`` on, as it was (its operations, diagnostics, segments,
+        explanations, checkpoints and the state it ended in)."""
+        self.ops.extend(kept.ops[old.ops:])
+        self.diagnostics.extend(kept.diagnostics[old.diagnostics:])
+        for index, why in kept.explanations.items():
+            if index >= old.ops:
+                self.explanations[index] = why
+        for segment in kept.segments[old.segments:]:
+            self.segments.append(segment)
+        if kept.setup is not None:
+            self.setup = kept.setup
+        self.curve, self.rejected = kept.curve, dict(kept.rejected)
+        reach = self.reads_to  # what the changed blocks read: the checkpoints taken over hold it too
+        self.reads_to = max(reach, kept.reads_to)
+        if self.checkpoints is not None:
+            self.checkpoints.extend(replace(c, reads_to=max(c.reads_to, reach)) for c in kept.checkpoints
+                                    if c.pc >= old.pc)
 
     def _out_of_work(self, block: Block) -> None:
         """The work budget is spent: an error at the innermost loop (or call) that spent it."""
@@ -785,12 +878,3 @@ def _targets(words: WordMap, scale: float, incremental: bool, position: dict[str
 def home_targets(machine: MachineProfile) -> dict[str, float]:
     """G28: side rolls to 0, lower roll open, clamp released; Z stays."""
     return {"X1": 0.0, "X2": 0.0, "U": machine.open_position, "P": 0.0}
-
-
-def interpret(program: Program, options: Options | None = None, base_dir: str = ".",
-              rejected: dict[str, int] | None = None) -> Interpreter:
-    """Run ``program``; ``rejected`` names what lines that did not parse would have given."""
-    interpreter = Interpreter(program, options, base_dir)
-    interpreter.rejected.update(rejected or {})
-    interpreter.run()
-    return interpreter

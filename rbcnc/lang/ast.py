@@ -204,6 +204,8 @@ class Block:
 
     def column(self, shape_col: int) -> int:
         """The source column of a template column."""
+        if shape_col <= 1:  # no number lies before the first column (a cycle's code, as a rule: no shape asked)
+            return shape_col
         col = shape_col
         for hole_col, extra in self.offsets:
             if hole_col < shape_col:
