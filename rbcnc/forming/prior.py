@@ -10,7 +10,7 @@ within the side rolls' position accuracy of first yield springs back straight).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 from .geometry import RollGeometry, check_feed, feed_for_loaded_radius, loaded_radius, min_loaded_radius
@@ -45,6 +45,14 @@ class Prior:
     rolls: RollGeometry
     section: Section
     material: Material
+    _hash: int = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # a prior keys every remembered feed, force and reach: its hash is worked out once, not at each (deep) lookup
+        object.__setattr__(self, "_hash", hash((self.rolls, self.section, self.material)))
+
+    def __hash__(self) -> int:
+        return self._hash
 
     @property
     def depth(self) -> float:

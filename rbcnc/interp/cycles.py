@@ -208,18 +208,19 @@ def _band(draft: Draft, roll: str, feed: float, radius: float, measure: bool = F
     if not machine.adjusts_feeds:
         return None
     prior = draft.model(0).model.prior
-    most = min(prior.max_feed(), machine.axes[roll].max)
-    low, high = _band_ends(prior, feed, machine.correction_band, most, machine.side_roll_force_kn * 1000.0)
+    low, high = _band_ends(prior, feed, machine.correction_band, machine.axes[roll].max,
+                           machine.side_roll_force_kn * 1000.0)
     return canon.Adjust(roll, radius, low, high, measure)
 
 
 @lru_cache(maxsize=32768)
-def _band_ends(prior: Prior, feed: float, share: float, most: float, limit: float) -> tuple[float, float]:
-    """The band's ends (remembered in this process, as the feeds are)."""
+def _band_ends(prior: Prior, feed: float, share: float, travel: float, limit: float) -> tuple[float, float]:
+    """The band's ends (remembered in this process, as the feeds are): within ``share`` of ``feed``, the side
+    roll's ``travel``, the upper roll's limit and the side-roll force ``limit`` (N)."""
     from rbcnc.forming.control import band
     from rbcnc.forming.forces import forces
 
-    low, high = band(feed, share, most)
+    low, high = band(feed, share, min(prior.max_feed(), travel))
 
     def force(d: float) -> float:
         return forces(prior, d).side_roll_force
