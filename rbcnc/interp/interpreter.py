@@ -110,7 +110,7 @@ class Interpreter:
         self.segments: Segments = Segments()  # in program order, indexed by where they lie
         self.pc = 0
         self.current_block: Block | None = None
-        self.reads_to = -1  # the furthest block read so far (run, or looked ahead at)
+        self.reads_to = -1  # the furthest block looked ahead at so far (a checkpoint adds the blocks run)
         self.checkpoints: list[Checkpoint] | None = [] if checkpoints else None  # to resume a changed program from
         self._rejoin: Resume | None = None  # resumed: the earlier compile, whose state this run may meet again
 
@@ -188,8 +188,6 @@ class Interpreter:
                     self._take_rest(rejoin.by_pc[pc], rejoin.kept)
                     raise _Stop
                 self._checkpoint(pc)
-            if pc > self.reads_to:
-                self.reads_to = pc
             block = blocks[pc]
             self.pc = pc
             self.current_block = block
@@ -565,7 +563,7 @@ class Interpreter:
         assert self.checkpoints is not None
         params, modal = self.params, self.modal
         self.checkpoints.append(Checkpoint(
-            pc, self.reads_to, len(self.ops), len(self.diagnostics), len(self.segments), self._work,
+            pc, max(self.reads_to, pc - 1), len(self.ops), len(self.diagnostics), len(self.segments), self._work,
             self._ops_counted, self._budget, list(params.numbered), dict(params.globals),
             [dict(frame) for frame in params.frames], Modal(modal.scale, modal.incremental, modal.motion, modal.feed),
             self.setup, dict(self.position), self.moved, dict(self.rejected), self.open_span, self.curve,
