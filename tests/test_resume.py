@@ -117,3 +117,21 @@ def test_a_database_store_is_never_taken_on_trust(tmp_path, monkeypatch):
 def test_a_compile_without_keep_keeps_nothing(tmp_path):
     found = compile_source(radii(50), str(pathlib.Path(tmp_path) / "x.rbp"))
     assert found.kept is None and found.resumed_at is None
+
+
+def test_a_machine_profile_changed_on_disk_is_read_again(tmp_path):
+    """The profile a checkpoint's setup was loaded from changed: nothing after it is taken on trust."""
+    import shutil
+
+    profile = tmp_path / "press.yaml"
+    shutil.copy(ROOT / "rbcnc" / "machine" / "profiles" / "jing2023.yaml", profile)
+    path = str(tmp_path / "radii.rbp")
+    text = 'MACHINE "press.yaml"\n' + radii(200)
+    previous = compile_source(text, path, keep=True)
+    assert previous.kept is not None and not any(d.is_error for d in previous.diagnostics)
+    profile.write_text(profile.read_text().replace("max_passes: 20 ", "max_passes: 19 "))
+    os.utime(profile, ns=(1, 1))  # a different time, whatever the clock's resolution
+    changed = text.replace("G72 R1950.0", "G72 R1951.0")
+    again = compile_source(changed, path, keep=True, previous=previous)
+    same(again, compile_source(changed, path))
+    assert again.resumed_at is None

@@ -134,8 +134,7 @@ def world(setup: SetupState, curves_dir: str | None, curve: CurveChoice | None) 
     store = store_folder(setup.base_dir, curves_dir)
     if is_database(store) or (curve is not None and is_database(curve.path)):
         return None
-    name = setup.machine_name
-    machine = os.path.join(setup.base_dir, name) if name.endswith((".yaml", ".yml")) or os.sep in name else None
+    machine = setup._machine.source if setup._machine is not None else None  # the profile's file, once loaded
     return (os.environ.get("RBCNC_CURVES"), _stat(machine), _stat(setup.curve_path), _stat(store),
             _stat(curve.path if curve is not None else None))
 
