@@ -55,9 +55,20 @@ def edit(lines: list[str], rng: random.Random) -> list[str]:
     return lines
 
 
-@pytest.mark.parametrize("name", ["radii", "z-frame", "three-radius-frame", "angle-arc", "ring", "wave-frame"])
+def unsafe(blocks: int) -> str:
+    """Radii with the machine's limits broken now and then (the safety checks run over every operation): the
+    lower roll opened under the piece, Z moved unclamped, a side roll past its travel."""
+    lines = radii(blocks).split("\n")
+    for row in range(len(lines) - 40, 8, -40):
+        lines[row:row] = ["M11", "G0 Z200", "M10", "G0 X1=999", "G0 X1=0"]
+    return "\n".join(lines)
+
+
+@pytest.mark.parametrize("name", ["radii", "unsafe", "z-frame", "three-radius-frame", "angle-arc", "ring",
+                                  "wave-frame"])
 def test_a_resumed_compile_equals_the_compile_from_the_start(name, tmp_path):
-    source = radii(300) if name == "radii" else (ROOT / "programs" / f"{name}.rbp").read_text()
+    source = radii(300) if name == "radii" else unsafe(300) if name == "unsafe" else \
+        (ROOT / "programs" / f"{name}.rbp").read_text()
     path = str(tmp_path / f"{name}.rbp")
     lines = source.split("\n")
     previous = compile_source(source, path, keep=True)
@@ -72,8 +83,11 @@ def test_a_resumed_compile_equals_the_compile_from_the_start(name, tmp_path):
         previous = again
     if name == "wave-frame":  # O-word subs and calls: always from the start
         assert resumed == 0
-    elif name == "radii":
+    elif name in ("radii", "unsafe"):
         assert resumed >= 20
+    if name == "unsafe":  # the safety checks resumed too, and found what a check from the start finds
+        assert previous.kept is not None and previous.kept.checked is not None
+        assert sum(d.code in ("E513", "E514") for d in previous.diagnostics) >= 10
 
 
 def test_a_change_to_the_g71_e2_a_g72_looked_ahead_to_resumes_before_that_g72(tmp_path):

@@ -19,7 +19,7 @@ from rbcnc.lang.parser import Program, parse_program
 
 from . import resume as resume_points
 from .interpreter import Interpreter, Options
-from .resume import Kept
+from .resume import Checked, Kept
 from .setup import SetupState
 
 if TYPE_CHECKING:  # (the curve and profile modules are imported only by programs that need them)
@@ -95,7 +95,12 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
             # always, over every accepted operation: an error elsewhere never hides the safety checks
             # (but with the program's MACHINE rejected there is no machine to check against)
             if _needs_machine(interp) and "MACHINE" not in interp.rejected:
-                result.diagnostics.extend(_safety(interp))
+                start = resume.checkpoint.ops if resume is not None else 0
+                said, checked = _safety(interp, kept.checked if kept is not None and resume is not None else None,
+                                        start)
+                result.diagnostics.extend(said)
+                if result.kept is not None:
+                    result.kept.checked = checked
     except Exception as exc:  # a bug: report it as data, never a traceback
         where = traceback.extract_tb(exc.__traceback__)[-1]
         result.diagnostics.append(
@@ -172,18 +177,34 @@ def _unasked_straights(segments: list[Segment]) -> list[Diagnostic]:
     return found
 
 
-def _safety(interp: Interpreter) -> list[Diagnostic]:
-    """The machine's limits and interlocks over the whole canon (machine/safety.py)."""
+def _safety(interp: Interpreter, previous: Checked | None, start: int) -> tuple[list[Diagnostic], Checked | None]:
+    """The machine's limits and interlocks over the whole canon (machine/safety.py), and the cycle time; from
+    operation ``start`` on where ``previous`` (a kept compile's, whose operations before ``start`` these are)
+    says where both stood there."""
+    from rbcnc.machine.motion import time_from
     from rbcnc.machine.profile import ProfileError
-    from rbcnc.machine.safety import check_ops
+    from rbcnc.machine.safety import check_from
 
     try:
         profile = interp.setup.machine
     except ProfileError as exc:
-        return [Diagnostic("E505", 1, 1, str(exc))]
+        return [Diagnostic("E505", 1, 1, str(exc))], None
+    ops, stock = interp.ops, interp.setup.stock_length
+    marks = frozenset(c.ops for c in interp.checkpoints) if interp.checkpoints is not None else frozenset()
+    if previous is not None and start in previous.positions and start in previous.times and previous.stock == stock \
+            and (previous.profile is profile or previous.profile == profile):
+        later, positions = check_from(ops, profile, stock, start, previous.positions[start], marks)
+        raw = [item for item in previous.found if item[0] < start] + later
+        positions = {index: at for index, at in previous.positions.items() if index < start} | positions
+        seconds, times = time_from(ops, profile, start, previous.times[start], marks)
+        times = {index: at for index, at in previous.times.items() if index < start} | times
+    else:
+        raw, positions = check_from(ops, profile, stock, 0, None, marks)
+        seconds, times = time_from(ops, profile, 0, None, marks)
     found = []
     seen = set()
-    for op, problem in check_ops(interp.ops, profile, interp.setup.stock_length):
+    for index, problem in raw:
+        op = ops[index]
         key = (op.line, problem.code, problem.message)
         if key in seen:
             continue
@@ -191,15 +212,12 @@ def _safety(interp: Interpreter) -> list[Diagnostic]:
         found.append(Diagnostic(problem.code, op.line, op.column, problem.message, problem.hint))
         if len(found) >= MAX_SAFETY:
             break
-    found.extend(_cycle_time(interp, profile))
-    return found
+    found.extend(_cycle_time(interp, profile, seconds))
+    return found, Checked(profile, stock, raw, positions, times) if interp.checkpoints is not None else None
 
 
-def _cycle_time(interp: Interpreter, profile: MachineProfile) -> list[Diagnostic]:
+def _cycle_time(interp: Interpreter, profile: MachineProfile, seconds: float) -> list[Diagnostic]:
     """W505 when the estimated cycle time passes the profile's max_cycle_time."""
-    from rbcnc.machine.motion import cycle_time
-
-    seconds = cycle_time(interp.ops, profile)
     if seconds <= profile.max_cycle_time:
         return []
     op = next((op for op in interp.ops if op.axes), interp.ops[0])

@@ -607,7 +607,14 @@ class Interpreter:
                 and self.position == old.position and self.moved == old.moved and self.open_span == old.open_span
                 and self.curve is old.curve and (self.setup is old.setup or self.setup == old.setup)
                 and self.rejected == old.rejected and params.numbered == old.numbered
-                and params.globals == old.globals and params.frames == old.frames and self._seen == old.seen)
+                and params.globals == old.globals and params.frames == old.frames and self._seen == old.seen
+                and self._same_segments(old, kept))
+
+    def _same_segments(self, old: Checkpoint, kept: Kept) -> bool:
+        """The segments bent since the resumed checkpoint are the earlier compile's (a later block's overlap
+        warning names an earlier segment's radius)."""
+        since = self._rejoin.checkpoint.segments if self._rejoin is not None else 0
+        return list(self.segments[since:]) == kept.segments[since:old.segments]
 
     def _take_rest(self, old: Checkpoint, kept: Kept) -> None:
         """The rest of the earlier compile, from ``old`` on, as it was (its operations, diagnostics, segments,

@@ -85,6 +85,19 @@ class Kept:
     curve: CurveChoice | None = None
     rejected: dict[str, int] = field(default_factory=dict)
     reads_to: int = -1
+    checked: Checked | None = None  # the safety checks and the cycle time over its operations
+
+
+@dataclass(slots=True)
+class Checked:
+    """A kept compile's safety checks and cycle-time estimate, and where both stood before the operations of
+    each checkpoint: a resumed compile checks its operations from the checkpoint it resumed at."""
+
+    profile: Any  # the MachineProfile checked against
+    stock: float | None
+    found: list[tuple[int, Any]]  # (operation index, Problem), in order
+    positions: dict[int, dict[str, float]]  # operation index -> the monitor's position before it
+    times: dict[int, tuple[float, dict[str, float]]]  # operation index -> (time so far, position) before it
 
 
 @dataclass(slots=True)

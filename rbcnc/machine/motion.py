@@ -99,14 +99,26 @@ def cycle_time(ops: list[Op], profile: MachineProfile) -> float:
 
     The same times as :func:`op_duration`, with the common kinds inlined: ``check``
     runs this over every program, so it must cost little beside the interpreter."""
+    return time_from(ops, profile)[0]
+
+
+def time_from(ops: list[Op], profile: MachineProfile, start: int = 0,
+              state: tuple[float, dict[str, float]] | None = None, marks: frozenset[int] = frozenset()
+              ) -> tuple[float, dict[int, tuple[float, dict[str, float]]]]:
+    """:func:`cycle_time` from operation ``start`` on, with (time so far, position) ``state`` there; and that
+    state before each operation whose index is in ``marks`` (a later estimate of the same operations up to one
+    of them goes on from there: interp/resume.py)."""
     timing = {axis: (lim.rate, lim.accel, lim.rate * lim.rate / lim.accel, lim.rate / lim.accel)
               for axis, lim in profile.axes.items()}
     z_rate = profile.axes["Z"].rate
-    position = start_position(profile)
+    total, position = (0.0, start_position(profile)) if state is None else (state[0], dict(state[1]))
     sqrt = math.sqrt
-    total = 0.0
     rapid, feed_kind, end = canon.RAPID, canon.FEED, canon.END
-    for op in ops:
+    seen: dict[int, tuple[float, dict[str, float]]] = {}
+    for index in range(start, len(ops)):
+        if index in marks:
+            seen[index] = (total, dict(position))
+        op = ops[index]
         kind = op.kind
         if kind == rapid or kind == feed_kind:
             longest = 0.0
@@ -129,5 +141,7 @@ def cycle_time(ops: list[Op], profile: MachineProfile) -> float:
         for axis, value in op.axes:
             position[axis] = value
         if kind == end:
-            break
-    return total
+            return total, seen  # nothing after the end counts: a later estimate resumes no further
+    if len(ops) in marks:
+        seen[len(ops)] = (total, dict(position))
+    return total, seen

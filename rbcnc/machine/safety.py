@@ -132,10 +132,27 @@ class Monitor:
 
 
 def check_ops(ops: list[Op], profile: MachineProfile, stock_length: float | None) -> list[tuple[Op, Problem]]:
+    return [(ops[index], problem) for index, problem in check_from(ops, profile, stock_length)[0]]
+
+
+def check_from(ops: list[Op], profile: MachineProfile, stock_length: float | None, start: int = 0,
+               position: dict[str, float] | None = None, marks: frozenset[int] = frozenset()
+               ) -> tuple[list[tuple[int, Problem]], dict[int, dict[str, float]]]:
+    """Every (operation's index, problem) from ``start`` on, the monitor at ``position`` there (None: the start
+    state); and the monitor's position before each operation whose index is in ``marks``, so that a later check of
+    the same operations up to one of them goes on from there (interp/resume.py)."""
     monitor = Monitor(profile, stock_length)
+    if position is not None:
+        monitor.position = dict(position)
     found = []
-    for op in ops:
+    seen: dict[int, dict[str, float]] = {}
+    for index in range(start, len(ops)):
+        if index in marks:
+            seen[index] = dict(monitor.position)
+        op = ops[index]
         for problem in monitor.problems(op):
-            found.append((op, problem))
+            found.append((index, problem))
         monitor.apply(op)
-    return found
+    if len(ops) in marks:
+        seen[len(ops)] = dict(monitor.position)
+    return found, seen
