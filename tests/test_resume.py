@@ -29,6 +29,7 @@ def radii(blocks: int) -> str:
 
 def same(resumed, full) -> None:
     assert trace(resumed.ops) == trace(full.ops)
+    assert [op.to_json() for op in resumed.ops] == [op.to_json() for op in full.ops]  # columns and origins too
     said = [(d.code, d.line, d.column, d.message, d.hint) for d in resumed.diagnostics]
     assert said == [(d.code, d.line, d.column, d.message, d.hint) for d in full.diagnostics]
     assert resumed.segments == full.segments
