@@ -296,7 +296,7 @@ def _quick_stops(sim, after=0.0):
 
 @pytest.mark.slow
 def test_stop_on_the_drives_goes_through_the_links_stop_path_and_resume_finishes(drives, tmp_path):
-    sim = drives(speedup=5, log=tmp_path / "sim.log")
+    sim = drives(speedup=10, log=tmp_path / "sim.log")
     folder = shop_folder(tmp_path)
     http, _ = client(folder, link=sim.url)
     with http:

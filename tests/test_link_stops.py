@@ -245,7 +245,7 @@ def test_an_earlier_journal_is_rotated_never_overwritten(drives, tmp_path):
 
 
 def test_a_second_master_is_refused_and_the_first_run_goes_on(drives, tmp_path):
-    sim = drives(speedup=5, log=tmp_path / "sim.log")
+    sim = drives(speedup=10, log=tmp_path / "sim.log")  # the Z-frame in 9 s: the second master tries 2-3 s in
     program = z_frame(tmp_path)
     first = start_run(program, sim.url, tmp_path / "first.jsonl")
     wait_for_done(tmp_path / "first.jsonl", 4)
