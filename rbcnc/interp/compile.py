@@ -96,8 +96,7 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
             # (but with the program's MACHINE rejected there is no machine to check against)
             if _needs_machine(interp) and "MACHINE" not in interp.rejected:
                 start = resume.checkpoint.ops if resume is not None else 0
-                said, checked = _safety(interp, kept.checked if kept is not None and resume is not None else None,
-                                        start)
+                said, checked = _safety(interp, resume.kept.checked if resume is not None else None, start)
                 result.diagnostics.extend(said)
                 if result.kept is not None:
                     result.kept.checked = checked

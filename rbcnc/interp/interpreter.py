@@ -113,6 +113,7 @@ class Interpreter:
         self.reads_to = -1  # the furthest block looked ahead at so far (a checkpoint adds the blocks run)
         self.checkpoints: list[Checkpoint] | None = [] if checkpoints else None  # to resume a changed program from
         self._rejoin: Resume | None = None  # resumed: the earlier compile, whose state this run may meet again
+        self._world: tuple[tuple[Any, ...], Any] | None = None  # ((setup, profile, curve), the files they came from)
 
     # ------------------------------------------------------------------ diagnostics
     def call_chain(self) -> tuple[CallSite, ...]:
@@ -562,12 +563,16 @@ class Interpreter:
         """Keep the state before block ``pc`` (interp/resume.py); the lists are kept as their lengths."""
         assert self.checkpoints is not None
         params, modal = self.params, self.modal
+        setup, world = self.setup, self._world
+        key = (setup, setup._machine, self.curve)  # the profile loads on the setup at first use
+        if world is None or any(a is not b for a, b in zip(world[0], key)):  # the files they came from, stat'ed once
+            world = self._world = (key, resume_points.world(setup, self.options.curves_dir, self.curve))
         self.checkpoints.append(Checkpoint(
             pc, max(self.reads_to, pc - 1), len(self.ops), len(self.diagnostics), len(self.segments), self._work,
             self._ops_counted, self._budget, list(params.numbered), dict(params.globals),
-            [dict(frame) for frame in params.frames], Modal(modal.scale, modal.incremental, modal.motion, modal.feed),
+            [dict(frame) for frame in params.frames], replace(modal),
             self.setup, dict(self.position), self.moved, dict(self.rejected), self.open_span, self.curve,
-            set(self._seen), resume_points.world(self.setup, self.options.curves_dir, self.curve)))
+            set(self._seen), world[1]))
 
     def _restore(self, checkpoint: Checkpoint, kept: Kept) -> None:
         """The state of ``checkpoint``, kept by an earlier compile of this program as it was before a change."""
@@ -583,8 +588,7 @@ class Interpreter:
         params.numbered = list(checkpoint.numbered)
         params.globals = dict(checkpoint.globals)
         params.frames = [dict(frame) for frame in checkpoint.frames]
-        modal = checkpoint.modal
-        self.modal = Modal(modal.scale, modal.incremental, modal.motion, modal.feed)
+        self.modal = replace(checkpoint.modal)  # the fast path changes the modal state in place
         self.setup = checkpoint.setup
         self.position = dict(checkpoint.position)
         self.moved = checkpoint.moved
@@ -598,13 +602,11 @@ class Interpreter:
 
     def _same_state(self, old: Checkpoint, kept: Kept) -> bool:
         """This run, past the change, is where the earlier compile was at ``old``: the rest runs as it ran."""
-        params, modal, was = self.params, self.modal, old.modal
+        params = self.params
         return (len(self.ops) == old.ops and len(self.diagnostics) == old.diagnostics
                 and len(self.segments) == old.segments and self._ops_counted == old.ops_counted
                 and self._work == old.work + kept.work - self.program.work and self._budget == old.budget
-                and (modal.scale, modal.incremental, modal.motion, modal.feed) == (was.scale, was.incremental,
-                                                                                   was.motion, was.feed)
-                and self.position == old.position and self.moved == old.moved and self.open_span == old.open_span
+                and self.modal == old.modal and self.position == old.position and self.moved == old.moved and self.open_span == old.open_span
                 and self.curve is old.curve and (self.setup is old.setup or self.setup == old.setup)
                 and self.rejected == old.rejected and params.numbered == old.numbered
                 and params.globals == old.globals and params.frames == old.frames and self._seen == old.seen

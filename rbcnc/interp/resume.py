@@ -166,9 +166,7 @@ def start(kept: Kept | None, program: Program, path: str, options: object,
     changed = 0
     limit = min(len(old), len(new))
     while changed < limit and _same_block(old[changed], new[changed]):
-        changed += 1
-    if changed == len(old) == len(new):
-        changed = len(new)  # the same blocks (a change in the parse alone): from the last checkpoint
+        changed += 1  # the same blocks throughout (a change in the parse alone): from the last checkpoint
     for checkpoint in reversed(kept.checkpoints):
         if checkpoint.pc <= changed and checkpoint.reads_to < changed:
             if checkpoint.world is None or world(checkpoint.setup, curves_dir, checkpoint.curve) != checkpoint.world:

@@ -206,7 +206,6 @@ def _check_curve(state: SetupState, full: str, shown: str, col: int) -> None:
     from rbcnc.machine.profile import ProfileError
     from rbcnc.store.curves import read_curve
 
-
     try:
         try:
             travel = state.machine.rolls.travel
