@@ -301,3 +301,23 @@ def test_numbers_beyond_a_double_and_long_dwells(tmp_path):
     proc, _ = check("--format", "json", big, dwell)
     found = {(d["code"], d["line"], d["column"]) for f in json.loads(proc.stdout)["files"] for d in f["diagnostics"]}
     assert found == {("E306", 1, 5), ("E412", 2, 4)}
+
+
+def test_numbers_beyond_a_double_on_a_line_read_as_it_stands(tmp_path):
+    """A line holding a '$' of its own is parsed exactly, with no number lifted out to check: its
+    numbers beyond a double are E306 all the same (an N of 400 digits was an internal error, E900)."""
+    path = tmp_path / "x.rbp"
+    path.write_text("N" + "9" * 400 + " ($5)\nM10\nF100\nG1 Z" + "9" * 400 + " (costs $2)\nM30\n")
+    proc, _ = check("--format", "json", path)
+    found = {(d["code"], d["line"], d["column"]) for f in json.loads(proc.stdout)["files"] for d in f["diagnostics"]}
+    assert found == {("E306", 1, 2), ("E306", 4, 5)}, proc.stdout
+
+
+def test_a_broken_line_with_a_long_run_of_digits_is_read_once(tmp_path):
+    """The slips a broken line is searched for (a unit or a per cent after a number) read a run of
+    digits once: a 4 000-digit line took minutes when the search tried every way to split it."""
+    path = tmp_path / "x.rbp"
+    path.write_text("[1e" + "9" * 4000 + "MATERIAL G0X1=(c 12)[#11e999<a>$#105]\nG1 Z" + "9" * 300 + "mm X1=5\n")
+    proc, _ = check("--format", "json", path)
+    found = [(d["code"], d["line"]) for f in json.loads(proc.stdout)["files"] for d in f["diagnostics"]]
+    assert found[0] == ("E110", 1) and ("E114", 2) in found, proc.stdout

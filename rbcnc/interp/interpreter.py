@@ -33,7 +33,7 @@ from .expressions import Evaluator, numbered_index
 from .params import Parameters
 from .resume import Checkpoint, Kept, Resume
 from .structure import Link, analyse, show
-from .words import WordsPrep, prepare
+from .words import Plain, WordsPrep, prepare
 
 if TYPE_CHECKING:  # (curves and cycles are imported by the first cycle: start-up does not pay for them)
     from rbcnc.machine.profile import MachineProfile
@@ -267,6 +267,11 @@ class Interpreter:
             prep = self._prep[id(body)] = prepare(body)
         if prep.error is not None:
             raise prep.error
+        plain = prep.plain
+        if plain is not None and not self.rejected:
+            modal = self.modal
+            if modal.scale == 1.0 and not modal.incremental and self._plain(block, plain, modal):
+                return
         numbers = block.numbers
         value = self.evaluator.value
         codes: dict[str, tuple[Code, int]] = {}
@@ -342,6 +347,57 @@ class Interpreter:
             for axis, value in axes:
                 position[axis] = value
             self.moved = True
+
+    def _plain(self, block: Block, plain: Plain, modal: Modal) -> bool:
+        """A plain G0/G1 block (interp/words.Plain) under G21 G90 with nothing rejected: what _motion_block
+        does, in one step.  False, having changed nothing, where its values need the general path: a G
+        other than 0 or 1, a feed that is not positive, or a move that one of its checks refuses."""
+        numbers = block.numbers
+        g = plain.g
+        if g is None:
+            code = modal.motion
+        else:
+            slot, value = g
+            number = numbers[slot] * value if slot >= 0 else value
+            if number == 1.0:
+                code = 1
+            elif number == 0.0:
+                code = 0
+            else:
+                return False
+        feed = modal.feed
+        if plain.feed is not None:
+            slot, value = plain.feed
+            feed = numbers[slot] * value if slot >= 0 else value
+            if not feed > 0:
+                return False
+        axes = plain.axes
+        if axes:
+            if code is None or (code == 1 and (plain.u or not plain.z or feed is None)):
+                return False
+            pick = plain.pick
+            if pick is not None:
+                targets = tuple(zip(plain.names, pick(numbers)))
+            else:
+                targets = tuple([(axis, numbers[slot] * value if slot >= 0 else value) for axis, slot, value in axes])
+            seq_node = block.template.seq
+            seq = None if seq_node is None else int(block.literal(seq_node))
+            # Op._make: the record's fields in order, without the keyword call (a tenth of this path)
+            if code == 0:
+                op = Op._make((canon.RAPID, block.line, targets, None, None, None, False, seq, "G0", block,
+                               plain.g_col or plain.first_col, None))
+            else:
+                op = Op._make((canon.FEED, block.line, targets, feed, None, None, False, seq, "G1", block,
+                               plain.g_col or plain.z_col, None))
+            self.ops.append(op)
+            position = self.position
+            for axis, target in targets:
+                position[axis] = target
+            self.moved = True
+        modal.feed = feed
+        if g is not None:
+            modal.motion = code
+        return True
 
     def _emit(self, block: Block, kind: str, col: int, **fields: Any) -> None:
         op = Op(kind, block.line, seq=sequence_number(block), block=block, block_col=col, **fields)

@@ -6,11 +6,13 @@ found once; the values (and so which G and M codes) are evaluated per block.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from operator import itemgetter
 
-from rbcnc.lang.ast import Expr, Words
+from rbcnc.lang.ast import Const, Expr, Hole, Unary, Words
 
-from .codes import WORD_LETTERS
+from .codes import AXIS_WORDS, WORD_LETTERS
 from .errors import BlockError
 
 
@@ -21,6 +23,59 @@ class WordsPrep:
     other: tuple[tuple[str, Expr, int], ...]  # (letter, value node, col) of every other word
     error: BlockError | None = None
     simple: bool = False  # only Z X1 X2 U F besides G and M: no word-ownership questions
+    plain: Plain | None = None  # a motion block with only numbers in its words (the interpreter's hot path)
+
+
+Value = tuple[int, float]  # (slot, sign): the block's number there, signed; (-1, value): a constant
+
+
+@dataclass(frozen=True, slots=True)
+class Plain:
+    """A block of at most one G word and Z X1 X2 U F, each a number (``-`` allowed), no M: all it leaves
+    to decide is its values, so the interpreter takes it in one step (Interpreter._plain) wherever the
+    values are a G0 or G1 that needs no check, and leaves every other case to the general path."""
+
+    g: Value | None  # the G word's value (None: the motion mode in force)
+    g_col: int
+    feed: Value | None
+    axes: tuple[tuple[str, int, float], ...]  # (axis, slot, sign) or (axis, -1, value), in AXIS_WORDS order
+    z: bool  # Z is given (a G1 needs it)
+    u: bool  # U is given (a G1 refuses it)
+    z_col: int  # the columns the general path gives the operation: Z's for a G1 ...
+    first_col: int  # ... the first axis word's for a G0
+    names: tuple[str, ...] = ()  # with ``pick``: the axes ...
+    pick: Callable[[tuple[float, ...]], tuple[float, ...]] | None = None  # ... whose values are these holes, unsigned
+
+
+def _value(node: Expr) -> Value | None:
+    """A node that is a number or a signed number, as a Value; None for any other expression."""
+    sign = 1.0
+    if node.__class__ is Unary:
+        sign = -1.0 if node.op == "-" else 1.0
+        node = node.operand
+    if node.__class__ is Hole:
+        return node.slot, sign
+    if node.__class__ is Const:
+        return -1, -node.value if sign < 0 else node.value
+    return None
+
+
+def _plain(g: list[tuple[Expr, int]], m: list[tuple[Expr, int]], other: list[tuple[str, Expr, int]]) -> Plain | None:
+    if m or len(g) > 1:
+        return None
+    g_value = _value(g[0][0]) if g else None
+    if g and g_value is None:
+        return None
+    cols = {letter: col for letter, _, col in other}
+    values = {letter: _value(node) for letter, node, _ in other}
+    if any(value is None for value in values.values()):
+        return None
+    axes = tuple((axis, *values[axis]) for axis in AXIS_WORDS if axis in values)  # type: ignore[misc]
+    pick = None
+    if len(axes) >= 2 and all(slot >= 0 and sign == 1.0 for _, slot, sign in axes):  # the common move
+        pick = itemgetter(*(slot for _, slot, _ in axes))
+    return Plain(g_value, g[0][1] if g else 0, values.get("F"), axes, "Z" in values, "U" in values,
+                 cols.get("Z", 0), cols[axes[0][0]] if axes else 0, tuple(axis for axis, _, _ in axes), pick)
 
 
 def prepare(body: Words) -> WordsPrep:
@@ -56,7 +111,8 @@ def prepare(body: Words) -> WordsPrep:
         seen[letter] = word.col
         other.append((letter, word.value, word.col))
     simple = all(letter in _SIMPLE for letter, _, _ in other)
-    return WordsPrep(tuple(g), tuple(m), tuple(other), error, simple)
+    plain = _plain(g, m, other) if simple and error is None else None
+    return WordsPrep(tuple(g), tuple(m), tuple(other), error, simple, plain)
 
 
 _SIMPLE = frozenset(("Z", "X1", "X2", "U", "F"))

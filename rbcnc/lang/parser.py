@@ -37,7 +37,7 @@ from .ast import (
     Words,
 )
 from .diagnostics import Diagnostic
-from .shape import HOLE, Shape, fast_shape, shape_of
+from .shape import _SPECIAL, HOLE, Shape, fast_shape, fast_shapes, shape_of
 
 MAX_LINE = 4096  # characters; LinuxCNC allows 256
 MAX_NESTING = 64  # bracket depth
@@ -113,7 +113,10 @@ class _Builder:
         token = c[0]
         if token.value == HOLE:
             return Hole(self.text.count(HOLE, 0, token.start_pos), token.column)
-        return Const(_float(token.value), token.column)
+        value = _float(token.value)
+        if value == _INF:  # a line parsed exactly (it holds a HOLE of its own): no number was lifted to check
+            raise _TooLarge(token.column)
+        return Const(value, token.column)
 
     def num_param(self, c: list[Any]) -> Any:
         return NumParam(c[1], c[0].column)
@@ -139,6 +142,8 @@ class _Builder:
 
 
 _INF = float("inf")
+TOO_LARGE = "this number is too large to represent (beyond about 1.8e308)"
+TOO_LARGE_HINT = "check the number: it has too many digits"
 
 
 def _float(text: str) -> float:
@@ -301,6 +306,14 @@ def parse_shape(text: str, shaped: bool = True) -> Template | SyntaxProblem:
             return cast("Template | SyntaxProblem", parser.parse(text))
         except UnexpectedInput as exc:
             return _problem(exc, text)
+        except _TooLarge as exc:
+            return SyntaxProblem("E306", exc.col, TOO_LARGE, TOO_LARGE_HINT)
+
+
+class _TooLarge(Exception):
+    def __init__(self, col: int) -> None:
+        super().__init__(col)
+        self.col = col
 
 
 def _nesting_problem(text: str) -> SyntaxProblem | None:
@@ -379,8 +392,7 @@ class Parser:
         numbers = _floats(shape.numbers)
         if _INF in numbers:  # a literal beyond a double's range
             where = Block(line_no, Template(None), numbers, line).column(shape.offsets[numbers.index(_INF)][0])
-            return Diagnostic("E306", line_no, where, "this number is too large to represent (beyond about 1.8e308)",
-                              "check the number: it has too many digits")
+            return Diagnostic("E306", line_no, where, TOO_LARGE, TOO_LARGE_HINT)
         found = self.template(shape)
         if isinstance(found, SyntaxProblem):
             from .slips import find
@@ -414,17 +426,34 @@ class Parser:
         first_code = True
         seen_seq: dict[float, int] = {}
         block_of = self.block
+        shaped = _shaped(text)
+        if shaped is not None:
+            shapes, values = shaped
+            cache = self.cache
+            special = _SPECIAL
+            taken = 0  # the numbers of the lines before this one
         for index, line in enumerate(lines):
             if line.endswith("\r"):
                 line = line[:-1]
             line_no = index + 1
-            if "%" in line and _PERCENT.match(line):
+            found: Block | Diagnostic | None = None
+            if shaped is not None:  # the plain line whose shape is cached: the hot path, in the text's own pass
+                shape = shapes[index]
+                first = taken
+                taken += shape.count(HOLE)
+                if special.isdisjoint(line) and len(line) <= MAX_LINE and "%" not in line:
+                    cached = cache.get(shape[:-1] if shape.endswith("\r") else shape)
+                    if cached.__class__ is Template:
+                        found = Block(line_no, cached, values[first:taken], line)
+            if found is not None:
+                pass
+            elif "%" in line and _PERCENT.match(line):
                 if not started and first_code:
                     started = True
                     first_code = False
                     continue
                 break  # the closing %: the rest of the file is ignored
-            if len(line) > MAX_LINE:
+            elif len(line) > MAX_LINE:
                 nesting = _nesting_problem(line) if line.count("[") > MAX_NESTING else None
                 if nesting is not None:
                     add(Diagnostic(nesting.code, line_no, nesting.col, nesting.message, nesting.hint))
@@ -441,21 +470,18 @@ class Parser:
                 errors += 1
             else:
                 found = block_of(line_no, line)
-                if isinstance(found, Diagnostic):
-                    add(found)
-                    errors += 1
-                else:
-                    template = found.template
-                    if template.body is not None or found.messages:
-                        first_code = False
-                    if template.seq is not None:
-                        self._sequence(found, seen_seq, add)
-                    blocks.append(found)
+            if isinstance(found, Diagnostic):
+                add(found)
+                errors += 1
+            elif found is not None:
+                template = found.template
+                if template.body is not None or found.messages:
+                    first_code = False
+                if template.seq is not None:
+                    self._sequence(found, seen_seq, add)
+                blocks.append(found)
             if budget is not None and self._spent.units > budget:
-                add(Diagnostic("E310", line_no, 1, f"parsing the program spent the run's work budget ({budget} "
-                               f"expression nodes, blocks and operations in all) by line {line_no}: its lines "
-                               "differ too much in shape to be read in bounded time", "raise --max-work if this "
-                               "is intended"))
+                add(_over_budget(budget, line_no))
                 program.truncated = True
                 break
             if errors >= MAX_DIAGNOSTICS:
@@ -508,6 +534,25 @@ class Parser:
                 program.name = f"O{int(value)}" if value == int(value) else None
                 block.template = Template(None)
             return
+
+
+def _over_budget(budget: int, line_no: int) -> Diagnostic:
+    return Diagnostic("E310", line_no, 1, f"parsing the program spent the run's work budget ({budget} expression "
+                      f"nodes, blocks and operations in all) by line {line_no}: its lines differ too much in shape "
+                      "to be read in bounded time", "raise --max-work if this is intended")
+
+
+def _shaped(text: str) -> tuple[list[str], tuple[float, ...]] | None:
+    """Every line's fast shape and every lifted number's value, in one pass over the text (shape.fast_shapes);
+    None where the per-line path must read every line: a HOLE in the text, a number beyond a double."""
+    shaped = fast_shapes(text)
+    if shaped is None:
+        return None
+    shapes, texts = shaped
+    values = _floats(texts)
+    if _INF in values:
+        return None
+    return shapes, values
 
 
 def _token_text(line: str, col: int) -> str:

@@ -57,6 +57,19 @@ def fast_shape(line: str) -> tuple[str, list[str]] | None:
     return HOLE.join(parts[0::2]), parts[1::2]
 
 
+def fast_shapes(text: str) -> tuple[list[str], list[str]] | None:
+    """The whole text's lines shaped as :func:`fast_shape` shapes each plain one, in one pass of the
+    regex engine over the text instead of one per line: (each line's shape, every lifted number's text in
+    order).  Numbers never span lines, so line *i*'s shape is the *i*-th line of the text with its numbers
+    replaced, and its numbers are the next ``shape.count(HOLE)`` of the list.  The shape of a line that is
+    not plain (a comment, a string, a name) is not its shape; the caller counts its holes to step over its
+    numbers and shapes it with :func:`shape_of`.  None when the text holds a HOLE of its own."""
+    if HOLE in text:
+        return None
+    parts = _PLAIN.split(text)  # one pass: text, number, text, number, …
+    return HOLE.join(parts[0::2]).split("\n"), parts[1::2]
+
+
 def shape_of(line: str) -> Shape:
     """Lift the numbers out of one line (no line terminator)."""
     if HOLE in line:

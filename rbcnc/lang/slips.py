@@ -12,11 +12,13 @@ import re
 from dataclasses import dataclass
 
 UNITS = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4, "inch": 25.4, "deg": None, "°": None}
-_NUMBER_UNIT = re.compile(r"(?<![\d.])([-+]?(?:\d+\.?\d*|\.\d+))[ \t]*(mm|cm|m|inch|in|deg|°)(?![A-Za-z0-9_])",
+# The numbers possessive: no digit or dot follows one here, so giving digits back finds nothing new, and a long
+# run of digits is read once, not once for every way to split it (a 800-digit line took 3.6 s).
+_NUMBER_UNIT = re.compile(r"(?<![\d.])([-+]?(?:\d++(?:\.\d*+)?+|\.\d++))[ \t]*+(mm|cm|m|inch|in|deg|°)(?![A-Za-z0-9_])",
                           re.IGNORECASE)
 _TEXT_STATEMENT = re.compile(r"^[ \t]*(?:N[ \t]*\d+[ \t]+)?(MATERIAL|MACHINE|CURVE)[ \t]+([^\"\s(;][^\s(;]*)",
                              re.IGNORECASE)
-_PERCENT = re.compile(r"([-+]?(?:\d+\.?\d*|\.\d+))[ \t]*%")
+_PERCENT = re.compile(r"([-+]?(?:\d++(?:\.\d*+)?+|\.\d++))[ \t]*+%")
 
 
 @dataclass(frozen=True, slots=True)

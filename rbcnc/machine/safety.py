@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from rbcnc import canon
-from rbcnc.canon import Op
+from rbcnc.canon import FEED, RAPID, Op
 
 from .motion import start_position
 from .profile import MachineProfile
@@ -125,10 +125,52 @@ class Monitor:
                     )
                 )
 
+    def passes(self, op: Op) -> bool:
+        """True when :meth:`problems` would find nothing wrong with ``op``, a plain move
+        (:func:`_plain_move`) that moves no U: the common move checked inline (a check runs this over every
+        operation); False says only "ask problems()", which is the one that says what is wrong."""
+        pos = self.position
+        bounds = self._bounds
+        z = None
+        for axis, target in op.axes:
+            if axis == "U":
+                return False
+            low, high = bounds[axis]
+            if not low <= target <= high:
+                return False
+            if axis == "Z":
+                z = target
+        if z is not None:
+            distance = abs(z - pos["Z"])
+            if distance > EPS:
+                if not (pos["U"] <= EPS and pos["P"] >= self._feeding):
+                    return False
+                if self.stock_length is not None and not -EPS <= z <= self.stock_length + EPS:
+                    return False
+        else:
+            distance = 0.0
+        feed = op.feed
+        if op.kind == FEED and feed is not None:
+            z_rate = self._z_rate
+            if feed > z_rate + EPS:
+                return False
+            if distance > EPS:
+                seconds = distance / (min(feed, z_rate) / 60)
+                axes = self.profile.axes
+                for side, target in op.axes:
+                    if (side == "X1" or side == "X2") and abs(target - pos[side]) / seconds > axes[side].rate + EPS:
+                        return False
+        return True
+
     def apply(self, op: Op) -> None:
         position = self.position
         for axis, value in op.axes:
             position[axis] = value
+
+
+def _plain_move(op: Op) -> bool:
+    """A G0 or G1 with no band to check: what :meth:`Monitor.passes` may accept."""
+    return (op.kind == FEED or op.kind == RAPID) and op.adjust is None
 
 
 def check_ops(ops: list[Op], profile: MachineProfile, stock_length: float | None) -> list[tuple[Op, Problem]]:
@@ -146,13 +188,16 @@ def check_from(ops: list[Op], profile: MachineProfile, stock_length: float | Non
         monitor.position = dict(position)
     found = []
     seen: dict[int, dict[str, float]] = {}
+    plain_move, passes, here = _plain_move, monitor.passes, monitor.position
     for index in range(start, len(ops)):
         if index in marks:
             seen[index] = dict(monitor.position)
         op = ops[index]
-        for problem in monitor.problems(op):
-            found.append((index, problem))
-        monitor.apply(op)
+        if not (plain_move(op) and passes(op)):
+            for problem in monitor.problems(op):
+                found.append((index, problem))
+        for axis, value in op.axes:  # Monitor.apply, inline
+            here[axis] = value
     if len(ops) in marks:
         seen[len(ops)] = dict(monitor.position)
     return found, seen

@@ -1,0 +1,197 @@
+"""The hot paths of a check give what the general paths give, block by block.
+
+Three paths exist only for speed: the parser shapes the whole text in one pass of the regex engine
+(lang/shape.fast_shapes), the interpreter takes a plain G0/G1 in one step (interp/words.Plain,
+Interpreter._plain), and the safety checks take a plain move inline (machine/safety.check_from).
+Each is switched off here and the same programs compiled again: the blocks, the canon (columns and
+origins too), and every diagnostic must be the same.  The programs are the shipped ones, the
+check bench's, and random motion blocks made to hit every way out of a hot path: G codes other than 0
+and 1, G20 and G91, a feed of zero, a G1 without Z or with U, N numbers, signs, parameters, comments,
+CR line ends, limits broken, no clamp.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import random
+import sys
+
+import pytest
+
+import rbcnc.interp.words as words
+import rbcnc.lang.parser as parsing
+import rbcnc.machine.safety as safety
+from rbcnc.canon import trace
+from rbcnc.interp.compile import compile_source
+
+from .golden import HERE
+
+ROOT = HERE.parent.parent
+sys.path.insert(0, str(ROOT / "bench"))
+
+from check_speed import program as bench_program  # noqa: E402
+
+
+def result(text: str):
+    compiled = compile_source(text, "hot.rbp")
+    blocks = [(b.line, b.template, b.numbers, b.source, b.messages) for b in compiled.program.blocks]
+    return (blocks, trace(compiled.ops), [op.to_json() for op in compiled.ops],
+            [(d.code, d.line, d.column, d.message, d.hint) for d in compiled.diagnostics])
+
+
+def general(monkeypatch, text: str):
+    """The same compile with every hot path switched off."""
+    with monkeypatch.context() as patch:
+        patch.setattr(parsing, "_shaped", lambda text: None)
+        patch.setattr(words, "_plain", lambda g, m, other: None)
+        patch.setattr(safety, "_plain_move", lambda op: False)
+        parsing._default_parser = parsing.Parser()
+        try:
+            return result(text)
+        finally:
+            parsing._default_parser = parsing.Parser()
+
+
+WORDS = ["G0", "G1", "G1", "G1", "G2", "G90", "G91", "G20", "G21", "G4 P0.1", "G1.5", "G01", "G-1", "G[1]",
+         "M10 P5", "M11", "F2400", "F0", "F-5", "F[#1*100]", "N10", "N10.5", "N7"]
+AXES = ["Z", "X1=", "X2=", "U", "P"]
+
+
+def motion_line(rng: random.Random) -> str:
+    parts = []
+    if rng.random() < 0.15:
+        parts.append(f"N{rng.randint(1, 40)}")
+    if rng.random() < 0.7:
+        parts.append(rng.choice(WORDS))
+    for axis in rng.sample(AXES, rng.randint(0, 3)):
+        value = rng.choice([f"{rng.uniform(0, 900):.3f}", f"-{rng.uniform(0, 5):.2f}", "[#1+1]", "#2", "+3",
+                            "1 000", "-0", f"{rng.uniform(0, 20):.1f}", "9999"])
+        parts.append(axis + value)
+    if rng.random() < 0.3:
+        parts.append(rng.choice(["F3000", "F1200", "F0", "F30000", "F99999", "F12000"]))
+    line = " ".join(parts)
+    roll = rng.random()
+    if roll < 0.08:
+        line += " (a note 12)"
+    elif roll < 0.08:
+        line += "\r"
+    elif roll < 0.09:
+        line = "/" + line
+    return line
+
+
+def random_program(rng: random.Random, lines: int) -> str:
+    head = rng.choice(["G21 G90\nM10 P5\nF2400\n#1 = 5\n#2 = 2\n", "M10\n", "", "#1 = 1\nG1 F100\n"])
+    return head + "\n".join(motion_line(rng) for _ in range(lines)) + "\nM30\n"
+
+
+def walk_program(rng: random.Random, lines: int) -> str:
+    """Mostly valid moves, walking Z to and fro with the side rolls near their limits, now and then past a
+    limit of travel or rate, unclamped, or off the stock (STOCK LENGTH=2000)."""
+    out = ['MATERIAL "6063-T5"', "SECTION Z H=40 B=20 T=2", "STOCK LENGTH=2000", "M10 P5", "F3000"]
+    z, x1 = 500.0, 10.0
+    for _ in range(lines):
+        roll = rng.random()
+        z += rng.uniform(-150, 150)
+        z = z if -100 <= z <= 2150 else 1000.0
+        x1 = min(61.0, max(-0.5, x1 + rng.uniform(-3, 3)))
+        if roll < 0.08:
+            out.append(rng.choice(["M11", "M10 P5", "M10 P5", "M10 P1", "G0 U1", "G0 X1=0 X2=0 U0", "M10 P5", "F6005",
+                                   "F5990", "F6000", "G1 Z2050", "G1 Z-20 X1=1", "G1 Z2000.0000000001", "G1 Z0", "TOLERANCE 0.5"]))
+        elif roll < 0.55:
+            out.append(f"G1 Z{z:.3f} X1={x1:.3f}" + (f" F{rng.choice([600, 3000, 6000, 2400])}" if roll < 0.15 else ""))
+        elif roll < 0.75:
+            out.append(f"Z{z:.2f} X2={rng.uniform(0, 8):.2f}")
+        elif roll < 0.85:
+            out.append(f"G0 Z{z:.1f} X1={x1:.1f} X2={rng.uniform(-1, 61):.1f}")
+        else:
+            out.append(f"N{rng.randint(1, 9)} G1 Z{z:.3f}")
+    return "\n".join(out) + "\nM30\n"
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "programs").glob("*.rbp")), ids=lambda p: p.name)
+def test_shipped_programs(monkeypatch, path: pathlib.Path) -> None:
+    text = path.read_text("utf-8")
+    assert result(text) == general(monkeypatch, text)
+
+
+def test_the_bench_program(monkeypatch) -> None:
+    text = bench_program(3000)
+    fast = result(text)
+    assert fast == general(monkeypatch, text)
+    assert len(fast[1]) > 2500  # it moves: the hot paths were taken
+
+
+@pytest.mark.parametrize("make, seeds, count", [(random_program, range(12), 25), (walk_program, range(6), 10)],
+                         ids=["words", "walks"])
+def test_random_programs(monkeypatch, make, seeds, count) -> None:
+    for seed in seeds:
+        rng = random.Random(seed)
+        for _ in range(count):
+            text = make(rng, rng.randint(1, 40) if make is random_program else rng.randint(20, 200))
+            assert result(text) == general(monkeypatch, text), text
+
+
+PIECES = ["G1", "Z", "X1=", "5", "2.5", " ", "(c 12)", ";x 3", "%", "\r", "\n", "#1", "=", "[", "]", "$", "1e999",
+          "N10", "1 000", "9" * 400, "MATERIAL G0", "F", "0", "<a>", '"s 1"', "O100 sub", "\n\n", "\t"]
+
+
+EDGES = [
+    "G1 Z5\nG1 Z" + "0" * 5000 + "5\n",  # a shape the cache holds, on a line past the length limit
+    "G1 Z5\nG1 Z" + "9" * 400 + "\n",  # ... with a number beyond a double
+    "G1 Z5 (c 12)\nG1 Z6 ()\nG1 Z7 (MSG, 8)\nG1 Z8 (MSG,)\n",  # comments whose shapes meet
+    "G1 Z5\r\nG1 Z6\r\n\r\nG1 Z7\r\r\n",  # CR line ends
+    "%\nG1 Z5\n%\nG1 Z6\n", "G1 Z5 %\n#1 = [5 % 2]\n",  # percent lines, and a % that is not one
+    "G1 Z5\nG1 Z$\n", "G1 Z5 ($)\nG1 Z5\n",  # a HOLE of the text's own
+    "G1 Z1 000.5\nG1 Z1\t2\n",  # blanks inside numbers
+]
+
+
+@pytest.mark.parametrize("text", EDGES)
+def test_edges(monkeypatch, text: str) -> None:
+    assert result(text) == general(monkeypatch, text)
+
+
+def test_random_text(monkeypatch) -> None:
+    """Text of every piece the shaping treats apart (a HOLE of the line's own, %, CR, comments, strings, names,
+    numbers beyond a double, blanks inside numbers), parsed with a cold and a warm shape cache and a budget."""
+    rng = random.Random(7)
+    for _ in range(400):
+        text = "".join(rng.choice(PIECES) for _ in range(rng.randint(1, 60)))
+        for budget in (None, 200):
+            for warm in (False, True):
+                seen = []
+                for shaped in (parsing._shaped, lambda text: None):
+                    with monkeypatch.context() as patch:
+                        patch.setattr(parsing, "_shaped", shaped)
+                        parser = parsing.Parser()
+                        if warm:
+                            parser.parse(text)
+                        got = parser.parse(text, "x.rbp", budget)
+                    seen.append(([(b.line, b.template, b.numbers, b.source, b.messages) for b in got.blocks],
+                                 [(d.code, d.line, d.column, d.message) for d in got.diagnostics],
+                                 got.name, got.truncated, got.work))
+                assert seen[0] == seen[1], text
+
+
+def test_the_hot_paths_are_taken(monkeypatch) -> None:
+    """The bench's plain moves go through Interpreter._plain and the inline safety check (a hot path
+    that never ran would pass the comparisons above)."""
+    taken = {"plain": 0, "move": 0}
+    plain, move = words._plain, safety._plain_move
+
+    def counted_plain(g, m, other):
+        found = plain(g, m, other)
+        taken["plain"] += found is not None
+        return found
+
+    def counted_move(op):
+        found = move(op)
+        taken["move"] += found
+        return found
+
+    monkeypatch.setattr(words, "_plain", counted_plain)
+    monkeypatch.setattr(safety, "_plain_move", counted_move)
+    compiled = compile_source(bench_program(500), "hot.rbp")
+    assert compiled.errors == 0
+    assert taken["plain"] >= 1 and taken["move"] > 300
