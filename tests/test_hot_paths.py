@@ -144,6 +144,8 @@ EDGES = [
     "%\nG1 Z5\n%\nG1 Z6\n", "G1 Z5 %\n#1 = [5 % 2]\n",  # percent lines, and a % that is not one
     "G1 Z5\nG1 Z$\n", "G1 Z5 ($)\nG1 Z5\n",  # a HOLE of the text's own
     "G1 Z1 000.5\nG1 Z1\t2\n",  # blanks inside numbers
+    "G1 Z5 (a 1)\nG1 Z6 (MSG, 7)\nG1 Z7 ( msg,x 2)\nG1 Z8 (a)(b 3)\nG1 Z9 (a 4) X1=5\n(only 5)\nG1 Z1 (a (b 6)\n"
+    "G1 Z2 ;(c 7)\nG1 Z3 (\"s 8\")\nG1 Z4 (<n> 9)\nG1 Z5 ()\nG1 Z6 (MSGx 1)\n",  # comments at the end, and not
 ]
 
 

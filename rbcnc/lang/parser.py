@@ -441,10 +441,16 @@ class Parser:
                 shape = shapes[index]
                 first = taken
                 taken += shape.count(HOLE)
-                if special.isdisjoint(line) and len(line) <= MAX_LINE and "%" not in line:
-                    cached = cache.get(shape[:-1] if shape.endswith("\r") else shape)
-                    if cached.__class__ is Template:
-                        found = Block(line_no, cached, values[first:taken], line)
+                if len(line) <= MAX_LINE and "%" not in line:
+                    if special.isdisjoint(line):
+                        cached = cache.get(shape[:-1] if shape.endswith("\r") else shape)
+                        if cached.__class__ is Template:
+                            found = Block(line_no, cached, values[first:taken], line)
+                    elif line[-1] == ")" and _comment_at_end(line):  # a closed comment ends it: "()" in its shape
+                        code = shape[:shape.index("(")]
+                        cached = cache.get(code + "()")
+                        if cached.__class__ is Template:
+                            found = Block(line_no, cached, values[first:first + code.count(HOLE)], line)
             if found is not None:
                 pass
             elif "%" in line and _PERCENT.match(line):
@@ -540,6 +546,14 @@ def _over_budget(budget: int, line_no: int) -> Diagnostic:
     return Diagnostic("E310", line_no, 1, f"parsing the program spent the run's work budget ({budget} expression "
                       f"nodes, blocks and operations in all) by line {line_no}: its lines differ too much in shape "
                       "to be read in bounded time", "raise --max-work if this is intended")
+
+
+def _comment_at_end(line: str) -> bool:
+    """The line is plain but for one closed comment at its end that is no operator message: its shape is its
+    code's shape and ``()`` (shape.shape_of), whatever the comment says."""
+    at = line.find("(")
+    return (at >= 0 and line.find(")") == len(line) - 1 and line.find("(", at + 1) < 0 and ";" not in line
+            and '"' not in line and "<" not in line and line[at + 1:].lstrip()[:3].upper() != "MSG")
 
 
 def _shaped(text: str) -> tuple[list[str], tuple[float, ...]] | None:
