@@ -115,7 +115,9 @@ def test_shipped_programs(monkeypatch, path: pathlib.Path) -> None:
     assert result(text) == general(monkeypatch, text)
 
 
-def test_the_bench_program(monkeypatch) -> None:
+@pytest.mark.parametrize("piece", [parsing.SHAPED_PIECE, 1000])
+def test_the_bench_program(monkeypatch, piece: int) -> None:
+    monkeypatch.setattr(parsing, "SHAPED_PIECE", piece)
     text = bench_program(3000)
     fast = result(text)
     assert fast == general(monkeypatch, text)
@@ -154,11 +156,14 @@ def test_edges(monkeypatch, text: str) -> None:
     assert result(text) == general(monkeypatch, text)
 
 
-def test_random_text(monkeypatch) -> None:
+@pytest.mark.parametrize("piece", [parsing.SHAPED_PIECE, 1, 17])
+def test_random_text(monkeypatch, piece: int) -> None:
     """Text of every piece the shaping treats apart (a HOLE of the line's own, %, CR, comments, strings, names,
-    numbers beyond a double, blanks inside numbers), parsed with a cold and a warm shape cache and a budget."""
-    rng = random.Random(7)
-    for _ in range(400):
+    numbers beyond a double, blanks inside numbers), parsed with a cold and a warm shape cache and a budget,
+    and shaped in pieces of every size."""
+    monkeypatch.setattr(parsing, "SHAPED_PIECE", piece)
+    rng = random.Random(7 + piece)
+    for _ in range(150):
         text = "".join(rng.choice(PIECES) for _ in range(rng.randint(1, 60)))
         for budget in (None, 200):
             for warm in (False, True):

@@ -350,6 +350,7 @@ class Program:
         return any(d.is_error for d in self.diagnostics)
 
 
+SHAPED_PIECE = 1 << 18  # characters of text shaped in one pass of the regex engine (a few MB of numbers at most)
 PARSE_WORK = 8  # work units per character of a line shape the grammar parses (a cached shape costs nothing)
 
 
@@ -426,19 +427,30 @@ class Parser:
         first_code = True
         seen_seq: dict[float, int] = {}
         block_of = self.block
-        shaped = _shaped(text)
-        if shaped is not None:
-            shapes, values = shaped
-            cache = self.cache
-            special = _SPECIAL
-            taken = 0  # the numbers of the lines before this one
+        cache = self.cache
+        special = _SPECIAL
+        # The text is shaped a piece at a time (SHAPED_PIECE characters), as the loop reaches it: a file that
+        # stops being read (too many errors, the work budget spent) is never shaped whole, and the numbers
+        # held at once are bounded.
+        shaped: tuple[list[str], tuple[float, ...]] | None = None
+        shapes: list[str] = []
+        values: tuple[float, ...] = ()
+        piece_first = piece_next = at = taken = 0
         for index, line in enumerate(lines):
+            if index == piece_next:
+                end = text.find("\n", at + SHAPED_PIECE)
+                piece = text[at:] if end < 0 else text[at:end]
+                at = len(text) if end < 0 else end + 1
+                shaped = _shaped(piece)
+                if shaped is not None:
+                    shapes, values = shaped
+                piece_first, piece_next, taken = index, index + piece.count("\n") + 1, 0
             if line.endswith("\r"):
                 line = line[:-1]
             line_no = index + 1
             found: Block | Diagnostic | None = None
             if shaped is not None:  # the plain line whose shape is cached: the hot path, in the text's own pass
-                shape = shapes[index]
+                shape = shapes[index - piece_first]
                 first = taken
                 taken += shape.count(HOLE)
                 if len(line) <= MAX_LINE and "%" not in line:
