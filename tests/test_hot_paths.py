@@ -88,7 +88,7 @@ def random_program(rng: random.Random, lines: int) -> str:
 def walk_program(rng: random.Random, lines: int) -> str:
     """Mostly valid moves, walking Z to and fro with the side rolls near their limits, now and then past a
     limit of travel or rate, unclamped, or off the stock (STOCK LENGTH=2000)."""
-    out = ['MATERIAL "6063-T5"', "SECTION Z H=40 B=20 T=2", "STOCK LENGTH=2000", "M10 P5", "F3000"]
+    out = ['MATERIAL "6063-T5"', "SECTION Z H=40 B=20 T=2", "STOCK LENGTH=2000", "M10 P5", "F3000", "#1 = 0", "#2 = 1"]
     z, x1 = 500.0, 10.0
     for _ in range(lines):
         roll = rng.random()
@@ -104,8 +104,11 @@ def walk_program(rng: random.Random, lines: int) -> str:
             out.append(f"Z{z:.2f} X2={rng.uniform(0, 8):.2f}")
         elif roll < 0.85:
             out.append(f"G0 Z{z:.1f} X1={x1:.1f} X2={rng.uniform(-1, 61):.1f}")
-        else:
+        elif roll < 0.92:
             out.append(f"N{rng.randint(1, 9)} G1 Z{z:.3f}")
+        else:  # expressions (#1 = 0, #2 = 1), now and then one that cannot be evaluated
+            out.append(rng.choice([f"G1 Z[#1 + {z:.2f}] X1=[#2 * {x1:.3f}]", f"Z[{z:.1f}] X2=-[#1] F[#2 * 2400]",
+                                   f"G0 Z[{z:.1f} / #2] X1=#1", f"G1 Z[{z:.1f} / #1]", "G1 X1=[1/#1] Z[#<n>]"]))
     return "\n".join(out) + "\nM30\n"
 
 
@@ -148,6 +151,8 @@ EDGES = [
     "G1 Z1 000.5\nG1 Z1\t2\n",  # blanks inside numbers
     "G1 Z5 (a 1)\nG1 Z6 (MSG, 7)\nG1 Z7 ( msg,x 2)\nG1 Z8 (a)(b 3)\nG1 Z9 (a 4) X1=5\n(only 5)\nG1 Z1 (a (b 6)\n"
     "G1 Z2 ;(c 7)\nG1 Z3 (\"s 8\")\nG1 Z4 (<n> 9)\nG1 Z5 ()\nG1 Z6 (MSGx 1)\n",  # comments at the end, and not
+    "M10\nF100\nG1 X1=[1/0] Z[#<nope>]\n", "M10\nF100\nG1 Z[#<nope>] F[1/0]\n",  # two errors: the first said
+    "M10\n#1 = 2\nF[#1 * 50]\nG1 Z[#1 * 3] X1=[#1 - 1.5] X2=-[#1]\nG0 Z-#1 X1=#1 U[0]\nG1 Z[1] F[-#1]\n",  # expressions
 ]
 
 

@@ -33,7 +33,7 @@ from .expressions import Evaluator, numbered_index
 from .params import Parameters
 from .resume import Checkpoint, Kept, Resume
 from .structure import Link, analyse, show
-from .words import Plain, WordsPrep, prepare
+from .words import EXPRESSION, Plain, WordsPrep, prepare
 
 if TYPE_CHECKING:  # (curves and cycles are imported by the first cycle: start-up does not pay for them)
     from rbcnc.machine.profile import MachineProfile
@@ -366,9 +366,18 @@ class Interpreter:
             else:
                 return False
         feed = modal.feed
+        evaluate = self.evaluator.value
         if plain.feed is not None:
             slot, value = plain.feed
-            feed = numbers[slot] * value if slot >= 0 else value
+            if slot >= 0:
+                feed = numbers[slot] * value
+            elif slot == EXPRESSION:
+                try:
+                    feed = evaluate(value, numbers)
+                except BlockError:  # said by the general path, in its order of the words
+                    return False
+            else:
+                feed = value
             if not feed > 0:
                 return False
         axes = plain.axes
@@ -378,6 +387,12 @@ class Interpreter:
             pick = plain.pick
             if pick is not None:
                 targets = tuple(zip(plain.names, pick(numbers)))
+            elif plain.expressions:
+                try:
+                    targets = tuple([(axis, numbers[slot] * value if slot >= 0 else value if slot != EXPRESSION
+                                      else evaluate(value, numbers)) for axis, slot, value in axes])
+                except BlockError:
+                    return False
             else:
                 targets = tuple([(axis, numbers[slot] * value if slot >= 0 else value) for axis, slot, value in axes])
             seq_node = block.template.seq

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from operator import itemgetter
+from typing import Any
 
 from rbcnc.lang.ast import Const, Expr, Hole, Unary, Words
 
@@ -26,25 +27,27 @@ class WordsPrep:
     plain: Plain | None = None  # a motion block with only numbers in its words (the interpreter's hot path)
 
 
-Value = tuple[int, float]  # (slot, sign): the block's number there, signed; (-1, value): a constant
+Value = tuple[int, Any]  # (slot, sign): the block's number there, signed; (-1, value): a constant;
+EXPRESSION = -2  # (EXPRESSION, node): an expression, evaluated (an error in it sends the block the general way)
 
 
 @dataclass(frozen=True, slots=True)
 class Plain:
-    """A block of at most one G word and Z X1 X2 U F, each a number (``-`` allowed), no M: all it leaves
-    to decide is its values, so the interpreter takes it in one step (Interpreter._plain) wherever the
-    values are a G0 or G1 that needs no check, and leaves every other case to the general path."""
+    """A block of at most one G word, a number (``-`` allowed), and Z X1 X2 U F, no M: all it leaves to
+    decide is its values, so the interpreter takes it in one step (Interpreter._plain) wherever the values
+    are a G0 or G1 that needs no check, and leaves every other case to the general path."""
 
     g: Value | None  # the G word's value (None: the motion mode in force)
     g_col: int
     feed: Value | None
-    axes: tuple[tuple[str, int, float], ...]  # (axis, slot, sign) or (axis, -1, value), in AXIS_WORDS order
+    axes: tuple[tuple[str, int, Any], ...]  # (axis, *Value), in AXIS_WORDS order
     z: bool  # Z is given (a G1 needs it)
     u: bool  # U is given (a G1 refuses it)
     z_col: int  # the columns the general path gives the operation: Z's for a G1 ...
     first_col: int  # ... the first axis word's for a G0
     names: tuple[str, ...] = ()  # with ``pick``: the axes ...
     pick: Callable[[tuple[float, ...]], tuple[float, ...]] | None = None  # ... whose values are these holes, unsigned
+    expressions: bool = False  # a word's value is an expression
 
 
 def _value(node: Expr) -> Value | None:
@@ -67,15 +70,14 @@ def _plain(g: list[tuple[Expr, int]], m: list[tuple[Expr, int]], other: list[tup
     if g and g_value is None:
         return None
     cols = {letter: col for letter, _, col in other}
-    values = {letter: _value(node) for letter, node, _ in other}
-    if any(value is None for value in values.values()):
-        return None
-    axes = tuple((axis, *values[axis]) for axis in AXIS_WORDS if axis in values)  # type: ignore[misc]
+    values: dict[str, Value] = {letter: _value(node) or (EXPRESSION, node) for letter, node, _ in other}
+    axes = tuple((axis, *values[axis]) for axis in AXIS_WORDS if axis in values)
     pick = None
     if len(axes) >= 2 and all(slot >= 0 and sign == 1.0 for _, slot, sign in axes):  # the common move
         pick = itemgetter(*(slot for _, slot, _ in axes))
     return Plain(g_value, g[0][1] if g else 0, values.get("F"), axes, "Z" in values, "U" in values,
-                 cols.get("Z", 0), cols[axes[0][0]] if axes else 0, tuple(axis for axis, _, _ in axes), pick)
+                 cols.get("Z", 0), cols[axes[0][0]] if axes else 0, tuple(axis for axis, _, _ in axes), pick,
+                 any(slot == EXPRESSION for slot, _ in values.values()))
 
 
 def prepare(body: Words) -> WordsPrep:
