@@ -106,7 +106,7 @@ def test_a_controller_killed_or_frozen_mid_move_is_stopped_by_the_drives_watchdo
     sim = drives(speedup=5, log=tmp_path / "sim.log")
     journal = tmp_path / "j.jsonl"
     proc = start_run(z_frame(tmp_path), sim.url, journal)
-    sent = wait_for_sent_feed(journal)
+    sent = wait_for_sent_feed(journal, sim=sim)  # its target at the drive: then the move is under way
     try:
         proc.send_signal(how)  # nothing of rbcnc runs after this: no stop path, no journal line
         deadline = time.monotonic() + 10
