@@ -82,7 +82,7 @@ def test_a_signal_mid_move_quick_stops_every_drive_at_once(drives, tmp_path, sig
     sim = drives(speedup=5, log=tmp_path / "sim.log")
     journal = tmp_path / "j.jsonl"
     proc = start_run(z_frame(tmp_path), sim.url, journal)
-    wait_for_sent_feed(journal)
+    wait_for_sent_feed(journal, sim=sim)
     time.sleep(0.05)  # well into the move
     signalled = time.time()
     proc.send_signal(sig)
