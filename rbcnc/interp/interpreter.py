@@ -387,14 +387,12 @@ class Interpreter:
             pick = plain.pick
             if pick is not None:
                 targets = tuple(zip(plain.names, pick(numbers)))
-            elif plain.expressions:
+            else:
                 try:
                     targets = tuple([(axis, numbers[slot] * value if slot >= 0 else value if slot != EXPRESSION
                                       else evaluate(value, numbers)) for axis, slot, value in axes])
-                except BlockError:
+                except BlockError:  # said by the general path, in its order of the words
                     return False
-            else:
-                targets = tuple([(axis, numbers[slot] * value if slot >= 0 else value) for axis, slot, value in axes])
             seq_node = block.template.seq
             seq = None if seq_node is None else int(block.literal(seq_node))
             # Op._make: the record's fields in order, without the keyword call (a tenth of this path)

@@ -47,7 +47,6 @@ class Plain:
     first_col: int  # ... the first axis word's for a G0
     names: tuple[str, ...] = ()  # with ``pick``: the axes ...
     pick: Callable[[tuple[float, ...]], tuple[float, ...]] | None = None  # ... whose values are these holes, unsigned
-    expressions: bool = False  # a word's value is an expression
 
 
 def _value(node: Expr) -> Value | None:
@@ -76,8 +75,7 @@ def _plain(g: list[tuple[Expr, int]], m: list[tuple[Expr, int]], other: list[tup
     if len(axes) >= 2 and all(slot >= 0 and sign == 1.0 for _, slot, sign in axes):  # the common move
         pick = itemgetter(*(slot for _, slot, _ in axes))
     return Plain(g_value, g[0][1] if g else 0, values.get("F"), axes, "Z" in values, "U" in values,
-                 cols.get("Z", 0), cols[axes[0][0]] if axes else 0, tuple(axis for axis, _, _ in axes), pick,
-                 any(slot == EXPRESSION for slot, _ in values.values()))
+                 cols.get("Z", 0), cols[axes[0][0]] if axes else 0, tuple(axis for axis, _, _ in axes), pick)
 
 
 def prepare(body: Words) -> WordsPrep:

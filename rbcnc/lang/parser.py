@@ -37,7 +37,7 @@ from .ast import (
     Words,
 )
 from .diagnostics import Diagnostic
-from .shape import _SPECIAL, HOLE, Shape, fast_shape, fast_shapes, shape_of
+from .shape import HOLE, SPECIAL, Shape, fast_shape, fast_shapes, shape_of
 
 MAX_LINE = 4096  # characters; LinuxCNC allows 256
 MAX_NESTING = 64  # bracket depth
@@ -428,7 +428,7 @@ class Parser:
         seen_seq: dict[float, int] = {}
         block_of = self.block
         cache = self.cache
-        special = _SPECIAL
+        special = SPECIAL
         # The text is shaped a piece at a time (SHAPED_PIECE characters), as the loop reaches it: a file that
         # stops being read (too many errors, the work budget spent) is never shaped whole, and the numbers
         # held at once are bounded.

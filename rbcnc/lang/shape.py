@@ -32,7 +32,7 @@ _PROTECTED = r'(\([^)\n]*\)?|;[^\n]*|"(?:[^"\\\n]|\\.)*"?|<[^>\n]*>?)|'
 _GUARDED = re.compile(_PROTECTED + _NUMBER)
 _GUARDED_SETUP = re.compile(_PROTECTED + _SETUP_NUMBER)
 _MSG = re.compile(r"\(\s*MSG\s*,(.*)\)\Z", re.IGNORECASE | re.DOTALL)
-_SPECIAL = frozenset('(;"<')
+SPECIAL = frozenset('(;"<')  # a comment, a string, a name: what a plain line has none of
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,7 +51,7 @@ def fast_shape(line: str) -> tuple[str, list[str]] | None:
     A setup line may get another shape here than from :func:`shape_of`
     (``MATERIAL G$`` for ``MATERIAL G0``); only shape_of's shapes are ever
     cached, so such a shape misses the cache and the line takes the slow path."""
-    if not _SPECIAL.isdisjoint(line) or HOLE in line:
+    if not SPECIAL.isdisjoint(line) or HOLE in line:
         return None
     parts = _PLAIN.split(line)
     return HOLE.join(parts[0::2]), parts[1::2]
@@ -75,7 +75,7 @@ def shape_of(line: str) -> Shape:
     if HOLE in line:
         return Shape(line, (), (), _messages_exact(line), exact=True)
     setup = _SETUP_LINE.match(line) is not None
-    if _SPECIAL.isdisjoint(line):
+    if SPECIAL.isdisjoint(line):
         parts = (_PLAIN_SETUP if setup else _PLAIN).split(line)
         if len(parts) == 1:
             return Shape(line, (), (), ())

@@ -191,7 +191,7 @@ def check_from(ops: list[Op], profile: MachineProfile, stock_length: float | Non
     plain_move, passes, here = _plain_move, monitor.passes, monitor.position
     for index in range(start, len(ops)):
         if index in marks:
-            seen[index] = dict(monitor.position)
+            seen[index] = dict(here)
         op = ops[index]
         if not (plain_move(op) and passes(op)):
             for problem in monitor.problems(op):
@@ -199,5 +199,5 @@ def check_from(ops: list[Op], profile: MachineProfile, stock_length: float | Non
         for axis, value in op.axes:  # Monitor.apply, inline
             here[axis] = value
     if len(ops) in marks:
-        seen[len(ops)] = dict(monitor.position)
+        seen[len(ops)] = dict(here)
     return found, seen
