@@ -95,8 +95,11 @@ class ProjectPlant:
     def force(self, feed: float, factor: float) -> float:
         return float(np.interp(factor, self.FACTORS, [p.state(feed).side_roll_force for p in self.plants]))
 
+    def formed(self, feed: float, factor: float) -> float:
+        return 1 / self._curvature(feed, factor)
+
     def measured(self, feed: float, factor: float) -> float:
-        return 1 / self._curvature(feed, factor) * (1 + self.noise * self.rng.standard_normal())
+        return self.formed(feed, factor) * (1 + self.noise * self.rng.standard_normal())
 
     def true_radius(self, feed: float) -> float:
         return 1 / self._curvature(feed, 1.0)
@@ -111,8 +114,11 @@ class _LoopTestPlant(TestPlant):
     def force(self, feed: float, factor: float) -> float:
         return self.bend_with_force(feed, factor)[1]
 
+    def formed(self, feed: float, factor: float) -> float:
+        return self.bend_with_force(feed, factor)[0]
+
     def measured(self, feed: float, factor: float) -> float:
-        return self.bend_with_force(feed, factor)[0] * (1 + self.noise * self.rng.standard_normal())
+        return self.formed(feed, factor) * (1 + self.noise * self.rng.standard_normal())
 
 
 def _test_plant(seed: int, **variant) -> TestPlant:
@@ -183,9 +189,11 @@ def run(model: str, plant, kind: str, seed: int, prior: Prior) -> list[float]:
 FORCE_NOISE = 40.0 / math.sqrt(24)  # N: the link's mean of 24 readings with 2 ‰ (40 N) of noise each
 
 
-def run_loop(model: str, plant, kind: str, seed: int, prior: Prior) -> list[float]:
+def run_loop(model: str, plant, kind: str, seed: int, prior: Prior, second: list | None = None) -> list[float]:
     """As ``run``, on a machine that measures: each piece read at the curve's feed, bent at the force loop's
-    (forming/control.py), its trial recorded with the feed sent and the force read there."""
+    (forming/control.py), its trial recorded with the feed sent and the force read there.  ``second`` gets, for
+    bend 2, (its error, the error of the same piece bent at the prior's feed), both without the measurement's
+    noise: did the one trial move bend 2's radius further from the truth than the prior alone would have bent it?"""
     from rbcnc.forming.control import Reading, band, controller_for
 
     curve = Curve("jing2023", "6063-T5", dict(SECTION), model=model)
@@ -199,6 +207,10 @@ def run_loop(model: str, plant, kind: str, seed: int, prior: Prior) -> list[floa
         reading = Reading(plant.force(planned, factor) + noise.gauss(0, FORCE_NOISE), 24)
         feed = loop.correct(target, planned, *band(planned, 0.10, 60.0), reading).feed
         radius = plant.measured(feed, factor)
+        if second is not None and len(errors) == 1:
+            alone = Model(Curve("jing2023", "6063-T5", dict(SECTION), model=model), prior).feed_for(target).value
+            second.append((abs(plant.formed(feed, factor) - target) / target * 100,
+                           abs(plant.formed(alone, factor) - target) / target * 100))
         errors.append(abs(radius - target) / target * 100)
         curve.trials.append(Trial(feed, radius, F=(plant.force(feed, factor) + noise.gauss(0, FORCE_NOISE)) / 1000))
     return errors
@@ -243,12 +255,17 @@ def main() -> None:
     worst = {m: [0.0, 0.0, 0.0] for m in models}
     means = {m: [0.0, 0.0, 0.0] for m in models}
     second = {m: [] for m in models}  # (bend 1, bend 2) of every jumping run: is bend 2 ever worse?
+    against_prior = {m: [] for m in models}  # --loop: (bend 2, the prior's at bend 2's radius), same pieces
     rows = 0
     for plant_name, (make, variant) in PLANTS.items():
         for kind in SEQUENCES:
             cells = []
             for model in models:
-                runs = [runner(model, make(seed, **variant), kind, seed, prior) for seed in range(args.seeds)]
+                if args.loop and kind == "jumping":
+                    runs = [run_loop(model, make(seed, **variant), kind, seed, prior, against_prior[model])
+                            for seed in range(args.seeds)]
+                else:
+                    runs = [runner(model, make(seed, **variant), kind, seed, prior) for seed in range(args.seeds)]
                 if kind == "jumping":
                     second[model].extend((run[0], run[1]) for run in runs)
                 found = summary(runs)
@@ -272,6 +289,14 @@ def main() -> None:
         worse = sum(1 for one, two in pairs if two > one)
         print(f"  {model:>9}: jumping radii (900 -> 1400): bend 2 worse than bend 1 in {worse} of {len(pairs)} runs; "
               f"bend 2 {np.mean([two for _, two in pairs]):.3f} % mean, {max(two for _, two in pairs):.3f} % worst")
+        if args.loop:
+            pairs = against_prior[model]
+            further = sum(1 for two, alone in pairs if two > alone)
+            print(f"  {model:>9}: the same pieces at bend 2 (R1400), without the measurement's noise: one trial took "
+                  f"bend 2 further from its target than the prior alone would have bent it in {further} of "
+                  f"{len(pairs)} runs ({np.mean([two for two, _ in pairs]):.3f} % against the prior's "
+                  f"{np.mean([alone for _, alone in pairs]):.3f} % mean, worst {max(two - alone for two, alone in pairs):+.3f} "
+                  "points)")
     if args.random:
         print(f"{args.random} random plants, jumping and rising (mean | 90th percentile | worst run of bends 2-10):")
         plants = [random_plant(index) for index in range(args.random)]

@@ -1,8 +1,9 @@
 """The hot paths of a check give what the general paths give, block by block.
 
-Three paths exist only for speed: the parser shapes the whole text in one pass of the regex engine
+Four paths exist only for speed: the parser shapes the whole text in one pass of the regex engine
 (lang/shape.fast_shapes), the interpreter takes a plain G0/G1 in one step (interp/words.Plain,
-Interpreter._plain), and the safety checks take a plain move inline (machine/safety.check_from).
+Interpreter._plain) and a run of them of one shape at once (Interpreter._run_of_plain), and the safety
+checks take a plain move inline (machine/safety.check_from).
 Each is switched off here and the same programs compiled again: the blocks, the canon (columns and
 origins too), and every diagnostic must be the same.  The programs are the shipped ones, the
 check bench's, and random motion blocks made to hit every way out of a hot path: G codes other than 0
@@ -23,6 +24,7 @@ import rbcnc.lang.parser as parsing
 import rbcnc.machine.safety as safety
 from rbcnc.canon import trace
 from rbcnc.interp.compile import compile_source
+from rbcnc.interp.interpreter import Interpreter, Options
 
 from .golden import HERE
 
@@ -32,11 +34,12 @@ sys.path.insert(0, str(ROOT / "bench"))
 from check_speed import program as bench_program  # noqa: E402
 
 
-def result(text: str):
-    compiled = compile_source(text, "hot.rbp")
+def result(text: str, options: Options | None = None, keep: bool = False):
+    compiled = compile_source(text, "hot.rbp", options, keep=keep)
     blocks = [(b.line, b.template, b.numbers, b.source, b.messages) for b in compiled.program.blocks]
+    kept = None if compiled.kept is None else compiled.kept.checkpoints
     return (blocks, trace(compiled.ops), [op.to_json() for op in compiled.ops],
-            [(d.code, d.line, d.column, d.message, d.hint) for d in compiled.diagnostics])
+            [(d.code, d.line, d.column, d.message, d.hint) for d in compiled.diagnostics], kept)
 
 
 def general(monkeypatch, text: str):
@@ -44,6 +47,7 @@ def general(monkeypatch, text: str):
     with monkeypatch.context() as patch:
         patch.setattr(parsing, "_shaped", lambda text: None)
         patch.setattr(words, "_plain", lambda g, m, other: None)
+        patch.setattr(Interpreter, "_run_of_plain", lambda self, pc, limit: 0)
         patch.setattr(safety, "_plain_move", lambda op: False)
         parsing._default_parser = parsing.Parser()
         try:
@@ -184,6 +188,87 @@ def test_random_text(monkeypatch, piece: int) -> None:
                                  [(d.code, d.line, d.column, d.message) for d in got.diagnostics],
                                  got.name, got.truncated, got.work))
                 assert seen[0] == seen[1], text
+
+
+RUN_SHAPES = ["G1 Z{z} X1={x} X2={x}", "G{g} Z{z} X1={x}", "Z{z} X1={x} X2={x}", "G1 Z{z} X1={x} F{f}",
+              "N{n} G1 Z{z} X1={x}", "/G1 Z{z} X1={x}", "G0 Z{z} X1={x} X2={x}", "G1 Z{z} X1={x} (MSG, {n})",
+              "G1 Z{z} X1={x} (step {n})", "G{g} X1={x} U{x}", "G1 X1={x} X2={x}", "G1 Z{z} X1={x} F[{f}]",
+              "X1={x} X2={x}", "G-{g} Z{z} X1={x}"]
+BREAKS = ["G20", "G21", "G91", "G90", "M11", "M10 P5", "F0", "F3000", "G0", "G1", "#1 = 2", "G2 Z5", "G1 Z5 X1=1"]
+
+
+def run_program(rng: random.Random, blocks: int) -> str:
+    """Runs of one shape, as a drawing's program is, broken now and then: by a modal code, a feed of zero, a G
+    that is neither 0 nor 1 or a feed that is not positive inside the run, a message, a deleted block, U."""
+    out = ["M10 P5", "F2400"] if rng.random() < 0.8 else []
+    while len(out) < blocks:
+        shape = rng.choice(RUN_SHAPES)
+        for _ in range(rng.randint(1, 30)):
+            out.append(shape.format(z=f"{rng.uniform(0, 900):.3f}", x=f"{rng.uniform(0, 20):.2f}",
+                                    g=rng.choice("1110112"), f=rng.choice(["2400", "1200", "0", "-5", "30000"]),
+                                    n=rng.randint(1, 9)))
+        if rng.random() < 0.5:
+            out.append(rng.choice(BREAKS))
+    return "\n".join(out) + "\nM30\n"
+
+
+def one_at_a_time(monkeypatch, text: str, options: Options | None = None, keep: bool = False):
+    """The same compile with only the runs switched off (each block through Interpreter._plain)."""
+    with monkeypatch.context() as patch:
+        patch.setattr(Interpreter, "_run_of_plain", lambda self, pc, limit: 0)
+        return result(text, options, keep)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_runs_of_one_shape_give_what_one_block_at_a_time_gives(monkeypatch, seed) -> None:
+    """With block delete on and off, a work budget that runs out inside a run, and checkpoints (the language
+    server's, every ``resume.spacing`` blocks; a run stops at each): the same blocks, canon, diagnostics and
+    checkpoints (the work spent, the operations counted and the modal state at each)."""
+    rng = random.Random(seed)
+    for _ in range(12):
+        text = run_program(rng, rng.randint(5, 400))
+        for options in (None, Options(block_delete=True), Options(max_work=rng.randint(50, 3000))):
+            for keep in (False, True):
+                assert result(text, options, keep) == one_at_a_time(monkeypatch, text, options, keep), text
+
+
+def test_the_runs_are_taken(monkeypatch) -> None:
+    """Runs are taken on the bench's program and on a long run of one shape, and stop at every checkpoint."""
+    taken = []
+    run = Interpreter._run_of_plain
+
+    def counted(self, pc, limit):
+        found = run(self, pc, limit)
+        taken.append((pc, found, limit))
+        return found
+
+    monkeypatch.setattr(Interpreter, "_run_of_plain", counted)
+    assert compile_source(bench_program(500), "hot.rbp").errors == 0
+    assert sum(found for _, found, _ in taken) > 100
+    taken.clear()
+    text = "M10 P5\nF6000\n" + "".join(f"G1 Z{100 + (i % 20) * 37}.5 X1={(i // 300) % 2}.25\n" for i in range(3000))
+    compiled = compile_source(text, "hot.rbp", keep=True)
+    assert compiled.errors == 0 and sum(op.origin == "G1" for op in compiled.ops) == 3000
+    assert sum(found for _, found, _ in taken) >= 2900
+    assert all(pc + found <= limit for pc, found, limit in taken)
+    assert len(compiled.kept.checkpoints) > 3
+
+
+@pytest.mark.parametrize("text", ["G1 Z5\n%\nG1 Z6\n", "N1 G1 Z5\nN1 G1 Z6\n%\n", "G1 Z5 (a 1)\n%\nG1 Z6\n"])
+def test_a_warm_cache_reads_the_first_line_as_a_cold_one(monkeypatch, text: str) -> None:
+    """With the shape cache warm, the first code line takes the hot path: a % after it still closes the
+    program, and a repeated N is still said."""
+    seen = []
+    for shaped in (parsing._shaped, lambda text: None):
+        with monkeypatch.context() as patch:
+            patch.setattr(parsing, "_shaped", shaped)
+            parser = parsing.Parser()
+            parser.parse(text)
+            got = parser.parse(text, "x.rbp")
+        seen.append(([(b.line, b.template, b.numbers) for b in got.blocks],
+                     [(d.code, d.line, d.column) for d in got.diagnostics]))
+    assert seen[0] == seen[1]
+    assert len(seen[0][0]) == text.split("%")[0].count("\n")  # nothing after the closing % is read
 
 
 def test_the_hot_paths_are_taken(monkeypatch) -> None:

@@ -42,6 +42,7 @@ if TYPE_CHECKING:  # (curves and cycles are imported by the first cycle: start-u
     from .records import Explanation
 
 MAX_CALL_DEPTH = 64
+_MOTIONS = {1.0: 1, 0.0: 0}  # a plain block's G number -> its motion code (-0.0 is 0.0; any other: the general path)
 MAX_DIAGNOSTICS = 10_000  # kept per run (text output prints the first 200 per file)
 
 
@@ -190,9 +191,15 @@ class Interpreter:
                     raise _Stop
                 self._checkpoint(pc)
             block = blocks[pc]
+            template = block.template
+            if pc + 1 < count and blocks[pc + 1].template is template and not block.messages \
+                    and template.body.__class__ is Words:
+                taken = self._run_of_plain(pc, (pc // every + 1) * every if every else count)
+                if taken:
+                    pc += taken
+                    continue
             self.pc = pc
             self.current_block = block
-            template = block.template
             if template.delete and block_delete:
                 pc += 1
                 continue
@@ -358,12 +365,8 @@ class Interpreter:
             code = modal.motion
         else:
             slot, value = g
-            number = numbers[slot] * value if slot >= 0 else value
-            if number == 1.0:
-                code = 1
-            elif number == 0.0:
-                code = 0
-            else:
+            code = _MOTIONS.get(numbers[slot] * value if slot >= 0 else value)
+            if code is None:
                 return False
         feed = modal.feed
         evaluate = self.evaluator.value
@@ -411,6 +414,96 @@ class Interpreter:
         if g is not None:
             modal.motion = code
         return True
+
+    def _run_of_plain(self, pc: int, limit: int) -> int:
+        """Blocks ``pc``… of one shape, each a plain G0/G1 of numbers (words.Plain with ``pick``), taken as one run:
+        what :meth:`_plain` makes of each in turn, with the loop's accounting done once for them all.  A program
+        from a drawing is thousands of such lines.  The run ends before ``limit`` (the next checkpoint), at a
+        block of another shape or with a message, and before any block whose values :meth:`_plain` would not
+        take; it is not taken at all (0) where fewer than two blocks qualify, where the work budget would run
+        out inside it, or where anything else could differ: the loop then goes on one block at a time."""
+        blocks = self.program.blocks
+        first = blocks[pc]
+        template = first.template
+        body = template.body
+        prep = self._prep.get(id(body))
+        if prep is None or prep.error is not None or self.rejected:
+            return 0
+        plain = prep.plain
+        modal = self.modal
+        if plain is None or plain.pick is None or modal.scale != 1.0 or modal.incremental \
+                or (template.delete and self.options.block_delete):
+            return 0
+        weight = self._weights.get(id(template))
+        if weight is None:
+            return 0
+        feed_word = plain.feed
+        if feed_word is not None and feed_word[0] < 0 and not (feed_word[0] == -1 and feed_word[1] > 0):
+            return 0  # an expression, or a constant feed the general path refuses
+        g = plain.g
+        if g is not None and g[0] < 0 and g[1] not in (0.0, 1.0):
+            return 0
+        needs_z = plain.u or not plain.z  # what a G1 refuses
+        code = modal.motion
+        feed = modal.feed
+        ops = self.ops
+        before = len(ops)
+        names, pick, make, append = plain.names, plain.pick, Op._make, ops.append
+        seq_node = template.seq
+        rapid_col, feed_col = plain.g_col or plain.first_col, plain.g_col or plain.z_col
+        rapid, feeding = canon.RAPID, canon.FEED
+        g_slot, g_sign = g if g is not None else (-1, 0.0)
+        f_slot, f_value = feed_word if feed_word is not None else (-1, 0.0)
+        targets: tuple[tuple[str, float], ...] = ()
+        here: int | None
+        now: float | None
+        end = pc
+        while end < limit:
+            block = blocks[end]
+            if block.template is not template or block.messages:
+                break
+            numbers = block.numbers
+            if g is not None:
+                here = _MOTIONS.get(numbers[g_slot] * g_sign if g_slot >= 0 else g_sign)
+                if here is None:
+                    break
+            else:
+                here = code
+            if f_slot >= 0:
+                now = numbers[f_slot] * f_value
+                if not now > 0:
+                    break
+            elif feed_word is not None:
+                now = f_value
+            else:
+                now = feed
+            if here is None or (here == 1 and (needs_z or now is None)):
+                break
+            targets = tuple(zip(names, pick(numbers)))
+            seq = None if seq_node is None else int(block.literal(seq_node))
+            if here == 0:
+                append(make((rapid, block.line, targets, None, None, None, False, seq, "G0", block, rapid_col, None)))
+            else:
+                append(make((feeding, block.line, targets, now, None, None, False, seq, "G1", block, feed_col, None)))
+            code, feed = here, now
+            end += 1
+        taken = end - pc
+        spend = weight + before - self._ops_counted + (taken - 1) * (weight + 1)
+        if taken < 2 or self._work - spend < 0:  # (where the budget runs out is found one block at a time)
+            del ops[before:]
+            return 0
+        self._work -= spend
+        self._ops_counted = len(ops) - 1
+        modal.feed = feed
+        if g is not None:
+            modal.motion = code
+        self.pc = end - 1
+        self.current_block = blocks[end - 1]
+        position = self.position  # where the last block of the run left the axes
+        for axis, target in targets:
+            position[axis] = target
+        self.moved = True
+        return taken
 
     def _emit(self, block: Block, kind: str, col: int, **fields: Any) -> None:
         op = Op(kind, block.line, seq=sequence_number(block), block=block, block_col=col, **fields)

@@ -449,6 +449,7 @@ class Parser:
                 line = line[:-1]
             line_no = index + 1
             found: Block | Diagnostic | None = None
+            fast: Block | None = None
             if shaped is not None:  # the plain line whose shape is cached: the hot path, in the text's own pass
                 shape = shapes[index - piece_first]
                 first = taken
@@ -457,15 +458,21 @@ class Parser:
                     if special.isdisjoint(line):
                         cached = cache.get(shape[:-1] if shape.endswith("\r") else shape)
                         if cached.__class__ is Template:
-                            found = Block(line_no, cached, values[first:taken], line)
+                            fast = Block(line_no, cached, values[first:taken], line)
                     elif line[-1] == ")" and _comment_at_end(line):  # a closed comment ends it: "()" in its shape
                         code = shape[:shape.index("(")]
                         cached = cache.get(code + "()")
                         if cached.__class__ is Template:
-                            found = Block(line_no, cached, values[first:first + code.count(HOLE)], line)
-            if found is not None:
-                pass
-            elif "%" in line and _PERCENT.match(line):
+                            fast = Block(line_no, cached, values[first:first + code.count(HOLE)], line)
+                if fast is not None:  # what the end of the loop does with a block, less what cannot apply: such a
+                    # block has no message, and a cached shape spends no work and makes no error
+                    if fast.template.body is not None:
+                        first_code = False
+                    if fast.template.seq is not None:
+                        self._sequence(fast, seen_seq, add)
+                    blocks.append(fast)
+                    continue
+            if "%" in line and _PERCENT.match(line):
                 if not started and first_code:
                     started = True
                     first_code = False
