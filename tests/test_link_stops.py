@@ -381,7 +381,8 @@ def test_a_journal_of_the_wrong_structure_is_a_clear_error_never_a_traceback(tmp
                         ["run", str(z_frame(tmp_path)), "--link", "modbus://127.0.0.1:9", "--resume", str(journal)]):
             shown = subprocess.run(CLI + command, capture_output=True, text=True, timeout=60)
             assert shown.returncode == 1 and "line 2 is not a journal line rbcnc wrote" in shown.stderr, (name, shown)
-            assert "Traceback" not in shown.stderr and "-19" not in shown.stdout + shown.stderr
+            said = (shown.stdout + shown.stderr).replace(str(tmp_path), "")  # (its path may hold "pytest-19…")
+            assert "Traceback" not in shown.stderr and "-19" not in said
     deep = tmp_path / "deep.jsonl"
     deep.write_text(json.dumps(start) + "\n" + nested + "\n" + json.dumps({"event": "end"}) + "\n")
     shown = subprocess.run(CLI + ["journal", "show", str(deep), "--json"], capture_output=True, text=True, timeout=60)
