@@ -80,7 +80,7 @@ def main() -> None:
     loop_cost(args.speedup)
     import signal
 
-    for sig, target in ((signal.SIGINT, 100), (signal.SIGQUIT, 300), (signal.SIGKILL, 500)):
+    for sig, target in ((signal.SIGINT, 100), (signal.SIGQUIT, 300), (signal.SIGKILL, 500)) if args.stops > 0 else ():
         latencies = [stop_latency(sig) for _ in range(args.stops)]
         what = "watchdog quick stop" if sig == signal.SIGKILL else "quick stop"
         print(f"stop latency, {sig.name} mid-feed -> the last {what} in the drive-sim's log, {len(latencies)} runs")

@@ -85,3 +85,43 @@ def test_a_rack_that_reports_no_torque_runs_as_before_and_says_so(drives, tmp_pa
     assert proc.returncode == 0, proc.stderr
     assert "measured no force" in proc.stdout + proc.stderr
     assert events[-1]["event"] == "end"
+
+
+def test_the_force_loop_watches_every_drive_last_before_it_decides(drives, tmp_path):
+    """While the loop samples one side roll's torque register, every 4th poll, counted back from the last, reads and
+    watches every drive: each reading ends with a full poll, and no poll more follows it (it was two requests more)."""
+    from rbcnc.forming.control import Controller
+    from rbcnc.machine.link.client import DriveLink, StartPlan, parse_url
+
+    sim = drives(*PIECE, "--seed", "3", speedup=500)
+    compiled = compile_file(str(z_frame(tmp_path)))
+    link = DriveLink(compiled.setup.machine, parse_url(sim.url), handle_signals=False,
+                     controller=Controller(compiled.curve.model.prior, gain_trials=1))
+    requests: list[str] = []
+    readings: list[list[str]] = []
+    read, poll, sample = link.bus.read, link.check_drives, link._read_force
+
+    def counted_read(first, count, *args, **kwargs):
+        requests.append("one" if count == 1 else "span")
+        return read(first, count, *args, **kwargs)
+
+    def counted_poll():
+        requests.append("poll")
+        return poll()
+
+    def counted_sample(axis, samples=DriveLink.SAMPLES):
+        requests.clear()
+        found = sample(axis, samples)
+        readings.append([r for r in requests if r != "span"])  # a poll's own reads are spans
+        return found
+
+    link.bus.read, link.check_drives, link._read_force = counted_read, counted_poll, counted_sample
+    link.run(compiled.ops, StartPlan(journal_path=str(tmp_path / "j.jsonl"), header={"rbcnc_journal": 1}))
+    assert len(readings) >= 2 * sum(op.adjust is not None for op in compiled.ops) - 2  # at rest, and at the feed sent
+    for seen in readings:
+        assert len(seen) in (DriveLink.SAMPLES, DriveLink.SAMPLES_AFTER), seen
+        assert seen[-1] == "poll"  # the last reading before the decision watched every drive ...
+        polls = [i for i, r in enumerate(seen) if r == "poll"]
+        assert all(b - a == DriveLink.WATCH_EVERY for a, b in zip(polls, polls[1:]))  # ... as every 4th did
+        assert polls[0] < DriveLink.WATCH_EVERY  # never more than three single reads in a row
+    assert link.applied and all(a.correction.corrected for a in link.applied)

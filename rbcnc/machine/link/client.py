@@ -678,18 +678,20 @@ class DriveLink:
 
     def _read_force(self, axis: str, samples: int = SAMPLES):
         """The side roll's force at rest: the mean of ``samples`` readings of its torque register, with their
-        spread and age.  Every ``WATCH_EVERY``-th poll, the first and the last read and watch every drive as
-        each wait does (a fault, a limit, a foreign write or a requested stop is seen within a few ms); the
-        others read the one register, which feeds the watchdog as well."""
+        spread and age.  Every ``WATCH_EVERY``-th poll, counted back from the last, reads and watches every
+        drive as each wait does (a fault, a limit, a foreign write or a requested stop is seen within a few
+        ms), so the last reading before the loop decides is a full poll; the others read the one register,
+        which feeds the watchdog as well.  (The wait that ended the move before it was a full poll too.)"""
         from rbcnc.forming.control import Reading
 
         values: list[float] = []
         started = time.monotonic()
         address = self.map.address(axis, "torque")
         per = self.profile.link.force_per_permille[axis]
-        count = 0
+        watched = False  # the last poll read and watched every drive
         while len(values) < samples and time.monotonic() - started < self.SAMPLE_TIME and self.measures:
-            if count % self.WATCH_EVERY == 0 or not self.single_reads:
+            watched = (samples - 1 - len(values)) % self.WATCH_EVERY == 0 or not self.single_reads
+            if watched:
                 force = self.check_drives()[axis].force
             else:
                 try:
@@ -700,10 +702,9 @@ class DriveLink:
                 force = raw * per
                 if abs(force) > self.profile.side_roll_force_kn * 1000.0:  # stopped as every poll would
                     self._forces({axis: AxisStatus(0, 0.0, 0, None, None, raw, force)})
-            count += 1
             if force is not None:
                 values.append(force)
-        if values:
+        if values and not watched:  # stopped short (SAMPLE_TIME), after a single read: watch every drive now
             self.check_drives()
         if not values or not self.measures:
             return Reading(None)
