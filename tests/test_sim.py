@@ -261,11 +261,13 @@ def test_the_learning_loop_closes_on_the_plant(tmp_path):
 
 def test_the_cycle_time_estimate_is_the_sum_of_the_operations_times():
     """motion.cycle_time inlines the common kinds for speed: it must give op_duration's times."""
-    from rbcnc.interp.compile import compile_file
+    from rbcnc.interp.compile import compile_file, compile_source
     from rbcnc.machine.motion import cycle_time, op_duration, start_position
 
-    for program in sorted(PROGRAMS.glob("*.rbp")):
-        ops = compile_file(str(program)).ops
+    feeds = "M10 P5\n" + "".join(f"G1 Z{(i * 53) % 700} X1={(i % 3) * 0.5} F{(600, 3000, 6000, 1200, 12000)[i % 5]}\n"
+                                  f"G0 Z{(i * 31) % 500}\nG1 Z{(i * 17) % 300 + 1}\n" for i in range(40))
+    for program in [*sorted(PROGRAMS.glob("*.rbp")), "feeds"]:  # (and a program of many feeds, past Z's rate too)
+        ops = compile_source(feeds, "feeds.rbp").ops if program == "feeds" else compile_file(str(program)).ops
         position, total = start_position(PROFILE), 0.0
         for op in ops:
             total += op_duration(op, position, PROFILE)
@@ -273,7 +275,7 @@ def test_the_cycle_time_estimate_is_the_sum_of_the_operations_times():
                 position[axis] = value
             if op.kind == "end":
                 break
-        assert cycle_time(ops, PROFILE) == pytest.approx(total, rel=1e-12), program.name
+        assert cycle_time(ops, PROFILE) == pytest.approx(total, rel=1e-12), program
 
 
 def test_a_run_record_cut_short_by_a_crash_does_not_swallow_the_next(tmp_path):

@@ -115,6 +115,8 @@ def time_from(ops: list[Op], profile: MachineProfile, start: int = 0,
     sqrt = math.sqrt
     rapid, feed_kind, end = canon.RAPID, canon.FEED, canon.END
     seen: dict[int, tuple[float, dict[str, float]]] = {}
+    z_accel = profile.axes["Z"].accel
+    at_feed: dict[float | None, tuple[float, float, float]] = {}  # a feed's Z (rate, knee, ramp): a program has few feeds
     for index in range(start, len(ops)):
         if index in marks:
             seen[index] = (total, dict(position))
@@ -130,8 +132,11 @@ def time_from(ops: list[Op], profile: MachineProfile, start: int = 0,
                     continue
                 rate, accel, knee, ramp = timing[axis]
                 if axis == "Z" and kind == feed_kind:
-                    rate = min((feed or z_rate * 60) / 60, z_rate)
-                    knee, ramp = rate * rate / accel, rate / accel
+                    found = at_feed.get(feed)
+                    if found is None:
+                        z = min((feed or z_rate * 60) / 60, z_rate)
+                        found = at_feed[feed] = (z, z * z / z_accel, z / z_accel)
+                    rate, knee, ramp = found
                 seconds = distance / rate + ramp if distance >= knee else 2 * sqrt(distance / accel)
                 if seconds > longest:
                     longest = seconds
