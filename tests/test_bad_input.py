@@ -89,6 +89,25 @@ def test_unreadable_file(tmp_path):
     assert proc.returncode == 2 and b"Traceback" not in proc.stderr
 
 
+def _within_2_gb():
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
+
+
+@pytest.mark.parametrize("device", ["/dev/zero", "/dev/urandom"])
+def test_a_file_that_never_ends_is_refused_within_bounds(device):
+    """A path may name a device that never ends (its size reads 0): every reader of a program or journal reads at
+    most one byte more than such a file may hold, within 2 GB of address space, and says so."""
+    for command, said in ((["check"], b"cannot read the file: it holds more than 64 MiB, more than a part program"),
+                          (["fmt"], b"cannot read " + device.encode() + b": it holds more than 64 MiB"),
+                          (["journal", "show"], b"is larger than 64 MB: not a journal rbcnc wrote")):
+        proc = subprocess.run([sys.executable, "-m", "rbcnc.cli", *command, device], capture_output=True, timeout=60,
+                              preexec_fn=_within_2_gb)
+        assert proc.returncode == 1 and b"Traceback" not in proc.stderr, (command, proc.stderr)
+        assert said in proc.stdout + proc.stderr, (command, proc.stdout, proc.stderr)
+
+
 def test_internal_error_is_a_diagnostic_not_a_traceback(monkeypatch):
     from rbcnc.interp import compile as compiling
 

@@ -166,9 +166,11 @@ def source_text(lines: list[str], line: int) -> str:
 
 
 def source_lines(path) -> list[str]:
+    from rbcnc.files.bounded import read_bounded
+    from rbcnc.interp.compile import MAX_PROGRAM_BYTES, PROGRAM
+
     try:
-        with open(path, encoding="utf-8", errors="replace") as handle:
-            return handle.read().splitlines()
+        return read_bounded(path, MAX_PROGRAM_BYTES, PROGRAM).decode("utf-8", errors="replace").splitlines()
     except OSError:
         return []
 

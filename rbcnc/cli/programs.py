@@ -162,12 +162,13 @@ def fmt_command(files, check_only, show_diff):
 
     from rbcnc.editor import fmt
     from rbcnc.files.atomic import write_atomic
+    from rbcnc.files.bounded import read_bounded
+    from rbcnc.interp.compile import MAX_PROGRAM_BYTES, PROGRAM
 
     changed = []
     for path in files:
         try:
-            with open(path, "rb") as handle:
-                data = handle.read()
+            data = read_bounded(path, MAX_PROGRAM_BYTES, PROGRAM)
         except OSError as exc:
             fail(f"cannot read {path}: {exc.strerror or exc}")
         formatted = fmt.format_file(data)

@@ -239,12 +239,19 @@ def _duration(seconds: float) -> str:
     return f"{seconds / 86400:.1f} days"
 
 
+MAX_PROGRAM_BYTES = 64 << 20  # a part program larger than this is refused (100 000 lines are about 3 MB)
+PROGRAM = "a part program"
+
+
 def compile_file(path: str, options: Options | None = None) -> Compiled:
+    from rbcnc.files.bounded import TooLarge, read_bounded
+
     try:
-        with open(path, "rb") as handle:
-            data = handle.read()
+        data = read_bounded(path, MAX_PROGRAM_BYTES, PROGRAM)
     except OSError as exc:
         result = Compiled(path)
-        result.diagnostics.append(Diagnostic("E100", 1, 1, f"cannot read the file: {exc.strerror or exc}"))
+        hint = ("name a part program's file (100 000 lines are about 3 MB; a device such as /dev/zero never ends)"
+                if isinstance(exc, TooLarge) else "")
+        result.diagnostics.append(Diagnostic("E100", 1, 1, f"cannot read the file: {exc.strerror or exc}", hint))
         return result
     return compile_source(data, path, options)

@@ -21,6 +21,8 @@ import os
 import time
 from dataclasses import dataclass, field
 
+from rbcnc.files.bounded import TooLarge, read_bounded
+
 FORMAT = 1  # the journal format version, in every start line
 MAX_BYTES = 64 * 1024 * 1024  # a journal larger than this is not a journal rbcnc wrote
 
@@ -243,10 +245,9 @@ def _malformed(event: dict) -> str | None:
 def read(path: str) -> JournalRecord:
     """Read a journal back; a cut last line is noted, not an error."""
     try:
-        if os.path.getsize(path) > MAX_BYTES:
-            raise JournalError(f"{path} is larger than {MAX_BYTES >> 20} MB: not a journal rbcnc wrote")
-        with open(path, "rb") as handle:
-            data = handle.read()
+        data = read_bounded(path, MAX_BYTES, "a journal rbcnc wrote")
+    except TooLarge:
+        raise JournalError(f"{path} is larger than {MAX_BYTES >> 20} MB: not a journal rbcnc wrote") from None
     except OSError as exc:
         raise JournalError(f"cannot read the journal {path}: {_plain(exc)}") from None
     found = JournalRecord(path)
