@@ -1,39 +1,31 @@
 """Fixtures shared by the test modules, and the suite's one piece of set-up."""
 
 import os
-import shutil
-import tempfile
+import pathlib
 
 import pytest
 
 from .linkkit import DriveSim
 
-_PYCACHE = "RBCNC_TEST_PYCACHE"
-
 
 def pytest_configure(config):
-    """Let the suite's subprocesses keep their bytecode in a private folder of the suite's own.
+    """Give the suite's subprocesses rbcnc's bytecode, compiled once.
 
     The suite runs the CLI, the drive simulator and the console as real subprocesses, several hundred
-    of them. Where PYTHONDONTWRITEBYTECODE is set (this workplace sets it), each compiled rbcnc from
-    source at its start: about 0.15 s a run, a minute of the suite. The controller gives every process
-    it starts (workers and their subprocesses alike) one pycache folder, made private by mkdtemp (mode
-    0700, nothing read back from a folder others can write) and removed when the run ends; nothing is
-    written into the source tree. A run without PYTHONDONTWRITEBYTECODE keeps Python's own bytecode.
+    of them. Where PYTHONDONTWRITEBYTECODE is set (this workplace sets it), none of them wrote rbcnc's
+    bytecode, so each compiled rbcnc from source at its start: about 0.15 s a run, a minute of the
+    suite. The controller compiles rbcnc's own modules once, into their ``__pycache__`` (ignored by
+    git), before the workers start. Every process reads them there; the variable stays set, so nothing
+    else is written. The standard library's and the installed packages' bytecode are read where pip and
+    Python put them. (A private PYTHONPYCACHEPREFIX, tried first, makes every process ignore those: the
+    first ``verify`` took 2.4 s instead of 0.7 s, and in one CI run a console page waited out its 30 s.)
+    A module changed since is compiled from source as before: its bytecode no longer matches it.
     """
-    if hasattr(config, "workerinput") or os.environ.get(_PYCACHE) or not os.environ.get("PYTHONDONTWRITEBYTECODE"):
+    if hasattr(config, "workerinput") or not os.environ.get("PYTHONDONTWRITEBYTECODE"):
         return
-    folder = tempfile.mkdtemp(prefix="rbcnc-suite-pycache-")
-    config._rbcnc_pycache = folder
-    os.environ[_PYCACHE] = folder
-    os.environ["PYTHONPYCACHEPREFIX"] = folder
-    del os.environ["PYTHONDONTWRITEBYTECODE"]
+    import compileall
 
-
-def pytest_unconfigure(config):
-    folder = getattr(config, "_rbcnc_pycache", None)
-    if folder:
-        shutil.rmtree(folder, ignore_errors=True)
+    compileall.compile_dir(str(pathlib.Path(__file__).resolve().parent.parent / "rbcnc"), quiet=2)
 
 
 @pytest.fixture
