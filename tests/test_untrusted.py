@@ -321,3 +321,33 @@ def test_a_broken_line_with_a_long_run_of_digits_is_read_once(tmp_path):
     proc, _ = check("--format", "json", path)
     found = [(d["code"], d["line"]) for f in json.loads(proc.stdout)["files"] for d in f["diagnostics"]]
     assert found[0] == ("E110", 1) and ("E114", 2) in found, proc.stdout
+
+
+def test_a_stock_longer_than_any_machine_bends_is_checked_in_bounded_time(tmp_path):
+    """STOCK LENGTH=1e30 puts the last segment's end there: the segments' index counted its 1e29 buckets, and the
+    check never ended (hypothesis found it). Now such a segment is kept apart, and a program of it is checked
+    as any other."""
+    frame = (pathlib.Path(__file__).parent.parent / "programs" / "z-frame.rbp").read_text()
+    for length in ("9" * 30, "1e300", "9" * 400):
+        program = tmp_path / "long.rbp"
+        program.write_text(frame.replace("STOCK LENGTH=1300", f"STOCK LENGTH={length}"))
+        proc = subprocess.run([sys.executable, "-m", "rbcnc.cli", "check", "--format", "json", str(program)],
+                              capture_output=True, text=True, timeout=60)
+        codes = [d["code"] for f in json.loads(proc.stdout)["files"] for d in f["diagnostics"]]
+        assert proc.returncode in (0, 1) and "Traceback" not in proc.stderr and "E900" not in codes, (length, codes)
+
+
+def test_the_segments_index_finds_every_neighbour_of_a_segment_past_its_span():
+    from types import SimpleNamespace
+
+    from rbcnc.interp.draft import Segments
+
+    segments = Segments()
+    pieces = [(0, 100), (5e29, 1e30), (200, 300), (float("-inf"), 50), (1e6, 1e6 + 20)]
+    for start, end in pieces:
+        segments.append(SimpleNamespace(start=start, end=end))
+    for low, high in ((90, 210), (0, 1e30), (1e6 + 5, 1e6 + 6), (-1e40, -1e39), (7e29, 8e29)):
+        overlapping = [p for p in pieces if min(p[1], high) >= max(p[0], low)]
+        found = [(s.start, s.end) for s in segments.near(low, high)]
+        assert set(overlapping) <= set(found), (low, high, found)  # a superset of the overlapping ones ...
+        assert found == [p for p in pieces if p in found]  # ... in program order

@@ -14,6 +14,7 @@ lookahead and ``move``/``emit``; they see nothing else of the interpreter.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -58,19 +59,36 @@ class Span:
 class Segments(list["Segment"]):
     """The committed segments, in program order, indexed by where they lie on the stock (10 mm buckets): a
     new segment is checked for overlap against its neighbours only, not against every earlier one (a drawing's
-    2 000 arcs were 2 000² comparisons, a millisecond a block)."""
+    2 000 arcs were 2 000² comparisons, a millisecond a block).
+
+    A segment longer than ``MAX_SPAN`` buckets, or not finite (an untrusted program's ``STOCK LENGTH=1e30``
+    puts a segment's end there), is kept apart and is a neighbour of every query; a query that long looks
+    only at the buckets that hold a segment.  Counting buckets along such a span never ended."""
 
     BUCKET = 10.0
+    MAX_SPAN = 4096  # buckets (41 m): longer than any stock a machine of this kind bends
 
     def __init__(self) -> None:
         super().__init__()
         self._buckets: dict[int, list[int]] = {}
+        self._wide: list[int] = []
+
+    def _span(self, start: float, end: float) -> range | None:
+        """The buckets ``start`` … ``end`` covers (None: more than MAX_SPAN, or not finite)."""
+        low, high = sorted((start, end))
+        if not (math.isfinite(low) and math.isfinite(high)):
+            return None
+        first, last = int(low // self.BUCKET), int(high // self.BUCKET)
+        return range(first, last + 1) if last - first <= self.MAX_SPAN else None
 
     def append(self, segment: Segment) -> None:
         index = len(self)
         super().append(segment)
-        low, high = sorted((segment.start, segment.end))
-        for bucket in range(int(low // self.BUCKET), int(high // self.BUCKET) + 1):
+        span = self._span(segment.start, segment.end)
+        if span is None:
+            self._wide.append(index)
+            return
+        for bucket in span:
             self._buckets.setdefault(bucket, []).append(index)
 
     def extend(self, segments: Iterable[Segment]) -> None:
@@ -79,10 +97,16 @@ class Segments(list["Segment"]):
 
     def near(self, start: float, end: float) -> list[Segment]:
         """The segments that may overlap start … end, in program order."""
-        low, high = sorted((start, end))
-        found: set[int] = set()
-        for bucket in range(int(low // self.BUCKET), int(high // self.BUCKET) + 1):
-            found.update(self._buckets.get(bucket, ()))
+        found: set[int] = set(self._wide)
+        span = self._span(start, end)
+        if span is None:  # a query past MAX_SPAN: the buckets that hold a segment, and those in its range
+            low, high = sorted((start, end))
+            for bucket, held in self._buckets.items():
+                if not (bucket + 1) * self.BUCKET < low and not bucket * self.BUCKET > high:
+                    found.update(held)
+        else:
+            for bucket in span:
+                found.update(self._buckets.get(bucket, ()))
         return [self[i] for i in sorted(found)]
 
 
