@@ -193,7 +193,7 @@ def test_random_text(monkeypatch, piece: int) -> None:
 RUN_SHAPES = ["G1 Z{z} X1={x} X2={x}", "G{g} Z{z} X1={x}", "Z{z} X1={x} X2={x}", "G1 Z{z} X1={x} F{f}",
               "N{n} G1 Z{z} X1={x}", "/G1 Z{z} X1={x}", "G0 Z{z} X1={x} X2={x}", "G1 Z{z} X1={x} (MSG, {n})",
               "G1 Z{z} X1={x} (step {n})", "G{g} X1={x} U{x}", "G1 X1={x} X2={x}", "G1 Z{z} X1={x} F[{f}]",
-              "X1={x} X2={x}", "G-{g} Z{z} X1={x}"]
+              "X1={x} X2={x}", "G-{g} Z{z} X1={x}", "F{f}", "G{g} F{f}"]
 BREAKS = ["G20", "G21", "G91", "G90", "M11", "M10 P5", "F0", "F3000", "G0", "G1", "#1 = 2", "G2 Z5", "G1 Z5 X1=1"]
 
 

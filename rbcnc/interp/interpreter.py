@@ -416,94 +416,41 @@ class Interpreter:
         return True
 
     def _run_of_plain(self, pc: int, limit: int) -> int:
-        """Blocks ``pc``… of one shape, each a plain G0/G1 of numbers (words.Plain with ``pick``), taken as one run:
-        what :meth:`_plain` makes of each in turn, with the loop's accounting done once for them all.  A program
-        from a drawing is thousands of such lines.  The run ends before ``limit`` (the next checkpoint), at a
-        block of another shape or with a message, and before any block whose values :meth:`_plain` would not
-        take; it is not taken at all (0) where fewer than two blocks qualify, where the work budget would run
-        out inside it, or where anything else could differ: the loop then goes on one block at a time."""
+        """Blocks ``pc``… of one shape, each a plain G0/G1 (words.Plain) that moves: each taken by :meth:`_plain`,
+        with the loop's accounting done once for them all.  A program from a drawing is thousands of such lines.
+        The run ends before ``limit`` (the next checkpoint), at a block of another shape or with a message, at
+        the first block :meth:`_plain` leaves to the general path (it changed nothing), and before the block
+        where the work budget runs out (the loop then says so there).  How many were taken (0: none, and the
+        loop takes ``pc`` itself)."""
         blocks = self.program.blocks
-        first = blocks[pc]
-        template = first.template
-        body = template.body
-        prep = self._prep.get(id(body))
-        if prep is None or prep.error is not None or self.rejected:
-            return 0
-        plain = prep.plain
+        template = blocks[pc].template
+        prep = self._prep.get(id(template.body))
+        weight = self._weights.get(id(template))
         modal = self.modal
-        if plain is None or plain.pick is None or modal.scale != 1.0 or modal.incremental \
+        if prep is None or weight is None or prep.plain is None or not prep.plain.axes or prep.error is not None \
+                or self.rejected or modal.scale != 1.0 or modal.incremental \
                 or (template.delete and self.options.block_delete):
             return 0
-        weight = self._weights.get(id(template))
-        if weight is None:
-            return 0
-        feed_word = plain.feed
-        if feed_word is not None and feed_word[0] < 0 and not (feed_word[0] == -1 and feed_word[1] > 0):
-            return 0  # an expression, or a constant feed the general path refuses
-        g = plain.g
-        if g is not None and g[0] < 0 and g[1] not in (0.0, 1.0):
-            return 0
-        needs_z = plain.u or not plain.z  # what a G1 refuses
-        code = modal.motion
-        feed = modal.feed
-        ops = self.ops
-        before = len(ops)
-        names, pick, make, append = plain.names, plain.pick, Op._make, ops.append
-        seq_node = template.seq
-        rapid_col, feed_col = plain.g_col or plain.first_col, plain.g_col or plain.z_col
-        rapid, feeding = canon.RAPID, canon.FEED
-        g_slot, g_sign = g if g is not None else (-1, 0.0)
-        f_slot, f_value = feed_word if feed_word is not None else (-1, 0.0)
-        targets: tuple[tuple[str, float], ...] = ()
-        here: int | None
-        now: float | None
-        end = pc
-        while end < limit:
-            block = blocks[end]
-            if block.template is not template or block.messages:
+        plain = prep.plain
+        # Each block charges its weight and the operations the one before it made: one, as a plain move makes one.
+        first = weight + len(self.ops) - self._ops_counted
+        room = (self._work - first) // (weight + 1) + 1 if self._work >= first else 0
+        end = min(limit, pc + room)
+        taken = pc
+        take = self._plain
+        while taken < end:
+            block = blocks[taken]
+            if block.template is not template or block.messages or not take(block, plain, modal):
                 break
-            numbers = block.numbers
-            if g is not None:
-                here = _MOTIONS.get(numbers[g_slot] * g_sign if g_slot >= 0 else g_sign)
-                if here is None:
-                    break
-            else:
-                here = code
-            if f_slot >= 0:
-                now = numbers[f_slot] * f_value
-                if not now > 0:
-                    break
-            elif feed_word is not None:
-                now = f_value
-            else:
-                now = feed
-            if here is None or (here == 1 and (needs_z or now is None)):
-                break
-            targets = tuple(zip(names, pick(numbers)))
-            seq = None if seq_node is None else int(block.literal(seq_node))
-            if here == 0:
-                append(make((rapid, block.line, targets, None, None, None, False, seq, "G0", block, rapid_col, None)))
-            else:
-                append(make((feeding, block.line, targets, now, None, None, False, seq, "G1", block, feed_col, None)))
-            code, feed = here, now
-            end += 1
-        taken = end - pc
-        spend = weight + before - self._ops_counted + (taken - 1) * (weight + 1)
-        if taken < 2 or self._work - spend < 0:  # (where the budget runs out is found one block at a time)
-            del ops[before:]
+            taken += 1
+        count = taken - pc
+        if count == 0:
             return 0
-        self._work -= spend
-        self._ops_counted = len(ops) - 1
-        modal.feed = feed
-        if g is not None:
-            modal.motion = code
-        self.pc = end - 1
-        self.current_block = blocks[end - 1]
-        position = self.position  # where the last block of the run left the axes
-        for axis, target in targets:
-            position[axis] = target
-        self.moved = True
-        return taken
+        self._work -= first + (count - 1) * (weight + 1)
+        self._ops_counted = len(self.ops) - 1
+        self.pc = taken - 1
+        self.current_block = blocks[taken - 1]
+        return count
 
     def _emit(self, block: Block, kind: str, col: int, **fields: Any) -> None:
         op = Op(kind, block.line, seq=sequence_number(block), block=block, block_col=col, **fields)
