@@ -166,11 +166,10 @@ def source_text(lines: list[str], line: int) -> str:
 
 
 def source_lines(path) -> list[str]:
-    from rbcnc.files.bounded import read_bounded
-    from rbcnc.interp.compile import MAX_PROGRAM_BYTES, PROGRAM
+    from rbcnc.interp.compile import read_program
 
     try:
-        return read_bounded(path, MAX_PROGRAM_BYTES, PROGRAM).decode("utf-8", errors="replace").splitlines()
+        return read_program(path).decode("utf-8", errors="replace").splitlines()
     except OSError:
         return []
 

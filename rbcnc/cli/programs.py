@@ -162,13 +162,12 @@ def fmt_command(files, check_only, show_diff):
 
     from rbcnc.editor import fmt
     from rbcnc.files.atomic import write_atomic
-    from rbcnc.files.bounded import read_bounded
-    from rbcnc.interp.compile import MAX_PROGRAM_BYTES, PROGRAM
+    from rbcnc.interp.compile import read_program
 
     changed = []
     for path in files:
         try:
-            data = read_bounded(path, MAX_PROGRAM_BYTES, PROGRAM)
+            data = read_program(path)
         except OSError as exc:
             fail(f"cannot read {path}: {exc.strerror or exc}")
         formatted = fmt.format_file(data)

@@ -240,14 +240,20 @@ def _duration(seconds: float) -> str:
 
 
 MAX_PROGRAM_BYTES = 64 << 20  # a part program larger than this is refused (100 000 lines are about 3 MB)
-PROGRAM = "a part program"
+
+
+def read_program(path: str) -> bytes:
+    """A program file's bytes, never more than a part program holds (files.bounded.TooLarge, an OSError)."""
+    from rbcnc.files.bounded import read_bounded
+
+    return read_bounded(path, MAX_PROGRAM_BYTES, "a part program")
 
 
 def compile_file(path: str, options: Options | None = None) -> Compiled:
-    from rbcnc.files.bounded import TooLarge, read_bounded
+    from rbcnc.files.bounded import TooLarge
 
     try:
-        data = read_bounded(path, MAX_PROGRAM_BYTES, PROGRAM)
+        data = read_program(path)
     except OSError as exc:
         result = Compiled(path)
         hint = ("name a part program's file (100 000 lines are about 3 MB; a device such as /dev/zero never ends)"

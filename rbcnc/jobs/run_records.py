@@ -37,11 +37,10 @@ def path_for(program: str) -> str:
 
 def _sha256(path: str) -> str | None:
     """The SHA-256 of a program or curve file (None: unreadable, or larger than a part program)."""
-    from rbcnc.files.bounded import read_bounded
-    from rbcnc.interp.compile import MAX_PROGRAM_BYTES, PROGRAM
+    from rbcnc.interp.compile import read_program
 
     try:
-        return hashlib.sha256(read_bounded(path, MAX_PROGRAM_BYTES, PROGRAM)).hexdigest()
+        return hashlib.sha256(read_program(path)).hexdigest()
     except OSError:
         return None
 
