@@ -50,6 +50,17 @@ class Pen:
         return path
 
 
+def lines_dxf(path, lines):
+    """A DXF R12 file of loose LINE entities in mm, written as text: tens of thousands of them in a blink
+    (ezdxf takes seconds to build and save as many; the reader is what these tests are about)."""
+    out = ["0", "SECTION", "2", "HEADER", "9", "$INSUNITS", "70", "4", "0", "ENDSEC", "0", "SECTION", "2", "ENTITIES"]
+    for (x1, y1), (x2, y2) in lines:
+        out += ["0", "LINE", "8", "0", "10", repr(x1), "20", repr(y1), "30", "0.0", "11", repr(x2), "21", repr(y2),
+                "31", "0.0"]
+    path.write_text("\n".join(out + ["0", "ENDSEC", "0", "EOF", ""]))
+    return path
+
+
 def import_to(tmp_path, drawing, *extra):
     out = tmp_path / "part.rbp"
     proc = rbcnc("import", drawing, *Z, "-o", out, *extra)
@@ -207,16 +218,13 @@ def test_malformed_drawings_are_clear_errors_with_the_place(tmp_path):
 def test_a_drawing_past_the_entity_limit_is_refused_before_it_is_read_and_bad_numbers_are_named(tmp_path):
     from rbcnc.drawing.reader import MAX_ENTITIES
 
-    many = Pen()
-    for _ in range(MAX_ENTITIES + 1):
-        many.line(0.1)
-    refused = rbcnc("import", many.save(tmp_path / "many.dxf"), *Z)
+    many = lines_dxf(tmp_path / "many.dxf", (((i / 10, 0.0), ((i + 1) / 10, 0.0)) for i in range(MAX_ENTITIES + 1)))
+    refused = rbcnc("import", many, *Z)
     assert refused.returncode == 1 and "Traceback" not in refused.stderr
     assert "more than a drawing of one part needs" in refused.stderr and "export only the part" in refused.stderr
-    loose = Pen()
-    for i in range(MAX_ENTITIES // 2):  # separate lines: every end loose (the gap report was quadratic in them)
-        loose.msp.add_line((i * 2.0, 0), (i * 2.0 + 1.0, 0))
-    scattered = rbcnc("import", loose.save(tmp_path / "loose.dxf"), *Z)
+    # separate lines: every end loose (the gap report was quadratic in them)
+    loose = lines_dxf(tmp_path / "loose.dxf", (((i * 2.0, 0.0), (i * 2.0 + 1.0, 0.0)) for i in range(MAX_ENTITIES // 2)))
+    scattered = rbcnc("import", loose, *Z)
     assert scattered.returncode == 1 and "not one chain" in scattered.stderr and "LINE" in scattered.stderr
     for name, bad in (("nan", float("nan")), ("huge", 1e300), ("inf", float("inf"))):
         pen = Pen().line(100)

@@ -378,8 +378,20 @@ def _not_one_chain(pieces: list[Piece], ends: dict[int, list[tuple[int, bool]]],
         piece = pieces[index]
         ends_of.append((piece.start if at_start else piece.end, root(index), f"{piece.kind} {piece.handle}"))
     gaps: dict[frozenset, tuple[float, str]] = {}
+    import numpy as np  # (ezdxf has imported it already)
+
+    xy = np.array([point for point, _, _ in ends_of], dtype=float)
+    line_of = np.array([line for _, line, _ in ends_of])
     for pa, la, na in ends_of[:64]:  # bounded: the nearest end of another line, for the first ends
-        others = [(math.dist(pa, pb), pb, nb) for pb, lb, nb in ends_of if lb != la]
+        # numpy finds the nearest few among tens of thousands of ends; math.dist then picks among them exactly
+        # as over all of them (ties by point, then name)
+        near = np.hypot(xy[:, 0] - pa[0], xy[:, 1] - pa[1])
+        near[line_of == la] = np.inf
+        nearest = float(near.min()) if len(near) else math.inf
+        if nearest == math.inf:
+            continue
+        others = [(math.dist(pa, ends_of[i][0]), ends_of[i][0], ends_of[i][2])
+                  for i in np.flatnonzero(near <= nearest * (1 + 1e-9) + 1e-12)]
         if others:
             distance, pb, nb = min(others)
             gaps[frozenset((pa, pb))] = (distance, f"{distance:.3f} mm between {na} at {_where(pa)} and {nb} at "
