@@ -37,7 +37,7 @@ from .ast import (
     Words,
 )
 from .diagnostics import Diagnostic
-from .shape import HOLE, SPECIAL, Shape, fast_shape, fast_shapes, shape_of
+from .shape import HOLE, Shape, fast_shape, fast_shapes, shape_of
 
 MAX_LINE = 4096  # characters; LinuxCNC allows 256
 MAX_NESTING = 64  # bracket depth
@@ -428,7 +428,6 @@ class Parser:
         seen_seq: dict[float, int] = {}
         block_of = self.block
         cache = self.cache
-        special = SPECIAL
         # The text is shaped a piece at a time (SHAPED_PIECE characters), as the loop reaches it: a file that
         # stops being read (too many errors, the work budget spent) is never shaped whole, and the numbers
         # held at once are bounded.
@@ -436,6 +435,7 @@ class Parser:
         shapes: list[str] = []
         values: tuple[float, ...] = ()
         piece_first = piece_next = at = taken = 0
+        specials = percents = returns = True
         for index, line in enumerate(lines):
             if index == piece_next:
                 end = text.find("\n", at + SHAPED_PIECE)
@@ -445,7 +445,12 @@ class Parser:
                 if shaped is not None:
                     shapes, values = shaped
                 piece_first, piece_next, taken = index, index + piece.count("\n") + 1, 0
-            if line.endswith("\r"):
+                # what no line of the piece holds need not be looked for in each (a scan of the piece is a
+                # memchr; a set's isdisjoint over each line was a twentieth of the parse)
+                specials = "(" in piece or ";" in piece or '"' in piece or "<" in piece
+                percents = "%" in piece
+                returns = "\r" in piece
+            if returns and line.endswith("\r"):
                 line = line[:-1]
             line_no = index + 1
             found: Block | Diagnostic | None = None
@@ -454,9 +459,9 @@ class Parser:
                 shape = shapes[index - piece_first]
                 first = taken
                 taken += shape.count(HOLE)
-                if len(line) <= MAX_LINE and "%" not in line:
-                    if special.isdisjoint(line):
-                        cached = cache.get(shape[:-1] if shape.endswith("\r") else shape)
+                if len(line) <= MAX_LINE and not (percents and "%" in line):
+                    if not specials or ("(" not in line and ";" not in line and '"' not in line and "<" not in line):
+                        cached = cache.get(shape[:-1] if returns and shape.endswith("\r") else shape)
                         if cached.__class__ is Template:
                             fast = Block(line_no, cached, values[first:taken], line)
                     elif line[-1] == ")" and _comment_at_end(line):  # a closed comment ends it: "()" in its shape
