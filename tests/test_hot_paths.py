@@ -292,3 +292,58 @@ def test_the_hot_paths_are_taken(monkeypatch) -> None:
     compiled = compile_source(bench_program(500), "hot.rbp")
     assert compiled.errors == 0
     assert taken["plain"] >= 1 and taken["move"] > 300
+
+
+EDITS = ["G1 Z5 X1=2", "%", "O100", "O200 sub", "N7 G1 Z9", "N7 G0 Z1", "(MSG, hi 5)", "G1 Z6 (MSG, there 6)", "(c 12)",
+         "G1 Z$", "G1 Z7 (c 3)", "G1 Z1 000.5", "#1 = [#1 + 1]", "G1 Z[#1]", "G1 Z1e999", "G1 Z" + "9" * 400, "", "G1 Z8\r",
+         "G1 Z)", "G1 X1=5 X1=6", "MATERIAL G0", "M30"]
+
+
+def test_a_changed_text_read_beside_its_earlier_version_reads_as_a_fresh_parse() -> None:
+    """Parser.parse(text, previous=…) takes the lines it held as blocks from the earlier version: the blocks,
+    diagnostics, program name, truncation and work spent are what the same parser gives the text read alone
+    (each parser having read the earlier text first), whatever the edit: lines changed, put in or taken out."""
+    rng = random.Random(5)
+    for _ in range(200):
+        old = rng.choice([bench_program(rng.randint(5, 60)), random_program(rng, rng.randint(1, 30)),
+                          "O100\n" + "\n".join(rng.choice(EDITS) for _ in range(rng.randint(1, 30)))]).split("\n")
+        new = list(old)
+        for _ in range(rng.randint(1, 4)):
+            at = rng.randint(0, len(new))
+            roll = rng.random()
+            if roll < 0.4 and at < len(new):
+                new[at] = rng.choice(EDITS)
+            elif roll < 0.7:
+                new.insert(at, rng.choice(EDITS))
+            elif at < len(new):
+                del new[at]
+        budget = rng.choice([None, None, 300])
+        seen = []
+        for with_previous in (True, False):
+            parser = parsing.Parser()
+            before = parser.parse("\n".join(old), "x.rbp", budget)
+            got = parser.parse("\n".join(new), "x.rbp", budget, before if with_previous else None)
+            seen.append(([(b.line, b.template, b.numbers, b.source, b.messages) for b in got.blocks],
+                         [(d.code, d.line, d.column, d.message, d.hint) for d in got.diagnostics],
+                         got.name, got.truncated, got.work))
+        assert seen[0] == seen[1], (old, new)
+
+
+def test_the_language_server_reads_only_the_changed_line(monkeypatch) -> None:
+    """A compile given the earlier one (the language server's) shapes the changed line alone: the rest of
+    the text is taken from the earlier program, and the result is what a fresh compile gives."""
+    text = bench_program(2000).split("\n")
+    earlier = compile_source("\n".join(text), "hot.rbp", keep=True)
+    text[1500] = "G1 Z500 X1=10 X2=10"
+    shaped = []
+    block = parsing.Parser.block
+
+    def counted(self, line_no, line):
+        shaped.append(line)
+        return block(self, line_no, line)
+
+    monkeypatch.setattr(parsing.Parser, "block", counted)
+    resumed = compile_source("\n".join(text), "hot.rbp", keep=True, previous=earlier)
+    assert [line for line in shaped if line.strip()] == ["G1 Z500 X1=10 X2=10"]  # (and the empty last line)
+    fresh = compile_source("\n".join(text), "hot.rbp")
+    assert trace(resumed.ops) == trace(fresh.ops) and resumed.diagnostics == fresh.diagnostics

@@ -67,7 +67,8 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
     collecting = gc.isenabled()
     gc.disable()
     try:
-        program = parse_program(data, path, (options or Options()).max_work)
+        program = parse_program(data, path, (options or Options()).max_work,
+                                previous.program if previous is not None else None)
         result.program = program
         result.diagnostics.extend(program.diagnostics)
         if not program.truncated:  # a line with a syntax error is a rejected block: the rest still runs

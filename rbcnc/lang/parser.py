@@ -344,6 +344,7 @@ class Program:
     name: str | None = None  # from a leading O<number> block
     truncated: bool = False  # too many diagnostics, or the work budget spent; the rest of the file was not read
     work: int = 0  # what parsing spent of the run's work budget (new line shapes parsed by the grammar)
+    shapes: dict[str, Any] | None = field(default=None, repr=False, compare=False)  # the shape cache it was read with
 
     @property
     def has_errors(self) -> bool:
@@ -409,14 +410,25 @@ class Parser:
         messages = tuple(Message(text, col) for text, col in shape.messages) if shape.messages else ()
         return Block(line_no, found, numbers, line, messages)
 
-    def parse(self, data: bytes | str, path: str = "<string>", budget: int | None = None) -> Program:
-        """``budget``: the work parsing may spend (None: no bound); ``Program.work`` is what it did."""
+    def parse(self, data: bytes | str, path: str = "<string>", budget: int | None = None,
+              previous: Program | None = None) -> Program:
+        """``budget``: the work parsing may spend (None: no bound); ``Program.work`` is what it did.
+
+        ``previous``: an earlier version of the text, read by this parser (the language server's, as you
+        type).  A line it held as a block is taken from it as it stands, line number aside: its shape is in
+        the cache, so it reads as it did and spends no work, and only the lines that changed are shaped.
+        Lines with no code (their block may have become the program's name) and lines holding a HOLE of
+        their own (never cached) are read again."""
         self._spent.units = 0
         text, problem = decode(data)
         if problem is not None:
             return Program(path, [], diagnostics=[problem])
         lines = text.split("\n")
-        program = Program(path, lines)
+        program = Program(path, lines, shapes=self.cache)
+        known: dict[str, Block] | None = None
+        if previous is not None and previous.shapes is self.cache:
+            known = {block.source: block for block in previous.blocks
+                     if block.template.body is not None and HOLE not in block.source}
         if not text.strip():
             program.diagnostics.append(Diagnostic("E103", 1, 1, "the program is empty", "write at least one block"))
             return program
@@ -441,7 +453,7 @@ class Parser:
                 end = text.find("\n", at + SHAPED_PIECE)
                 piece = text[at:] if end < 0 else text[at:end]
                 at = len(text) if end < 0 else end + 1
-                shaped = _shaped(piece)
+                shaped = _shaped(piece) if known is None else None  # (known lines need no shaping)
                 if shaped is not None:
                     shapes, values = shaped
                 piece_first, piece_next, taken = index, index + piece.count("\n") + 1, 0
@@ -469,14 +481,18 @@ class Parser:
                         cached = cache.get(code + "()")
                         if cached.__class__ is Template:
                             fast = Block(line_no, cached, values[first:first + code.count(HOLE)], line)
-                if fast is not None:  # what the end of the loop does with a block, less what cannot apply: such a
-                    # block has no message, and a cached shape spends no work and makes no error
-                    if fast.template.body is not None:
-                        first_code = False
-                    if fast.template.seq is not None:
-                        self._sequence(fast, seen_seq, add)
-                    blocks.append(fast)
-                    continue
+            elif known is not None and len(line) <= MAX_LINE:
+                old = known.get(line)
+                if old is not None:
+                    fast = Block(line_no, old.template, old.numbers, line, old.messages)
+            if fast is not None:  # what the end of the loop does with a block, less what cannot apply: a cached
+                # shape spends no work and makes no error, and a block with a message has code (known's)
+                if fast.template.body is not None:
+                    first_code = False
+                if fast.template.seq is not None:
+                    self._sequence(fast, seen_seq, add)
+                blocks.append(fast)
+                continue
             if "%" in line and _PERCENT.match(line):
                 if not started and first_code:
                     started = True
@@ -635,8 +651,9 @@ def _nul(data: Any, nul: Any, newline: Any) -> Diagnostic | None:
 _default_parser: Parser | None = None
 
 
-def parse_program(data: bytes | str, path: str = "<string>", budget: int | None = None) -> Program:
+def parse_program(data: bytes | str, path: str = "<string>", budget: int | None = None,
+                  previous: Program | None = None) -> Program:
     global _default_parser
     if _default_parser is None:
         _default_parser = Parser()
-    return _default_parser.parse(data, path, budget)
+    return _default_parser.parse(data, path, budget, previous)
