@@ -7,10 +7,12 @@ Two plants of different form, neither of them the compiler's prior:
 - **the test plant** (tests/plant.py, no code shared with rbcnc.forming): its own Swift law, a moment
   falling along the span, compliance, a side roll 1 mm from where the profile says.
 
-Three first parts, each at R900, R1800 and R3000:
+Four first parts, each at R900, R1800 and R3000:
 
 - **a new batch**: the curve was learnt on this machine from six parts of the old batch (each with the
   force its side roll read, as a linked run records it); the new batch is 8 % weaker;
+- **one trial**: the curve holds one part of the old batch (R1400, with its force); the new batch is 5 %
+  stronger;
 - **a new material on a calibrated machine**: the machine bent 6063-T5 (six parts, with forces); now
   6061-T6 on the same section, with no curve of its own;
 - **a brand-new machine and curve**: nothing but the prior.
@@ -22,8 +24,8 @@ the trial pieces scatter 1 % in yield and are measured to 0.05 %, the force is t
 with 40 N noise, the gauge reads to its stated accuracy (0.5 mm).  Reported: mean and worst
 |R − target| / target over the radii and ``--seeds`` seeds.
 
-Goals (issue 23): a new batch with force feedback ≤ 0.3 % at each radius; a brand-new machine with
-measured passes ≤ 0.5 %.
+Goals (issue 23): a new batch with force feedback ≤ 0.3 % at each radius; one trial, then a batch 5 %
+stronger, ≤ 0.5 % at R900 and R3000; a brand-new machine with measured passes ≤ 0.5 %.
 
 Run: python bench/first_part.py [--seeds N]
 """
@@ -104,11 +106,12 @@ def prior(material_name: str) -> Prior:
     return Prior(PROFILE.rolls, SECTION, material(material_name))
 
 
-def calibrate(plant, rng: random.Random, material_name: str) -> Model:
-    """Six parts of the old batch through the curve, each measured and recorded with its force."""
+def calibrate(plant, rng: random.Random, material_name: str, radii: tuple[float, ...] = CALIBRATION) -> Model:
+    """Six parts of the old batch through the curve (or the parts at ``radii``), each measured and recorded
+    with its force."""
     trials: list[Trial] = []
     nominal = prior(material_name)
-    for radius in CALIBRATION:
+    for radius in radii:
         model = Model(Curve("jing2023", material_name, SECTION.to_json(), trials=list(trials)), nominal)
         feed = model.feed_for(radius).value
         formed, force = plant.piece(1 + 0.01 * rng.gauss(0, 1), feed)
@@ -159,13 +162,17 @@ MODES = ("neither", "force", "passes", "both", "both, Q3")
 
 def scenario(plant_class, name: str, seeds: int) -> list[tuple[str, dict[str, tuple[float, float]]]]:
     rows = []
-    for what in ("a new batch (yield -8 %)", "a new material, calibrated machine", "a brand-new machine"):
+    for what in ("a new batch (yield -8 %)", "one trial (R1400), a batch +5 %", "a new material, calibrated machine",
+                 "a brand-new machine"):
         errors: dict[str, list[float]] = {mode: [] for mode in MODES}
         for seed in range(seeds):
             rng = random.Random(seed)
             if what.startswith("a new batch"):
                 plant = plant_class("6063-T5")
                 model, factor = calibrate(plant, rng, "6063-T5"), 0.92
+            elif what.startswith("one trial"):  # the curve holds one part of the old batch, with its force
+                plant = plant_class("6063-T5")
+                model, factor = calibrate(plant, rng, "6063-T5", (1400,)), 1.05
             elif what.startswith("a new material"):
                 # the machine's 6063-T5 curve says nothing rbcnc carries to another material: its fitted loaded
                 # shape and feed scale absorb the material model's errors too (carried over, they took the
