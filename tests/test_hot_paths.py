@@ -347,3 +347,44 @@ def test_the_language_server_reads_only_the_changed_line(monkeypatch) -> None:
     assert [line for line in shaped if line.strip()] == ["G1 Z500 X1=10 X2=10"]  # (and the empty last line)
     fresh = compile_source("\n".join(text), "hot.rbp")
     assert trace(resumed.ops) == trace(fresh.ops) and resumed.diagnostics == fresh.diagnostics
+
+
+def test_the_inline_safety_check_passes_only_what_problems_passes() -> None:
+    """Monitor.passes (the check's inline filter) never passes a move that Monitor.problems finds wrong, and
+    passes the plain moves it is there for; at the limits of travel, rate, clamp and stock, to the last bit."""
+    import math
+
+    from rbcnc.canon import FEED, RAPID, Op
+    from rbcnc.machine.profile import load_profile
+
+    profile = load_profile()
+    monitor = safety.Monitor(profile, 2000.0)
+    axes = profile.axes
+    rng = random.Random(3)
+
+    def near(value: float) -> float:
+        return rng.choice([value, math.nextafter(value, math.inf), math.nextafter(value, -math.inf),
+                           value + rng.choice([-1.5e-9, -0.5e-9, 0.5e-9, 1.5e-9]), value + rng.uniform(-1, 1),
+                           value * rng.uniform(0.5, 1.5)])
+
+    passed = 0
+    for _ in range(20000):
+        monitor.position = {"Z": near(rng.uniform(0, 2000)), "X1": near(rng.uniform(0, axes["X1"].max)),
+                            "X2": near(rng.uniform(0, axes["X2"].max)), "U": rng.choice([0.0, 0.0, 1e-9, 2e-9, 1.0]),
+                            "P": near(rng.choice([profile.feeding_minimum, 5.0, 0.0]))}
+        targets = []
+        for axis in rng.sample(["Z", "X1", "X2", "U", "P"], rng.randint(1, 3)):
+            low, high = axes[axis].min, axes[axis].max
+            value = rng.choice([near(low), near(high), rng.uniform(low, high)])
+            if axis == "Z":
+                value = rng.choice([value, near(2000.0), near(0.0), monitor.position["Z"] + rng.uniform(-5, 5)])
+            elif rng.random() < 0.5:
+                value = monitor.position[axis] + rng.uniform(-0.5, 0.5)
+            targets.append((axis, value))
+        kind = rng.choice([FEED, FEED, RAPID])
+        feed = rng.choice([None, near(axes["Z"].rate * 60), rng.uniform(100, 6000)]) if kind == FEED else None
+        op = Op(kind, 1, axes=tuple(targets), feed=feed)
+        if monitor.passes(op):
+            passed += 1
+            assert monitor.problems(op) == [], (monitor.position, op)
+    assert passed > 2000

@@ -130,13 +130,15 @@ def time_from(ops: list[Op], profile: MachineProfile, start: int = 0,
                 position[axis] = value
                 if distance <= 0.0:
                     continue
-                rate, accel, knee, ramp = timing[axis]
                 if axis == "Z" and kind == feed_kind:
                     found = at_feed.get(feed)
                     if found is None:
                         z = min((feed or z_rate * 60) / 60, z_rate)
                         found = at_feed[feed] = (z, z * z / z_accel, z / z_accel)
                     rate, knee, ramp = found
+                    accel = z_accel
+                else:
+                    rate, accel, knee, ramp = timing[axis]
                 seconds = distance / rate + ramp if distance >= knee else 2 * sqrt(distance / accel)
                 if seconds > longest:
                     longest = seconds

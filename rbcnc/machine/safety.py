@@ -44,6 +44,7 @@ class Monitor:
         self._bounds = {axis: (lim.min - EPS, lim.max + EPS) for axis, lim in profile.axes.items()}
         self._z_rate = profile.axes["Z"].rate * 60  # mm/min
         self._feeding = profile.feeding_minimum - EPS
+        self._side_limit = {side: profile.axes[side].rate + EPS for side in ("X1", "X2")}
 
     def clamped(self) -> bool:
         return self.position["U"] <= EPS and self.position["P"] >= self._feeding
@@ -128,27 +129,32 @@ class Monitor:
     def passes(self, op: Op) -> bool:
         """True when :meth:`problems` would find nothing wrong with ``op``, a plain move
         (:func:`_plain_move`) that moves no U: the common move checked inline (a check runs this over every
-        operation); False says only "ask problems()", which is the one that says what is wrong."""
+        operation); False says only "ask problems()", which is the one that says what is wrong.  Its
+        arithmetic is problems()'s, step for step, so that the two agree at every boundary."""
         pos = self.position
         bounds = self._bounds
-        z = None
+        z = x1 = x2 = None
         for axis, target in op.axes:
-            if axis == "U":
-                return False
             low, high = bounds[axis]
             if not low <= target <= high:
                 return False
             if axis == "Z":
                 z = target
+            elif axis == "X1":
+                x1 = target
+            elif axis == "X2":
+                x2 = target
+            elif axis == "U":
+                return False
+        distance = 0.0
         if z is not None:
             distance = abs(z - pos["Z"])
             if distance > EPS:
                 if not (pos["U"] <= EPS and pos["P"] >= self._feeding):
                     return False
-                if self.stock_length is not None and not -EPS <= z <= self.stock_length + EPS:
+                stock = self.stock_length
+                if stock is not None and not -EPS <= z <= stock + EPS:
                     return False
-        else:
-            distance = 0.0
         feed = op.feed
         if op.kind == FEED and feed is not None:
             z_rate = self._z_rate
@@ -156,10 +162,10 @@ class Monitor:
                 return False
             if distance > EPS:
                 seconds = distance / (min(feed, z_rate) / 60)
-                axes = self.profile.axes
-                for side, target in op.axes:
-                    if (side == "X1" or side == "X2") and abs(target - pos[side]) / seconds > axes[side].rate + EPS:
-                        return False
+                if x1 is not None and abs(x1 - pos["X1"]) / seconds > self._side_limit["X1"]:
+                    return False
+                if x2 is not None and abs(x2 - pos["X2"]) / seconds > self._side_limit["X2"]:
+                    return False
         return True
 
     def apply(self, op: Op) -> None:
