@@ -3,7 +3,7 @@
 Four paths exist only for speed: the parser shapes the whole text in one pass of the regex engine
 (lang/shape.fast_shapes), the interpreter takes a plain G0/G1 in one step (interp/words.Plain,
 Interpreter._plain) and a run of them of one shape at once (Interpreter._run_of_plain), and the safety
-checks take a plain move inline (machine/safety.check_from).
+checks take a plain move inline (machine/safety.Monitor.passes, in check_from).
 Each is switched off here and the same programs compiled again: the blocks, the canon (columns and
 origins too), and every diagnostic must be the same.  The programs are the shipped ones, the
 check bench's, and random motion blocks made to hit every way out of a hot path: G codes other than 0
@@ -48,7 +48,7 @@ def general(monkeypatch, text: str):
         patch.setattr(parsing, "_shaped", lambda text: None)
         patch.setattr(words, "_plain", lambda g, m, other: None)
         patch.setattr(Interpreter, "_run_of_plain", lambda self, pc, limit: 0)
-        patch.setattr(safety, "_plain_move", lambda op: False)
+        patch.setattr(safety.Monitor, "passes", lambda self, op: False)
         parsing._default_parser = parsing.Parser()
         try:
             return result(text)
@@ -275,20 +275,20 @@ def test_the_hot_paths_are_taken(monkeypatch) -> None:
     """The bench's plain moves go through Interpreter._plain and the inline safety check (a hot path
     that never ran would pass the comparisons above)."""
     taken = {"plain": 0, "move": 0}
-    plain, move = words._plain, safety._plain_move
+    plain, move = words._plain, safety.Monitor.passes
 
     def counted_plain(g, m, other):
         found = plain(g, m, other)
         taken["plain"] += found is not None
         return found
 
-    def counted_move(op):
-        found = move(op)
+    def counted_move(self, op):
+        found = move(self, op)
         taken["move"] += found
         return found
 
     monkeypatch.setattr(words, "_plain", counted_plain)
-    monkeypatch.setattr(safety, "_plain_move", counted_move)
+    monkeypatch.setattr(safety.Monitor, "passes", counted_move)
     compiled = compile_source(bench_program(500), "hot.rbp")
     assert compiled.errors == 0
     assert taken["plain"] >= 1 and taken["move"] > 300

@@ -127,10 +127,13 @@ class Monitor:
                 )
 
     def passes(self, op: Op) -> bool:
-        """True when :meth:`problems` would find nothing wrong with ``op``, a plain move
-        (:func:`_plain_move`) that moves no U: the common move checked inline (a check runs this over every
-        operation); False says only "ask problems()", which is the one that says what is wrong.  Its
-        arithmetic is problems()'s, step for step, so that the two agree at every boundary."""
+        """True when :meth:`problems` would find nothing wrong with ``op``, a G0 or G1 with no band to check
+        that moves no U: the common move checked inline (a check runs this over every operation); False says
+        only "ask problems()", which is the one that says what is wrong.  Its arithmetic is problems()'s, step
+        for step, so that the two agree at every boundary."""
+        kind = op.kind
+        if (kind != FEED and kind != RAPID) or op.adjust is not None:
+            return False
         pos = self.position
         bounds = self._bounds
         z = x1 = x2 = None
@@ -156,7 +159,7 @@ class Monitor:
                 if stock is not None and not -EPS <= z <= stock + EPS:
                     return False
         feed = op.feed
-        if op.kind == FEED and feed is not None:
+        if kind == FEED and feed is not None:
             z_rate = self._z_rate
             if feed > z_rate + EPS:
                 return False
@@ -174,11 +177,6 @@ class Monitor:
             position[axis] = value
 
 
-def _plain_move(op: Op) -> bool:
-    """A G0 or G1 with no band to check: what :meth:`Monitor.passes` may accept."""
-    return (op.kind == FEED or op.kind == RAPID) and op.adjust is None
-
-
 def check_ops(ops: list[Op], profile: MachineProfile, stock_length: float | None) -> list[tuple[Op, Problem]]:
     return [(ops[index], problem) for index, problem in check_from(ops, profile, stock_length)[0]]
 
@@ -194,12 +192,12 @@ def check_from(ops: list[Op], profile: MachineProfile, stock_length: float | Non
         monitor.position = dict(position)
     found = []
     seen: dict[int, dict[str, float]] = {}
-    plain_move, passes, here = _plain_move, monitor.passes, monitor.position
+    passes, here = monitor.passes, monitor.position
     for index in range(start, len(ops)):
         if index in marks:
             seen[index] = dict(here)
         op = ops[index]
-        if not (plain_move(op) and passes(op)):
+        if not passes(op):
             for problem in monitor.problems(op):
                 found.append((index, problem))
         for axis, value in op.axes:  # Monitor.apply, inline
