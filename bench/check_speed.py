@@ -8,7 +8,8 @@ parameter assignments, and it passes every check (limits and interlocks too).  P
   of a line's shape, so they do not defeat the shape cache);
 - lark: the plain LALR parse of every line with the same grammar (no shape
   cache, no semantics), lines/s;
-- gcodeparser (regex only, no semantics; `pip install gcodeparser`), lines/s.
+- gcodeparser (regex only, no semantics; `pip install gcodeparser`), lines/s;
+- both on a program of plain moves only (``G1 Z… X1=…``, what an imported drawing gives).
 
 Run: python bench/check_speed.py [--lines N]
 """
@@ -42,6 +43,13 @@ def program(lines: int, seed: int = 2023) -> str:
         else:
             a = rng.randint(0, 9)
             out.append(f"G1 Z[#1 * {a} + {z - 10 * a:.3f}] X1=[#2 + {x1 - 2.5:.3f}]")
+    return "\n".join(out) + "\n"
+
+
+def plain_moves(lines: int) -> str:
+    """A valid program of plain moves only, as an imported drawing gives: Z walks to and fro, a side roll
+    steps now and then."""
+    out = ["M10 P5", "F6000"] + [f"G1 Z{100 + (i % 20) * 37}.5 X1={(i // 300) % 2}.25" for i in range(lines - 2)]
     return "\n".join(out) + "\n"
 
 
@@ -109,6 +117,18 @@ def main() -> None:
         parse_gcode_lines = None
     if parse_gcode_lines is not None:
         results["gcodeparser (regex, no semantics)"] = best_of(args.runs, lambda: list(parse_gcode_lines(text)))
+    moves = plain_moves(len(lines))
+
+    def rbcnc_check_moves():
+        import rbcnc.lang.parser as parsing
+
+        parsing._default_parser = Parser()
+        result = compile_source(moves, "moves.rbp")
+        assert result.errors == 0, result.diagnostics[:3]
+
+    results["plain moves only: rbcnc check"] = best_of(args.runs, rbcnc_check_moves)
+    if parse_gcode_lines is not None:
+        results["plain moves only: gcodeparser"] = best_of(args.runs, lambda: list(parse_gcode_lines(moves)))
 
     print(f"check throughput, {len(lines)} lines (best of {args.runs}; median in brackets), python {sys.version.split()[0]}")
     for name, (best, median) in results.items():
