@@ -100,7 +100,11 @@ def test_every_example_in_every_help_runs_and_exits_as_it_says(path, tmp_path, d
         if "runs until Ctrl-C" in comment:
             proc = subprocess.Popen([*CLI, *expanded], cwd=tmp_path, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE)
-            time.sleep(1.5)
+            if args[:1] == ["lsp"]:  # it says nothing until its editor speaks: alive is all there is to see
+                time.sleep(0.5)
+            else:  # a server says where it listens as soon as it does
+                banner = _first_line(proc.stderr, 30)
+                assert "listening on" in banner or "console on http" in banner, banner
             assert proc.poll() is None, proc.stderr.read()
             proc.terminate()
             proc.wait(10)
@@ -108,6 +112,15 @@ def test_every_example_in_every_help_runs_and_exits_as_it_says(path, tmp_path, d
         want = int(re.search(r"exits (\d+)", comment).group(1)) if "exits" in comment else 0
         proc = rbcnc(*expanded, cwd=tmp_path, env=env)
         assert proc.returncode == want, f"$ {command}\n{proc.stdout}\n{proc.stderr}"
+
+
+def _first_line(stream, timeout: float) -> str:
+    """The first line a subprocess writes to ``stream``, or "" if it writes none within ``timeout`` s."""
+    import selectors
+
+    with selectors.DefaultSelector() as selector:
+        selector.register(stream, selectors.EVENT_READ)
+        return stream.readline().decode() if selector.select(timeout) else ""
 
 
 def _database(upgraded=True):
