@@ -31,6 +31,7 @@ from .golden import HERE
 ROOT = HERE.parent.parent
 sys.path.insert(0, str(ROOT / "bench"))
 
+from check_speed import plain_moves  # noqa: E402
 from check_speed import program as bench_program  # noqa: E402
 
 
@@ -246,7 +247,7 @@ def test_the_runs_are_taken(monkeypatch) -> None:
     assert compile_source(bench_program(500), "hot.rbp").errors == 0
     assert sum(found for _, found, _ in taken) > 100
     taken.clear()
-    text = "M10 P5\nF6000\n" + "".join(f"G1 Z{100 + (i % 20) * 37}.5 X1={(i // 300) % 2}.25\n" for i in range(3000))
+    text = plain_moves(3002)  # the bench's program of plain moves, 3 000 of them
     compiled = compile_source(text, "hot.rbp", keep=True)
     assert compiled.errors == 0 and sum(op.origin == "G1" for op in compiled.ops) == 3000
     assert sum(found for _, found, _ in taken) >= 2900

@@ -387,15 +387,13 @@ def _not_one_chain(pieces: list[Piece], ends: dict[int, list[tuple[int, bool]]],
         # as over all of them (ties by point, then name)
         near = np.hypot(xy[:, 0] - pa[0], xy[:, 1] - pa[1])
         near[line_of == la] = np.inf
-        nearest = float(near.min()) if len(near) else math.inf
-        if nearest == math.inf:
+        nearest = float(near.min())
+        if nearest == math.inf:  # every loose end is this line's own
             continue
-        others = [(math.dist(pa, ends_of[i][0]), ends_of[i][0], ends_of[i][2])
-                  for i in np.flatnonzero(near <= nearest * (1 + 1e-9) + 1e-12)]
-        if others:
-            distance, pb, nb = min(others)
-            gaps[frozenset((pa, pb))] = (distance, f"{distance:.3f} mm between {na} at {_where(pa)} and {nb} at "
-                                                   f"{_where(pb)}")
+        distance, pb, nb = min((math.dist(pa, ends_of[i][0]), ends_of[i][0], ends_of[i][2])
+                               for i in np.flatnonzero(near <= nearest * (1 + 1e-9) + 1e-12))
+        gaps[frozenset((pa, pb))] = (distance, f"{distance:.3f} mm between {na} at {_where(pa)} and {nb} at "
+                                               f"{_where(pb)}")
     shown = [text for _, text in sorted(gaps.values())[:3]]
     count = len(lines)
     first = [f"{pieces[members[0]].kind} {pieces[members[0]].handle}" for members in list(lines.values())[:3]]
