@@ -138,3 +138,76 @@ def test_an_argument_out_of_a_functions_domain_is_shown_as_it_is_not_rounded():
     result = compile_source("M10\nG0 Z[ACOS[1.0000001]]\n")
     (diag,) = [d for d in result.diagnostics if d.is_error]
     assert "ACOS[1.0000001] is undefined" in diag.message
+
+
+def _random_expression(rng, depth: int):
+    """A random expression tree of every node kind, with values that reach the irregular cases: zero
+    divisors, overflow, #2.5, #0, #6000, an unset #<name>, functions out of their domain."""
+    from rbcnc.lang.ast import Binary, Call, Const, Hole, NamedParam, NumParam, Unary
+
+    if depth <= 0 or rng.random() < 0.25:
+        kind = rng.random()
+        if kind < 0.4:
+            return Hole(rng.randrange(4), 1)
+        if kind < 0.7:
+            return Const(rng.choice((0.0, -0.0, 1.0, 2.0, 2.5, -3.0, 1e200, 5000.0, 5001.0)), 2)
+        if kind < 0.85:
+            return NumParam(Hole(rng.randrange(4), 3) if rng.random() < 0.5 else Const(rng.choice((1.0, 2.0, 2.5, 0.0)), 3), 4)
+        return NamedParam(rng.choice(("set", "unset", "_g")), 5)
+    kind = rng.random()
+    if kind < 0.6:
+        op = rng.choice(("+", "-", "*", "*", "/", "/", "MOD", "**", "EQ", "NE", "GT", "GE", "LT", "LE", "AND", "OR", "XOR"))
+        return Binary(op, _random_expression(rng, depth - 1), _random_expression(rng, depth - 1), 6 + depth)
+    if kind < 0.75:
+        return Unary(rng.choice("-+"), _random_expression(rng, depth - 1), 7)
+    if kind < 0.85:
+        return NumParam(_random_expression(rng, depth - 1), 8)
+    func = rng.choice(("ABS", "SIN", "COS", "TAN", "ASIN", "ACOS", "SQRT", "LN", "EXP", "FIX", "FUP", "ROUND", "ATAN"))
+    args = (_random_expression(rng, depth - 1),) * (2 if func == "ATAN" else 1)
+    return Call(func, args, 9)
+
+
+def _outcome(evaluate, node, numbers):
+    try:
+        return ("value", evaluate(node, numbers))
+    except BlockError as error:
+        return ("error", error.code, error.col, error.message, error.hint)
+
+
+def test_an_expression_evaluated_by_its_closures_gives_the_walks_value_or_its_error():
+    """interp/closures.py: a closure takes only the common way and leaves the rest to the walk, so the
+    two never differ, in value (to the bit, sign of zero too) or in diagnostic."""
+    import random
+
+    from rbcnc.interp.expressions import Evaluator
+    from rbcnc.interp.params import Parameters
+
+    rng = random.Random(27)
+    params = Parameters()
+    params.numbered[1], params.numbered[2] = 3.5, -1e300
+    params.globals["_g"] = 1e300
+    params.frames[-1]["set"] = 0.5
+    evaluator = Evaluator(params)
+    kinds = set()
+    for _ in range(4000):
+        node = _random_expression(rng, rng.randrange(1, 5))
+        for _ in range(3):
+            numbers = tuple(rng.choice((0.0, -0.0, 1.0, 2.0, 2.5, -4.0, 1e300, -1e300, 5000.0, 6000.0)) for _ in range(4))
+            fast = _outcome(evaluator.value, node, numbers)
+            walked = _outcome(evaluator.exact, node, numbers)
+            assert repr(fast) == repr(walked), (node, numbers)
+            kinds.add(fast[0] if fast[0] == "value" else fast[1])
+    assert {"value", "E301", "E302", "E304", "E305", "E306"} <= kinds  # the irregular ways were all taken
+
+
+def test_a_deep_expression_is_walked_not_made_into_closures():
+    from rbcnc.interp.closures import LARGEST, size
+
+    source = "#1 = 1\nM10\nG0 Z[" + "[" * 40 + "#1" + " + 1]" * 40 + "]\n"
+    assert moves(source)[-1].target("Z") == 41.0
+    from rbcnc.lang.ast import Binary, Hole
+
+    node = Hole(0, 1)
+    for _ in range(LARGEST):
+        node = Binary("+", node, Hole(0, 1), 1)
+    assert size(node) == LARGEST + 1  # counted no further than that

@@ -95,3 +95,21 @@ _numbers = st.one_of(
 @given(st.lists(st.one_of(_pieces, _numbers), min_size=1, max_size=14))
 def test_random_lines_parse_the_same_both_ways(parts):
     same("".join(parts), Parser())
+
+
+def test_the_number_pattern_lifts_what_its_plain_spelling_lifts():
+    """lang/shape.py writes its number pattern with a first character of its own, for the regex engine's
+    scan; on any text it splits as the plain spelling of a number token does."""
+    import random
+    import re
+
+    from rbcnc.lang import shape
+
+    digits = r"\d++(?:[ \t]*+\d++)*+"
+    plain = re.compile(rf"({digits}(?:[ \t]*+\.(?:[ \t]*+\d++)*+)?+|\.[ \t]*+{digits})(?![ \t]*=)")
+    rng = random.Random(12)
+    alphabet = "0123456789. \t=X#[]+-\n"
+    for _ in range(50_000):
+        text = "".join(rng.choice(alphabet) for _ in range(rng.randrange(1, 16)))
+        assert shape._PLAIN.split(text) == plain.split(text), text
+    assert shape._PLAIN.split("G1 Z 1 2 . 5 X1=.5 #2 = 3") == plain.split("G1 Z 1 2 . 5 X1=.5 #2 = 3")

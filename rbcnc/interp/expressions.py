@@ -1,146 +1,22 @@
-"""Expression evaluation with LinuxCNC's semantics.
+"""Expression evaluation: a node's value against a parameter store.
 
-Angles in degrees; EQ/NE compare within 1e-6; comparisons and logic yield 1.0
-or 0.0; MOD is never negative (as LinuxCNC's fmod fix-up); ROUND rounds half
-away from zero; FIX/FUP are floor/ceiling.  Every error names the column of the
-operator or function where it happened.
+The rules of each operator and function are interp/operators.py's.  A node is evaluated by its
+closures (interp/closures.py) where they take the common way, else by walking it.
 """
 
 from __future__ import annotations
 
-import math
-from typing import TYPE_CHECKING, Any, NoReturn
+from typing import TYPE_CHECKING, Any
 
 from rbcnc.lang.ast import Binary, Call, Const, Hole, NamedParam, NumParam, Unary
 
-from .errors import BlockError
-from .params import MAX_NUMBERED
+from .closures import LARGEST, closure, size
+from .operators import EQUAL_WITHIN, binary, call_function, numbered_index
 
 if TYPE_CHECKING:
     from .params import Parameters
 
-EQUAL_WITHIN = 1e-6
-
-
-def _checked(value: float, col: int) -> float:
-    if math.isfinite(value):
-        return value
-    raise BlockError("E306", col, "result is too large to represent", "check the expression's magnitude")
-
-
-def _domain(name: str, x: float, col: int, what: str) -> NoReturn:
-    shown = f"{x:g}" if float(f"{x:g}") == x else repr(x)  # never rounded into a value that is defined
-    raise BlockError("E302", col, f"{name}[{shown}] is undefined: {what}")
-
-
-def _round(x: float) -> float:
-    return float(math.floor(x + 0.5)) if x >= 0 else -float(math.floor(-x + 0.5))
-
-
-def call_function(name: str, args: tuple[float, ...], col: int) -> float:
-    if name == "ATAN":
-        y, x = args
-        return math.degrees(math.atan2(y, x))
-    (x,) = args
-    if name == "ABS":
-        return abs(x)
-    if name == "SIN":
-        return math.sin(math.radians(x))
-    if name == "COS":
-        return math.cos(math.radians(x))
-    if name == "TAN":
-        return _checked(math.tan(math.radians(x)), col)
-    if name == "ASIN":
-        if not -1.0 <= x <= 1.0:
-            _domain(name, x, col, "the argument must lie in -1 … 1")
-        return math.degrees(math.asin(x))
-    if name == "ACOS":
-        if not -1.0 <= x <= 1.0:
-            _domain(name, x, col, "the argument must lie in -1 … 1")
-        return math.degrees(math.acos(x))
-    if name == "SQRT":
-        if x < 0:
-            _domain(name, x, col, "the argument must not be negative")
-        return math.sqrt(x)
-    if name == "LN":
-        if x <= 0:
-            _domain(name, x, col, "the argument must be positive")
-        return math.log(x)
-    if name == "EXP":
-        try:
-            return _checked(math.exp(x), col)
-        except OverflowError:
-            raise BlockError("E306", col, f"EXP[{x:g}] is too large to represent") from None
-    if name == "FIX":
-        return float(math.floor(x))
-    if name == "FUP":
-        return float(math.ceil(x))
-    if name == "ROUND":
-        return _round(x)
-    raise BlockError(
-        "E303",
-        col,
-        f"unknown function {name}",
-        "the functions are ABS ACOS ASIN ATAN[y]/[x] COS EXP FIX FUP LN ROUND SIN SQRT TAN",
-    )
-
-
-def binary(op: str, a: float, b: float, col: int) -> float:
-    if op == "+":
-        return _checked(a + b, col)
-    if op == "-":
-        return _checked(a - b, col)
-    if op == "*":
-        return _checked(a * b, col)
-    if op == "/":
-        if b == 0.0:
-            raise BlockError("E301", col, "division by zero")
-        return _checked(a / b, col)
-    if op == "MOD":
-        if b == 0.0:
-            raise BlockError("E301", col, "MOD by zero")
-        result = math.fmod(a, b)
-        return result + abs(b) if result < 0.0 else result
-    if op == "**":
-        if a < 0.0 and b != int(b):
-            raise BlockError("E302", col, f"{a:g} ** {b:g}: a negative number to a fractional power")
-        if a == 0.0 and b < 0.0:
-            raise BlockError("E301", col, f"0 ** {b:g} divides by zero")
-        try:
-            return _checked(math.pow(a, b), col)
-        except OverflowError:
-            raise BlockError("E306", col, f"{a:g} ** {b:g} is too large to represent") from None
-    if op == "EQ":
-        return 1.0 if abs(a - b) < EQUAL_WITHIN else 0.0
-    if op == "NE":
-        return 0.0 if abs(a - b) < EQUAL_WITHIN else 1.0
-    if op == "GT":
-        return 1.0 if a > b else 0.0
-    if op == "GE":  # within EQUAL_WITHIN, as EQ (LinuxCNC's execute_binary2): [0.1 + 0.2] GE 0.3 is 1
-        return 1.0 if a >= b or abs(a - b) < EQUAL_WITHIN else 0.0
-    if op == "LT":
-        return 1.0 if a < b else 0.0
-    if op == "LE":  # [0.1 + 0.2] LE 0.3 is 1, as LinuxCNC has it
-        return 1.0 if a <= b or abs(a - b) < EQUAL_WITHIN else 0.0
-    if op == "AND":
-        return 1.0 if (a != 0.0 and b != 0.0) else 0.0
-    if op == "OR":
-        return 1.0 if (a != 0.0 or b != 0.0) else 0.0
-    if op == "XOR":
-        return 1.0 if ((a != 0.0) != (b != 0.0)) else 0.0
-    raise AssertionError(f"operator {op!r} not in the grammar")
-
-
-def numbered_index(value: float, col: int) -> int:
-    index = round(value)
-    if abs(value - index) > EQUAL_WITHIN or not 1 <= index <= MAX_NUMBERED:
-        raise BlockError(
-            "E305",
-            col,
-            f"parameter #{value:g} does not exist",
-            f"numbered parameters are #1 … #{MAX_NUMBERED}",
-        )
-    return index
+__all__ = ["EQUAL_WITHIN", "Evaluator", "binary", "call_function", "numbered_index"]
 
 
 class Evaluator:
@@ -148,23 +24,39 @@ class Evaluator:
 
     def __init__(self, params: Parameters) -> None:
         self.params = params
+        self._closures: dict[int, tuple[Any, Any]] = {}  # id(node) -> (node, its closure or None): nodes live on
 
     def value(self, node: Any, numbers: tuple[float, ...]) -> float:  # node: an Expr
+        """The node's value, by its closure (interp/closures.py) where it has one and takes the common way;
+        else by walking it (:meth:`exact`), which gives the value or the language's diagnostic."""
+        entry = self._closures.get(id(node))
+        if entry is None:
+            entry = self._closures[id(node)] = (node, closure(node) if size(node) <= LARGEST else None)
+        made = entry[1]
+        if made is not None:
+            try:
+                return made(numbers, self.params)
+            except Exception:  # noqa: BLE001 - not the common way: the walk below says what it is
+                pass
+        return self.exact(node, numbers)
+
+    def exact(self, node: Any, numbers: tuple[float, ...]) -> float:  # node: an Expr
+        """The node's value by walking it: the language's rules, each error at its operator's column."""
         cls = node.__class__
         if cls is Hole:
             return numbers[node.slot]  # type: ignore[no-any-return]  # (node is Any: the hot path dispatches on class)
         if cls is Const:
             return node.value  # type: ignore[no-any-return]
         if cls is Binary:
-            return binary(node.op, self.value(node.left, numbers), self.value(node.right, numbers), node.col)
+            return binary(node.op, self.exact(node.left, numbers), self.exact(node.right, numbers), node.col)
         if cls is NumParam:
-            return self.params.numbered[numbered_index(self.value(node.number, numbers), node.col)]
+            return self.params.numbered[numbered_index(self.exact(node.number, numbers), node.col)]
         if cls is NamedParam:
             return self.params.read_named(node.name, node.col)
         if cls is Unary:
-            operand = self.value(node.operand, numbers)
+            operand = self.exact(node.operand, numbers)
             return -operand if node.op == "-" else operand
         if cls is Call:
-            args = tuple(self.value(arg, numbers) for arg in node.args)
+            args = tuple(self.exact(arg, numbers) for arg in node.args)
             return call_function(node.func, args, node.col)
         raise AssertionError(f"not an expression: {node!r}")

@@ -19,8 +19,13 @@ HOLE = "$"
 # A number token the grammar would read (blanks inside it are insignificant,
 # docs/language.md), not followed by "=" (possessive, so that "12=" is not split into a
 # lifted "1" and a kept "2=").
+# That is `digits [blanks . [blanks digits]…]` or `. blanks digits`, where digits are `\d++(?:[ \t]*+\d++)*+`.  It
+# is written with its first character a class of its own, [\d.], and the two ways told apart by a lookbehind at
+# that character: a pattern that starts so is searched for with a scan of the text for [0-9.] (the regex
+# compiler's charset prefix), instead of a match tried at every character (a tenth of the split, a fifth on
+# lines of expressions).  tests/test_shape.py holds the two spellings equal.
 _DIGITS = r"\d++(?:[ \t]*+\d++)*+"
-_NUMBER = rf"({_DIGITS}(?:[ \t]*+\.(?:[ \t]*+\d++)*+)?+|\.[ \t]*+{_DIGITS})(?![ \t]*=)"
+_NUMBER = rf"([\d.](?:(?<=\d)\d*+(?:[ \t]*+\d++)*+(?:[ \t]*+\.(?:[ \t]*+\d++)*+)?+|(?<=\.)[ \t]*+{_DIGITS}))(?![ \t]*=)"
 # In a setup statement a name may hold digits (`SECTION Z1`, `MATERIAL G0`):
 # there a number is only lifted where no name character runs into it.
 _SETUP_NUMBER = r"(?<![A-Za-z0-9_\-.])" + _NUMBER
