@@ -28,6 +28,21 @@ def pytest_configure(config):
     compileall.compile_dir(str(pathlib.Path(__file__).resolve().parent.parent / "rbcnc"), quiet=2)
 
 
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto``: two workers a core (at most 16), not one.
+
+    A fifth of the suite's time is spent waiting, not computing: drive watchdogs running out, a console
+    answering its Stop, servers starting, a browser loading. With one worker a core the cores sat idle
+    a fifth of the time (8 min of CPU in a 5 min 8 s run on 2 cores); with two, the waits overlap
+    another worker's work: 4 min 25 s, and 4 min 18 s with three a core, in the same hour. ``-n N`` still
+    sets the number itself."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return min(2 * cores, 16)
+
+
 @pytest.fixture
 def drives(request):
     made = []
