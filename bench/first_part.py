@@ -27,7 +27,7 @@ with 40 N noise, the gauge reads to its stated accuracy (0.5 mm).  Reported: mea
 Goals (issue 23): a new batch with force feedback ≤ 0.3 % at each radius; one trial, then a batch 5 %
 stronger, ≤ 0.5 % at R900 and R3000; a brand-new machine with measured passes ≤ 0.5 %.
 
-Run: python bench/first_part.py [--seeds N]
+Run: python bench/first_part.py [--seeds N] [--shares]
 """
 
 from __future__ import annotations
@@ -194,11 +194,54 @@ def scenario(plant_class, name: str, seeds: int) -> list[tuple[str, dict[str, tu
     return rows
 
 
+def shares(plant_class, seeds: int) -> None:
+    """Where the force loop's error on a new batch (yield -8 %) comes from, read without noise at the planned
+    feed: the yield the reading gives, and the feed change sent as a share of the one the piece needs (the
+    feed at which the plant bends the target, found by a root on the plant itself).  Beside it the share of
+    an elastic-only prediction (Hardt's: the moment read, M = F·L, unloads elastically, 1/R = 1/R_target +
+    ΔM/EI, and the curve's slope turns that into a feed), which uses no loaded-shape model at all."""
+    from scipy.optimize import brentq
+
+    from rbcnc.forming.geometry import contact_distance
+
+    factor = 0.92
+    for seed in range(seeds):
+        plant = plant_class("6063-T5")
+        model = calibrate(plant, random.Random(seed), "6063-T5")
+        control = controller(model)
+        nominal = model.prior
+        stiffness = nominal.material.modulus * nominal.section.inertia
+        cells = []
+        for radius in RADII:
+            planned = model.feed_for(radius).value
+            needed = brentq(lambda d, p=plant, r=radius: p.piece(factor, d)[0] - r, planned * 0.7, planned * 1.3)
+            force = plant.piece(factor, planned)[1]
+            u = control.piece_yield(planned, force)
+            low, high = band(planned, BAND, 60.0)
+            sent = control.correct(radius, planned, low, high, Reading(force, 24)).feed
+            moment = (control.expected_force(planned) - force) * contact_distance(planned, nominal.rolls)
+            predicted = 1 / (1 / radius + moment / stiffness)
+            elastic = planned * planned / model.feed_for(predicted).value
+            cells.append(f"R{radius}: yield ×{math.exp(u) if u is not None else math.nan:.3f}, "
+                         f"{(sent - planned) / (needed - planned):.2f} (elastic {(elastic - planned) / (needed - planned):.2f})")
+        print(f"{plant_class.name:<14} seed {seed}  " + "   ".join(cells))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--shares", action="store_true",
+                        help="where a new batch's error comes from: the yield read and the share of the feed change "
+                             "the piece needs that the loop sends")
     args = parser.parse_args()
     started = time.perf_counter()
+    if args.shares:
+        print("a new batch (yield x0.920), read at the planned feed without noise: the yield the force gives, and the "
+              "feed change sent / the change the piece needs (1.00: right; elastic: Hardt's elastic-only prediction)")
+        for plant_class in (ProjectPlant, TestPlant):
+            shares(plant_class, args.seeds)
+        print(f"({time.perf_counter() - started:.1f} s)")
+        return
     print(f"first part |R - target| / target over R{', R'.join(map(str, RADII))} and {args.seeds} seeds: "
           "mean / worst, %")
     print(f"{'plant':<14} {'first part of':<36} " + " ".join(f"{mode:>14}" for mode in MODES))
