@@ -113,3 +113,22 @@ def test_the_number_pattern_lifts_what_its_plain_spelling_lifts():
         text = "".join(rng.choice(alphabet) for _ in range(rng.randrange(1, 16)))
         assert shape._PLAIN.split(text) == plain.split(text), text
     assert shape._PLAIN.split("G1 Z 1 2 . 5 X1=.5 #2 = 3") == plain.split("G1 Z 1 2 . 5 X1=.5 #2 = 3")
+
+
+def test_text_with_no_blank_inside_a_number_splits_as_any_text_does():
+    """lang/shape.split_numbers takes a tighter pattern for text with no blank between two of [0-9.]; on
+    any text, with blanks inside numbers or not, it splits as the language's number pattern does."""
+    import random
+
+    from rbcnc.lang import shape
+
+    rng = random.Random(13)
+    tight = 0
+    for blanks in ("  \t", " ", ""):
+        alphabet = "0123456789.=X#[]+-\nGZ" + blanks
+        for _ in range(30_000):
+            text = "".join(rng.choice(alphabet) for _ in range(rng.randrange(1, 24)))
+            assert shape.split_numbers(text) == shape._PLAIN.split(text), text
+            tight += shape._BLANK_INSIDE.search(text) is None
+    assert 20_000 < tight < 80_000  # both ways were taken
+    assert shape._BLANK_INSIDE.search("G1 Z 1 2.5 X1=3") and not shape._BLANK_INSIDE.search("G1 Z12.5 X1 = 3 F 7")

@@ -31,6 +31,11 @@ _NUMBER = rf"([\d.](?:(?<=\d)\d*+(?:[ \t]*+\d++)*+(?:[ \t]*+\.(?:[ \t]*+\d++)*+)
 _SETUP_NUMBER = r"(?<![A-Za-z0-9_\-.])" + _NUMBER
 _SETUP_LINE = re.compile(r"[ \t]*(?:/[ \t]*)?(?:N[ \t]*\d[\d \t.]*)?(?:MACHINE|MATERIAL|SECTION|STOCK|CURVE|TOLERANCE)", re.I)
 _PLAIN = re.compile(_NUMBER)
+# Most text has no blank inside a number (no blank between two of [0-9.]): there a number is digits with at most
+# one point, and the pattern need not try blanks after every digit run (a quarter of the split's cost).  One scan
+# of the text, for a blank with [0-9.] on both sides, says which pattern splits it; both split such text alike.
+_TIGHT = re.compile(r"([\d.](?:(?<=\d)\d*+(?:\.\d*+)?+|(?<=\.)\d++))(?![ \t]*=)")
+_BLANK_INSIDE = re.compile(r"[ \t](?<=[\d.][ \t])[ \t]*+[\d.]")  # first a class: the engine scans for blanks
 _PLAIN_SETUP = re.compile(_SETUP_NUMBER)
 # Protected regions first: comments, strings and <names> (each possibly unclosed).
 _PROTECTED = r'(\([^)\n]*\)?|;[^\n]*|"(?:[^"\\\n]|\\.)*"?|<[^>\n]*>?)|'
@@ -71,8 +76,13 @@ def fast_shapes(text: str) -> tuple[list[str], list[str]] | None:
     numbers and shapes it with :func:`shape_of`.  None when the text holds a HOLE of its own."""
     if HOLE in text:
         return None
-    parts = _PLAIN.split(text)  # one pass: text, number, text, number, …
+    parts = split_numbers(text)  # text, number, text, number, …
     return HOLE.join(parts[0::2]).split("\n"), parts[1::2]
+
+
+def split_numbers(text: str) -> list[str]:
+    """``_PLAIN.split(text)``: the text between the number tokens and the tokens, alternately."""
+    return (_PLAIN if _BLANK_INSIDE.search(text) else _TIGHT).split(text)
 
 
 def shape_of(line: str) -> Shape:
