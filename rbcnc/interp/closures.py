@@ -1,4 +1,4 @@
-"""Expressions made into closures: one Python call per operator that has an operator below it.
+"""Expressions made into closures: a call for each operator, its numbers taken inline.
 
 A template's expression is evaluated once for every line of its shape, thousands of times in a
 program from a drawing.  Walking its nodes (:meth:`Evaluator.exact`) costs a call per node and a
