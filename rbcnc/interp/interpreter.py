@@ -192,8 +192,8 @@ class Interpreter:
                 self._checkpoint(pc)
             block = blocks[pc]
             template = block.template
-            if pc + 1 < count and blocks[pc + 1].template is template and not block.messages \
-                    and template.body.__class__ is Words:
+            if pc + 1 < count and template.body.__class__ is Words and not block.messages \
+                    and blocks[pc + 1].template.body.__class__ is Words:
                 taken = self._run_of_plain(pc, (pc // every + 1) * every if every else count)
                 if taken:
                     pc += taken
@@ -416,37 +416,56 @@ class Interpreter:
         return True
 
     def _run_of_plain(self, pc: int, limit: int) -> int:
-        """Blocks ``pc``… of one shape, each a plain G0/G1 (words.Plain) that moves: each taken by :meth:`_plain`,
-        with the loop's accounting done once for them all.  A program from a drawing is thousands of such lines.
-        The run ends before ``limit`` (the next checkpoint), at a block of another shape or with a message, at
-        the first block :meth:`_plain` leaves to the general path (it changed nothing), and before the block
-        where the work budget runs out (the loop then says so there).  How many were taken (0: none, and the
-        loop takes ``pc`` itself)."""
-        blocks = self.program.blocks
-        template = blocks[pc].template
-        prep = self._prep.get(id(template.body))
-        weight = self._weights.get(id(template))
+        """Blocks ``pc``… each a plain G0/G1 (words.Plain) that moves, of one shape or of several (moves that
+        alternate X1 and X2, or give F now and then): each taken by :meth:`_plain`, with the loop's accounting
+        done once for each stretch of one shape, and its dispatch skipped.  A program from a drawing is thousands of such
+        lines.  The run ends before ``limit`` (the next checkpoint), at a block with a message or of a shape
+        the loop has not met yet (it prepares it) or that is not such a move, at the first block
+        :meth:`_plain` leaves to the general path (it changed nothing), and before the block where the work
+        budget runs out (the loop then says so there).  How many were taken (0: none, and the loop takes
+        ``pc`` itself)."""
         modal = self.modal
-        if prep is None or weight is None or prep.plain is None or not prep.plain.axes or prep.error is not None \
-                or self.rejected or modal.scale != 1.0 or modal.incremental \
-                or (template.delete and self.options.block_delete):
+        if self.rejected or modal.scale != 1.0 or modal.incremental:
             return 0
-        plain = prep.plain
-        # Each block charges its weight and the operations the one before it made: one, as a plain move makes one.
-        first = weight + len(self.ops) - self._ops_counted
-        room = (self._work - first) // (weight + 1) + 1 if self._work >= first else 0
-        end = min(limit, pc + room)
-        taken = pc
+        blocks = self.program.blocks
+        preps, weights = self._prep, self._weights
+        block_delete = self.options.block_delete
+        work = self._work
+        owed = len(self.ops) - self._ops_counted  # operations made since the loop last charged: the first block pays
         take = self._plain
+        template = plain = None
+        taken = begun = pc  # begun: the first block of the stretch of one shape not yet charged
+        first = weight = 0
+        end = limit
         while taken < end:
             block = blocks[taken]
-            if block.template is not template or block.messages or not take(block, plain, modal):
+            if block.template is not template:  # a stretch of another shape: charge the one before, then look
+                if taken > begun:
+                    work -= first + (taken - begun - 1) * (weight + 1)
+                    owed = 1  # a plain move makes one operation
+                begun = taken
+                template = block.template
+                body = template.body
+                prep = preps.get(id(body)) if body.__class__ is Words else None
+                found = weights.get(id(template))
+                if prep is None or found is None or prep.plain is None or not prep.plain.axes \
+                        or prep.error is not None or (template.delete and block_delete):
+                    break
+                plain, weight = prep.plain, found
+                # each block charges its weight and the operations the one before it made
+                first = weight + owed
+                if work < first:
+                    break  # the loop says so at this block
+                end = min(limit, taken + (work - first) // (weight + 1) + 1)
+            if block.messages or not take(block, plain, modal):  # type: ignore[arg-type]  # (set with template)
                 break
             taken += 1
+        if taken > begun:
+            work -= first + (taken - begun - 1) * (weight + 1)
         count = taken - pc
         if count == 0:
             return 0
-        self._work -= first + (count - 1) * (weight + 1)
+        self._work = work
         self._ops_counted = len(self.ops) - 1
         self.pc = taken - 1
         self.current_block = blocks[taken - 1]
