@@ -28,6 +28,7 @@ def pytest_configure(config):
     compileall.compile_dir(str(pathlib.Path(__file__).resolve().parent.parent / "rbcnc"), quiet=2)
 
 
+@pytest.hookimpl(optionalhook=True)  # a hook of pytest-xdist: without it (`-p no:xdist`) the suite still runs
 def pytest_xdist_auto_num_workers(config):
     """``-n auto``: two workers a core (at most 16), not one.
 
