@@ -217,7 +217,7 @@ def shares(plant_class, seeds: int) -> None:
             needed = brentq(lambda d, p=plant, r=radius: p.piece(factor, d)[0] - r, planned * 0.7, planned * 1.3)
             force = plant.piece(factor, planned)[1]
             u = control.piece_yield(planned, force)
-            low, high = band(planned, BAND, 60.0)
+            low, high = band(planned, BAND, min(nominal.max_feed(), PROFILE.axes["X2"].max))  # as bend() has it
             sent = control.correct(radius, planned, low, high, Reading(force, 24)).feed
             moment = (control.expected_force(planned) - force) * contact_distance(planned, nominal.rolls)
             predicted = 1 / (1 / radius + moment / stiffness)

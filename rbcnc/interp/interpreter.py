@@ -418,8 +418,8 @@ class Interpreter:
     def _run_of_plain(self, pc: int, limit: int) -> int:
         """Blocks ``pc``… each a plain G0/G1 (words.Plain) that moves, of one shape or of several (moves that
         alternate X1 and X2, or give F now and then): each taken by :meth:`_plain`, with the loop's accounting
-        done once for each stretch of one shape, and its dispatch skipped.  A program from a drawing is thousands of such
-        lines.  The run ends before ``limit`` (the next checkpoint), at a block with a message or of a shape
+        done once for each stretch of one shape, and its dispatch skipped.  A program from a drawing is
+        thousands of such lines.  The run ends before ``limit`` (the next checkpoint), at a block with a message or of a shape
         the loop has not met yet (it prepares it) or that is not such a move, at the first block
         :meth:`_plain` leaves to the general path (it changed nothing), and before the block where the work
         budget runs out (the loop then says so there).  How many were taken (0: none, and the loop takes

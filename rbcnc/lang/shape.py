@@ -23,7 +23,7 @@ HOLE = "$"
 # is written with its first character a class of its own, [\d.], and the two ways told apart by a lookbehind at
 # that character: a pattern that starts so is searched for with a scan of the text for [0-9.] (the regex
 # compiler's charset prefix), instead of a match tried at every character (a tenth of the split, a fifth on
-# lines of expressions).  tests/test_shape.py holds the two spellings equal.
+# lines of expressions).  tests/test_parse_differential.py holds the two spellings equal.
 _DIGITS = r"\d++(?:[ \t]*+\d++)*+"
 _NUMBER = rf"([\d.](?:(?<=\d)\d*+(?:[ \t]*+\d++)*+(?:[ \t]*+\.(?:[ \t]*+\d++)*+)?+|(?<=\.)[ \t]*+{_DIGITS}))(?![ \t]*=)"
 # In a setup statement a name may hold digits (`SECTION Z1`, `MATERIAL G0`):
