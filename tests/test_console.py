@@ -329,7 +329,8 @@ def test_stop_on_the_drives_goes_through_the_links_stop_path_and_resume_finishes
     assert 'id="resume"' in journal_page.text and "stopped by the operator" in journal_page.text
     assert 'id="resume"' in run_page.text
     assert resumed.status_code == 303, resumed.text
-    assert finished["state"] == "done", finished["report"]
+    assert finished["state"] == "done", (finished["report"], [e for e in sim.writes() if "watchdog" in e.get("event", "")
+                                                                or "stalled" in e.get("event", "")])
     record = json.loads((folder / "z-frame.runs.jsonl").read_text().splitlines()[-1])
     assert record["where"] == sim.url
 

@@ -3,6 +3,7 @@ finished: against the real drive-sim (a pymodbus server) in a subprocess, never 
 mocked client.  What reached each drive, and in which order, is read from the drive-sim's own log
 of writes; how fast is bench/link_overhead.py's to measure, not a test's."""
 
+import gc
 import json
 import os
 import signal
@@ -161,6 +162,65 @@ def test_the_watchdog_is_fed_while_the_link_is_held_up_and_not_when_it_hangs(dri
     stopped = _link_run_with_a_stall(hung, tmp_path / "b", 1.5, patience=0.4)  # past its patience: not fed
     assert stopped is not None and "0x8130" in str(stopped)
     assert all(s["error"] == 0x8130 for s in hung.registers().values())
+
+
+def test_no_collection_walks_the_heap_from_before_the_run_while_the_drives_watch(drives, tmp_path):
+    """A full collection holds every thread, the watchdog keeper too: over the few hundred thousand objects
+    of a long-lived process it took 240-355 ms here, past the drives' 0.2 s.  During a run it walks only
+    what the run made."""
+    from rbcnc.machine.link.client import DriveLink, StartPlan, parse_url
+
+    sim = drives(speedup=200)
+    compiled = compile_file(str(z_frame(tmp_path)))
+    heap = [[index] for index in range(100_000)]  # what a console gathers over a day
+    seen = []
+
+    def progress(index, op):
+        if index == 2:
+            gc.collect()
+            seen.append((gc.get_freeze_count(), len(gc.get_objects(generation=2))))
+
+    link = DriveLink(compiled.setup.machine, parse_url(sim.url), handle_signals=False)
+    link.run(compiled.ops, StartPlan(), progress)
+    (frozen, walked), = seen
+    assert frozen > len(heap) and walked < len(heap) / 10
+    assert gc.get_freeze_count() == 0  # thawed after: the heap's cycles are collected again
+    gc.collect()
+    assert len(gc.get_objects(generation=2)) > len(heap)
+
+
+def test_runs_in_threads_share_one_freeze_and_the_last_thaws():
+    from rbcnc.machine.link.collector import held_off
+
+    with held_off():
+        assert gc.get_freeze_count() > 0
+        with held_off():
+            pass
+        assert gc.get_freeze_count() > 0  # the inner run's end does not thaw the outer run's heap
+    assert gc.get_freeze_count() == 0
+
+
+def test_the_drive_sims_own_stall_is_not_counted_as_the_masters_silence():
+    """A drive's firmware is never held up; the simulator is (a loaded machine): requests sent while it stood
+    still wait unread in its socket, so that time is not the master's.  Silence while it runs still trips."""
+    from rbcnc.machine.link.drivesim import LIFE_GUARD, DriveRack
+
+    rack = DriveRack(PROFILE)
+    rack.heard_from("master")
+    for drive in rack.drives.values():
+        rack._arm(drive, 200)
+    stood = time.monotonic() - 0.5  # the simulator's process stood still for half a second
+    rack.looked, rack.heard["master"] = stood, stood
+    rack.watch()
+    assert all(drive.error_code == 0 for drive in rack.drives.values())
+    rack.heard_from("master")  # the request that waited in the socket
+    rack.watch()
+    assert all(drive.watchdog == 0.2 for drive in rack.drives.values())
+    deadline = time.monotonic() + 5
+    while any(drive.error_code != LIFE_GUARD for drive in rack.drives.values()) and time.monotonic() < deadline:
+        rack.watch()  # looking every few ms, as serve() does, with nothing heard from the master
+        time.sleep(0.004)
+    assert all(drive.error_code == LIFE_GUARD for drive in rack.drives.values())
 
 
 def test_a_second_ctrl_c_does_not_skip_the_stop(drives, tmp_path):

@@ -39,6 +39,7 @@ from ..profile import MachineProfile
 from ..safety import Monitor
 from . import cia402
 from .bus import Bus, Endpoint, LinkError, RefusedRequest, StartRefused, parse_url
+from .collector import held_off
 from .journal import Journal, JournalError
 from .registers import RegisterMap
 
@@ -859,20 +860,21 @@ class DriveLink:
                     continue
         atexit.register(self._at_exit)
         self.running = True
-        try:
-            self._run(ops, plan, progress)
-        except BaseException as exc:  # noqa: BLE001 - every way out stops the machine first
-            self.stopping = True
-            raise self._failed(exc) from None
-        finally:
-            self.running = False
-            self._stop_keeper()
-            self.bus.close()
-            if self.journal is not None:
-                self.journal.close()
-            atexit.unregister(self._at_exit)
-            for signum, handler in previous.items():
-                signal.signal(signum, handler)
+        with held_off():  # no collection walks the whole heap while the drives' watchdog waits on us
+            try:
+                self._run(ops, plan, progress)
+            except BaseException as exc:  # noqa: BLE001 - every way out stops the machine first
+                self.stopping = True
+                raise self._failed(exc) from None
+            finally:
+                self.running = False
+                self._stop_keeper()
+                self.bus.close()
+                if self.journal is not None:
+                    self.journal.close()
+                atexit.unregister(self._at_exit)
+                for signum, handler in previous.items():
+                    signal.signal(signum, handler)
 
     def _failed(self, exc: BaseException) -> LinkError:
         """Through the stop path, then the error to report."""

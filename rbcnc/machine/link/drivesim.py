@@ -22,7 +22,9 @@ connection that wrote it, every request on that connection feeds it, and when
 that connection is silent for longer (the master killed, frozen or cut off)
 the drive quick-stops and faults with 0x8130, as CiA 402's abort connection
 option code 3 asks.  The watchdog runs on wall-clock time, whatever the
-speedup: it watches the master, not the motion.
+speedup: it watches the master, not the motion.  Time in which the simulator
+itself did not run (a loaded machine) is not counted as the master's silence:
+its requests may be waiting unread.
 
 Each drive reports its torque actual value (drive-link v1.1, where the
 profile maps ``torque``), in ‰ of its rated torque as the profile's
@@ -54,6 +56,7 @@ from .registers import RegisterMap
 DEFAULT_FAULT_CODE = 0x8611  # CiA 402: following error
 LIFE_GUARD = 0x8130  # CiA 402: life guard or heartbeat error (the communication watchdog expired)
 WATCH_EVERY = 0.005  # s between the watchdog's looks at the connections
+STALL = 0.02  # s: a look this much later than due means this process stood still (a loaded machine)
 
 
 @dataclass(slots=True)
@@ -217,6 +220,7 @@ class DriveRack:
         self.log = log  # a text file, or None
         self.peer = "?"  # the connection the request being served came from
         self.heard: dict[str, float] = {}  # connection -> wall-clock (monotonic) time of its last request
+        self.looked = time.monotonic()  # the watchdog's last look
         for plan in faults:
             self.drives[plan.axis].plans.append(plan)
             if plan.set_point == 0:
@@ -322,6 +326,14 @@ class DriveRack:
     def watch(self) -> None:
         """Quick stop and fault (0x8130) every drive whose arming connection has been silent too long."""
         wall = time.monotonic()
+        late = wall - self.looked - 2 * WATCH_EVERY
+        self.looked = wall
+        if late > STALL:  # this process was not running: requests may wait unread in its sockets
+            for peer in self.heard:  # a drive's firmware is never held up, so that time is not the master's
+                self.heard[peer] += late
+            if self.log is not None:
+                self._log({"event": "simulator stalled", "late_s": round(late, 4), "set": []})
+            return
         now = None
         for drive in self.drives.values():
             if drive.watchdog <= 0 or drive.watched is None:
