@@ -329,8 +329,7 @@ def test_stop_on_the_drives_goes_through_the_links_stop_path_and_resume_finishes
     assert 'id="resume"' in journal_page.text and "stopped by the operator" in journal_page.text
     assert 'id="resume"' in run_page.text
     assert resumed.status_code == 303, resumed.text
-    assert finished["state"] == "done", (finished["report"], [e for e in sim.writes() if "watchdog" in e.get("event", "")
-                                                                or "stalled" in e.get("event", "")])
+    assert finished["state"] == "done", (finished["report"], [e for e in sim.writes() if e.get("event") == "watchdog"])
     record = json.loads((folder / "z-frame.runs.jsonl").read_text().splitlines()[-1])
     assert record["where"] == sim.url
 

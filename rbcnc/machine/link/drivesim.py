@@ -221,6 +221,7 @@ class DriveRack:
         self.peer = "?"  # the connection the request being served came from
         self.heard: dict[str, float] = {}  # connection -> wall-clock (monotonic) time of its last request
         self.looked = time.monotonic()  # the watchdog's last look
+        self.stalled = 0.0  # s: the longest this process stood still between two looks (said when a watchdog fires)
         for plan in faults:
             self.drives[plan.axis].plans.append(plan)
             if plan.set_point == 0:
@@ -331,8 +332,7 @@ class DriveRack:
         if late > STALL:  # this process was not running: requests may wait unread in its sockets
             for peer in self.heard:  # a drive's firmware is never held up, so that time is not the master's
                 self.heard[peer] += late
-            if self.log is not None:
-                self._log({"event": "simulator stalled", "late_s": round(late, 4), "set": []})
+            self.stalled = max(self.stalled, late)
             return
         now = None
         for drive in self.drives.values():
@@ -348,6 +348,7 @@ class DriveRack:
             drive.watchdog, drive.watched = 0.0, None
             if self.log is not None:
                 self._log({"event": "watchdog", "axis": drive.axis, "silent_s": round(silent, 4),
+                           "simulator_stalled_s": round(self.stalled, 4),
                            "means": "watchdog expired: quick stop, fault 0x8130", "set": []})
 
     def _arm(self, drive: Drive, value: int) -> None:
