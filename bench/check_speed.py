@@ -11,7 +11,10 @@ parameter assignments, and it passes every check (limits and interlocks too).  P
 - gcodeparser (regex only, no semantics; `pip install gcodeparser`), lines/s;
 - both on a program of plain moves only (``G1 Z… X1=…``, what an imported drawing gives).
 
-Run: python bench/check_speed.py [--lines N]
+Each rbcnc run is timed in turn with a gcodeparser run on the same text, and each pair's ratio is printed
+with their median: this machine's speed drifts within a minute, and a ratio of two moments says little.
+
+Run: python bench/check_speed.py [--lines N] [--runs N]
 """
 
 from __future__ import annotations
@@ -53,13 +56,27 @@ def plain_moves(lines: int) -> str:
     return "\n".join(out) + "\n"
 
 
-def best_of(runs: int, func) -> float:
+def best_of(runs: int, func) -> tuple[float, float]:
     times = []
     for _ in range(runs):
         start = time.perf_counter()
         func()
         times.append(time.perf_counter() - start)
     return min(times), statistics.median(times)
+
+
+def side_by_side(runs: int, ours, theirs) -> tuple[tuple[float, float], tuple[float, float], list[float]]:
+    """Both timed in turn, ``runs`` times (this machine's speed drifts by up to 2× within a minute, so runs
+    of one after runs of the other compare two moments, not two programs): each one's (best, median), and
+    each pair's ratio of their time to ours."""
+    mine, yours = [], []
+    for _ in range(runs):
+        for func, into in ((ours, mine), (theirs, yours)):
+            start = time.perf_counter()
+            func()
+            into.append(time.perf_counter() - start)
+    ratios = [y / m for m, y in zip(mine, yours)]
+    return (min(mine), statistics.median(mine)), (min(yours), statistics.median(yours)), ratios
 
 
 def main() -> None:
@@ -81,9 +98,19 @@ def main() -> None:
         assert result.errors == 0, result.diagnostics[:3]
 
     rbcnc_check()  # warm the lark parser tables
+    try:
+        from gcodeparser import parse_gcode_lines
+    except ImportError:
+        parse_gcode_lines = None
     results = {}
-    best, median = best_of(args.runs, rbcnc_check)
-    results["rbcnc check (full semantics)"] = (best, median)
+    paired = {}
+    if parse_gcode_lines is not None:
+        ours, theirs, ratios = side_by_side(args.runs, rbcnc_check, lambda: list(parse_gcode_lines(text)))
+        results["rbcnc check (full semantics)"] = ours
+        results["gcodeparser (regex, no semantics)"] = theirs
+        paired["the mixed program"] = ratios
+    else:
+        results["rbcnc check (full semantics)"] = best_of(args.runs, rbcnc_check)
     commented = "\n".join(f"{line} (step {i})" if line.startswith("G1") else line for i, line in enumerate(lines)) + "\n"
 
     def rbcnc_check_commented():
@@ -111,12 +138,6 @@ def main() -> None:
     scale = len(lines) / len(sample)
     results["lark LALR parse alone (same grammar)"] = (best * scale, median * scale)
 
-    try:
-        from gcodeparser import parse_gcode_lines
-    except ImportError:
-        parse_gcode_lines = None
-    if parse_gcode_lines is not None:
-        results["gcodeparser (regex, no semantics)"] = best_of(args.runs, lambda: list(parse_gcode_lines(text)))
     moves = plain_moves(len(lines))
 
     def rbcnc_check_moves():
@@ -126,13 +147,21 @@ def main() -> None:
         result = compile_source(moves, "moves.rbp")
         assert result.errors == 0, result.diagnostics[:3]
 
-    results["plain moves only: rbcnc check"] = best_of(args.runs, rbcnc_check_moves)
     if parse_gcode_lines is not None:
-        results["plain moves only: gcodeparser"] = best_of(args.runs, lambda: list(parse_gcode_lines(moves)))
+        ours, theirs, ratios = side_by_side(args.runs, rbcnc_check_moves, lambda: list(parse_gcode_lines(moves)))
+        results["plain moves only: rbcnc check"] = ours
+        results["plain moves only: gcodeparser"] = theirs
+        paired["plain moves only"] = ratios
+    else:
+        results["plain moves only: rbcnc check"] = best_of(args.runs, rbcnc_check_moves)
 
     print(f"check throughput, {len(lines)} lines (best of {args.runs}; median in brackets), python {sys.version.split()[0]}")
     for name, (best, median) in results.items():
         print(f"  {name:<40} {len(lines) / best:>10,.0f} lines/s  ({len(lines) / median:,.0f})")
+    for name, ratios in paired.items():
+        shown = " ".join(f"{ratio:.2f}" for ratio in ratios)
+        print(f"  rbcnc beside gcodeparser, {name}, each pair timed in turn: median {statistics.median(ratios):.2f}x "
+              f"({shown})")
     if parse_gcode_lines is None:
         print("  gcodeparser not installed: pip install gcodeparser")
 
