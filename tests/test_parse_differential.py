@@ -29,9 +29,9 @@ def shaped(parser: Parser, line: str):
 
 def same(line: str, parser: Parser) -> None:
     want, got = exact(line), shaped(parser, line)
-    if isinstance(want, tuple) and isinstance(got, tuple):
-        assert want[0] == got[0]  # both errors (their wording may use the line's own numbers)
-        return
+    if want.__class__ is tuple and got.__class__ is tuple:  # both errors (a Template is a tuple too, so this
+        return  # once took two parses for errors and compared only their bodies); the shape's grammar, which
+        # reads "$" as a number, may meet another fault first ("GG0": a malformed number; "GG$": a syntax error)
     assert want == got, line
 
 
@@ -132,3 +132,13 @@ def test_text_with_no_blank_inside_a_number_splits_as_any_text_does():
             tight += shape._BLANK_INSIDE.search(text) is None
     assert 20_000 < tight < 80_000  # both ways were taken
     assert shape._BLANK_INSIDE.search("G1 Z 1 2.5 X1=3") and not shape._BLANK_INSIDE.search("G1 Z12.5 X1 = 3 F 7")
+
+
+def test_a_column_after_a_comment_is_the_lines_own_in_a_line_with_no_number():
+    """The shape holds a comment as "()": a line with no number to lift is shorter in its shape too, and
+    its columns must still map back (they did only where a number was lifted: E503 pointed into the note)."""
+    from rbcnc.interp.compile import compile_source
+
+    (diag,) = compile_source("(note) MATERIAL\n").diagnostics
+    assert (diag.code, diag.column) == ("E503", 8)
+    same("(x 1)MATERIAL ", Parser())

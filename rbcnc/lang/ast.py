@@ -195,7 +195,8 @@ class Block:
         """(shape column, extra width) of each hole: where the shape is shorter."""
         from .shape import shape_of
 
-        return shape_of(self.source).offsets if self.numbers else ()
+        # a lifted number, or a comment the shape holds as "()": the only ways a shape is shorter than its line
+        return shape_of(self.source).offsets if self.numbers or "(" in self.source or ";" in self.source else ()
 
     def literal(self, node: Hole | Const) -> float:
         """The value of a number in this block: a hole (this line's number) or a constant.
