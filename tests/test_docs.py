@@ -75,7 +75,7 @@ def test_every_profile_field_is_documented():
                             "link.offsets", "link.window", "link.scale"):
                 wanted.add(full)
     wanted |= {"link.bases", "link.offsets", "link.window", "link.scale", "link.force_per_permille"}
-    wanted |= {f"link.timing.{name}" for name in LinkTiming.__dataclass_fields__}
+    wanted |= {f"link.timing.{name}" for name in LinkTiming._fields}
     assert wanted - documented == set()
 
 

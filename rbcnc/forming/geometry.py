@@ -10,11 +10,10 @@ with the bent profile gives the loaded neutral radius
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 
-@dataclass(frozen=True, slots=True)
-class RollGeometry:
+class RollGeometry(NamedTuple):
     upper_diameter: float = 200.0
     lower_diameter: float = 200.0
     side_diameter: float = 104.0

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from functools import lru_cache
-from importlib import resources
+
+from rbcnc.files import packaged
 
 
 class FormingError(ValueError):
@@ -33,8 +34,7 @@ class Material:
 def library() -> dict[str, Material]:
     from rbcnc.files.safeyaml import load
 
-    source = resources.files("rbcnc.forming").joinpath("materials.yaml")
-    doc = load(source.read_bytes(), "materials.yaml", 1 << 20)  # the one YAML reader, though this file ships with rbcnc
+    doc = load(packaged.read_bytes("rbcnc.forming", "materials.yaml"), "materials.yaml", 1 << 20)  # the one YAML reader, though this file ships with rbcnc
     found = {}
     for name, row in doc["materials"].items():
         name = str(name)

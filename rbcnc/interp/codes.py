@@ -8,13 +8,12 @@ and a test keeps the two the same.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from rbcnc.lang.parser import SETUP_KEYWORDS  # noqa: F401 (one list, the grammar's)
 
 
-@dataclass(frozen=True, slots=True)
-class Code:
+class Code(NamedTuple):
     letter: str  # "G" or "M"
     number: int
     group: str  # modal group; one code per group in a block

@@ -17,9 +17,7 @@ from rbcnc.canon import Op
 from rbcnc.lang.diagnostics import Diagnostic
 from rbcnc.lang.parser import Program, parse_program
 
-from . import resume as resume_points
-from .interpreter import Interpreter, Options
-from .resume import Checked, Kept
+from .interpreter import Interpreter, Options, resume_module
 from .setup import SetupState
 
 if TYPE_CHECKING:  # (the curve and profile modules are imported only by programs that need them)
@@ -27,6 +25,7 @@ if TYPE_CHECKING:  # (the curve and profile modules are imported only by program
 
     from .curves import CurveChoice
     from .records import Explanation, Segment
+    from .resume import Checked, Kept
 
 MAX_SAFETY = 200  # safety diagnostics per file (the first problem of a line is the one that matters)
 
@@ -76,12 +75,13 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
             would_give = _would_give(program)
             options = options or Options()
             kept = previous.kept if previous is not None else None
-            resume = resume_points.start(kept, program, path, options, would_give, options.curves_dir)
+            resume = None if kept is None else resume_module().start(kept, program, path, options, would_give,
+                                                                 options.curves_dir)
             interp = Interpreter(program, options, base_dir, checkpoints=keep)
             interp.rejected.update(would_give)
             interp.run(resume)
             if interp.checkpoints is not None:
-                result.kept = Kept(path, options, would_give, program.work, program.blocks, interp.ops,
+                result.kept = resume_module().Kept(path, options, would_give, program.work, program.blocks, interp.ops,
                                    interp.diagnostics, interp.explanations, interp.segments, interp.checkpoints,
                                    interp.setup, interp.curve, dict(interp.rejected), interp.reads_to)
             result.resumed_at = resume.checkpoint.pc if resume is not None else None
@@ -213,7 +213,7 @@ def _safety(interp: Interpreter, previous: Checked | None, start: int) -> tuple[
         if len(found) >= MAX_SAFETY:
             break
     found.extend(_cycle_time(interp, profile, seconds))
-    return found, Checked(profile, stock, raw, positions, times) if interp.checkpoints is not None else None
+    return found, resume_module().Checked(profile, stock, raw, positions, times) if interp.checkpoints is not None else None
 
 
 def _cycle_time(interp: Interpreter, profile: MachineProfile, seconds: float) -> list[Diagnostic]:

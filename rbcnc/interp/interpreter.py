@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass, field, replace
+from types import ModuleType
 from typing import TYPE_CHECKING, Any, cast
 
 from rbcnc import canon
@@ -24,14 +25,12 @@ from rbcnc.lang.diagnostics import CallSite, Diagnostic
 from rbcnc.lang.parser import Program
 from rbcnc.text.suggest import did_you_mean
 
-from . import resume as resume_points
 from . import setup as setup_statements
 from .codes import AXIS_WORDS, G_CODES, INCH, LENGTH_AXES, M_CODES, TABLE, Code, owners
 from .draft import Draft, Modal, Segments, Span, WordMap, sequence_number
 from .errors import BlockError
 from .expressions import Evaluator, numbered_index
 from .params import Parameters
-from .resume import Checkpoint, Kept, Resume
 from .structure import Link, analyse, show
 from .words import EXPRESSION, Plain, WordsPrep, prepare
 
@@ -40,9 +39,20 @@ if TYPE_CHECKING:  # (curves and cycles are imported by the first cycle: start-u
 
     from .curves import CurveChoice
     from .records import Explanation
+    from .resume import Checkpoint, Kept, Resume
 
 MAX_CALL_DEPTH = 64
 _MOTIONS = {1.0: 1, 0.0: 0}  # a plain block's G number -> its motion code (-0.0 is 0.0; any other: the general path)
+
+
+def resume_module() -> ModuleType:
+    """interp/resume.py, imported by the first compile that keeps checkpoints (the language server's, the
+    console's): a one-off check does not pay for its records at start-up."""
+    from . import resume
+
+    return resume
+
+
 MAX_DIAGNOSTICS = 10_000  # kept per run (text output prints the first 200 per file)
 
 
@@ -151,7 +161,7 @@ class Interpreter:
     # ------------------------------------------------------------------ running
     def run(self, resume: Resume | None = None) -> list[Op]:
         """Run the program; with ``resume`` (interp/resume.py), from a checkpoint of an earlier compile of it."""
-        if self.checkpoints is not None and not resume_points.straight(self.program):
+        if self.checkpoints is not None and not resume_module().straight(self.program):
             self.checkpoints = None
         structure = analyse(self.program.blocks, self.options.block_delete)
         self.diagnostics.extend(structure.diagnostics)
@@ -181,7 +191,7 @@ class Interpreter:
         weights = self._weights
         ops = self.ops
         checkpoints = self.checkpoints
-        every = resume_points.spacing(self.program) if checkpoints is not None else 0
+        every = resume_module().spacing(self.program) if checkpoints is not None else 0
         while pc < count:
             if checkpoints is not None and pc % every == 0 and (not checkpoints or checkpoints[-1].pc < pc):
                 rejoin = self._rejoin
@@ -694,8 +704,8 @@ class Interpreter:
         setup, world = self.setup, self._world
         key = (setup, setup._machine, self.curve)  # the profile loads on the setup at first use
         if world is None or any(a is not b for a, b in zip(world[0], key)):  # the files they came from, stat'ed once
-            world = self._world = (key, resume_points.world(setup, self.options.curves_dir, self.curve))
-        self.checkpoints.append(Checkpoint(
+            world = self._world = (key, resume_module().world(setup, self.options.curves_dir, self.curve))
+        self.checkpoints.append(resume_module().Checkpoint(
             pc, max(self.reads_to, pc - 1), len(self.ops), len(self.diagnostics), len(self.segments), self._work,
             self._ops_counted, self._budget, list(params.numbered), dict(params.globals),
             [dict(frame) for frame in params.frames], replace(modal),

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import os
 
+from rbcnc.files import packaged
+
 MARKERS = (".git", "pyproject.toml", "rbcnc.toml")
 
 
@@ -39,9 +41,7 @@ def project_root(base_dir: str) -> str:
 
 
 def allowed_roots(base_dir: str, allow: tuple[str, ...] = ()) -> list[str]:
-    from importlib import resources
-
-    roots = [project_root(base_dir), os.path.realpath(str(resources.files("rbcnc.machine").joinpath("profiles")))]
+    roots = [project_root(base_dir), os.path.realpath(packaged.folder("rbcnc.machine", "profiles"))]
     extra = list(allow) + [p for p in os.environ.get("RBCNC_PATH", "").split(os.pathsep) if p]
     roots.extend(os.path.realpath(p) for p in extra)
     return roots
@@ -58,9 +58,7 @@ def resolve(named: str, base_dir: str, allow: tuple[str, ...] = (), confine: str
     """The real path of a file a program names, or PathRefused."""
     full = os.path.realpath(named if os.path.isabs(named) else os.path.join(base_dir, named))
     if confine is not None:
-        from importlib import resources
-
-        library = os.path.realpath(str(resources.files("rbcnc.machine").joinpath("profiles")))
+        library = os.path.realpath(packaged.folder("rbcnc.machine", "profiles"))
         if not any(_inside(full, root) for root in (os.path.realpath(confine), library)):
             raise PathRefused("the file it names is outside the programs folder; a program in the console names "
                               "files only in that folder (or the profile library)")

@@ -8,7 +8,7 @@ a one-line message.  Functions return them; exceptions are for bugs.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 ERROR = "error"
 WARNING = "warning"
@@ -96,8 +96,7 @@ CODES: dict[str, tuple[str, str]] = {
 }
 
 
-@dataclass(frozen=True, slots=True)
-class CallSite:
+class CallSite(NamedTuple):
     """One step of a call chain: subroutine ``sub`` was called at ``line``."""
 
     sub: str

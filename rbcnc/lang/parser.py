@@ -402,11 +402,11 @@ class Parser:
             slip = find(line)  # a person's slip on the line as written: said with the line corrected
             if slip is not None:
                 return Diagnostic(slip.code, line_no, slip.col, slip.message, slip.hint)
-            block = Block(line_no, Template(None), numbers, line)
+            col = Block(line_no, Template(None), numbers, line).column(found.col)
             message = found.message
             if "{token}" in message:
-                message = message.replace("{token}", _token_text(line, block.column(found.col)))
-            return Diagnostic(found.code, line_no, block.column(found.col), message, found.hint)
+                message = message.replace("{token}", _token_text(line, col))
+            return Diagnostic(found.code, line_no, col, message, found.hint)
         messages = tuple(Message(text, col) for text, col in shape.messages) if shape.messages else ()
         return Block(line_no, found, numbers, line, messages)
 

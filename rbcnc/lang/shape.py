@@ -12,7 +12,7 @@ its own is never shaped (``Shape.exact``): it is parsed as it stands.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from typing import NamedTuple
 
 HOLE = "$"
 
@@ -45,8 +45,7 @@ _MSG = re.compile(r"\(\s*MSG\s*,(.*)\)\Z", re.IGNORECASE | re.DOTALL)
 SPECIAL = frozenset('(;"<')  # a comment, a string, a name: what a plain line has none of
 
 
-@dataclass(frozen=True, slots=True)
-class Shape:
+class Shape(NamedTuple):
     text: str  # the shape: the line with each lifted number replaced by HOLE
     numbers: tuple[str, ...]  # the lifted numbers' source text, in order
     offsets: tuple[tuple[int, int], ...]  # (1-based shape column, extra width) per hole

@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import hashlib
 import json
-from importlib import resources
 from typing import Any
+
+from rbcnc.files import packaged
 
 # the NUMBER rule exactly as grammar.lark writes it, and the shaped grammar's
 NUMBER_RULE = "NUMBER: /[0-9](?:[ \\t]*[0-9])*(?:[ \\t]*\\.(?:[ \\t]*[0-9])*)?|\\.(?:[ \\t]*[0-9])+/"
@@ -25,7 +26,7 @@ OPTIONS = {"parser": "lalr", "lexer": "contextual"}
 
 def grammar_text(shaped: bool) -> str:
     """The grammar; ``shaped`` lets NUMBER also match a hole (``$``)."""
-    grammar = resources.files("rbcnc.lang").joinpath("grammar.lark").read_text("utf-8")
+    grammar = packaged.read_text("rbcnc.lang", "grammar.lark")
     if shaped:
         if SHAPED_NUMBER[0] not in grammar:
             raise RuntimeError("grammar.lark's NUMBER rule is not tables.NUMBER_RULE: update them together")
@@ -67,7 +68,7 @@ def load(shaped: bool, transformer: Any = None) -> Any:
 
     grammar = grammar_text(shaped)
     try:
-        document = json.loads(resources.files("rbcnc.lang").joinpath(table_name(shaped)).read_bytes(),
+        document = json.loads(packaged.read_bytes("rbcnc.lang", table_name(shaped)),
                               object_pairs_hook=_int_keys)
         if document.get("grammar_sha256") != digest(grammar) or document.get("lark") != __import__("lark").__version__:
             raise ValueError("the tables are not this grammar's")
@@ -78,10 +79,9 @@ def load(shaped: bool, transformer: Any = None) -> Any:
 
 
 def main() -> None:
-    folder = resources.files("rbcnc.lang")
     for shaped in (False, True):
         text = serialize(build(shaped), grammar_text(shaped))
-        with open(str(folder.joinpath(table_name(shaped))), "w", encoding="utf-8") as handle:
+        with open(packaged.folder("rbcnc.lang", table_name(shaped)), "w", encoding="utf-8") as handle:
             handle.write(text + "\n")
         print(f"wrote {table_name(shaped)} ({len(text)} bytes)")
 

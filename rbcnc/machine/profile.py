@@ -10,10 +10,10 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from functools import lru_cache
-from importlib import resources
-from typing import Any
+from typing import Any, NamedTuple
 
 from rbcnc.canon import AXES
+from rbcnc.files import packaged
 from rbcnc.forming.geometry import RollGeometry
 
 from . import DEFAULT_MACHINE
@@ -23,8 +23,7 @@ class ProfileError(ValueError):
     """A machine profile that cannot be used; the message says where and why."""
 
 
-@dataclass(frozen=True, slots=True)
-class AxisLimits:
+class AxisLimits(NamedTuple):
     min: float
     max: float
     rate: float  # unit/s
@@ -53,8 +52,7 @@ class LinkMap:
             object.__setattr__(self, "force_per_permille", dict(FORCE_PER_PERMILLE))
 
 
-@dataclass(frozen=True, slots=True)
-class LinkTiming:
+class LinkTiming(NamedTuple):
     """The link's timings (profile ``link.timing``, seconds)."""
 
     poll: float = 0.0005  # between status reads while waiting
@@ -80,8 +78,7 @@ class Gauge:
     VALID = 1 << 10
 
 
-@dataclass(frozen=True, slots=True)
-class MachineProfile:
+class MachineProfile(NamedTuple):
     name: str
     source: str  # file it was loaded from
     description: str
@@ -144,8 +141,8 @@ END_STATES = ("disabled", "enabled")  # shutdown (no torque, the default) or lef
 
 
 def builtin_names() -> list[str]:
-    folder = resources.files("rbcnc.machine").joinpath("profiles")
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+    return sorted(name[:-5] for name in os.listdir(packaged.folder("rbcnc.machine", "profiles"))
+                  if name.endswith(".yaml"))
 
 
 def resolve(name: str, base_dir: str | None = None) -> str:
@@ -155,11 +152,11 @@ def resolve(name: str, base_dir: str | None = None) -> str:
         if not os.path.isfile(path):
             raise ProfileError(f"machine profile file {path!r} does not exist")
         return path
-    builtin = resources.files("rbcnc.machine").joinpath("profiles", f"{name.lower()}.yaml")
-    if not builtin.is_file():
+    builtin = packaged.folder("rbcnc.machine", "profiles", f"{name.lower()}.yaml")
+    if not os.path.isfile(builtin):
         known = ", ".join(builtin_names())
         raise ProfileError(f"unknown machine {name!r}; the built-in profiles are: {known}")
-    return str(builtin)
+    return builtin
 
 
 def load_profile(name: str = DEFAULT_MACHINE, base_dir: str | None = None) -> MachineProfile:
@@ -453,7 +450,7 @@ def _link(read: _Reader, doc: dict) -> LinkMap:
         read.fail("link.timing", "must be a mapping of name to seconds")
     defaults = LinkTiming()
     timing = LinkTiming(**{name: read.optional(timing_doc, name, "link.timing", getattr(defaults, name), positive=True,
-                                               high=60.0) for name in LinkTiming.__dataclass_fields__})
+                                               high=60.0) for name in LinkTiming._fields})
     if not 0.01 <= timing.watchdog <= 65.535:  # the register holds whole ms, u16
         read.fail("link.timing.watchdog", "must be 0.01 … 65.535 s (the drives take whole milliseconds)")
     if timing.watchdog < 4 * timing.poll:

@@ -15,7 +15,7 @@ and the drive link — run the same monitor on each operation before they move.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from rbcnc import canon
 from rbcnc.canon import FEED, RAPID, Op
@@ -26,8 +26,7 @@ from .profile import MachineProfile
 EPS = 1e-9
 
 
-@dataclass(frozen=True, slots=True)
-class Problem:
+class Problem(NamedTuple):
     code: str  # E512 stock, E513 travel/rate, E514 interlock
     message: str
     hint: str | None = None
