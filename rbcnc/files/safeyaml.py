@@ -10,8 +10,6 @@ duplicate keys (YAML would silently keep the last).  Messages name the place
 
 from __future__ import annotations
 
-import difflib
-
 
 class YamlError(ValueError):
     """A YAML document that is refused; ``str`` names the file and the place."""
@@ -86,6 +84,8 @@ def load(data: bytes | str, path: str, max_bytes: int):
 
 def unknown_keys(table: dict, known, where: str) -> str | None:
     """A message for the first key of ``table`` that is not ``known`` (with a did-you-mean), or None."""
+    import difflib  # only for a key that is not known
+
     for key in table:
         if key in known:
             continue

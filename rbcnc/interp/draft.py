@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from rbcnc import canon
 from rbcnc.canon import Op
@@ -47,8 +47,7 @@ class Modal:
 WordMap = dict[str, tuple[float, int]]  # a block's words: letter -> (value, template column)
 
 
-@dataclass(frozen=True, slots=True)
-class Span:
+class Span(NamedTuple):
     """A G72 that rolled to its default end, assuming what a later G71 E2 leaves."""
 
     line: int

@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from operator import itemgetter
-from typing import Any
+from typing import Any, NamedTuple
 
 from rbcnc.lang.ast import Const, Expr, Hole, Unary, Words
 
@@ -31,8 +31,7 @@ Value = tuple[int, Any]  # (slot, sign): the block's number there, signed; (-1, 
 EXPRESSION = -2  # (EXPRESSION, node): an expression, evaluated (an error in it sends the block the general way)
 
 
-@dataclass(frozen=True, slots=True)
-class Plain:
+class Plain(NamedTuple):
     """A block of at most one G word, a number (``-`` allowed), and Z X1 X2 U F, no M: all it leaves to
     decide is its values, so the interpreter takes it in one step (Interpreter._plain) wherever the values
     are a G0 or G1 that needs no check, and leaves every other case to the general path."""

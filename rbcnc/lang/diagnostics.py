@@ -7,7 +7,6 @@ a one-line message.  Functions return them; exceptions are for bugs.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 ERROR = "error"
@@ -110,19 +109,24 @@ class CallSite(NamedTuple):
         return f"O<{self.sub}> called at line {self.line}"
 
 
-@dataclass(frozen=True, slots=True)
-class Diagnostic:
+class _Said(NamedTuple):
     code: str
     line: int
     column: int
     message: str
     hint: str | None = None
-    call_chain: tuple[CallSite, ...] = field(default=())
+    call_chain: tuple[CallSite, ...] = ()
     severity: str = ""
 
-    def __post_init__(self) -> None:
-        if not self.severity:
-            object.__setattr__(self, "severity", CODES[self.code][0])
+
+class Diagnostic(_Said):
+    """What a check says of one place of a program; its severity is its code's unless given."""
+
+    __slots__ = ()
+
+    def __new__(cls, code: str, line: int, column: int, message: str, hint: str | None = None,
+                call_chain: tuple[CallSite, ...] = (), severity: str = "") -> Diagnostic:
+        return super().__new__(cls, code, line, column, message, hint, call_chain, severity or CODES[code][0])
 
     @property
     def is_error(self) -> bool:

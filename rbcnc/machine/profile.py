@@ -8,8 +8,9 @@ whose message names the file and the field.  The records it builds for forming
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from collections.abc import Mapping
 from functools import lru_cache
+from types import MappingProxyType
 from typing import Any, NamedTuple
 
 from rbcnc.canon import AXES
@@ -30,28 +31,6 @@ class AxisLimits(NamedTuple):
     accel: float  # unit/s²
 
 
-@dataclass(frozen=True, slots=True)
-class LinkMap:
-    """Where each axis' CiA 402 objects sit in the Modbus holding registers."""
-
-    unit: int
-    high_word_first: bool
-    bases: dict
-    offsets: dict
-    scale: dict
-    windows: dict  # axis -> accepted position error, axis units
-    block_size: int = 32  # holding registers per axis block
-    timing: LinkTiming = None  # type: ignore[assignment]  # set by _link; the defaults below when absent
-    end_state: str = "disabled"  # what the drives are left in once a program has ended at rest
-    force_per_permille: dict = None  # type: ignore[assignment]  # axis -> N (N·m for Z) per ‰ of rated torque
-
-    def __post_init__(self) -> None:
-        if self.timing is None:
-            object.__setattr__(self, "timing", LinkTiming())
-        if self.force_per_permille is None:
-            object.__setattr__(self, "force_per_permille", dict(FORCE_PER_PERMILLE))
-
-
 class LinkTiming(NamedTuple):
     """The link's timings (profile ``link.timing``, seconds)."""
 
@@ -64,18 +43,37 @@ class LinkTiming(NamedTuple):
     watchdog: float = 0.2  # the drives' communication watchdog: silence longer than this quick-stops them
 
 
-@dataclass(frozen=True, slots=True)
-class Gauge:
-    """A radius meter downstream of the exit side roll (drive-link v1.1): it reads the finished profile."""
+FORCE_PER_PERMILLE = {"Z": 1.0, "X1": 20.0, "X2": 20.0, "U": 20.0, "P": 20.0}  # N·m for Z, N for the others
+
+
+class LinkMap(NamedTuple):
+    """Where each axis' CiA 402 objects sit in the Modbus holding registers."""
+
+    unit: int
+    high_word_first: bool
+    bases: dict
+    offsets: dict
+    scale: dict
+    windows: dict  # axis -> accepted position error, axis units
+    block_size: int = 32  # holding registers per axis block
+    timing: LinkTiming = LinkTiming()  # the profile's link.timing (a tuple: one default serves every map)
+    end_state: str = "disabled"  # what the drives are left in once a program has ended at rest
+    force_per_permille: Mapping[str, float] = MappingProxyType(FORCE_PER_PERMILLE)  # N (N·m for Z) per ‰
+
+
+class Gauge(NamedTuple):
+    """A radius meter downstream of the exit side roll (drive-link v1.1): it reads the finished profile;
+    its registers are at GAUGE_STATUS and GAUGE_RADIUS of its block."""
 
     distance: float  # mm along the profile from the pinch to the gauge's centre
     chord: float  # mm the gauge measures over
     accuracy: float  # mm on the radius, as its maker states it
     base: int = 160  # link.bases.gauge: the gauge's register block
 
-    STATUS = 1  # offset of the status word (bit 10: the reading is valid)
-    RADIUS = 10  # offset of the radius, i32 in 0.001 mm (0: straight or no reading)
-    VALID = 1 << 10
+
+GAUGE_STATUS = 1  # offset of the gauge's status word (bit 10: the reading is valid)
+GAUGE_RADIUS = 10  # offset of its radius, i32 in 0.001 mm (0: straight or no reading)
+GAUGE_VALID = 1 << 10
 
 
 class MachineProfile(NamedTuple):
@@ -135,7 +133,6 @@ _LINK_OFFSETS = (
 WIDE_OBJECTS = ("target", "velocity", "acceleration", "actual")  # 32-bit: two registers
 OPTIONAL_OFFSETS = {"watchdog": 14}  # drive-link v1.1: left out -> the default; null -> the drives have none
 MEASURING_OFFSETS = ("torque",)  # drive-link v1.1: left out (or null) -> the drives report none
-FORCE_PER_PERMILLE = {"Z": 1.0, "X1": 20.0, "X2": 20.0, "U": 20.0, "P": 20.0}  # N·m for Z, N for the others
 CORRECTION_BAND = 0.10  # ±10 % of a planned feed: a batch ±25 % in yield, at the largest radii (docs/forming.md)
 END_STATES = ("disabled", "enabled")  # shutdown (no torque, the default) or left in operation enabled
 
@@ -392,7 +389,7 @@ def _gauge(read: _Reader, doc: dict, bases_doc: dict, link: LinkMap) -> Gauge | 
     if doc.get("gauge") is None:
         return None
     table = _optional_table(read, doc, "gauge")
-    size = Gauge.RADIUS + 2  # the registers the gauge's block holds
+    size = GAUGE_RADIUS + 2  # the registers the gauge's block holds
     base = int(read.optional(bases_doc, "gauge", "link.bases", 160, low=0, high=65535 - size, whole=True))
     for axis, start in link.bases.items():
         if start < base + size and base < start + link.block_size:

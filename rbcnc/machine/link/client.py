@@ -35,7 +35,7 @@ from rbcnc import canon
 from rbcnc.canon import AXES, Op
 
 from ..motion import home_stages, op_duration
-from ..profile import MachineProfile
+from ..profile import GAUGE_RADIUS, GAUGE_STATUS, GAUGE_VALID, MachineProfile
 from ..safety import Monitor
 from . import cia402
 from .bus import Bus, Endpoint, LinkError, RefusedRequest, StartRefused, parse_url
@@ -763,15 +763,15 @@ class DriveLink:
         started = time.monotonic()
         while len(values) < self.GAUGE_SAMPLES and time.monotonic() - started < self.SAMPLE_TIME:
             try:
-                words = self.bus.read(gauge.base, gauge.RADIUS + 2, "gauge")
+                words = self.bus.read(gauge.base, GAUGE_RADIUS + 2, "gauge")
             except RefusedRequest:
                 self.no_gauge = True
                 self.say("the drive rack refuses reads of the gauge's registers (link.bases.gauge): this machine "
                          "measures no radius; the passes run from the force")
                 return None
             self.check_drives()
-            if words[gauge.STATUS] & gauge.VALID:
-                radius = self.map.from_words(words[gauge.RADIUS:gauge.RADIUS + 2]) / 1000.0
+            if words[GAUGE_STATUS] & GAUGE_VALID:
+                radius = self.map.from_words(words[GAUGE_RADIUS:GAUGE_RADIUS + 2]) / 1000.0
                 if radius > 0:
                     values.append(radius)
             time.sleep(self.timing.poll)

@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 from rbcnc.canon import AXES
 
 from ..motion import start_position, trapezoid_position, trapezoid_time
-from ..profile import MachineProfile
+from ..profile import GAUGE_RADIUS, GAUGE_STATUS, GAUGE_VALID, MachineProfile
 from . import cia402
 from .registers import RegisterMap
 
@@ -234,8 +234,8 @@ class DriveRack:
         top = max(top, max(self.map.address(a, name) + 2 for a in AXES for name in self.map.offsets))
         self.gauge = profile.gauge  # a radius meter downstream of the rolls (drive-link v1.1), served with a piece
         if self.gauge is not None:
-            top = max(top, self.gauge.base + self.gauge.RADIUS + 2)
-            self.readable.update(range(self.gauge.base, self.gauge.base + self.gauge.RADIUS + 2))
+            top = max(top, self.gauge.base + GAUGE_RADIUS + 2)
+            self.readable.update(range(self.gauge.base, self.gauge.base + GAUGE_RADIUS + 2))
         z_axis = profile.axes["Z"]
         self.track = Track(z_axis.min, z_axis.max) if piece is not None else None
         self.size = top
@@ -410,10 +410,10 @@ class DriveRack:
             under = self.track.under(gauge.distance, gauge.chord)
             if under is not None and under[1] - under[0] <= 0.01 * under[1]:
                 radius = self.piece.finished_radius((under[0] + under[1]) / 2)
-        status = gauge.VALID if radius is not None and radius < 2_000_000 else 0
-        regs[gauge.base + gauge.STATUS] = status
+        status = GAUGE_VALID if radius is not None and radius < 2_000_000 else 0
+        regs[gauge.base + GAUGE_STATUS] = status
         counts = round(radius * 1000) if status and radius is not None else 0
-        regs[gauge.base + gauge.RADIUS:gauge.base + gauge.RADIUS + 2] = self.map.to_words(counts)
+        regs[gauge.base + GAUGE_RADIUS:gauge.base + GAUGE_RADIUS + 2] = self.map.to_words(counts)
 
     def _publish(self, regs: list[int]) -> None:
         if self.gauge is not None:
