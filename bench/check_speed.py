@@ -90,37 +90,35 @@ def main() -> None:
     from rbcnc.interp.compile import compile_source
     from rbcnc.lang.parser import Parser
 
-    def rbcnc_check():
-        import rbcnc.lang.parser as parsing
+    def checker(source: str):
+        def check() -> None:
+            import rbcnc.lang.parser as parsing
 
-        parsing._default_parser = Parser()  # a cold shape cache, as a fresh `rbcnc check`
-        result = compile_source(text, "bench.rbp")
-        assert result.errors == 0, result.diagnostics[:3]
+            parsing._default_parser = Parser()  # a cold shape cache, as a fresh `rbcnc check`
+            result = compile_source(source, "bench.rbp")
+            assert result.errors == 0, result.diagnostics[:3]
 
-    rbcnc_check()  # warm the lark parser tables
+        return check
+
     try:
         from gcodeparser import parse_gcode_lines
     except ImportError:
         parse_gcode_lines = None
-    results = {}
-    paired = {}
-    if parse_gcode_lines is not None:
-        ours, theirs, ratios = side_by_side(args.runs, rbcnc_check, lambda: list(parse_gcode_lines(text)))
-        results["rbcnc check (full semantics)"] = ours
-        results["gcodeparser (regex, no semantics)"] = theirs
-        paired["the mixed program"] = ratios
-    else:
-        results["rbcnc check (full semantics)"] = best_of(args.runs, rbcnc_check)
+    results: dict[str, tuple[float, float]] = {}
+    paired: dict[str, list[float]] = {}
+
+    def beside_gcodeparser(source: str, ours: str, theirs: str, pair: str) -> None:
+        """rbcnc's check of ``source``, and gcodeparser's parse of it timed in turn where it is installed."""
+        if parse_gcode_lines is None:
+            results[ours] = best_of(args.runs, checker(source))
+            return
+        results[ours], results[theirs], paired[pair] = side_by_side(
+            args.runs, checker(source), lambda: list(parse_gcode_lines(source)))
+
+    checker(text)()  # warm the lark parser tables
+    beside_gcodeparser(text, "rbcnc check (full semantics)", "gcodeparser (regex, no semantics)", "the mixed program")
     commented = "\n".join(f"{line} (step {i})" if line.startswith("G1") else line for i, line in enumerate(lines)) + "\n"
-
-    def rbcnc_check_commented():
-        import rbcnc.lang.parser as parsing
-
-        parsing._default_parser = Parser()
-        result = compile_source(commented, "bench.rbp")
-        assert result.errors == 0, result.diagnostics[:3]
-
-    results["… the same, a distinct comment on every G1"] = best_of(args.runs, rbcnc_check_commented)
+    results["… the same, a distinct comment on every G1"] = best_of(args.runs, checker(commented))
 
     from importlib import resources
 
@@ -137,23 +135,8 @@ def main() -> None:
     best, median = best_of(1, lark_plain)
     scale = len(lines) / len(sample)
     results["lark LALR parse alone (same grammar)"] = (best * scale, median * scale)
-
-    moves = plain_moves(len(lines))
-
-    def rbcnc_check_moves():
-        import rbcnc.lang.parser as parsing
-
-        parsing._default_parser = Parser()
-        result = compile_source(moves, "moves.rbp")
-        assert result.errors == 0, result.diagnostics[:3]
-
-    if parse_gcode_lines is not None:
-        ours, theirs, ratios = side_by_side(args.runs, rbcnc_check_moves, lambda: list(parse_gcode_lines(moves)))
-        results["plain moves only: rbcnc check"] = ours
-        results["plain moves only: gcodeparser"] = theirs
-        paired["plain moves only"] = ratios
-    else:
-        results["plain moves only: rbcnc check"] = best_of(args.runs, rbcnc_check_moves)
+    beside_gcodeparser(plain_moves(len(lines)), "plain moves only: rbcnc check", "plain moves only: gcodeparser",
+                       "plain moves only")
 
     print(f"check throughput, {len(lines)} lines (best of {args.runs}; median in brackets), python {sys.version.split()[0]}")
     for name, (best, median) in results.items():
