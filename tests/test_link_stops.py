@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -164,40 +165,59 @@ def test_the_watchdog_is_fed_while_the_link_is_held_up_and_not_when_it_hangs(dri
     assert all(s["error"] == 0x8130 for s in hung.registers().values())
 
 
-def test_no_collection_walks_the_heap_from_before_the_run_while_the_drives_watch(drives, tmp_path):
+def test_no_collection_pauses_the_link_while_the_drives_watch(drives, tmp_path):
     """A full collection holds every thread, the watchdog keeper too: over the few hundred thousand objects
-    of a long-lived process it took 240-355 ms here, past the drives' 0.2 s.  During a run it walks only
-    what the run made."""
+    of a long-lived process it took 240-355 ms here, past the drives' 0.2 s; and a 60 MB program compiled in
+    another thread during a run faulted the drives at the first collection after it.  During a run no
+    collection runs by itself, an explicit one walks only what the run made, and a compile that ends in
+    another thread meanwhile does not turn the collector back on."""
+    from rbcnc.interp.compile import compile_source
     from rbcnc.machine.link.client import DriveLink, StartPlan, parse_url
 
     sim = drives(speedup=200)
     compiled = compile_file(str(z_frame(tmp_path)))
     heap = [[index] for index in range(100_000)]  # what a console gathers over a day
-    seen = []
+    seen = {}
 
     def progress(index, op):
         if index == 2:
+            page = threading.Thread(target=compile_source, args=("G21 G90\nM10\nG1 Z10 F600\nM30\n",))
+            page.start()  # the console's page thread checks a program meanwhile
+            page.join()
             gc.collect()
-            seen.append((gc.get_freeze_count(), len(gc.get_objects(generation=2))))
+            seen.update(enabled=gc.isenabled(), frozen=gc.get_freeze_count(), walked=len(gc.get_objects(2)))
 
+    was = gc.isenabled()
     link = DriveLink(compiled.setup.machine, parse_url(sim.url), handle_signals=False)
     link.run(compiled.ops, StartPlan(), progress)
-    (frozen, walked), = seen
-    assert frozen > len(heap) and walked < len(heap) / 10
-    assert gc.get_freeze_count() == 0  # thawed after: the heap's cycles are collected again
+    assert seen["enabled"] is False and seen["frozen"] > len(heap) and seen["walked"] < len(heap) / 10
+    assert gc.isenabled() is was and gc.get_freeze_count() == 0  # given back after the run
     gc.collect()
     assert len(gc.get_objects(generation=2)) > len(heap)
 
 
-def test_runs_in_threads_share_one_freeze_and_the_last_thaws():
-    from rbcnc.machine.link.collector import held_off
+def test_holds_on_the_collector_nest_across_threads_and_the_last_gives_it_back():
+    """A compile begun in the console's page thread before a run, and ended during it, once turned the
+    collector back on under the run (each saved and restored ``gc.isenabled()`` itself)."""
+    from rbcnc.runtime.collector import held_off
 
-    with held_off():
-        assert gc.get_freeze_count() > 0
+    began, end = threading.Event(), threading.Event()
+
+    def a_compile_in_another_thread():
         with held_off():
-            pass
-        assert gc.get_freeze_count() > 0  # the inner run's end does not thaw the outer run's heap
-    assert gc.get_freeze_count() == 0
+            began.set()
+            end.wait(10)
+
+    assert gc.isenabled()
+    other = threading.Thread(target=a_compile_in_another_thread)
+    other.start()
+    began.wait(10)
+    with held_off(freeze=True):  # the run
+        assert not gc.isenabled() and gc.get_freeze_count() > 0
+        end.set()
+        other.join()
+        assert not gc.isenabled() and gc.get_freeze_count() > 0  # the compile's end gives nothing back
+    assert gc.isenabled() and gc.get_freeze_count() == 0
 
 
 def test_the_drive_sims_own_stall_is_not_counted_as_the_masters_silence():

@@ -6,7 +6,6 @@ Checking is compiling: ``rbcnc check`` and every executor call
 
 from __future__ import annotations
 
-import gc
 import os
 import re
 import traceback
@@ -16,6 +15,7 @@ from typing import TYPE_CHECKING
 from rbcnc.canon import Op
 from rbcnc.lang.diagnostics import Diagnostic
 from rbcnc.lang.parser import Program, parse_program
+from rbcnc.runtime.collector import held_off
 
 from .interpreter import Interpreter, Options, resume_module
 from .setup import SetupState
@@ -61,10 +61,16 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
     """Compile a program.  With ``keep`` the result keeps checkpoints, and a later compile of the changed text
     given it as ``previous`` resumes from the last one before the change (the same result, sooner)."""
     result = Compiled(path)
-    # The AST and canon hold no reference cycles; pausing the cyclic collector
+    # The AST and canon hold no reference cycles; holding the cyclic collector off
     # while they are built saves a fifth of the time on large programs.
-    collecting = gc.isenabled()
-    gc.disable()
+    with held_off():
+        _compile_into(result, data, path, options, keep, previous)
+    result.diagnostics.sort(key=lambda d: (d.line, d.column))
+    return result
+
+
+def _compile_into(result: Compiled, data: bytes | str, path: str, options: Options | None, keep: bool,
+                  previous: Compiled | None) -> None:
     try:
         program = parse_program(data, path, (options or Options()).max_work,
                                 previous.program if previous is not None else None)
@@ -112,11 +118,6 @@ def compile_source(data: bytes | str, path: str = "<string>", options: Options |
                 "this is a bug in rbcnc; please report it with the program",
             )
         )
-    finally:
-        if collecting:
-            gc.enable()
-    result.diagnostics.sort(key=lambda d: (d.line, d.column))
-    return result
 
 
 _SETUP_WORD = re.compile(r"[ \t]*(?:/[ \t]*)?(?:N[ \t]*[\d.]+[ \t]*)?([A-Za-z]{4,})")

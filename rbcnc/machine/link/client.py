@@ -33,13 +33,13 @@ from dataclasses import dataclass, field
 
 from rbcnc import canon
 from rbcnc.canon import AXES, Op
+from rbcnc.runtime.collector import held_off
 
 from ..motion import home_stages, op_duration
 from ..profile import GAUGE_RADIUS, GAUGE_STATUS, GAUGE_VALID, MachineProfile
 from ..safety import Monitor
 from . import cia402
 from .bus import Bus, Endpoint, LinkError, RefusedRequest, StartRefused, parse_url
-from .collector import held_off
 from .journal import Journal, JournalError
 from .registers import RegisterMap
 
@@ -860,7 +860,7 @@ class DriveLink:
                     continue
         atexit.register(self._at_exit)
         self.running = True
-        with held_off():  # no collection walks the whole heap while the drives' watchdog waits on us
+        with held_off(freeze=True):  # no collection pauses this process while the drives' watchdog waits on it
             try:
                 self._run(ops, plan, progress)
             except BaseException as exc:  # noqa: BLE001 - every way out stops the machine first

@@ -1,0 +1,1 @@
+"""What the process itself must do for the layers above it (collector.py: the garbage collector held off)."""
