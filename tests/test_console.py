@@ -553,3 +553,35 @@ def test_ctrl_c_ends_serve_quietly_with_130(tmp_path):
     assert served.proc.wait(30) == 130
     err = served.proc.stderr.read()
     assert "Aborted" not in err and "Traceback" not in err and "the console stopped" in err
+
+
+@pytest.mark.slow
+def test_a_large_program_is_checked_only_once_the_run_on_the_drives_has_ended(drives, tmp_path):
+    """Parts of a check hold the interpreter lock without a pause (a 60 MB program's lines split for
+    273 ms, its compile freed in 721 ms): in the console's process that silenced the link, and the drives'
+    watchdog stopped the run mid-bend.  During a run on the drives a program past 2 MB waits."""
+    from rbcnc.console.folder import LARGE_WHILE_LINKED
+
+    sim = drives(speedup=10)
+    folder = shop_folder(tmp_path)
+    move = "G1 Z100 X1=1\nG1 Z200 X1=1\n"
+    text = "G21 G90\nM10\nF2400\n" + move * (LARGE_WHILE_LINKED // len(move) + 1) + "M30\n"
+    (folder / "small.rbp").write_text("G21 G90\nM10\nF2400\n" + move * 100 + "M30\n")
+    http, _ = client(folder, link=sim.url)
+    with http:
+        assert http.get("/programs/z-frame.rbp").status_code == 200  # (the page gives the console's cookie)
+        started = post(http, "/programs/z-frame.rbp/run", {"on": "link"})
+        assert started.status_code == 303
+        wait_state(http, ("running",))
+        (folder / "big.rbp").write_text(text)  # copied into the folder while the drives run: not checked yet
+        waiting = http.get("/programs/big.rbp")
+        small = http.get("/programs/small.rbp")
+        during = http.get("/run/state").json()["state"]
+        finished = wait_state(http, ("done", "stopped", "failed"), timeout=120)
+        after = http.get("/programs/big.rbp")
+    assert during == "running"  # the refusal came while the drives ran
+    assert waiting.status_code == 503 and "checked once the run on the drives has ended" in waiting.text
+    assert waiting.headers["Retry-After"] == "1"
+    assert small.status_code == 200  # a program of ordinary size is checked as ever
+    assert finished["state"] == "done", finished["report"]
+    assert after.status_code == 200 and "big.rbp" in after.text

@@ -59,6 +59,12 @@ def create_app(settings: Settings) -> Starlette:
                       max_iterations=settings.options.max_iterations)
     folder.options = options
     manager = RunManager(options, settings.physics, settings.speedup)
+
+    def drives_watch() -> bool:
+        current = manager.current
+        return current is not None and current.active and current.where != "sim"
+
+    folder.drives_watch = drives_watch
     heavy = HeavyWork()  # checks, simulations, plots, fits: never in Stop's way (work.py)
     env = Environment(loader=FileSystemLoader(os.path.join(HERE, "templates")), autoescape=select_autoescape(["html"]))
     env.filters["mm"] = lambda value, digits=1: "—" if value is None else _shop(value, digits)

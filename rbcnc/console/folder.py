@@ -12,10 +12,13 @@ from __future__ import annotations
 import os
 import re
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from rbcnc.interp.compile import Compiled, compile_file
 from rbcnc.interp.interpreter import Options
+
+from .work import Busy
 
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._ -]{0,120}")
 MAX_PROGRAM_BYTES = 1024 * 1024  # an upload larger than this is refused (a 1 MiB part program is ~40 000 lines)
@@ -135,6 +138,19 @@ class Checked:
         return "errors" if self.errors else ("warnings" if self.warnings else "ok")
 
 
+LARGE_WHILE_LINKED = 2 << 20  # bytes: a program larger than this is not checked while the drives run
+
+
+class CheckedLater(Busy):
+    """A large program is not checked while a run on the drives is under way (the page answers 503).
+
+    The console's pages and the drive link share one process and one interpreter lock.  Parts of a check
+    hold that lock without a pause: a 60 MB program's text was split into lines for 273 ms, and freeing its
+    compile took 721 ms, in which no other thread ran — the link sent nothing, and the drives' communication
+    watchdog stopped the run mid-bend (0x8130).  Programs up to ``LARGE_WHILE_LINKED`` bytes (some 60 000
+    lines) hold it for tens of milliseconds at most; larger ones wait until the drives are at rest."""
+
+
 class ProgramFolder:
     """The programs folder and the check results of its programs."""
 
@@ -146,6 +162,7 @@ class ProgramFolder:
         self._cache: dict[str, tuple[tuple, Checked]] = {}
         self._lock = threading.Lock()
         self._worker: threading.Thread | None = None
+        self.drives_watch: Callable[[], bool] = lambda: False  # a run on the drives is under way (the console's)
 
     def _entries(self) -> dict[str, os.stat_result]:
         """The folder's programs (``*.rbp`` files, links into the folder included) with their status:
@@ -193,6 +210,10 @@ class ProgramFolder:
             cached = self._cache.get(name)
         if cached is not None and cached[0] == key:
             return cached[1]
+        size = key[1]
+        if size > LARGE_WHILE_LINKED and self.drives_watch():
+            raise CheckedLater(f"{name} ({size / (1 << 20):.1f} MB) is checked once the run on the drives has "
+                               "ended: a program this large would hold up the link to them")
         compiled = compile_file(path, self.options)
         errors, warnings = compiled.errors, compiled.warnings
         seconds = None
@@ -230,8 +251,8 @@ class ProgramFolder:
         for name in names:
             try:
                 self.check(name)
-            except (NotInFolder, OSError):
-                continue
+            except (NotInFolder, OSError, CheckedLater):
+                continue  # (a large one is checked by the first listing after the run)
 
 
 def source_lines(path: str) -> list[str]:
