@@ -567,15 +567,19 @@ def test_a_large_program_is_checked_only_once_the_run_on_the_drives_has_ended(dr
     move = "G1 Z100 X1=1\nG1 Z200 X1=1\n"
     text = "G21 G90\nM10\nF2400\n" + move * (LARGE_WHILE_LINKED // len(move) + 1) + "M30\n"
     (folder / "small.rbp").write_text("G21 G90\nM10\nF2400\n" + move * 100 + "M30\n")
+    (folder / "checked.rbp").write_text(text)  # checked before the run, not yet simulated
     http, _ = client(folder, link=sim.url)
     with http:
         assert http.get("/programs/z-frame.rbp").status_code == 200  # (the page gives the console's cookie)
+        assert 'data-pending="no"' in listed(http, timeout=120).text
         started = post(http, "/programs/z-frame.rbp/run", {"on": "link"})
         assert started.status_code == 303
         wait_state(http, ("running",))
         (folder / "big.rbp").write_text(text)  # copied into the folder while the drives run: not checked yet
         waiting = http.get("/programs/big.rbp")
         small = http.get("/programs/small.rbp")
+        unsimulated = http.get("/programs/checked.rbp/verify")
+        shown = http.get("/programs/checked.rbp")  # its check is kept: the page is shown
         during = http.get("/run/state").json()["state"]
         finished = wait_state(http, ("done", "stopped", "failed"), timeout=120)
         after = http.get("/programs/big.rbp")
@@ -583,5 +587,7 @@ def test_a_large_program_is_checked_only_once_the_run_on_the_drives_has_ended(dr
     assert waiting.status_code == 503 and "checked once the run on the drives has ended" in waiting.text
     assert waiting.headers["Retry-After"] == "1"
     assert small.status_code == 200  # a program of ordinary size is checked as ever
+    assert unsimulated.status_code == 503 and "simulated once the run on the drives has ended" in unsimulated.text
+    assert shown.status_code == 200
     assert finished["state"] == "done", finished["report"]
     assert after.status_code == 200 and "big.rbp" in after.text

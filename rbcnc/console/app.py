@@ -125,6 +125,7 @@ def create_app(settings: Settings) -> Starlette:
         """The verify page and its plot simulate a check once (again when the program or the store changes)."""
         found = verified.get(name)
         if found is None or found[0] is not checked:
+            folder.large_waits(name, os.stat(folder.path(name)).st_size, "simulated")
             found = verified[name] = (checked, _simulate(checked.compiled, settings.physics))
         return found[1]
 

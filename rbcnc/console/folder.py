@@ -210,10 +210,7 @@ class ProgramFolder:
             cached = self._cache.get(name)
         if cached is not None and cached[0] == key:
             return cached[1]
-        size = key[1]
-        if size > LARGE_WHILE_LINKED and self.drives_watch():
-            raise CheckedLater(f"{name} ({size / (1 << 20):.1f} MB) is checked once the run on the drives has "
-                               "ended: a program this large would hold up the link to them")
+        self.large_waits(name, key[1], "checked")
         compiled = compile_file(path, self.options)
         errors, warnings = compiled.errors, compiled.warnings
         seconds = None
@@ -223,6 +220,12 @@ class ProgramFolder:
         with self._lock:
             self._cache[name] = (key, checked)
         return checked
+
+    def large_waits(self, name: str, size: int, what: str) -> None:
+        """CheckedLater where a program of ``size`` bytes is past LARGE_WHILE_LINKED and the drives run."""
+        if size > LARGE_WHILE_LINKED and self.drives_watch():
+            raise CheckedLater(f"{name} ({size / (1 << 20):.1f} MB) is {what} once the run on the drives has "
+                               "ended: a program this large would hold up the link to them")
 
     def listing(self) -> tuple[list[tuple[str, Checked | None]], bool]:
         """Every program with its check where it is still true (the program and the store unchanged),
