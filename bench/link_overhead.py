@@ -59,11 +59,9 @@ def main() -> None:
     for op in ops:
         planned += op_duration(op, monitor.position, compiled.setup.machine)
         monitor.apply(op)
-    import dataclasses
-
     machine = compiled.setup.machine
-    without = dataclasses.replace(machine, link=dataclasses.replace(
-        machine.link, offsets={k: v for k, v in machine.link.offsets.items() if k != "torque"}))
+    without = machine._replace(link=machine.link._replace(
+        offsets={k: v for k, v in machine.link.offsets.items() if k != "torque"}))
     print(f"drive link, {len(ops)} moves on loopback against drive-sim --speedup {args.speedup:g}")
     figures = {}
     for name, profile, piece in (("with force feedback (torque read every poll, a piece in the rolls)", machine,
