@@ -559,7 +559,7 @@ def test_ctrl_c_ends_serve_quietly_with_130(tmp_path):
 def test_a_large_program_is_checked_only_once_the_run_on_the_drives_has_ended(drives, tmp_path):
     """Parts of a check hold the interpreter lock without a pause (a 60 MB program's lines split for
     273 ms, its compile freed in 721 ms): in the console's process that silenced the link, and the drives'
-    watchdog stopped the run mid-bend.  During a run on the drives a program past 2 MB waits."""
+    watchdog stopped the run mid-bend.  During a run on the drives a program past 1 MiB waits."""
     from rbcnc.console.folder import LARGE_WHILE_LINKED
 
     sim = drives(speedup=10)

@@ -138,7 +138,7 @@ class Checked:
         return "errors" if self.errors else ("warnings" if self.warnings else "ok")
 
 
-LARGE_WHILE_LINKED = 2 << 20  # bytes: a program larger than this is not checked while the drives run
+LARGE_WHILE_LINKED = MAX_PROGRAM_BYTES  # bytes (the upload limit): a larger program is not checked while the drives run
 
 
 class CheckedLater(Busy):
@@ -147,8 +147,9 @@ class CheckedLater(Busy):
     The console's pages and the drive link share one process and one interpreter lock.  Parts of a check
     hold that lock without a pause: a 60 MB program's text was split into lines for 273 ms, and freeing its
     compile took 721 ms, in which no other thread ran — the link sent nothing, and the drives' communication
-    watchdog stopped the run mid-bend (0x8130).  Programs up to ``LARGE_WHILE_LINKED`` bytes (some 60 000
-    lines) hold it for tens of milliseconds at most; larger ones wait until the drives are at rest."""
+    watchdog stopped the run mid-bend (0x8130).  The longest such step measured 25-31 ms for a 1 MiB program
+    (``LARGE_WHILE_LINKED``, the upload limit, some 70 000 short lines), 50-56 ms for 2 MiB and up to 124 ms
+    for 2 MiB on a loaded machine; larger programs wait until the drives are at rest."""
 
 
 class ProgramFolder:
