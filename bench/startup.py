@@ -10,6 +10,9 @@ yardstick's come from the .pyc pip wrote: that measures the compiler, not
 start-up.  The second run keeps rbcnc's bytecode in a temporary folder
 (PYTHONPYCACHEPREFIX), never in the source tree.
 
+Run it where rbcnc is installed as a user installs it (``pip install .``): an editable install
+(``pip install -e .``) adds its own import hook, which imports pathlib and more at every start.
+
 Run: python bench/startup.py [--runs N]
 """
 
