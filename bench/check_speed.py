@@ -120,12 +120,11 @@ def main() -> None:
     commented = "\n".join(f"{line} (step {i})" if line.startswith("G1") else line for i, line in enumerate(lines)) + "\n"
     results["… the same, a distinct comment on every G1"] = best_of(args.runs, checker(commented))
 
-    from importlib import resources
-
     from lark import Lark
 
-    grammar = resources.files("rbcnc.lang").joinpath("grammar.lark").read_text("utf-8")
-    lark_parser = Lark(grammar, parser="lalr")
+    from rbcnc.lang.tables import grammar_text
+
+    lark_parser = Lark(grammar_text(shaped=False), parser="lalr")
     sample = lines[: max(1, len(lines) // 10)]  # lark is slow: time a tenth, scale up
 
     def lark_plain():

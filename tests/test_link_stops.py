@@ -167,8 +167,7 @@ def test_the_watchdog_is_fed_while_the_link_is_held_up_and_not_when_it_hangs(dri
 
 def test_no_collection_pauses_the_link_while_the_drives_watch(drives, tmp_path):
     """A full collection holds every thread, the watchdog keeper too: over the few hundred thousand objects
-    of a long-lived process it took 240-355 ms here, past the drives' 0.2 s; and a 60 MB program compiled in
-    another thread during a run faulted the drives at the first collection after it.  During a run no
+    of a long-lived process it took 240-355 ms here, past the drives' 0.2 s.  During a run no
     collection runs by itself, an explicit one walks only what the run made, and a compile that ends in
     another thread meanwhile does not turn the collector back on."""
     from rbcnc.interp.compile import compile_source

@@ -34,7 +34,8 @@ class Material:
 def library() -> dict[str, Material]:
     from rbcnc.files.safeyaml import load
 
-    doc = load(packaged.read_bytes("rbcnc.forming", "materials.yaml"), "materials.yaml", 1 << 20)  # the one YAML reader, though this file ships with rbcnc
+    # the one YAML reader, though this file ships with rbcnc
+    doc = load(packaged.read_bytes("rbcnc.forming", "materials.yaml"), "materials.yaml", 1 << 20)
     found = {}
     for name, row in doc["materials"].items():
         name = str(name)

@@ -81,15 +81,16 @@ def _compile_into(result: Compiled, data: bytes | str, path: str, options: Optio
             would_give = _would_give(program)
             options = options or Options()
             kept = previous.kept if previous is not None else None
-            resume = None if kept is None else resume_module().start(kept, program, path, options, would_give,
-                                                                 options.curves_dir)
+            resume = None if kept is None else \
+                resume_module().start(kept, program, path, options, would_give, options.curves_dir)
             interp = Interpreter(program, options, base_dir, checkpoints=keep)
             interp.rejected.update(would_give)
             interp.run(resume)
             if interp.checkpoints is not None:
-                result.kept = resume_module().Kept(path, options, would_give, program.work, program.blocks, interp.ops,
-                                   interp.diagnostics, interp.explanations, interp.segments, interp.checkpoints,
-                                   interp.setup, interp.curve, dict(interp.rejected), interp.reads_to)
+                result.kept = resume_module().Kept(
+                    path, options, would_give, program.work, program.blocks, interp.ops, interp.diagnostics,
+                    interp.explanations, interp.segments, interp.checkpoints, interp.setup, interp.curve,
+                    dict(interp.rejected), interp.reads_to)
             result.resumed_at = resume.checkpoint.pc if resume is not None else None
             result.ops = interp.ops
             result.setup = interp.setup
@@ -214,7 +215,9 @@ def _safety(interp: Interpreter, previous: Checked | None, start: int) -> tuple[
         if len(found) >= MAX_SAFETY:
             break
     found.extend(_cycle_time(interp, profile, seconds))
-    return found, resume_module().Checked(profile, stock, raw, positions, times) if interp.checkpoints is not None else None
+    if interp.checkpoints is None:
+        return found, None
+    return found, resume_module().Checked(profile, stock, raw, positions, times)
 
 
 def _cycle_time(interp: Interpreter, profile: MachineProfile, seconds: float) -> list[Diagnostic]:

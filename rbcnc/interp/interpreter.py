@@ -43,6 +43,7 @@ if TYPE_CHECKING:  # (curves and cycles are imported by the first cycle: start-u
 
 MAX_CALL_DEPTH = 64
 _MOTIONS = {1.0: 1, 0.0: 0}  # a plain block's G number -> its motion code (-0.0 is 0.0; any other: the general path)
+MAX_DIAGNOSTICS = 10_000  # kept per run (text output prints the first 200 per file)
 
 
 def resume_module() -> ModuleType:
@@ -51,9 +52,6 @@ def resume_module() -> ModuleType:
     from . import resume
 
     return resume
-
-
-MAX_DIAGNOSTICS = 10_000  # kept per run (text output prints the first 200 per file)
 
 
 @dataclass(slots=True)
@@ -429,11 +427,11 @@ class Interpreter:
         """Blocks ``pc``… each a plain G0/G1 (words.Plain) that moves, of one shape or of several (moves that
         alternate X1 and X2, or give F now and then): each taken by :meth:`_plain`, with the loop's accounting
         done once for each stretch of one shape, and its dispatch skipped.  A program from a drawing is
-        thousands of such lines.  The run ends before ``limit`` (the next checkpoint), at a block with a message or of a shape
-        the loop has not met yet (it prepares it) or that is not such a move, at the first block
-        :meth:`_plain` leaves to the general path (it changed nothing), and before the block where the work
-        budget runs out (the loop then says so there).  How many were taken (0: none, and the loop takes
-        ``pc`` itself)."""
+        thousands of such lines.  The run ends before ``limit`` (the next checkpoint); at a block with a
+        message, of a shape the loop has not met yet (it prepares it), or that is not such a move; at the
+        first block :meth:`_plain` leaves to the general path (it changed nothing); and before the block where
+        the work budget runs out (the loop then says so there).  How many were taken (0: none, and the loop
+        takes ``pc`` itself)."""
         modal = self.modal
         if self.rejected or modal.scale != 1.0 or modal.incremental:
             return 0

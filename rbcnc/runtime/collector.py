@@ -5,9 +5,9 @@ held: no thread runs, so a drive link's polls and its watchdog keeper send
 nothing meanwhile.  Measured: in a process that has gathered a few hundred
 thousand objects (a console after a long day, a test worker) one walk took
 240-355 ms, past the drives' communication watchdog (0.2 s by default), which
-then quick-stops and faults them mid-bend; and a 60 MB program compiled in
-another thread of the console during a run made millions of objects, whose
-first collection after the compile faulted the drives the same way.
+then quick-stops and faults them mid-bend.  (A very large program compiled in
+another thread holds the interpreter lock in other long steps too: the console
+keeps those off a run on the drives, console/folder.py.)
 
 So while anyone holds the collector off (:func:`held_off`):
 
@@ -35,7 +35,7 @@ from contextlib import contextmanager
 _lock = threading.Lock()
 _holds = 0
 _was_enabled = True  # the collector's state when the first hold began
-_froze = False  # the first hold froze the heap (a long one: a run)
+_froze = False  # a hold with ``freeze`` (a run) froze the heap
 
 
 @contextmanager
