@@ -199,8 +199,9 @@ BREAKS = ["G20", "G21", "G91", "G90", "M11", "M10 P5", "F0", "F3000", "G0", "G1"
 
 
 def run_program(rng: random.Random, blocks: int) -> str:
-    """Runs of one shape or of several interleaved, as a drawing's program is, broken now and then: by a modal code, a feed of zero, a G
-    that is neither 0 nor 1 or a feed that is not positive inside the run, a message, a deleted block, U."""
+    """Runs of one shape or of several interleaved, as a drawing's program is, broken now and then: by a
+    modal code, a feed of zero, a G that is neither 0 nor 1 or a feed that is not positive inside the run, a
+    message, a deleted block, U."""
     out = ["M10 P5", "F2400"] if rng.random() < 0.8 else []
     while len(out) < blocks:
         shapes = [rng.choice(RUN_SHAPES) for _ in range(rng.choice((1, 1, 2, 3)))]  # a run of one shape, or of several

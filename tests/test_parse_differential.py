@@ -29,9 +29,10 @@ def shaped(parser: Parser, line: str):
 
 def same(line: str, parser: Parser) -> None:
     want, got = exact(line), shaped(parser, line)
-    if want.__class__ is tuple and got.__class__ is tuple:  # both errors (a Template is a tuple too, so this
-        return  # once took two parses for errors and compared only their bodies); the shape's grammar, which
-        # reads "$" as a number, may meet another fault first ("GG0": a malformed number; "GG$": a syntax error)
+    if want.__class__ is tuple and got.__class__ is tuple:  # both errors (a Template is a tuple too: the class)
+        # the shape's grammar, which reads "$" as a number, may meet another fault first
+        # ("GG0": a malformed number; "GG$": a syntax error)
+        return
     assert want == got, line
 
 
