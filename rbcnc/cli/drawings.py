@@ -62,6 +62,8 @@ def import_command(drawing, material_name, section_text, machine, layer, toleran
                                  contour, layer)
     except reader.DrawingError as exc:
         fail(str(exc))
+    if found.ignored:
+        click.echo(f"left out: {reader.left_out(found.ignored)} (not lines of the part)", err=True)
     from rbcnc.editor.fmt import format_text
 
     text = format_text(imported.text)  # in the project's one layout: an import passes rbcnc fmt --check

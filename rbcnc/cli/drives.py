@@ -10,6 +10,7 @@ import click
 from rbcnc.machine import DEFAULT_MACHINE
 
 from .common import (
+    EXIT_INTERNAL,
     FILE,
     ask_radius,
     block_progress,
@@ -220,7 +221,7 @@ def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads, posit
     --section a piece is in the rolls: the drives' torque readings are the forces the simulator's plant
     needs to bend it."""
     from rbcnc.forming.materials import FormingError
-    from rbcnc.machine.link import drivesim
+    from rbcnc.machine.link import drivesim, mbap
     from rbcnc.machine.profile import ProfileError, load_profile
 
     try:
@@ -244,5 +245,8 @@ def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads, posit
     try:
         drivesim.run_forever(profile, host, port, speedup, fault_plans, offset_plans, ready, strict_reads, start, log_path,
                              piece, force_noise, seed, stuck)
-    except (OSError, RuntimeError) as exc:  # pymodbus says RuntimeError when the port is taken
-        fail(f"cannot listen on {host}:{port}: {getattr(exc, 'strerror', None) or exc}")
+    except mbap.DeviceFailed as exc:
+        fail(f"drive-sim stopped: it could not serve a request ({exc}); the drives it simulates answer nothing "
+             "now: this is a bug in rbcnc, please report it", EXIT_INTERNAL)
+    except OSError as exc:
+        fail(f"cannot listen on {host}:{port}: {exc.strerror or exc}")

@@ -63,6 +63,9 @@ def write(drawing: Drawing, segments: list[Segment], material: str, section_text
         f"STOCK LENGTH={_num(stock)}    (the part, plus {_num(lead)} mm at the leading end and {_num(trail)} mm "
         "at the trailing end to hold it by)",
     ]
+    if drawing.closed:  # a ring: rolled whole, end to end; the ends held to bend it are its flats
+        lines.insert(3, f"; a closed ring: the whole of it is rolled; the flats, {_num(lead)} mm at the leading "
+                        f"end and {_num(trail)} mm at the trailing end, stay straight: cut them off to close it")
     if machine != "jing2023":
         lines.insert(3, f'MACHINE "{machine}"')
     lines.append("G70                  (centre and clamp)")

@@ -163,15 +163,17 @@ def read(path: str, layer: str | None = None, units: str | None = None, blocks: 
         if layer is not None and entity.dxf.layer.casefold() != layer.casefold():
             ignored.append(f"{kind} {entity.dxf.handle} on layer {entity.dxf.layer}")
             continue
-        if kind in ("TEXT", "MTEXT", "DIMENSION", "HATCH", "INSERT", "POINT", "VIEWPORT", "LEADER", "MLEADER"):
-            ignored.append(f"{kind} {entity.dxf.handle}")
-            continue
+        if kind not in LINE_KINDS or (kind == "POLYLINE" and not (entity.is_2d_polyline or entity.is_3d_polyline)):
+            ignored.append(f"{'POLYLINE (a mesh)' if kind == 'POLYLINE' else kind} {entity.dxf.handle}")
+            continue  # text, dimensions, hatches, points, faces, solids, infinite lines, …: not the part's line
         pieces.extend(_pieces(entity, scale, path, plane))
     if not pieces:
         blocked = f"; the part may be inside a block: INSERT {', '.join(inserts[:3])} (read without --no-blocks)" \
             if inserts and not blocks else ""
+        held = left_out(ignored)
         raise DrawingError(f"{path}: no LINE, ARC, CIRCLE, LWPOLYLINE, POLYLINE, SPLINE or ELLIPSE to take a centre line from"
-                           + (f" on layer {layer}" if layer else "") + blocked)
+                           + (f" on layer {layer}" if layer else "")
+                           + (f" (it holds only {held}, which are not lines of a part)" if held else "") + blocked)
     chained, closed = chain(pieces, path)
     length = sum(piece.length for piece in chained)
     if not PLAUSIBLE_MM[0] <= length <= PLAUSIBLE_MM[1]:
@@ -185,6 +187,18 @@ def read(path: str, layer: str | None = None, units: str | None = None, blocks: 
                            "which no bent part is; if it is drawn in other units, say so"
                            + (f" ({other})" if other else " with --units mm|cm|m|in|ft"))
     return Drawing(path, chained, closed, unit_name, scale, layers, ignored)
+
+
+LINE_KINDS = frozenset(("LINE", "ARC", "CIRCLE", "LWPOLYLINE", "POLYLINE", "SPLINE", "ELLIPSE"))  # (and INSERTs of them)
+
+
+def left_out(ignored: list[str]) -> str:
+    """What was left out, counted by kind: "2 TEXT, 1 DIMENSION" (entities on other layers count as such)."""
+    counts: dict[str, int] = {}
+    for item in ignored:
+        kind = "entities on other layers" if " on layer " in item else item.rsplit(" ", 1)[0]
+        counts[kind] = counts.get(kind, 0) + 1
+    return ", ".join(f"{count} {kind}" for kind, count in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
 
 def _count_objects(data: bytes, path: str) -> None:
@@ -298,9 +312,9 @@ def _pieces(entity: Any, scale: float, path: str, plane: _Plane) -> list[Piece]:
     elif kind in ("ARC", "CIRCLE"):
         center = _point(entity.dxf.center, scale, entity, path, plane)
         radius = float(entity.dxf.radius) * scale
-        _sane((radius, float(entity.dxf.get("start_angle", 0.0)), float(entity.dxf.get("end_angle", 0.0))), entity, path)
-        start_deg = float(entity.dxf.start_angle) if kind == "ARC" else 0.0
+        start_deg = float(entity.dxf.start_angle) if kind == "ARC" else 0.0  # a CIRCLE has no angles: all of it
         end_deg = float(entity.dxf.end_angle) if kind == "ARC" else 360.0
+        _sane((radius, start_deg, end_deg), entity, path)
         a0, a1 = math.radians(start_deg), math.radians(end_deg)
         mirror = _mirrored(entity)
         if mirror:  # seen from below: x = -x_ocs, an angle a is pi - a, counterclockwise is clockwise
@@ -343,7 +357,7 @@ def _pieces(entity: Any, scale: float, path: str, plane: _Plane) -> list[Piece]:
                 center, _, _, radius = bulge_to_arc(p0, p1, bulge)
                 out.append(Piece(p0, p1, handle, kind, (float(center[0]), float(center[1])), float(radius), bulge > 0))
     elif kind in ("SPLINE", "ELLIPSE"):
-        points = [_point(v, scale, entity, path, plane) for v in entity.flattening(0.002 / max(scale, 1e-9))]
+        points = [_point(v, scale, entity, path, plane) for v in _flattened(entity, 0.002 / max(scale, 1e-9), path)]
         for p0, p1 in zip(points, points[1:]):
             if math.dist(p0, p1) > 1e-9:
                 out.append(Piece(p0, p1, handle, kind, free=True))
@@ -353,6 +367,31 @@ def _pieces(entity: Any, scale: float, path: str, plane: _Plane) -> list[Piece]:
         if piece.length < SNAP and not (piece.center is not None and abs(piece.sweep) > 1.0):
             raise DrawingError(f"{path}: {kind} {handle} at {_where(piece.start)} has zero length: delete it")
     return out
+
+
+def _flattened(entity: Any, distance: float, path: str) -> list[Any]:
+    """A spline's or an ellipse's points within ``distance`` of the curve (drawing units).  A spline drawn
+    through fit points that repeat (CAD programs write a closing or a double-clicked point twice) is fitted
+    through the distinct ones: the curve the user drew, which ezdxf's own fit cannot make of a repeated point."""
+    handle = entity.dxf.handle
+    try:
+        if entity.dxftype() == "SPLINE" and entity.fit_point_count() >= 2:
+            fit = [tuple(float(v) for v in point) for point in entity.fit_points]
+            distinct = fit[:1]
+            for point in fit[1:]:
+                if math.dist(point, distinct[-1]) > 1e-9 * max(1.0, abs(point[0]), abs(point[1])):
+                    distinct.append(point)
+            if len(distinct) < 2:
+                raise DrawingError(f"{path}: SPLINE {handle} has all its fit points in one place: delete it")
+            if len(distinct) != len(fit):
+                entity = entity.copy()  # the drawing's own spline, through its distinct fit points
+                entity.fit_points = distinct
+        return list(entity.flattening(distance))
+    except DrawingError:
+        raise
+    except (ArithmeticError, ValueError, IndexError) as exc:  # ezdxf's math on a degenerate curve
+        raise DrawingError(f"{path}: {entity.dxftype()} {handle} cannot be followed ({type(exc).__name__}: its "
+                           "points or knots are degenerate): redraw it, or save it as a polyline") from None
 
 
 def _not_one_chain(pieces: list[Piece], ends: dict[int, list[tuple[int, bool]]], loose: list[int], path: str) -> str:

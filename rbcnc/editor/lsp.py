@@ -201,23 +201,11 @@ def build_server() -> Any:
 
     from pygls.exceptions import JsonRpcServerNotInitialized
     from pygls.lsp.server import LanguageServer
-    from pygls.protocol import LanguageServerProtocol
-
-    class Protocol(LanguageServerProtocol):
-        """A request before ``initialize`` is answered ServerNotInitialized (-32002), as the protocol says."""
-
-        initialize_seen = False
-
-        def _handle_request(self, msg_id: Any, method_name: str, params: Any) -> None:
-            if method_name == lsp.INITIALIZE:
-                self.initialize_seen = True
-            elif not self.initialize_seen:
-                self._send_response(msg_id, None, JsonRpcServerNotInitialized().to_response_error())
-                return
-            super()._handle_request(msg_id, method_name, params)
 
     class Server(LanguageServer):
         exit_code = 1  # the stream ended without exit: as an exit without shutdown
+        initialized = False  # an initialize request has been answered (LSP: until then every request is refused)
+        shut_down = False  # a shutdown request has been answered: exit is then a clean exit (0)
 
         def report_server_error(self, error: Exception, source: Any) -> None:
             if isinstance(error, json.JSONDecodeError):  # the framing is lost: nothing after it can be trusted
@@ -225,13 +213,42 @@ def build_server() -> Any:
                                  "body that is not JSON); exiting so that the editor starts a fresh server\n")
                 sys.stderr.flush()
                 os._exit(1)
+            if isinstance(error, JsonRpcServerNotInitialized):  # answered as the protocol says: nothing went wrong
+                return
             sys.stderr.write(f"rbcnc lsp: {type(error).__name__}: {error}\n")
             super().report_server_error(error, source)
 
     import logging
 
     logging.getLogger("pygls.server").setLevel(logging.CRITICAL)  # its traceback of a bad frame: said above, in words
-    server = Server(NAME, _version(), protocol_cls=Protocol)
+    server = Server(NAME, _version())
+
+    def request(method: str) -> Any:
+        """``server.feature`` for a request: one before ``initialize`` is answered ServerNotInitialized (-32002),
+        as the protocol says, by raising pygls' own exception for it (pygls answers a handler's JsonRpcException
+        as that error)."""
+        register = server.feature(method)
+
+        def decorate(handler: Any) -> Any:
+            def guarded(params: Any) -> Any:
+                if not server.initialized:
+                    raise JsonRpcServerNotInitialized()
+                return handler(params)
+
+            guarded.__name__ = handler.__name__
+            guarded.__doc__ = handler.__doc__
+            register(guarded)
+            return handler
+
+        return decorate
+
+    @server.feature(lsp.INITIALIZE)
+    def on_initialize(_params: Any) -> None:
+        server.initialized = True
+
+    @server.feature(lsp.SHUTDOWN)
+    def on_shutdown(_params: Any) -> None:
+        server.shut_down = True
     compiled: dict[str, Any] = {}  # uri -> the newest compile (its version may be behind the text's)
 
     def document(uri: str) -> Any:
@@ -306,7 +323,7 @@ def build_server() -> Any:
 
     @server.feature(lsp.EXIT)
     def on_exit(_params: Any) -> None:  # the protocol's exit code: 0 after shutdown, 1 without (pygls' own is lost)
-        server.exit_code = 0 if getattr(server.protocol, "_shutdown", False) else 1
+        server.exit_code = 0 if server.shut_down else 1
 
     @server.feature(lsp.TEXT_DOCUMENT_DID_OPEN)
     def did_open(params: lsp.DidOpenTextDocumentParams) -> None:
@@ -324,7 +341,7 @@ def build_server() -> Any:
     def did_close(params: lsp.DidCloseTextDocumentParams) -> None:
         compiled.pop(params.text_document.uri, None)  # its compile and checkpoints: the next open checks afresh
 
-    @server.feature(lsp.TEXT_DOCUMENT_HOVER)
+    @request(lsp.TEXT_DOCUMENT_HOVER)
     def hover(params: lsp.HoverParams) -> lsp.Hover | None:
         uri = params.text_document.uri
         source = document(uri).source
@@ -357,21 +374,21 @@ def build_server() -> Any:
             return label.group(1), labels(opened.source).get(label.group(1), [])
         return None
 
-    @server.feature(lsp.TEXT_DOCUMENT_DEFINITION)
+    @request(lsp.TEXT_DOCUMENT_DEFINITION)
     def definition(params: lsp.DefinitionParams) -> list[lsp.Location]:
         found = _sub_at(params)
         if found is None:
             return []
         return locations(params.text_document.uri, [_range(row, a, b) for row, a, b, is_def in found[1] if is_def])
 
-    @server.feature(lsp.TEXT_DOCUMENT_REFERENCES)
+    @request(lsp.TEXT_DOCUMENT_REFERENCES)
     def references(params: lsp.ReferenceParams) -> list[lsp.Location]:
         found = _sub_at(params)
         if found is None:
             return []
         return locations(params.text_document.uri, [_range(row, a, b) for row, a, b, _ in found[1]])
 
-    @server.feature(lsp.TEXT_DOCUMENT_DOCUMENT_SYMBOL)
+    @request(lsp.TEXT_DOCUMENT_DOCUMENT_SYMBOL)
     def symbols(params: lsp.DocumentSymbolParams) -> list[lsp.DocumentSymbol]:
         opened = document(params.text_document.uri)
         out = []
@@ -388,12 +405,12 @@ def build_server() -> Any:
                                               selection_range=_range(row, cycle.start(), cycle.end())))
         return out
 
-    @server.feature(lsp.TEXT_DOCUMENT_COMPLETION)
+    @request(lsp.TEXT_DOCUMENT_COMPLETION)
     def complete(params: lsp.CompletionParams) -> lsp.CompletionList:
         opened = document(params.text_document.uri)
         return lsp.CompletionList(is_incomplete=False, items=completions(opened.source))
 
-    @server.feature(lsp.TEXT_DOCUMENT_FORMATTING)
+    @request(lsp.TEXT_DOCUMENT_FORMATTING)
     def formatting(params: lsp.DocumentFormattingParams) -> list[lsp.TextEdit]:
         from rbcnc.editor.fmt import format_text
 
@@ -406,7 +423,7 @@ def build_server() -> Any:
         return [lsp.TextEdit(range=lsp.Range(start=lsp.Position(line=0, character=0),
                                              end=lsp.Position(line=len(rows), character=0)), new_text=formatted)]
 
-    @server.feature(lsp.TEXT_DOCUMENT_RANGE_FORMATTING)
+    @request(lsp.TEXT_DOCUMENT_RANGE_FORMATTING)
     def range_formatting(params: lsp.DocumentRangeFormattingParams) -> list[lsp.TextEdit]:
         """The lines of the range in the canonical layout (indentation and alignment from the whole program)."""
         from rbcnc.editor.fmt import format_text
@@ -421,7 +438,7 @@ def build_server() -> Any:
                                              end=lsp.Position(line=row, character=len(rows[row]))),
                              new_text=formatted[row]) for row in range(first, last + 1) if formatted[row] != rows[row]]
 
-    @server.feature(lsp.TEXT_DOCUMENT_CODE_ACTION)
+    @request(lsp.TEXT_DOCUMENT_CODE_ACTION)
     def code_actions(params: lsp.CodeActionParams) -> list[lsp.CodeAction]:
         actions = []
         opened = document(params.text_document.uri)

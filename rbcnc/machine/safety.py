@@ -103,6 +103,8 @@ class Monitor:
     def _feed_rates(self, op: Op, targets: dict, found: list) -> None:
         pos = self.position
         z_rate = self._z_rate
+        if op.feed is None:  # (the caller checked: said again for the type checker)
+            return
         if op.feed > z_rate + EPS:
             found.append(Problem("E513", f"F{op.feed:g} is faster than Z's maximum of {z_rate:g} mm/min", None, "Z"))
         distance = abs(targets.get("Z", pos["Z"]) - pos["Z"])

@@ -1,4 +1,4 @@
-"""A simulated drive rack: a Modbus TCP server (pymodbus) with one CiA 402 drive
+"""A simulated drive rack: a Modbus TCP server (mbap) with one CiA 402 drive
 per axis behind the machine profile's register map.
 
 Each drive runs the CiA 402 state machine (shutdown, switch on, enable
@@ -50,11 +50,12 @@ from rbcnc.canon import AXES
 
 from ..motion import start_position, trapezoid_position, trapezoid_time
 from ..profile import GAUGE_RADIUS, GAUGE_STATUS, GAUGE_VALID, MachineProfile
-from . import cia402
+from . import cia402, mbap
 from .registers import RegisterMap
 
 DEFAULT_FAULT_CODE = 0x8611  # CiA 402: following error
 LIFE_GUARD = 0x8130  # CiA 402: life guard or heartbeat error (the communication watchdog expired)
+READ, WRITE = 3, 16  # the function codes access() is told (a write of one register is a write too)
 WATCH_EVERY = 0.005  # s between the watchdog's looks at the connections
 STALL = 0.02  # s: a look this much later than due means this process stood still (a loaded machine)
 
@@ -239,6 +240,8 @@ class DriveRack:
         z_axis = profile.axes["Z"]
         self.track = Track(z_axis.min, z_axis.max) if piece is not None else None
         self.size = top
+        self.unit = self.map.unit
+        self.registers = [0] * top
 
     def now(self) -> float:
         return (time.monotonic() - self.started) * self.speedup
@@ -434,12 +437,27 @@ class DriveRack:
                 permille = forces[axis] / per[axis] + self.random.gauss(0.0, self.noise)
                 regs[at] = max(-32768, min(32767, round(permille))) & 0xFFFF
 
-    async def access(self, function_code, start, address, count, regs, set_values):
+    # --------------------------------------------------------------- Modbus (mbap.Device)
+    def read(self, peer: str, address: int, count: int) -> list[int]:
+        if address + count > self.size:
+            raise mbap.ModbusException(mbap.ILLEGAL_ADDRESS)
+        self.heard_from(peer)
+        refused = self.access(READ, 0, address, count, self.registers, None)
+        if refused is not None:
+            raise mbap.ModbusException(refused)
+        return self.registers[address:address + count]
+
+    def write(self, peer: str, address: int, values: list[int]) -> None:
+        if address + len(values) > self.size:
+            raise mbap.ModbusException(mbap.ILLEGAL_ADDRESS)
+        self.heard_from(peer)
+        self.access(WRITE, 0, address, len(values), self.registers, values)
+        self.registers[address:address + len(values)] = values
+
+    def access(self, function_code, start, address, count, regs, set_values):
         # the device's registers start at address 0 (serve() lays them out so)
         if self.strict and set_values is None and not set(range(address, address + count)) <= self.readable:
-            from pymodbus.constants import ExcCodes
-
-            return ExcCodes.ILLEGAL_ADDRESS
+            return mbap.ILLEGAL_ADDRESS
         self.watch()
         now = self.now()
         for drive in self.drives.values():
@@ -470,63 +488,36 @@ class DriveRack:
         return None
 
 
-def _server_class():
-    """pymodbus' TCP server, with each request's connection made known to the rack (for --log)."""
-    from pymodbus.server import ModbusTcpServer
-    from pymodbus.server.requesthandler import ServerRequestHandler
-
-    class Handler(ServerRequestHandler):
-        async def handle_request(self):
-            rack = self.server.rack
-            transport = getattr(self, "transport", None)
-            peer = transport.get_extra_info("peername") if transport is not None else None
-            rack.heard_from(f"{peer[0]}:{peer[1]}" if peer else "?")
-            await super().handle_request()
-
-    class Server(ModbusTcpServer):
-        rack = None
-
-        def callback_new_connection(self):
-            return Handler(self, self.trace_packet, self.trace_pdu, self.trace_connect)
-
-    return Server
-
-
 async def serve(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None,
                 strict: bool = False, positions=None, log=None, piece: Piece | None = None, noise: float = 2.0,
                 seed: int | None = None, stuck=()) -> None:
-    from pymodbus.simulator import DataType, SimData, SimDevice
-
+    """Serve the rack until cancelled; raises OSError when the port cannot be had, and the rack's own error
+    when it failed to serve a request (see mbap)."""
     rack = DriveRack(profile, speedup, faults, offsets, strict, positions, log, piece, noise, seed, stuck)
-    device = SimDevice(
-        rack.map.unit,
-        simdata=[SimData(0, count=rack.size, values=0, datatype=DataType.REGISTERS)],
-        action=rack.access,
-    )
-    server = _server_class()(device, address=(host, port))
-    server.rack = rack
-    await server.serve_forever(background=True)  # returns once bound; raises when the port is taken
-    if ready is not None:
-        ready(rack)
 
     async def watchdogs() -> None:  # a silent master sends no request that would run rack.watch
         while True:
             rack.watch()
             await asyncio.sleep(WATCH_EVERY)
 
-    watching = asyncio.ensure_future(watchdogs())
+    watching = None
+
+    def bound() -> None:
+        nonlocal watching
+        if ready is not None:
+            ready(rack)
+        watching = asyncio.ensure_future(watchdogs())
+
     try:
-        await server.serving
+        await mbap.serve(rack, host, port, bound)
     finally:
-        watching.cancel()
+        if watching is not None:
+            watching.cancel()
 
 
 def run_forever(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None,
                 strict: bool = False, positions=None, log_path: str | None = None, piece: Piece | None = None,
                 noise: float = 2.0, seed: int | None = None, stuck=()) -> None:
-    import logging
-
-    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
     log = open(log_path, "a", encoding="utf-8") if log_path else None
     try:
         asyncio.run(serve(profile, host, port, speedup, faults, offsets, ready, strict, positions, log, piece, noise,
