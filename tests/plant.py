@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.integrate import trapezoid  # (numpy's own is numpy 2's; rbcnc allows numpy 1.26)
 from scipy.optimize import brentq
 
 
@@ -119,7 +120,7 @@ class Plant:
             def deflection(m_pinch, span=span, target=target):
                 m = m_pinch * (1 - self.moment_falloff * span_points)
                 k = curvature_at(m)
-                return np.trapezoid(k * (1 - span_points), span_points) * span * span - target
+                return trapezoid(k * (1 - span_points), span_points) * span * span - target
 
             m_pinch = brentq(deflection, 1e-6, moments[-1] * 0.999)
             force = m_pinch / span

@@ -159,7 +159,10 @@ def test_protocol_edges_an_unopened_document_and_positions_in_utf16(tmp_path):
     early._send({"jsonrpc": "2.0", "id": 1, "method": "textDocument/hover",
                  "params": {"textDocument": {"uri": "file:///x.rbp"}, "position": {"line": 0, "character": 0}}})
     answer = early._read()
-    assert answer["id"] == 1 and answer["error"]["code"] == -32002  # ServerNotInitialized, not an internal error
+    # ServerNotInitialized, not an internal error: pygls answers a feature's JsonRpcException as that error
+    from importlib.metadata import version
+
+    assert answer["id"] == 1 and answer["error"]["code"] == -32002, f"pygls {version('pygls')}: {answer}"
     early.start(tmp_path)
     early.notify("exit", None)  # without shutdown
     assert early.proc.wait(10) == 1

@@ -111,18 +111,27 @@ def test_no_parser_cache_is_read_from_the_shared_temp_folder(tmp_path, world):
 
 
 def test_the_shipped_parser_tables_are_the_grammars(monkeypatch):
-    """The shipped tables were built from this grammar (its hash) and parse every corpus line as the grammar does;
-    `python -m rbcnc.lang.tables` rebuilds them."""
+    """The shipped tables were built from this grammar (its hash), with the lark of requirements.lock, and parse
+    every corpus line as the grammar does; with another lark the parser is built from the grammar instead, and
+    parses the same. `python -m rbcnc.lang.tables` rebuilds them."""
+    import re
+
+    import lark
+
     from rbcnc.lang import tables
+
+    locked = re.search(r"(?m)^lark==(\S+)", (pathlib.Path(__file__).parent.parent / "requirements.lock").read_text())
 
     corpus = [line for path in sorted((pathlib.Path(__file__).parent / "programs").rglob("*.rbp"))
               for line in path.read_text(errors="replace").splitlines() if line.strip()]
     for shaped in (False, True):
         shipped = json.loads((pathlib.Path(tables.__file__).parent / tables.table_name(shaped)).read_text())
         assert shipped["grammar_sha256"] == tables.digest(tables.grammar_text(shaped))
+        assert locked is not None and shipped["lark"] == locked.group(1)  # rebuilt when the lock moves lark
         fresh = tables.build(shaped)
         with monkeypatch.context() as patch:
-            patch.setattr(tables, "build", lambda *a, **k: pytest.fail("the shipped tables were not used"))
+            if shipped["lark"] == lark.__version__:
+                patch.setattr(tables, "build", lambda *a, **k: pytest.fail("the shipped tables were not used"))
             loaded = tables.load(shaped)
         for line in corpus:
             try:
