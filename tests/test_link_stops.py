@@ -1,5 +1,5 @@
 """Every way a linked run ends leaves the drives stopped, and a stopped part can be
-finished: against the real drive-sim (a pymodbus server) in a subprocess, never a
+finished: against the real drive-sim (rbcnc's own Modbus TCP server, pymodbus' client) in a subprocess, never a
 mocked client.  What reached each drive, and in which order, is read from the drive-sim's own log
 of writes; how fast is bench/link_overhead.py's to measure, not a test's."""
 
@@ -101,6 +101,54 @@ def test_a_signal_mid_move_quick_stops_every_drive_at_once(drives, tmp_path, sig
     state = sim.registers()
     assert state["Z"]["actual"] == z1  # Z stands: the drive did not go on to its target
     assert all(state[a]["statusword"] & 0x006F == 0x0007 for a in ("Z", "X1", "X2", "U", "P"))  # quick stop active
+
+
+def test_a_quick_stop_that_does_not_take_is_not_reported_as_done_and_the_watchdog_stops_the_drive(drives, tmp_path):
+    """Z answers the quick stop and goes on (a write rewritten on its way): the link reads every drive for its
+    confirmation, says plainly that Z did not confirm, disarms only the others' watchdogs, and falls silent, so
+    that Z's own watchdog stops it."""
+    sim = drives("--ignore-quick-stop", "Z", speedup=5, log=tmp_path / "sim.log")
+    journal = tmp_path / "j.jsonl"
+    proc = start_run(z_frame(tmp_path), sim.url, journal)
+    wait_for_sent_feed(journal, sim=sim)
+    time.sleep(0.05)
+    signalled = time.time()
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    report = json.loads(out)
+    stopped = events_of(journal)[-1]
+    assert {"X1", "X2", "U", "P"} <= set(report["quick_stopped"]) and report["states"].get("Z") != "quick stop active"
+    if "Z" in report["not_taken"]:  # it still reported operation enabled: the link fell silent, its watchdog fires
+        assert stopped["not_taken"] == ["Z"] and "Z" not in stopped["quick_stop"]
+    else:  # the stop came mid-request, on a fresh connection: the old one's watchdogs fired during the confirmation
+        assert report["states"]["Z"] == "fault" and stopped["states"]["Z"] == "fault"
+    deadline = time.monotonic() + 2
+    while not (watchdog := [e for e in sim.writes() if e.get("event") == "watchdog" and e["axis"] == "Z"]):
+        assert time.monotonic() < deadline, "Z's watchdog never stopped it"
+        time.sleep(0.02)
+    assert watchdog[0]["t"] - signalled < 1.0  # Z stopped by itself within a second of the signal
+    z1 = sim.registers()["Z"]["actual"]
+    time.sleep(0.3)
+    state = sim.registers()
+    assert state["Z"]["actual"] == z1 and state["Z"]["error"] == 0x8130  # Z stands, faulted by its watchdog
+    done = subprocess.run(CLI + ["run", str(tmp_path / "z.rbp"), "--link", sim.url, "--journal",
+                                 str(tmp_path / "k.jsonl")], capture_output=True, text=True, timeout=60)
+    assert "Traceback" not in done.stderr
+
+
+def test_a_quick_stop_that_does_not_take_is_said_in_words(drives, tmp_path):
+    sim = drives("--ignore-quick-stop", "X2", speedup=5)
+    journal = tmp_path / "j.jsonl"
+    proc = subprocess.Popen(CLI + ["run", str(z_frame(tmp_path)), "--link", sim.url, "--journal", str(journal)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_for_sent_feed(journal)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130
+    said = [line for line in err.splitlines() if "confirmed by" in line][0]
+    assert "X2" not in said.split(";")[0] and ("NOT confirmed: X2" in said or "stopped, in fault: X2" in said)
+    assert "quick stop sent to" not in err
 
 
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGSTOP])
@@ -492,3 +540,71 @@ def test_error_codes_are_translated():
     assert describe_error(0x8611) == "following error (0x8611)"
     assert describe_error(0x2310) == "over-current (0x2310)"
     assert describe_error(0x4321) == "error 0x4321 (temperature class)"
+
+
+def test_ctrl_c_at_an_m0_on_a_terminal_exits_130_cleanly(drives, tmp_path):
+    """The operator's question waits on the terminal in a thread of its own; Ctrl-C there stops the drives and
+    ends the process with 130, never Python's own abort at shutdown ("Fatal Python error", 134)."""
+    import pty
+
+    sim = drives(speedup=5)
+    program = tmp_path / "m0.rbp"
+    program.write_text(z_frame(tmp_path).read_text().replace("N30 ", "N25 M0 (check the clamp)\nN30 ", 1))
+    journal = tmp_path / "j.jsonl"
+    leader, follower = pty.openpty()
+    proc = subprocess.Popen(CLI + ["run", str(program), "--link", sim.url, "--journal", str(journal)],
+                            stdin=follower, stdout=follower, stderr=follower, start_new_session=True)
+    os.close(follower)
+    seen = b""
+    deadline = time.monotonic() + 60
+    try:
+        while b"continue?" not in seen and time.monotonic() < deadline:
+            import select
+
+            if select.select([leader], [], [], 0.2)[0]:
+                try:
+                    seen += os.read(leader, 4096)
+                except OSError:
+                    break
+        assert b"continue?" in seen, seen[-2000:]
+        time.sleep(0.3)  # the drives held, the question open
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) == 130
+        while True:
+            try:
+                chunk = os.read(leader, 4096)
+            except OSError:
+                break
+            if not chunk:
+                break
+            seen += chunk
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        os.close(leader)
+    assert b"Fatal Python error" not in seen and b"Traceback" not in seen
+    assert events_of(journal)[-1]["event"] == "stopped"
+    state = sim.registers()
+    assert all(state[a]["statusword"] & 0x006F == 0x0007 for a in ("Z", "X1", "X2", "U", "P"))  # quick stop active
+
+
+def test_a_slow_disk_does_not_starve_the_watchdogs_just_armed(drives, tmp_path, monkeypatch):
+    """Every fsync takes 0.3 s from the start (longer than the drives' 0.2 s watchdog): the keeper feeds the
+    watchdogs from the moment they are armed, so the run does not fault before its first operation."""
+    from rbcnc.machine.link import journal as journal_module
+    from rbcnc.machine.link.client import DriveLink, StartPlan, parse_url
+
+    real_fsync = os.fsync
+
+    def slow_fsync(fd):
+        time.sleep(0.3)
+        real_fsync(fd)
+
+    monkeypatch.setattr(journal_module.os, "fsync", slow_fsync)
+    sim = drives(speedup=50, log=tmp_path / "sim.log")
+    compiled = compile_file(str(z_frame(tmp_path)))
+    link = DriveLink(compiled.setup.machine, parse_url(sim.url), handle_signals=False)
+    link.run(compiled.ops, StartPlan(journal_path=str(tmp_path / "j.jsonl")))
+    assert not [e for e in sim.writes() if e.get("event") == "watchdog"]  # no drive faulted 0x8130
+    lines = [json.loads(line) for line in (tmp_path / "j.jsonl").read_text().splitlines()]
+    assert lines[-1]["event"] == "end" and not [e for e in lines if e["event"] == "stopped"]

@@ -1,5 +1,6 @@
 """rbcnc lsp through a real client over stdio (issue 13)."""
 
+import json
 import pathlib
 
 import pytest
@@ -191,3 +192,55 @@ def test_hover_on_a_material_name_and_a_feed_rate():
     text = 'MATERIAL "6063-T5"\nG1 Z10 F3000\n'
     assert "yield 145 MPa" in hover_text(text, "x.rbp", 0, 9)  # on the opening quote
     assert "3000 mm/min" in hover_text(text, "x.rbp", 1, 9)
+
+
+def _raw_session(data: bytes, timeout: float = 30):
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "rbcnc.cli", "lsp"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    out, err = proc.communicate(data, timeout=timeout)
+    return proc.returncode, out, err.decode()
+
+
+def _frame(message) -> bytes:
+    body = json.dumps(message).encode()
+    return b"Content-Length: %d\r\n\r\n" % len(body) + body
+
+
+@pytest.mark.parametrize("header", [b"Content-Length: -5\r\n", b"Content-Length: abc\r\n", b"X-Other: 1\r\n",
+                                    b"Content-Length: 999999999999\r\n", b"Content-Length: " + b"9" * 2000 + b"\r\n"])
+def test_a_frame_whose_length_cannot_be_read_ends_the_server_with_a_message(header):
+    """Silence would leave the editor waiting forever: the server says why on stderr and exits 1."""
+    # the stream stays open after the bad frame (a communicate() would close it: wait for the exit instead)
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "rbcnc.cli", "lsp"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdin.write(header + b"\r\n{}")
+    proc.stdin.flush()
+    assert proc.wait(30) == 1
+    err = proc.stderr.read().decode()
+    proc.stdin.close()
+    assert "rbcnc lsp:" in err and "fresh server" in err and "Traceback" not in err
+
+
+def test_an_unknown_method_and_a_change_of_an_unopened_document_are_answered_quietly():
+    init = _frame({"jsonrpc": "2.0", "id": 1, "method": "initialize", "params": {"capabilities": {}}})
+    code, out, err = _raw_session(
+        init + _frame({"jsonrpc": "2.0", "method": "initialized", "params": {}})
+        + _frame({"jsonrpc": "2.0", "id": 2, "method": "foo/bar", "params": {}})
+        + _frame({"jsonrpc": "2.0", "method": "textDocument/didChange",
+                  "params": {"textDocument": {"uri": "file:///never.rbp", "version": 2}, "contentChanges": [{"text": "G0\n"}]}})
+        + _frame({"jsonrpc": "2.0", "id": 3, "method": "textDocument/hover",
+                  "params": {"textDocument": {"uri": "file:///never.rbp"}, "position": {"line": 99, "character": 99}}})
+        + _frame({"jsonrpc": "2.0", "id": 4, "method": "shutdown"}) + _frame({"jsonrpc": "2.0", "method": "exit"}))
+    assert code == 0
+    answers = [json.loads(part[part.index(b"{"):]) for part in out.split(b"Content-Length")[1:]]
+    by_id = {a.get("id"): a for a in answers if "id" in a}
+    assert by_id[2]["error"]["code"] == -32601  # method not found, as the protocol says
+    assert by_id[3]["result"] is None and by_id[4]["result"] is None
+    assert not [a for a in answers if a.get("method") == "window/showMessage"]  # no message box for the editor's slip
+    assert "Traceback" not in err

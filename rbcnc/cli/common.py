@@ -5,6 +5,7 @@ failing with a message (never a traceback), progress over a program's operations
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 
 import click
@@ -174,8 +175,18 @@ def source_lines(path) -> list[str]:
         return []
 
 
-def fail(message: str, code: int = EXIT_ERRORS):
+def fail(message: str, code: int = EXIT_ERRORS, at_once: bool = False):
+    """Say what went wrong and exit with ``code``.  ``at_once``: without Python's shutdown, for a process
+    one of whose threads still waits on the terminal (that thread holds stdin's lock, and the shutdown
+    would abort on it: "Fatal Python error", exit 134)."""
     terminal(stderr=True).print(f"[bold red]error:[/bold red] {escape(message)}", soft_wrap=True)
+    if at_once:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
     sys.exit(code)
 
 

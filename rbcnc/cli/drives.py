@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 
 import click
@@ -86,7 +87,8 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
                 link.run(compiled.ops, plan, lambda index, op: update(index, op))
     except LinkError as exc:
         written = journal_path if link.journal is not None else None
-        _report_stop(exc, lines, written, as_json, verbose, linked.stop_advice(exc, program, url, written))
+        _report_stop(exc, lines, written, as_json, verbose, linked.stop_advice(exc, program, url, written),
+                     link.operator_waiting)
     elapsed = time.monotonic() - started
     record_path = None
     if record is not None:
@@ -118,15 +120,17 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
                    + (f"; journal {journal_path}" if journal_path else ""))
 
 
-def _report_stop(exc, lines, journal_path, as_json, verbose, advice) -> None:
+def _report_stop(exc, lines, journal_path, as_json, verbose, advice, operator_waiting=False) -> None:
     from rbcnc.jobs import linked
 
     report = linked.stop_report(exc, lines, journal_path, advice, verbose)
     try:
         if as_json:
             print_json(report.data)
-        fail(report.text, report.exit_code)
+        fail(report.text, report.exit_code, at_once=operator_waiting)
     except OSError:  # the output is gone too (a closed pipe): the machine is stopped, the exit code says it
+        if operator_waiting:
+            os._exit(report.exit_code)
         sys.exit(report.exit_code)
 
 
@@ -215,8 +219,11 @@ def journal_show(path, as_json):
 @click.option("--seed", type=int, default=None, help="Seed of the torque noise.")
 @click.option("--stuck-torque", "stuck", multiple=True, type=click.Choice(["Z", "X1", "X2", "U", "P"]),
               help="Freeze AXIS's torque reading at its first value past 10 ‰ (a stuck sensor).")
+@click.option("--ignore-quick-stop", "deaf", multiple=True, type=click.Choice(["Z", "X1", "X2", "U", "P"]),
+              help="AXIS answers a quick stop and does not take it (a write rewritten on its way); its watchdog "
+                   "still stops it.")
 def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads, positions, log_path, material, section_text,
-              yield_factor, force_noise, seed, stuck):
+              yield_factor, force_noise, seed, stuck, deaf):
     """A simulated rack of CiA 402 drives, a Modbus TCP server (loopback by default).  With --material and
     --section a piece is in the rolls: the drives' torque readings are the forces the simulator's plant
     needs to bend it."""
@@ -244,7 +251,7 @@ def drive_sim(host, port, speedup, faults, offsets, machine, strict_reads, posit
 
     try:
         drivesim.run_forever(profile, host, port, speedup, fault_plans, offset_plans, ready, strict_reads, start, log_path,
-                             piece, force_noise, seed, stuck)
+                             piece, force_noise, seed, stuck, deaf)
     except mbap.DeviceFailed as exc:
         fail(f"drive-sim stopped: it could not serve a request ({exc}); the drives it simulates answer nothing "
              "now: this is a bug in rbcnc, please report it", EXIT_INTERNAL)

@@ -101,6 +101,20 @@ def host_ok(gate: Gate, scope) -> bool:
     return name.lower() in gate.allowed_hosts
 
 
+# on every answer: no other site may frame the console (a Stop button under someone else's page is
+# clickjacking), and a browser takes each answer as the type it is said to be
+EVERY_ANSWER = ((b"x-frame-options", b"DENY"), (b"content-security-policy", b"frame-ancestors 'none'"),
+                (b"x-content-type-options", b"nosniff"), (b"referrer-policy", b"same-origin"))
+
+
+def _with_headers(send):
+    async def sending(message):
+        if message["type"] == "http.response.start":
+            message = dict(message, headers=[*message.get("headers", []), *EVERY_ANSWER])
+        await send(message)
+    return sending
+
+
 class GateMiddleware:
     """The checks above, before any route runs (pure ASGI: streams pass through untouched)."""
 
@@ -111,6 +125,7 @@ class GateMiddleware:
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
+        send = _with_headers(send)
         gate = self.gate
         if not host_ok(gate, scope):
             return await _plain(send, 421, "this console answers to its own address only")

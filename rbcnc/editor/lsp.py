@@ -199,7 +199,7 @@ def build_server() -> Any:
     import sys
     from concurrent.futures import ThreadPoolExecutor
 
-    from pygls.exceptions import JsonRpcServerNotInitialized
+    from pygls.exceptions import FeatureNotificationError, JsonRpcMethodNotFound, JsonRpcServerNotInitialized
     from pygls.lsp.server import LanguageServer
 
     class Server(LanguageServer):
@@ -213,14 +213,18 @@ def build_server() -> Any:
                                  "body that is not JSON); exiting so that the editor starts a fresh server\n")
                 sys.stderr.flush()
                 os._exit(1)
-            if isinstance(error, JsonRpcServerNotInitialized):  # answered as the protocol says: nothing went wrong
+            if isinstance(error, (JsonRpcServerNotInitialized, JsonRpcMethodNotFound)):
+                return  # answered with its error code, as the protocol says: nothing went wrong here
+            if source is FeatureNotificationError:  # (a didChange of a document never opened, say): no answer is
+                sys.stderr.write(f"rbcnc lsp: a notification was passed over ({type(error).__name__}: "
+                                 f"{str(error)[:200]})\n")  # due, and no message box for the editor's own slip
                 return
             sys.stderr.write(f"rbcnc lsp: {type(error).__name__}: {error}\n")
             super().report_server_error(error, source)
 
     import logging
 
-    logging.getLogger("pygls.server").setLevel(logging.CRITICAL)  # its traceback of a bad frame: said above, in words
+    logging.getLogger("pygls").setLevel(logging.CRITICAL)  # its tracebacks and warnings: said above, in words
     server = Server(NAME, _version())
 
     def request(method: str) -> Any:
@@ -486,6 +490,8 @@ def main() -> None:
     import sys
 
     os.environ.setdefault("RBCNC_LSP", "1")
+    from .frames import FramedInput
+
     server = build_server()
-    server.start_io()
+    server.start_io(stdin=FramedInput(sys.stdin.buffer))  # (any stream with readline and read, as pygls reads one)
     sys.exit(server.exit_code)

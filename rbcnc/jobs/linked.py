@@ -157,7 +157,10 @@ def stop_advice(error, program: str | None, url: str, journal_path: str | None) 
         return error.next_step
     if program is None or journal_path is None or not error.sent and error.index is None:
         return None
-    faulted = "fault" in str(error)
+    # a drive faulted, or one whose watchdog the stop left armed (its quick stop not confirmed, or not reached):
+    # that watchdog fires once the link is gone, and the drive waits in fault (0x8130) for a reset
+    left_armed = set(getattr(error, "quick_stopped", None) or ()) != {"Z", "X1", "X2", "U", "P"}
+    faulted = "fault" in str(error) or left_armed
     return "finish the part with: " + command(program, url, "--resume", journal_path, *(["--reset-faults"] if faulted else []))
 
 
@@ -183,13 +186,27 @@ def stop_report(exc: LinkError, lines: list[str], journal_path: str | None, advi
         where = f" at operation {exc.index} ({block}line {op.line}: {source[:60]})"
     axis = f", axis {exc.axis}" if exc.axis and f"drive {exc.axis}" not in str(exc) else ""
     unconfirmed = [a for a in getattr(exc, "unconfirmed", []) if a not in exc.quick_stopped]
+    not_taken = [a for a in getattr(exc, "not_taken", []) if a in unconfirmed]
+    unanswered = [a for a in unconfirmed if a not in not_taken]
     if not exc.sent and not exc.quick_stopped and not unconfirmed:
         stopped = "no set-point was sent"
     elif exc.quick_stopped or unconfirmed:
-        stopped = f"quick stop sent to {' '.join(exc.quick_stopped)}" if exc.quick_stopped else "quick stop"
-        if unconfirmed:
-            stopped += (f"{'; ' if exc.quick_stopped else ' '}sent, not confirmed: {' '.join(unconfirmed)} (no answer: it "
-                        "may have landed; the drives' watchdog stops what it did not reach)")
+        states = getattr(exc, "stop_states", None) or {}
+        took = [a for a in exc.quick_stopped if states.get(a, "quick stop active") == "quick stop active"]
+        parts = [f"quick stop confirmed by {' '.join(took)}"] if took else []
+        for state in ("fault", "disabled"):
+            named = [a for a in exc.quick_stopped if states.get(a) == state]
+            if named:
+                parts.append(f"stopped, in {state}: {' '.join(named)}" if state == "fault" else
+                             f"stopped, {state}: {' '.join(named)}")
+        if not_taken:
+            parts.append(f"NOT confirmed: {' '.join(not_taken)} (the quick stop was answered but the drive still "
+                         "reports operation enabled; rbcnc fell silent so that its watchdog stops it: check that it "
+                         "stopped, or use the emergency stop)")
+        if unanswered:
+            parts.append(f"sent, not confirmed: {' '.join(unanswered)} (no answer: it may have landed; the drives' "
+                         "watchdog stops what it did not reach)")
+        stopped = "; ".join(parts)
         missing = [a for a in ("Z", "X1", "X2", "U", "P") if a not in exc.quick_stopped and a not in unconfirmed]
         if missing:
             stopped += f"; NOT reached: {' '.join(missing)} (use the machine's emergency stop)"
@@ -197,7 +214,8 @@ def stop_report(exc: LinkError, lines: list[str], journal_path: str | None, advi
         stopped = "no quick stop could be sent: the drives cannot be reached (use the machine's emergency stop)"
     code = 3 if exc.bug else 128 + exc.signal if exc.signal else 1
     data = {"ok": False, "error": str(exc), "axis": exc.axis, "index": exc.index, "line": op.line if op else None,
-            "quick_stopped": exc.quick_stopped, "unconfirmed": unconfirmed, "journal": journal_path, "next": advice, "signal": exc.signal}
+            "quick_stopped": exc.quick_stopped, "unconfirmed": unconfirmed, "not_taken": not_taken,
+            "states": getattr(exc, "stop_states", None) or {}, "journal": journal_path, "next": advice, "signal": exc.signal}
     text = f"drive link stopped{where}{axis}: {exc}\n  {stopped}" if exc.sent or exc.quick_stopped or where else \
         f"drive link: {exc}" + ("" if "nothing was sent" in str(exc) else "\n  nothing was sent to the drives")
     if journal_path:

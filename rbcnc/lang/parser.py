@@ -618,18 +618,27 @@ def _token_text(line: str, col: int) -> str:
     return match.group(0) if match else rest[:1]
 
 
+_LONE_CR = re.compile(r"\r(?!\n)")
+
+
+def _line_ends(text: str) -> str:
+    """A lone CR ends a line, as a CR LF or a LF does (old Mac files, some controllers' editors): the text
+    with it read as LF.  (A CR LF's CR is taken off each line by the parser.)"""
+    return _LONE_CR.sub("\n", text) if "\r" in text else text
+
+
 def decode(data: bytes | str) -> tuple[str, Diagnostic | None]:
-    """Bytes -> text, or the diagnostic that says where the file is not text."""
+    """Bytes -> text (every line end read as LF), or the diagnostic that says where the file is not text."""
     if isinstance(data, str):
         problem = _nul(data, "\0", "\n")
-        return ("", problem) if problem else (data, None)
+        return ("", problem) if problem else (_line_ends(data), None)
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]
     problem = _nul(data, b"\0", b"\n")  # binary, whatever else it is
     if problem:
         return "", problem
     try:
-        return data.decode("utf-8"), None
+        return _line_ends(data.decode("utf-8")), None
     except UnicodeDecodeError as exc:
         before = data[: exc.start]
         line = before.count(b"\n") + 1

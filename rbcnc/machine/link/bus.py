@@ -21,8 +21,8 @@ class LinkError(Exception):
 
     ``detail`` holds the driver's own text (shown with ``--verbose``);
     ``index``/``op`` the operation it stopped at (None: before the first);
-    ``quick_stopped`` the axes the stop path reached (``unconfirmed``: written, never
-    answered: they may have landed); ``sent`` whether anything
+    ``quick_stopped`` the axes whose quick stop the drives confirmed (``unconfirmed``: written and
+    not confirmed, ``not_taken`` the part of them the drive answered but did not take); ``sent`` whether anything
     was written to the drives at all; ``signal`` the signal that ended the run."""
 
     def __init__(self, message: str, axis: str | None = None, detail: str | None = None) -> None:
@@ -32,7 +32,9 @@ class LinkError(Exception):
         self.op: Any = None  # the canon Op
         self.index: int | None = None
         self.quick_stopped: list[str] = []
-        self.unconfirmed: list[str] = []  # quick stops written that no answer confirmed
+        self.unconfirmed: list[str] = []  # quick stops written that no drive confirmed
+        self.not_taken: list[str] = []  # quick stops answered, but the drive still reports operation enabled
+        self.stop_states: dict[str, str] = {}  # axis -> what it reported at the stop (quick stop active, fault, …)
         self.sent = False
         self.signal: int | None = None
         self.bug = False
@@ -140,8 +142,14 @@ class Bus:
             return response
 
     def read(self, first: int, count: int, axis: str | None = None, keeper: bool = False) -> list[int]:
-        return self._call(f"reading registers {first}…{first + count - 1}", axis, self.client.read_holding_registers,
-                          first, count=count, keeper=keeper).registers
+        what = f"reading registers {first}…{first + count - 1}"
+        registers = list(self._call(what, axis, self.client.read_holding_registers, first, count=count,
+                                    keeper=keeper).registers)
+        if len(registers) != count:  # a short (or long) answer: nothing in it can be placed
+            self.alive = False
+            raise LinkError(f"the drive rack answered a read of {count} registers with {len(registers)}", axis,
+                            what)
+        return registers
 
     def write(self, address: int, values: list[int], axis: str | None = None) -> None:
         self._call(f"writing register {address}", axis, self.client.write_registers, address, [v & 0xFFFF for v in values])

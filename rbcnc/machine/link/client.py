@@ -163,7 +163,11 @@ class DriveLink:
         self.stopping = False
         self.stop_reason: str | None = None
         self.quick_stopped: list[str] = []
-        self.unconfirmed: list[str] = []  # quick stops written without an answer: they may have landed
+        self.unconfirmed: list[str] = []  # quick stops written that no drive confirmed (no answer, or not taken)
+        self.not_taken: list[str] = []  # quick stops answered, but the drive still reports operation enabled
+        self.stop_states: dict[str, str] = {}  # axis -> what it reported at the stop: quick stop active, fault, disabled
+        self.silent = False  # the stop path went silent: the watchdogs stop what did not confirm
+        self.answered: threading.Event | None = None  # the operator's last question: set once it is answered
         self.watched: list[str] = []  # axes whose communication watchdog this link armed
         self.signals_seen: list[int] = []
         self.deferred_signal: int | None = None  # a SIGPIPE that came during a request
@@ -441,6 +445,7 @@ class DriveLink:
                 self.watched.append(axis)
             else:
                 missing.append(axis)
+        self._start_keeper()  # before the journal's fsync: a slow disk must not starve the watchdogs just armed
         if self.journal is not None:
             self.journal.write(event="watchdog", ms=ms, armed=list(self.watched))
         if missing:
@@ -528,14 +533,21 @@ class DriveLink:
         return status
 
     # ------------------------------------------------------------------ the stop path
+    CONFIRM = 0.3  # s: how long the stop path reads a quick-stopped drive for its confirmation
+
     def _quick_stop_all(self) -> list[str]:
-        """Quick stop to every axis it can reach, on its own short timeout; a
-        fresh connection when the old one failed or was cut mid-request."""
+        """Quick stop to every axis it can reach, on its own short timeout (a fresh connection when the
+        old one failed or was cut mid-request), then each drive's statusword read until it confirms:
+        quick stop active, fault, or disabled.  Only a drive that confirmed counts as stopped, and only
+        its watchdog is disarmed.  Where any drive did not confirm, the link goes silent on the
+        connection that armed the watchdogs, so that those drives stop by themselves.  Returns the
+        drives that confirmed."""
         reached: list[str] = []
         fresh = False
         if not self.bus.alive or self.bus.busy:
             fresh = self.bus.reconnect(self.timing.stop_timeout)
             if not fresh:
+                self._go_silent()
                 return reached
         self.bus.set_timeout(self.timing.stop_timeout)
         for axis in AXES:
@@ -550,14 +562,49 @@ class DriveLink:
                     if axis not in self.unconfirmed:
                         self.unconfirmed.append(axis)  # written, never answered: it may yet land
                     if attempt == 2 or fresh or not self.bus.reconnect(self.timing.stop_timeout):
-                        return reached  # the connection is gone: the others cannot be reached either
+                        self._go_silent()
+                        return []  # the connection is gone: nothing can be confirmed, the watchdogs act
                     fresh = True
         self.unconfirmed = [axis for axis in self.unconfirmed if axis not in reached]
+        confirmed = self._confirmed(reached)
+        self.not_taken = [axis for axis in reached if axis not in confirmed]
+        self.unconfirmed += self.not_taken
         try:  # quick-stopped: the drives stand; their watchdog would only add a fault (0x8130) to the stop
-            self._disarm_watchdog([axis for axis in reached if axis in self.watched])
+            self._disarm_watchdog([axis for axis in confirmed if axis in self.watched])
         except LinkError:
             pass  # then it fires: a quick stop and a fault, which is as stopped
-        return reached
+        if self.unconfirmed or len(confirmed) < len(AXES):
+            self._go_silent()
+        return confirmed
+
+    def _confirmed(self, axes: list[str]) -> list[str]:
+        """The drives among ``axes`` whose statusword says they left operation enabled (quick stop active,
+        fault, disabled), read until all have or ``CONFIRM`` has passed."""
+        confirmed: list[str] = []
+        deadline = time.monotonic() + self.CONFIRM
+        waiting = list(axes)
+        while waiting:
+            for axis in list(waiting):
+                try:
+                    (word,) = self.bus.read(self.map.address(axis, "statusword"), 1, axis)
+                except LinkError:
+                    continue  # unread: not confirmed (yet)
+                if word & cia402.STATE_MASK != cia402.OPERATION_ENABLED:
+                    confirmed.append(axis)
+                    waiting.remove(axis)
+                    self.stop_states[axis] = "fault" if cia402.is_fault(word) else \
+                        "quick stop active" if word & cia402.STATE_MASK == cia402.QUICK_STOP_ACTIVE else "disabled"
+            if not waiting or time.monotonic() >= deadline:
+                break
+            time.sleep(0.01)
+        return [axis for axis in AXES if axis in confirmed]
+
+    def _go_silent(self) -> None:
+        """Nothing more on the connection that armed the watchdogs: a drive that did not confirm its quick
+        stop then hears its master fall silent, and quick-stops and faults itself (drive-link v1.1)."""
+        self.silent = True
+        self._keeping.set()
+        self.bus.close()
 
     def _stop(self, reason: str, axis: str | None = None, signum: int | None = None) -> list[str]:
         """The one stop path: quick stop first, the journal second (the report is the caller's)."""
@@ -571,6 +618,8 @@ class DriveLink:
                 self.journal.write(event="stopped", index=self.index, line=self.op.line if self.op else None,
                                    axis=axis, reason=reason, quick_stop=self.quick_stopped,
                                    **({"unconfirmed": self.unconfirmed} if self.unconfirmed else {}),
+                                   **({"not_taken": self.not_taken} if self.not_taken else {}),
+                                   **({"states": self.stop_states} if self.stop_states else {}),
                                    **({"signal": signum} if signum is not None else {}))
             except JournalError:
                 pass  # the journal is what failed: the report says so
@@ -789,19 +838,28 @@ class DriveLink:
         """The operator's answer to ``question()`` (None when the input ends), asked in a thread of its own
         while this one keeps polling the drives: an M0's Continue, a measured pass's radius."""
         answer: list = []
+        answered = threading.Event()  # (not Thread.is_alive: a join cut short by a signal marks the thread
+        self.answered = answered      # stopped while it still waits on the terminal)
 
         def ask() -> None:
             try:
                 answer.append(question())
             except BaseException:  # noqa: BLE001 - an input that ends (EOF, an abort) answers nothing
                 answer.append(None)
+            finally:
+                answered.set()
 
         asking = threading.Thread(target=ask, name="rbcnc-operator", daemon=True)
         asking.start()
-        while asking.is_alive():
+        while not answered.is_set():
             self.check_drives()
-            asking.join(self.keepalive)
+            answered.wait(self.keepalive)
         return answer[0] if answer else None
+
+    @property
+    def operator_waiting(self) -> bool:
+        """A question to the operator is still open (the run ended while it waited on the terminal)."""
+        return self.answered is not None and not self.answered.is_set()
 
     def _measure_pass(self, op: Op, index: int) -> None:
         """After a measured pass: its radius from the gauge or the operator, journalled, for the next pass."""
@@ -899,6 +957,8 @@ class DriveLink:
         reason = str(error)
         error.quick_stopped = self._stop(reason, error.axis, signum)
         error.unconfirmed = list(self.unconfirmed)
+        error.not_taken = list(self.not_taken)
+        error.stop_states = dict(self.stop_states)
         error.signal = signum
         error.sent = self.set_points_sent > 0
         error.index = self.index
@@ -922,7 +982,7 @@ class DriveLink:
             self.journal.write(event="resume" if plan.append else "start", moves=len(ops), first=plan.first,
                                endpoint=str(self.bus.endpoint), positions=position, **plan.header)
         self._arm_watchdog()
-        self._start_keeper()
+        self._start_keeper()  # (armed already by _arm_watchdog where the drives took their watchdogs)
         self._reset_faults(faulted)
         self.enable()
         monitor = Monitor(self.profile)

@@ -201,8 +201,9 @@ class DriveRack:
 
     def __init__(self, profile: MachineProfile, speedup: float = 1.0, faults=(), offsets=(), strict: bool = False,
                  positions=None, log=None, piece: Piece | None = None, noise: float = 2.0, seed: int | None = None,
-                 stuck=()) -> None:
+                 stuck=(), deaf=()) -> None:
         self.map = RegisterMap.of(profile)
+        self.deaf = set(deaf)  # axes that answer a quick stop and do not take it (a write rewritten on its way)
         self.stuck = set(stuck)  # axes whose torque reading freezes at its first value past 10 ‰ (a stuck sensor)
         self.piece = piece
         self.noise = noise  # ‰ of rated torque, one sigma
@@ -304,6 +305,9 @@ class DriveRack:
         if word & 0x0082 == 0x0000:
             drive.state, drive.move = cia402.SWITCH_ON_DISABLED, None
         elif word & 0x0087 == 0x0002:  # quick stop
+            if drive.axis in self.deaf:
+                drive.controlword = old  # never arrived as a quick stop: the drive goes on as it was
+                return
             drive.move, drive.reached = None, False
             drive.state = cia402.QUICK_STOP_ACTIVE if drive.state == cia402.OPERATION_ENABLED else cia402.SWITCH_ON_DISABLED
         elif word & 0x0087 == 0x0006:
@@ -490,10 +494,10 @@ class DriveRack:
 
 async def serve(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None,
                 strict: bool = False, positions=None, log=None, piece: Piece | None = None, noise: float = 2.0,
-                seed: int | None = None, stuck=()) -> None:
+                seed: int | None = None, stuck=(), deaf=()) -> None:
     """Serve the rack until cancelled; raises OSError when the port cannot be had, and the rack's own error
     when it failed to serve a request (see mbap)."""
-    rack = DriveRack(profile, speedup, faults, offsets, strict, positions, log, piece, noise, seed, stuck)
+    rack = DriveRack(profile, speedup, faults, offsets, strict, positions, log, piece, noise, seed, stuck, deaf)
 
     async def watchdogs() -> None:  # a silent master sends no request that would run rack.watch
         while True:
@@ -517,11 +521,11 @@ async def serve(profile: MachineProfile, host: str, port: int, speedup: float, f
 
 def run_forever(profile: MachineProfile, host: str, port: int, speedup: float, faults=(), offsets=(), ready=None,
                 strict: bool = False, positions=None, log_path: str | None = None, piece: Piece | None = None,
-                noise: float = 2.0, seed: int | None = None, stuck=()) -> None:
+                noise: float = 2.0, seed: int | None = None, stuck=(), deaf=()) -> None:
     log = open(log_path, "a", encoding="utf-8") if log_path else None
     try:
         asyncio.run(serve(profile, host, port, speedup, faults, offsets, ready, strict, positions, log, piece, noise,
-                          seed, stuck))
+                          seed, stuck, deaf))
     except KeyboardInterrupt:
         pass
     finally:
