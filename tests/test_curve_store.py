@@ -273,3 +273,34 @@ def test_curve_show_reports_the_fitted_parameters_with_their_uncertainty(tmp_pat
     for feed, radius in ((18.2, 1000), (11.5, 1600)):
         cli("curve", "record", wild, "--feed", feed, "--radius", radius)
     assert "AT ITS BOUND" in cli("curve", "show", wild).stdout
+
+
+@pytest.mark.slow
+def test_first_records_at_once_all_land_in_the_one_curve_they_make(tmp_path):
+    """No curve yet; four parts measured and recorded at the same moment (four programs of one profile): the
+    first record makes the store's curve, the others find it, and every trial is kept. Ten tries."""
+    import shutil
+
+    from .linkkit import PROGRAMS
+
+    cli = [sys.executable, "-m", "rbcnc.cli"]
+    programs = []
+    for number in range(4):
+        program = tmp_path / f"z{number}.rbp"
+        program.write_text((PROGRAMS / "z-frame.rbp").read_text())
+        done = subprocess.run(cli + ["run", str(program), "--seed", str(number)], capture_output=True, text=True,
+                              timeout=120)
+        assert done.returncode == 0, done.stderr
+        programs.append(program)
+    kept = 0
+    for _ in range(10):
+        shutil.rmtree(tmp_path / "curves", ignore_errors=True)
+        recorders = [subprocess.Popen(cli + ["record", str(p), "--radius", str(990 + i), "--line", "14"],
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                     for i, p in enumerate(programs)]
+        for recorder in recorders:
+            _, err = recorder.communicate(timeout=120)
+            assert recorder.returncode == 0, err
+        (curve,) = (tmp_path / "curves").glob("*.yaml")
+        kept += len(read_curve(str(curve)).trials)
+    assert kept == 40

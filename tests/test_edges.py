@@ -85,3 +85,36 @@ def test_every_line_end_reads_as_one(tmp_path, ending):
 
     (found,) = json.loads(done.stdout)["files"][0]["diagnostics"]
     assert (found["line"], found["column"]) == (4, 8), found  # the Q on the fourth line, whatever ends the lines
+
+
+def test_fmt_refuses_a_line_past_the_checkers_limit_and_keeps_the_file(tmp_path):
+    program = tmp_path / "long.rbp"
+    text = "M10\nG1 Z1 " + " ".join(f"X1={i}" for i in range(1, 150_000)) + "\nM30\n"
+    program.write_text(text)
+    for args in (["--check"], []):
+        done = subprocess.run([sys.executable, "-m", "rbcnc.cli", "fmt", *args, str(program)], capture_output=True,
+                              text=True, timeout=60)
+        assert done.returncode == 1 and "Traceback" not in done.stderr
+        assert f"{program}:2: line is {len(text.splitlines()[1])} characters long; the limit is 4096" in done.stderr
+    assert program.read_text() == text  # left alone
+    from rbcnc.editor.fmt import format_text
+
+    assert format_text(text).splitlines()[1] == text.splitlines()[1]  # the language server's formatting keeps it too
+
+
+def test_journal_show_lists_every_event_of_a_large_journal(tmp_path):
+    import json
+
+    events = [{"event": "start", "rbcnc_journal": 1, "program": "p.rbp", "sha256": "0" * 64, "moves": 20000,
+               "t": 1.0}]
+    for index in range(20000):
+        events.append({"event": "sent", "index": index, "line": 5, "kind": "feed", "axes": {"Z": index / 10}, "t": 2.0})
+        events.append({"event": "done", "index": index, "line": 5, "kind": "feed", "axes": {"Z": index / 10}, "t": 3.0})
+    path = tmp_path / "big.journal.jsonl"
+    path.write_text("".join(json.dumps(e) + "\n" for e in events))
+    done = subprocess.run([sys.executable, "-m", "rbcnc.cli", "journal", "show", str(path)], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    rows = [line for line in done.stdout.splitlines() if " │ " in line]
+    assert len(rows) == 1 + len(events)  # the heading and every event
+    assert rows[-1].split("│")[1].strip() == "done" and rows[-1].split("│")[2].strip() == "19999"

@@ -608,3 +608,26 @@ def test_a_slow_disk_does_not_starve_the_watchdogs_just_armed(drives, tmp_path, 
     assert not [e for e in sim.writes() if e.get("event") == "watchdog"]  # no drive faulted 0x8130
     lines = [json.loads(line) for line in (tmp_path / "j.jsonl").read_text().splitlines()]
     assert lines[-1]["event"] == "end" and not [e for e in lines if e["event"] == "stopped"]
+
+
+def test_a_second_run_of_a_running_program_file_is_refused_and_leaves_its_journal_alone(drives, tmp_path):
+    first_rack, second_rack = drives(speedup=5), drives(speedup=5)
+    program = z_frame(tmp_path)
+    journal = tmp_path / "z.journal.jsonl"  # the default journal of the program, for both runs
+    first = subprocess.Popen(CLI + ["run", str(program), "--link", first_rack.url], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    wait_for_done(journal, 2)
+    second = subprocess.run(CLI + ["run", str(program), "--link", second_rack.url], capture_output=True, text=True,
+                            timeout=60)
+    assert second.returncode == 1 and "Traceback" not in second.stderr
+    assert "is being written by another run" in second.stderr and f"process {first.pid}" in second.stderr
+    assert "nothing was sent" in second.stderr
+    assert not list(tmp_path.glob("z.journal.jsonl.*[0-9]"))  # the live journal was not rotated away
+    first.send_signal(signal.SIGINT)
+    _, err = first.communicate(timeout=30)
+    assert first.returncode == 130 and f"journal: {journal}" in err  # the first run names its own journal
+    assert events_of(journal)[-1]["event"] == "stopped"
+    assert second_rack.registers()["Z"]["statusword"] & 0x006F == 0x0040  # the second rack was never enabled
+    again = subprocess.run(CLI + ["run", str(program), "--link", second_rack.url, "--json"], capture_output=True,
+                           text=True, timeout=120)  # the first run is over: its lock went with it
+    assert "being written by another run" not in again.stderr

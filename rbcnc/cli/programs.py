@@ -165,6 +165,7 @@ def fmt_command(files, check_only, show_diff):
     from rbcnc.interp.compile import read_program
 
     changed = []
+    refused = 0
     for path in files:
         try:
             data = read_program(path)
@@ -173,6 +174,12 @@ def fmt_command(files, check_only, show_diff):
         formatted = fmt.format_file(data)
         if formatted is None:
             click.echo(f"{path}: not UTF-8 text, left alone", err=True)
+            continue
+        long_line = fmt.too_long(formatted)
+        if long_line is not None:  # the checker's limit (E104): such a program is refused, so it is not formatted
+            refused += 1
+            click.echo(f"{path}:{long_line[0]}: line is {long_line[1]} characters long; the limit is "
+                       f"{fmt.MAX_LINE}: left alone (break it into several blocks)", err=True)
             continue
         original = data.decode("utf-8")
         if formatted == original:
@@ -186,5 +193,7 @@ def fmt_command(files, check_only, show_diff):
     if check_only or show_diff:
         for path in changed:
             click.echo(f"would reformat {path}", err=True)
-        sys.exit(EXIT_ERRORS if changed else EXIT_OK)
+        sys.exit(EXIT_ERRORS if changed or refused else EXIT_OK)
     click.echo(f"{len(changed)} file(s) reformatted, {len(files) - len(changed)} left as they were", err=True)
+    if refused:
+        sys.exit(EXIT_ERRORS)

@@ -38,7 +38,7 @@ from rbcnc.lang.ast import (
     Unary,
     Words,
 )
-from rbcnc.lang.parser import Parser, decode
+from rbcnc.lang.parser import MAX_LINE, Parser, decode
 from rbcnc.lang.shape import shape_of
 
 INDENT = "  "
@@ -161,7 +161,10 @@ def _split_comments(line: str) -> tuple[str, str, str] | None:
     spans = [(m.start(), m.end()) for m in _COMMENT.finditer(line) if not m.group(0).startswith('"')]
     if not spans:
         return "", line.strip(), ""
-    code_chars = [i for i, ch in enumerate(line) if not ch.isspace() and not any(a <= i < b for a, b in spans)]
+    outside = bytearray(b"\1") * len(line)  # 1: not inside a comment (one pass over the spans: linear in the line)
+    for a, b in spans:
+        outside[a:b] = bytes(b - a)
+    code_chars = [i for i, ch in enumerate(line) if outside[i] and not ch.isspace()]
     if not code_chars:
         return " ".join(line[a:b] for a, b in spans), "", ""
     first, last = code_chars[0], code_chars[-1]
@@ -188,6 +191,9 @@ def format_text(text: str) -> str:
         if closed or line.strip() in ("%", ""):
             out.append(line.strip() if not closed else line)
             closed = closed or (line.strip() == "%" and any(isinstance(o, tuple) for o in out))
+            continue
+        if len(line) > MAX_LINE:  # the checker refuses it (E104); formatting it would cost without bound
+            out.append(line)
             continue
         split = _split_comments(line)
         block = parser.block(number, line)
@@ -246,6 +252,14 @@ def _align(out: list[tuple[str, str, str] | str]) -> str:
         lines.append(item[0] if isinstance(item, tuple) else item)
     flush()
     return "\n".join(lines)
+
+
+def too_long(text: str) -> tuple[int, int] | None:
+    """The first line longer than the checker's limit, (line number, its length); None when there is none."""
+    for number, line in enumerate(text.split("\n"), 1):
+        if len(line) > MAX_LINE:
+            return number, len(line)
+    return None
 
 
 def format_file(data: bytes) -> str | None:

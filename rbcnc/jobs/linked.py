@@ -80,6 +80,10 @@ def prepare(program: str, url: str, options: Options | None = None, journal_path
     header: dict[str, Any] = {"program": os.path.abspath(program), "sha256": program_hash, "canon_sha256": canon_hash}
     ops = compiled.ops
     if resume is not None:
+        try:
+            journals.check_free(resume)
+        except journals.JournalError as exc:
+            raise SetupError(f"{exc}; nothing was sent to the drives") from None
         plan = _resume_plan(compiled, program, url, resume, program_hash, canon_hash, header)
         plan.reset_faults = reset_faults
         return Prepared(compiled, plan, resume)
@@ -92,6 +96,10 @@ def prepare(program: str, url: str, options: Options | None = None, journal_path
     if not os.path.isdir(folder) or not os.access(folder, os.W_OK | os.X_OK):
         raise SetupError(f"cannot write the journal {journal_path}: its folder does not exist or is not writable; "
                          "nothing was sent to the drives")
+    try:
+        journals.check_free(journal_path)  # (after the folder's check: the lock makes no folder of its own)
+    except journals.JournalError as exc:
+        raise SetupError(f"{exc}; nothing was sent to the drives") from None
     header = {"rbcnc_journal": journals.FORMAT, **header}
     if from_block is not None:
         if not 0 <= from_block < len(ops):

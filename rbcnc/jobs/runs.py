@@ -237,6 +237,7 @@ class Recorded:
 def _curve_target(record: dict[str, Any], options: Options | None) -> tuple[str, bool]:
     """The curve the run compiled with; a new store curve if it used the prior."""
     from rbcnc.forming.curve import DEFAULT_MODEL, Curve
+    from rbcnc.forming.materials import FormingError
     from rbcnc.interp.curves import store_folder
     from rbcnc.store.curves import create_curve, find_in_store, is_database, store_curve
 
@@ -255,7 +256,15 @@ def _curve_target(record: dict[str, Any], options: Options | None) -> tuple[str,
         os.makedirs(folder, exist_ok=True)
     path = store_curve(folder, machine, material, section)
     data = record.get("material_data") if isinstance(record.get("material_data"), dict) else None
-    create_curve(path, Curve(machine, material, section, DEFAULT_MODEL, [], data))
+    try:
+        create_curve(path, Curve(machine, material, section, DEFAULT_MODEL, [], data))
+    except FormingError:
+        # another record made it between the look and the make (four first parts measured at once): the trial
+        # goes into that curve, under its lock, as every later one does
+        found = find_in_store(folder, machine, material, section)
+        if found is None:
+            raise
+        return found, False
     return path, True
 
 

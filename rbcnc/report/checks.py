@@ -153,19 +153,30 @@ def _number(value) -> str:
     return f"{value:.3f}" if isinstance(value, (int, float)) and not isinstance(value, bool) else "?"
 
 
+def _print_columns(console, heads: tuple[str, ...], rows: list[tuple[str, ...]], right=()) -> None:
+    """Rows as aligned plain-text columns, written at once: linear in the rows (a rich Table laid out a 30 MB
+    journal's hundred thousand rows at about 8 s a megabyte)."""
+    widths = [max([len(head)] + [len(row[i]) for row in rows]) for i, head in enumerate(heads)]
+
+    def line(cells: tuple[str, ...]) -> str:
+        return " │ ".join(cell.rjust(width) if i in right else cell.ljust(width)
+                           for i, (cell, width) in enumerate(zip(cells, widths))).rstrip()
+
+    out = [line(heads), "─┼─".join("─" * width for width in widths), *map(line, rows)]
+    console.file.write("\n".join(out) + "\n")
+    console.file.flush()
+
+
 def render_journal(record, console) -> None:
     """A run journal for people: one row per event, and what it says about the part."""
     import datetime
 
     from rich.markup import escape
-    from rich.table import Table
 
     start = record.start
     console.print(f"[bold]{escape(record.path)}[/bold]: {escape(str(start.get('program')))} "
                   f"(sha256 {str(start.get('sha256'))[:12]}…), {start.get('moves')} operations", soft_wrap=True)
-    table = Table(show_edge=False)
-    for column in ("time", "event", "op", "line", "what"):
-        table.add_column(column, justify="right" if column in ("op", "line") else "left")
+    rows: list[tuple[str, ...]] = []
     for event in record.events:
         kind = event.get("event", "?")
         when = event.get("t")
@@ -173,7 +184,9 @@ def render_journal(record, console) -> None:
         if kind in ("sent", "done"):
             what = " ".join(f"{axis}={value:.3f}" for axis, value in (event.get("axes") or {}).items()) or event.get("kind", "")
         elif kind == "stopped":
-            what = f"{event.get('reason')}; quick stop: {' '.join(event.get('quick_stop') or []) or 'none'}"
+            what = f"{event.get('reason')}; quick stop confirmed: {' '.join(event.get('quick_stop') or []) or 'none'}"
+            if event.get("not_taken") or event.get("unconfirmed"):
+                what += f"; NOT confirmed: {' '.join(map(str, event.get('unconfirmed') or event.get('not_taken')))}"
         elif kind == "fault_reset":
             what = f"{event.get('axis')}: {event.get('error')}"
         elif kind in ("start", "resume"):
@@ -195,8 +208,9 @@ def render_journal(record, console) -> None:
         else:
             what = ""
         index = event.get("index")
-        table.add_row(stamp, kind, "" if index is None else str(index), str(event.get("line") or ""), escape(str(what)))
-    console.print(table)
+        rows.append((stamp, str(kind), "" if index is None else str(index), str(event.get("line") or ""),
+                     str(what)[:300]))
+    _print_columns(console, ("time", "event", "op", "line", "what"), rows, right=(2, 3))
     if record.cut_line:
         console.print(f"[yellow]line {record.cut_line} is cut short[/yellow] (the run ended while writing it); "
                       "it is left out above", soft_wrap=True)

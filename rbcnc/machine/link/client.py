@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import atexit
 import math
+import os
 import signal
 import threading
 import time
@@ -980,7 +981,7 @@ class DriveLink:
         if plan.journal_path is not None:
             self.journal = Journal.append_to(plan.journal_path) if plan.append else Journal.create(plan.journal_path)
             self.journal.write(event="resume" if plan.append else "start", moves=len(ops), first=plan.first,
-                               endpoint=str(self.bus.endpoint), positions=position, **plan.header)
+                               endpoint=str(self.bus.endpoint), positions=position, pid=os.getpid(), **plan.header)
         self._arm_watchdog()
         self._start_keeper()  # (armed already by _arm_watchdog where the drives took their watchdogs)
         self._reset_faults(faulted)

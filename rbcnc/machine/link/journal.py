@@ -117,32 +117,85 @@ def rotate(path: str) -> str | None:
     raise JournalError(f"{path}: 9999 earlier journals beside it; move some away")
 
 
-class Journal:
-    """An open journal; every :meth:`write` is on disk when it returns."""
+def _who(path: str) -> str:
+    """Who writes the journal at ``path``: when its run started, its process and its drives, as its start line
+    says (numbers and an address only: nothing else of the file is shown)."""
+    import re
 
-    def __init__(self, path: str, fd: int) -> None:
+    try:
+        with open(path, "rb") as handle:
+            first = json.loads(handle.readline(64 * 1024))
+    except (OSError, ValueError, RecursionError):
+        return ""
+    if not isinstance(first, dict):
+        return ""
+    said = []
+    if isinstance(first.get("t"), (int, float)) and math.isfinite(first["t"]):
+        said.append("started " + time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(first["t"])))
+    if isinstance(first.get("pid"), int):
+        said.append(f"process {first['pid']}")
+    endpoint = first.get("endpoint")
+    if isinstance(endpoint, str) and re.fullmatch(r"[\w.\-\[\]:]{1,80}", endpoint):
+        said.append(f"drives at {endpoint}")
+    return f" ({', '.join(said)})" if said else ""
+
+
+def lock(path: str):
+    """Hold the journal at ``path`` for one run (an OS lock, released when the run ends or dies): a second run
+    of the same program file is refused, naming the first, and never touches its journal."""
+    from filelock import FileLock, Timeout
+
+    held = FileLock(os.path.realpath(path) + ".lock", timeout=0)
+    try:
+        held.acquire()
+    except Timeout:
+        raise JournalError(f"the journal {path} is being written by another run{_who(path)}: wait for that run "
+                           "to end, or give this one a journal of its own with --journal") from None
+    except OSError as exc:
+        raise JournalError(f"cannot lock the journal {path}: {_plain(exc)}") from None
+    return held
+
+
+def check_free(path: str) -> None:
+    """Refuse at once a journal another run holds (before anything is compiled against the drives); the run
+    takes the lock itself when it opens the journal."""
+    lock(path).release()
+
+
+class Journal:
+    """An open journal, held by this run (``lock``); every :meth:`write` is on disk when it returns."""
+
+    def __init__(self, path: str, fd: int, held=None) -> None:
         self.path = path
         self.fd = fd
         self.lines = 0
+        self.held = held
 
     @classmethod
     def create(cls, path: str) -> Journal:
-        """A new journal at ``path`` (an earlier one is rotated first)."""
-        rotate(path)
+        """A new journal at ``path`` (an earlier one is rotated first), held for this run."""
+        held = lock(path)
         try:
+            rotate(path)
             fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0), 0o644)
         except OSError as exc:
+            held.release()
             raise JournalError(f"cannot create the journal {path}: {_plain(exc)}") from None
-        return cls(path, fd)
+        except BaseException:
+            held.release()
+            raise
+        return cls(path, fd, held)
 
     @classmethod
     def append_to(cls, path: str) -> Journal:
-        """Reopen an existing journal to go on with it (a cut last line is ended first)."""
+        """Reopen an existing journal to go on with it (a cut last line is ended first), held for this run."""
+        held = lock(path)
         try:
             fd = os.open(path, os.O_RDWR | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0))
         except OSError as exc:
+            held.release()
             raise JournalError(f"cannot reopen the journal {path}: {_plain(exc)}") from None
-        journal = cls(path, fd)
+        journal = cls(path, fd, held)
         if _cut(fd):
             journal._put(b"\n")
         return journal
@@ -169,6 +222,9 @@ class Journal:
             except OSError:
                 pass
             self.fd = -1
+        if self.held is not None:
+            self.held.release()
+            self.held = None
 
 
 @dataclass(slots=True)
