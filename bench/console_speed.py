@@ -11,6 +11,8 @@
    TCP) in its first long Z feed, thirty `verify.svg` requests in flight, then
    Stop; the time from the press to the last of the five quick stops in the
    drive-sim's log (its own clock), and what the thirty plots were answered.
+   Then the same with fifty pages of a program whose journal is 30 MB in flight
+   (its journal page and its program page).
 
 Run: python bench/console_speed.py [--programs 50] [--lists 20]
 """
@@ -62,7 +64,7 @@ def main() -> None:
     if args.stop_only:
         folder = folder_of(len(list((ROOT / "programs").glob("*.rbp"))))
         try:
-            stop_under_load(folder, next(folder.glob("*z-frame.rbp")).name)
+            stop_under_loads(folder, next(folder.glob("*z-frame.rbp")).name)
         finally:
             shutil.rmtree(folder.parent, ignore_errors=True)
         return
@@ -106,12 +108,41 @@ def main() -> None:
         served.stop()
         drives.stop()
     try:
-        stop_under_load(folder, program)
+        stop_under_loads(folder, program)
     finally:
         shutil.rmtree(folder.parent, ignore_errors=True)
 
 
-def stop_under_load(folder: pathlib.Path, program: str, plots: int = 30, runs: int = 3) -> None:
+def stop_under_loads(folder: pathlib.Path, program: str) -> None:
+    stop_under_load(folder, program)
+    big = big_journal(folder)
+    stop_under_load(folder, program, 50, pages=(f"/programs/{big}/journal", f"/programs/{big}"),
+                    what=f"pages of a {(folder / big).with_suffix('.journal.jsonl').stat().st_size >> 20} MB "
+                         "journal (the journal page and the program page)")
+
+
+def big_journal(folder: pathlib.Path, megabytes: int = 30) -> str:
+    """A program in the folder with a journal of ``megabytes``: a long run's, stopped (its pages read it)."""
+    name = "long-run.rbp"
+    shutil.copy(next(folder.glob("*z-frame.rbp")), folder / name)
+    lines = [json.dumps({"event": "start", "rbcnc_journal": 1, "program": str(folder / name), "sha256": "0" * 64,
+                         "moves": 10 ** 6, "t": time.time()})]
+    size, index = 0, 0
+    while size < megabytes << 20:
+        for event in ("sent", "done"):
+            line = json.dumps({"event": event, "index": index, "line": 14, "kind": "feed",
+                               "axes": {"Z": index / 10, "X2": 18.8}, "t": time.time()})
+            lines.append(line)
+            size += len(line) + 1
+        index += 1
+    lines.append(json.dumps({"event": "stopped", "index": index, "line": 14, "reason": "stopped by the operator",
+                             "quick_stop": ["Z", "X1", "X2", "U", "P"], "t": time.time()}))
+    (folder / name).with_suffix(".journal.jsonl").write_text("\n".join(lines) + "\n")
+    return name
+
+
+def stop_under_load(folder: pathlib.Path, program: str, plots: int = 30, runs: int = 3,
+                    pages: tuple[str, ...] | None = None, what: str = "verify.svg requests") -> None:
     import threading
     import urllib.error
 
@@ -133,15 +164,16 @@ def stop_under_load(folder: pathlib.Path, program: str, plots: int = 30, runs: i
                 time.sleep(0.01)
             statuses: list[int] = []
 
-            def plot(opener=opener, served=served, statuses=statuses) -> None:
+            def plot(number: int, opener=opener, served=served, statuses=statuses) -> None:
+                wanted = pages or (f"/programs/{program}/verify.svg",)
                 try:
-                    with opener.open(f"{served.url}/programs/{program}/verify.svg", timeout=120) as answer:
+                    with opener.open(served.url + wanted[number % len(wanted)], timeout=120) as answer:
                         answer.read()
                         statuses.append(answer.status)
                 except urllib.error.HTTPError as refused:
                     statuses.append(refused.code)
 
-            threads = [threading.Thread(target=plot) for _ in range(plots)]
+            threads = [threading.Thread(target=plot, args=(number,)) for number in range(plots)]
             for thread in threads:
                 thread.start()
             time.sleep(0.2)
@@ -158,10 +190,10 @@ def stop_under_load(folder: pathlib.Path, program: str, plots: int = 30, runs: i
                  if entry["t"] >= pressed and entry["set"] and entry["set"][0].get("means") == "quick stop"]
         assert len(stops) == 5, stops
         latencies.append(max(stops) - pressed)
-        answered.append(f"{statuses.count(200)} drawn, {statuses.count(503)} told 503")
-    print(f"Stop on the drives with {plots} verify.svg requests in flight, {runs} runs (target <= 300 ms):")
+        answered.append(f"{statuses.count(200)} answered, {statuses.count(503)} told 503")
+    print(f"Stop on the drives with {plots} {what} in flight, {runs} runs (target <= 300 ms):")
     print(f"  press -> last quick stop: median {statistics.median(latencies) * 1000:.0f} ms, "
-          f"worst {max(latencies) * 1000:.0f} ms; the plots: {'; '.join(answered)}")
+          f"worst {max(latencies) * 1000:.0f} ms; the pages: {'; '.join(answered)}")
 
 
 def progress(opener, served, program: str, where: str, what: str) -> None:

@@ -118,3 +118,47 @@ def test_journal_show_lists_every_event_of_a_large_journal(tmp_path):
     rows = [line for line in done.stdout.splitlines() if " │ " in line]
     assert len(rows) == 1 + len(events)  # the heading and every event
     assert rows[-1].split("│")[1].strip() == "done" and rows[-1].split("│")[2].strip() == "19999"
+
+
+def test_a_journal_at_a_glance_says_what_reading_it_whole_says(tmp_path):
+    """The console's pages glance at a journal (its first and last lines); what they say of it is what the full
+    read that a resume trusts says: operations done, the next one, ended, the last stop."""
+    from rbcnc.machine.link import journal as journals
+
+    path = str(tmp_path / "p.journal.jsonl")
+    journal = journals.Journal.create(path)
+    journal.write(event="start", rbcnc_journal=journals.FORMAT, program="p.rbp", sha256="0" * 64, moves=900)
+    for index in range(500):
+        journal.write(event="sent", index=index, line=7, kind="feed", axes={"Z": index / 2})
+        journal.write(event="done", index=index, line=7, kind="feed", axes={"Z": index / 2})
+    journal.write(event="stopped", index=500, line=7, reason="interrupted (Ctrl-C, SIGINT)", quick_stop=["Z"])
+    journal.write(event="resume", first=500, moves=900)
+    for index in range(500, 650):
+        journal.write(event="done", index=index, line=7, kind="feed", axes={"Z": index / 2})
+    journal.close()
+    with open(path, "ab") as handle:
+        handle.write(b'{"event": "sent", "ind')  # a run that died mid-write
+    whole, seen = journals.read(path), journals.glance(path, 200)
+    assert seen.done == len(whole.done_indices()) == 650 and seen.next_index == whole.next_index() == 650
+    assert seen.ended == whole.ended() is False and seen.finished() == whole.finished() is False
+    assert seen.stopped == [e for e in whole.events if e["event"] == "stopped"][-1]
+    assert seen.cut_line == whole.cut_line and seen.tail == whole.events[-len(seen.tail):]
+    assert len(seen.tail) == 199  # the last 200 lines, the cut one left out
+
+
+def test_the_journal_page_shows_the_last_events_and_says_so(tmp_path):
+    import json
+
+    folder = shop_folder(tmp_path)
+    events = [{"event": "start", "rbcnc_journal": 1, "program": "z-frame.rbp", "sha256": "0" * 64, "moves": 20}]
+    for index in range(19):
+        for repeat in range(30):
+            events.append({"event": "sent", "index": index, "line": 13, "kind": "feed", "axes": {"Z": repeat}})
+        events.append({"event": "done", "index": index, "line": 13, "kind": "feed", "axes": {"Z": 1.0}})
+    (folder / "z-frame.journal.jsonl").write_text("".join(json.dumps(e) + "\n" for e in events))
+    http, _ = client(folder)
+    with http:
+        page = http.get("/programs/z-frame.rbp/journal")
+    assert page.status_code == 200
+    assert f"The last 200 of its {len(events)} lines" in page.text
+    assert "Stopped after 19 of 20 operations; it resumes at operation 19" in page.text

@@ -105,7 +105,7 @@ def create_app(settings: Settings) -> Starlette:
         marks: dict[int, list] = {}
         for diagnostic in compiled.diagnostics:
             marks.setdefault(diagnostic.line, []).append(diagnostic)
-        journal = _journal_summary(path)
+        journal = await heavy.run(_journal_summary, path)
         return page(request, "program.html", name=name, checked=checked, lines=lines, marks=marks,
                     radii=_radii(compiled), journal=journal, link=settings.link)
 
@@ -156,7 +156,7 @@ def create_app(settings: Settings) -> Starlette:
         name, path = program_or_404(request)
         if path is None:
             return missing(request, name)
-        return page(request, "journal.html", name=name, journal=_journal_summary(path, events=True),
+        return page(request, "journal.html", name=name, journal=await heavy.run(_journal_summary, path, True),
                     link=settings.link)
 
     async def shown_curve(request: Request) -> tuple[str, dict | Response, str | None]:
@@ -522,6 +522,9 @@ def _history(path: str, store) -> list[dict[str, Any]]:
     return rows
 
 
+SHOWN_EVENTS = 200  # the journal page shows a journal's last events, and says so when there are more
+
+
 def _journal_summary(path: str, events: bool = False) -> dict[str, Any] | None:
     """The program's last drive-link journal: how far it got, why it stopped, whether it can be resumed."""
     from rbcnc.jobs import linked
@@ -531,11 +534,9 @@ def _journal_summary(path: str, events: bool = False) -> dict[str, Any] | None:
     if not os.path.exists(journal):
         return None
     try:
-        record = journals.read(journal)
+        seen = journals.glance(journal, SHOWN_EVENTS if events else 0)  # (in the page pool: see work.py)
     except journals.JournalError as exc:
         return {"error": str(exc), "ended": True}
-    stopped = [e for e in record.events if e.get("event") == "stopped"]
-    return {"path": os.path.basename(journal), "ended": record.finished(), "next": record.next_index(),
-            "done": len(record.done_indices()), "moves": record.start.get("moves"),
-            "stopped": stopped[-1] if stopped else None, "cut": record.cut_line,
-            "events": record.events[-200:] if events else []}
+    return {"path": os.path.basename(journal), "ended": seen.finished(), "next": seen.next_index,
+            "done": seen.done, "moves": seen.start.get("moves"), "stopped": seen.stopped, "cut": seen.cut_line,
+            "events": seen.tail, "total": seen.total}

@@ -132,6 +132,28 @@ class PassMeasure:
                 "sent": round(self.sent, 4), "radius": None if self.radius is None else round(self.radius, 3),
                 "source": self.source, "force_N": None if self.force is None else round(self.force, 1)}
 
+    @classmethod
+    def from_json(cls, data: dict) -> PassMeasure | None:
+        """A measurement as ``to_json`` wrote it (a journal's ``measured`` line); None when it is not one."""
+        def number(key: str, optional: bool = False) -> float | None:
+            value = data.get(key)
+            if value is None and optional:
+                return None
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise ValueError(key)
+            return float(value)
+
+        try:
+            line = data.get("line")
+            if isinstance(line, bool) or not isinstance(line, int) or data.get("source") not in ("gauge", "operator"):
+                return None
+            aim, planned, sent = number("aim"), number("planned"), number("sent")
+            assert aim is not None and planned is not None and sent is not None
+            return cls(line, aim, planned, sent, number("radius", True), str(data["source"]),
+                       number("force_N", True))
+        except ValueError:
+            return None
+
 
 @dataclass(frozen=True, slots=True)
 class Controller:
@@ -279,6 +301,21 @@ class PassLoop:
     def wants(self, line: int) -> bool:
         """The pass just rolled at ``line`` is one to measure."""
         return self.rolling is not None and self.rolling.line == line
+
+    def replay(self, done: list[tuple[int, float, float, float, bool, PassMeasure | None]]) -> None:
+        """Take up a run that stopped: ``done`` holds, in order, each adjustable move done before the stop —
+        its line, the radius it aims at, its planned feed, the feed sent, whether it is a measured pass, and
+        the measurement taken after it (None: none yet).  The loop then stands as it stood: a measured pass
+        sets the passes after it, and one rolled but not yet measured is still ``rolling``."""
+        for line, radius, planned, sent, measure, taken in done:
+            if not measure:
+                self.pending.pop(line, None)  # (its decision took it)
+            self.rolled(line, radius, planned, sent, measure)
+            if taken is not None:
+                self.rolling = None
+                if taken.radius is not None or taken.line not in self.pending:
+                    self.pending[taken.line] = taken
+                self.measured.append(taken)
 
     def took(self, radius: float | None, source: str, force: float | None = None) -> PassMeasure:
         assert self.rolling is not None

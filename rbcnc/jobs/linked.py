@@ -46,6 +46,18 @@ def default_journal(program: str) -> str:
     return os.path.splitext(os.path.abspath(program))[0] + ".journal.jsonl"
 
 
+def _corrected_axes(compiled: Compiled, first: int) -> dict[str, tuple[float, float]]:
+    """The axes whose last move before operation ``first`` was a feed the force loop adjusts: axis -> the band
+    (low, high) it may have put the side roll anywhere in (and which the check accepted)."""
+    found: dict[str, tuple[float, float]] = {}
+    for op in compiled.ops[:first]:
+        for axis, _ in op.axes:
+            found.pop(axis, None)
+        if op.adjust is not None:
+            found[op.adjust.axis] = (op.adjust.low, op.adjust.high)
+    return found
+
+
 def _state_before(compiled: Compiled, first: int, adjusted: dict | None = None) -> dict:
     """Every axis' position once operations 0 … first-1 are done (``adjusted``: index -> (axis, feed),
     the corrections a journal says the force loop made: a resumed part keeps them)."""
@@ -106,7 +118,9 @@ def prepare(program: str, url: str, options: Options | None = None, journal_path
             raise SetupError(f"--from-block {from_block}: the program has operations 0 … {len(ops) - 1} "
                              "(rbcnc dry-run lists them)")
         state = _state_before(compiled, from_block)
-        plan = StartPlan(first=from_block, expected=state, reset_faults=reset_faults, journal_path=journal_path,
+        corrected = _corrected_axes(compiled, from_block)  # a side roll the force loop may have moved in its band
+        plan = StartPlan(first=from_block, expected={a: v for a, v in state.items() if a not in corrected},
+                         on_the_way=corrected, reset_faults=reset_faults, journal_path=journal_path,
                          header={**header, "from_block": from_block},
                          what=f"operation {from_block} (line {ops[from_block].line})",
                          next_step=f"bring the axes to the state at operation {from_block}, or start where the "
@@ -142,8 +156,19 @@ def _resume_plan(compiled: Compiled, program: str, url: str, path: str, program_
     on_the_way = {}
     if record.sent_without_done(first) is not None:
         on_the_way = {axis: (state[axis], target) for axis, target in ops[first].axes}
+        adjust = ops[first].adjust
+        if adjust is not None and adjust.axis in on_the_way:
+            # the force loop may have sent its correction before the run died (an adjust line, or an adjusted one
+            # without its done): the side roll stands between where the operation started and anywhere in the
+            # band the check accepted; the operation runs again from there, and the loop reads the piece anew
+            start, target = on_the_way[adjust.axis]
+            on_the_way[adjust.axis] = (min(start, target, adjust.low), max(start, target, adjust.high))
     expected = {axis: value for axis, value in state.items() if axis not in on_the_way}
+    measured = {e["index"]: e for e in record.events if e.get("event") == "measured"
+                and isinstance(e.get("index"), int) and not isinstance(e.get("index"), bool) and e["index"] < first}
+    adjusted = {index: feed for index, (_, feed) in record.adjusted().items() if index < first}
     return StartPlan(first=first, expected=expected, on_the_way=on_the_way, journal_path=path, append=True,
+                     measured=measured, adjusted=adjusted,
                      header={**header, "cut_line": record.cut_line} if record.cut_line else header,
                      what=f"operation {first} (line {ops[first].line}, where the journal stops)",
                      next_step=f"the machine was moved since the stop; bring the axes back, or start from a block "

@@ -122,6 +122,8 @@ class StartPlan:
     header: dict = field(default_factory=dict)  # start (or resume) line fields
     what: str = "the program"  # for messages: "the program", "operation 7 (resume)", …
     next_step: str | None = None  # what an operator does when the start is refused for the position
+    measured: dict = field(default_factory=dict)  # (a resume) operation index -> the journal's measured line after it
+    adjusted: dict = field(default_factory=dict)  # (a resume) operation index -> the feed the force loop sent there
 
 
 def _rounded(forces: dict[str, float]) -> dict[str, float]:
@@ -862,6 +864,33 @@ class DriveLink:
         """A question to the operator is still open (the run ended while it waited on the terminal)."""
         return self.answered is not None and not self.answered.is_set()
 
+    def _take_up_loop(self, ops: list[Op], plan: StartPlan) -> None:
+        """A resumed run's force loop as it stood at the stop: the measured passes the journal holds set the
+        passes after them, as they would have in one run (a line that is not a measurement is said, and left
+        out); a measured pass rolled whole before the stop but not yet measured is measured now (the gauge
+        reads the piece where it stands)."""
+        from rbcnc.forming.control import PassMeasure
+
+        assert self.loop is not None
+        done = []
+        for index, op in enumerate(ops[:plan.first]):
+            if op.adjust is None:
+                continue
+            line = plan.measured.get(index)
+            taken = PassMeasure.from_json(line) if line is not None else None
+            if line is not None and taken is None:
+                self.say(f"the journal's measurement after operation {index} is not one rbcnc wrote: the passes "
+                         "after it run from the force alone")
+            planned = op.target(op.adjust.axis)
+            if planned is None:
+                continue
+            done.append((op.line, op.adjust.radius, planned, plan.adjusted.get(index, planned), op.adjust.measure,
+                         taken))
+        self.loop.replay(done)
+        last = ops[plan.first - 1]
+        if last.kind == canon.FEED and self.loop.wants(last.line):  # rolled, not measured: the run died between
+            self._measure_pass(last, plan.first - 1)
+
     def _measure_pass(self, op: Op, index: int) -> None:
         """After a measured pass: its radius from the gauge or the operator, journalled, for the next pass."""
         assert self.loop is not None and self.loop.rolling is not None
@@ -988,6 +1017,8 @@ class DriveLink:
         self.enable()
         monitor = Monitor(self.profile)
         monitor.position.update(position)
+        if plan.first and self.loop is not None:
+            self._take_up_loop(ops, plan)
         for index in range(plan.first, len(ops)):
             op = ops[index]
             self.index, self.op = index, op

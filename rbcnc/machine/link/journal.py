@@ -18,6 +18,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import time
 from dataclasses import dataclass, field
 
@@ -279,6 +280,69 @@ class JournalRecord:
 
 
 INDEXED = ("sent", "done")  # events that name an operation by its index
+
+_DONE = re.compile(rb'\{"event": "done", "index": (\d{1,9})[,}]')  # a done line as Journal.write writes it
+
+
+@dataclass(slots=True)
+class Glance:
+    """A journal at a glance, for a page: how far the run got and its last events, read without parsing the
+    lines in between (a 30 MB journal took 1.9 s to read whole; a page must not hold anything up so long)."""
+
+    path: str
+    start: dict
+    done: int  # operations done
+    next_index: int
+    ended: bool
+    stopped: dict | None  # the last stopped line
+    tail: list  # the last events, in order
+    total: int  # lines in all
+    cut_line: int | None
+
+    def finished(self) -> bool:
+        moves = self.start.get("moves")
+        return self.ended or (isinstance(moves, int) and not isinstance(moves, bool) and moves > 0
+                              and self.next_index >= moves)
+
+
+def glance(path: str, tail: int = 200) -> Glance:
+    """The journal at ``path`` at a glance (JournalError when it cannot be read or is not a journal).  Only its
+    first line, its last ``tail`` lines and its last stopped line are parsed; the operations done are counted
+    in the lines as this module writes them (``read`` checks every line, for a resume)."""
+    try:
+        data = read_bounded(path, MAX_BYTES, "a journal rbcnc wrote")
+    except TooLarge:
+        raise JournalError(f"{path} is larger than {MAX_BYTES >> 20} MB: not a journal rbcnc wrote") from None
+    except OSError as exc:
+        raise JournalError(f"cannot read the journal {path}: {_plain(exc)}") from None
+
+    def parsed(raw: bytes) -> dict | None:
+        try:
+            event = json.loads(raw)
+        except (ValueError, RecursionError):
+            return None
+        return event if isinstance(event, dict) and _malformed(event) is None else None
+
+    first = parsed(data[:data.find(b"\n")] if b"\n" in data else data)
+    if first is None or first.get("event") != "start" or first.get("rbcnc_journal") != FORMAT:
+        raise JournalError(f"{path} is not an rbcnc journal (its first line is not a journal start)")
+    lines = data[-tail * 4096:].rstrip(b"\n").rsplit(b"\n", tail)[-tail:] if tail else []  # (its lines are short)
+    total = data.count(b"\n")  # (each of these is one pass of memchr: milliseconds for 30 MB)
+    done = data.count(b'\n{"event": "done", "index": ')
+    ended = data.find(b'\n{"event": "end"') >= 0
+    last = data.rfind(b'\n{"event": "done", "index": ')
+    found = _DONE.match(data, last + 1) if last >= 0 else None
+    next_index = int(found.group(1)) + 1 if found else 0  # indices only grow within a journal
+    if not data.endswith(b"\n"):
+        total += 1
+    cut = None
+    if not data.endswith(b"\n") and lines and parsed(lines[-1]) is None:
+        cut = total
+    events = [event for event in map(parsed, lines) if event is not None]
+    at = data.rfind(b'{"event": "stopped"')
+    until = data.find(b"\n", at) if at >= 0 else -1
+    stopped = parsed(data[at:until if until >= 0 else len(data)]) if at >= 0 else None
+    return Glance(path, first, done, next_index, ended, stopped, events, total, cut)
 
 
 def _malformed(event: dict) -> str | None:
