@@ -162,3 +162,50 @@ def test_the_journal_page_shows_the_last_events_and_says_so(tmp_path):
     assert page.status_code == 200
     assert f"The last 200 of its {len(events)} lines" in page.text
     assert "Stopped after 19 of 20 operations; it resumes at operation 19" in page.text
+
+
+def test_the_consoles_front_times_out_a_head_that_never_ends_and_joins_the_rest(tmp_path, monkeypatch):
+    """A connection that never finishes its request head is answered 408 and closed (uvicorn alone would hold
+    it open for ever); one too large, 431; a whole one reaches the console, one request a connection."""
+    import asyncio
+
+    from rbcnc.console import front
+
+    monkeypatch.setattr(front, "HEAD_TIMEOUT", 0.3)
+    heads = []
+
+    async def console(reader, writer):  # stands in for uvicorn on its private socket
+        heads.append(await reader.readuntil(b"\r\n\r\n"))
+        writer.write(b"HTTP/1.1 200 OK\r\nContent-Length: 2\r\n\r\nok")
+        await writer.drain()
+        writer.close()
+
+    async def scenario():
+        inner = str(tmp_path / "c.sock")
+        upstream = await asyncio.start_unix_server(console, inner)
+        listening = socket.socket()
+        listening.bind(("127.0.0.1", 0))
+        listening.listen()
+        gate = await front.start(listening, inner)
+        port = listening.getsockname()[1]
+
+        async def ask(data: bytes) -> bytes:
+            reader, writer = await asyncio.open_connection("127.0.0.1", port)
+            writer.write(data)
+            await writer.drain()
+            answer = await asyncio.wait_for(reader.read(), 5)
+            writer.close()
+            return answer
+
+        slow = await ask(b"GET / HTTP/1.1\r\nHost: localhost\r\nX-Slow: ")  # and nothing more
+        large = await ask(b"GET / HTTP/1.1\r\n" + b"X-Big: " + b"a" * (front.MAX_HEAD + 10) + b"\r\n\r\n")
+        whole = await ask(b"GET / HTTP/1.1\r\nHost: localhost\r\nConnection: keep-alive\r\n\r\n")
+        gate.close()
+        upstream.close()
+        return slow, large, whole
+
+    slow, large, whole = asyncio.run(scenario())
+    assert slow.startswith(b"HTTP/1.1 408")
+    assert large.startswith(b"HTTP/1.1 431")
+    assert whole.endswith(b"ok") and len(heads) == 1
+    assert b"Connection: close" in heads[0] and b"keep-alive" not in heads[0]

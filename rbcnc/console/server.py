@@ -37,48 +37,76 @@ def url_of(settings: Settings, host: str) -> str:
 
 
 def serve(settings: Settings, host: str, say) -> None:
-    import uvicorn
-
-    app = create_app(settings)
-    manager = app.state.manager
-
-    import contextlib
+    """Serve the console until a signal: uvicorn in a thread of its own behind the front (front.py), the
+    signals in this one — a signal stops a run first, then closes the server, then takes its course."""
+    import asyncio
     import signal
+    import socket
+    import tempfile
     import threading
+
+    import uvicorn
 
     from rbcnc.machine.link.client import ending_signals
 
-    class Server(uvicorn.Server):
-        @contextlib.contextmanager
-        def capture_signals(self):  # uvicorn's, for every signal that would end the process, not two
-            previous = {}
-            if threading.current_thread() is threading.main_thread():
-                for sig in ending_signals():
-                    try:
-                        previous[sig] = signal.signal(sig, self.handle_exit)
-                    except (OSError, ValueError):
-                        continue
-            try:
-                yield
-            finally:
-                for sig, handler in previous.items():
-                    signal.signal(sig, handler)
-                for captured in reversed(self._captured_signals):
-                    signal.raise_signal(captured)
+    from . import front
 
-        def handle_exit(self, sig, frame) -> None:
-            current = manager.current
-            if current is not None and current.active:
-                current.press_stop(f"the console was shut down (signal {sig})")
-            super().handle_exit(sig, frame)
-
-    config = uvicorn.Config(app, host=host, port=settings.port, log_level="warning", access_log=False,
-                            timeout_graceful_shutdown=5, lifespan="on")
-    server = Server(config)
+    app = create_app(settings)
+    manager = app.state.manager
     listening = _bind(host, settings.port)  # before the URL is printed: a port in use is said as such
-    say(f"rbcnc console on {url_of(settings, host)}  (programs {settings.programs}, curves {settings.curves}; "
-        f"{'drives at ' + settings.link if settings.link else 'the simulated machine'}; Ctrl-C stops it)")
-    server.run(sockets=[listening])
+    private = tempfile.mkdtemp(prefix="rbcnc-console-")  # 0700: only this user reaches uvicorn behind the front
+    inner_path = os.path.join(private, "console.sock")
+    inner = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    inner.bind(inner_path)
+    inner.listen(128)
+    # uvicorn in a thread that is not the main one installs no signal handler: the signals are this thread's
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False, timeout_graceful_shutdown=5,
+                                           lifespan="on"))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [inner]}, name="rbcnc-console")
+    said: list[int] = []
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        ended = asyncio.Event()
+
+        def on_signal(sig: int) -> None:
+            said.append(sig)
+            current = manager.current
+            if current is not None and current.active:  # the drives first, through the link's stop path
+                current.press_stop(f"the console was shut down (signal {sig})")
+            server.should_exit = True
+            ended.set()
+
+        for sig in ending_signals():
+            try:
+                loop.add_signal_handler(sig, on_signal, sig)
+            except (OSError, ValueError, RuntimeError):
+                continue
+        gate = await front.start(listening, inner_path)
+        thread.start()
+        say(f"rbcnc console on {url_of(settings, host)}  (programs {settings.programs}, curves "
+            f"{settings.curves}; {'drives at ' + settings.link if settings.link else 'the simulated machine'}; "
+            "Ctrl-C stops it)")
+        waiting = asyncio.ensure_future(asyncio.to_thread(thread.join))
+        await asyncio.wait([waiting, asyncio.ensure_future(ended.wait())], return_when=asyncio.FIRST_COMPLETED)
+        server.should_exit = True
+        await waiting  # (its graceful shutdown runs a stopping run to its end: see app's lifespan)
+        gate.close()
+
+    previous = {sig: signal.getsignal(sig) for sig in ending_signals()}
+    try:
+        asyncio.run(main())
+    finally:
+        inner.close()
+        for path in (inner_path, private):
+            try:
+                os.unlink(path) if path == inner_path else os.rmdir(path)
+            except OSError:
+                pass
+    if said:  # the signal takes its course (Ctrl-C: KeyboardInterrupt) now the machine is stopped, the server closed
+        handler = previous.get(said[0])
+        signal.signal(said[0], handler if handler is not None else signal.SIG_DFL)
+        signal.raise_signal(said[0])
 
 
 def _bind(host: str, port: int):
