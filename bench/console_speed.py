@@ -149,7 +149,7 @@ def stop_under_load(folder: pathlib.Path, program: str, plots: int = 30, runs: i
     from tests.consolekit import Served
     from tests.linkkit import DriveSim
 
-    latencies, answered = [], []
+    latencies, answered, answered_in = [], [], []
     for run in range(runs):
         log = folder.parent / f"sim-{run}.log"
         drives = DriveSim(speedup=2, log=log)
@@ -180,6 +180,7 @@ def stop_under_load(folder: pathlib.Path, program: str, plots: int = 30, runs: i
             pressed = time.time()
             opener.open(urllib.request.Request(served.url + "/run/stop", data=b"", method="POST",
                                                headers={"Origin": served.url})).read()
+            answered_in.append(time.time() - pressed)
             for thread in threads:
                 thread.join(120)
             time.sleep(0.5)
@@ -193,7 +194,8 @@ def stop_under_load(folder: pathlib.Path, program: str, plots: int = 30, runs: i
         answered.append(f"{statuses.count(200)} answered, {statuses.count(503)} told 503")
     print(f"Stop on the drives with {plots} {what} in flight, {runs} runs (target <= 300 ms):")
     print(f"  press -> last quick stop: median {statistics.median(latencies) * 1000:.0f} ms, "
-          f"worst {max(latencies) * 1000:.0f} ms; the pages: {'; '.join(answered)}")
+          f"worst {max(latencies) * 1000:.0f} ms (Stop answered in {statistics.median(answered_in) * 1000:.0f} ms); "
+          f"the pages: {'; '.join(answered)}")
 
 
 def progress(opener, served, program: str, where: str, what: str) -> None:

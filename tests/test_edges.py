@@ -139,11 +139,18 @@ def test_a_journal_at_a_glance_says_what_reading_it_whole_says(tmp_path):
     with open(path, "ab") as handle:
         handle.write(b'{"event": "sent", "ind')  # a run that died mid-write
     whole, seen = journals.read(path), journals.glance(path, 200)
-    assert seen.done == len(whole.done_indices()) == 650 and seen.next_index == whole.next_index() == 650
+    assert seen.next_index == whole.next_index() == 650 == len(whole.done_indices())
     assert seen.ended == whole.ended() is False and seen.finished() == whole.finished() is False
     assert seen.stopped == [e for e in whole.events if e["event"] == "stopped"][-1]
-    assert seen.cut_line == whole.cut_line and seen.tail == whole.events[-len(seen.tail):]
-    assert len(seen.tail) == 199  # the last 200 lines, the cut one left out
+    assert seen.cut_line and whole.cut_line and seen.tail == whole.events[-200:] and seen.more
+    with open(path, "ab") as handle:  # the same run, finished: every line whole, and its end
+        handle.write(b'ex": 650}\n')
+    journal = journals.Journal.append_to(path)
+    journal.write(event="end", moves=900)
+    journal.close()
+    whole, seen = journals.read(path), journals.glance(path, 2000)
+    assert seen.ended and whole.ended() and seen.finished() and not seen.cut_line
+    assert seen.tail == whole.events and not seen.more
 
 
 def test_the_journal_page_shows_the_last_events_and_says_so(tmp_path):
@@ -160,7 +167,7 @@ def test_the_journal_page_shows_the_last_events_and_says_so(tmp_path):
     with http:
         page = http.get("/programs/z-frame.rbp/journal")
     assert page.status_code == 200
-    assert f"The last 200 of its {len(events)} lines" in page.text
+    assert "Its last 200 events" in page.text
     assert "Stopped after 19 of 20 operations; it resumes at operation 19" in page.text
 
 

@@ -131,7 +131,8 @@ def test_the_shipped_parser_tables_are_the_grammars(monkeypatch):
         fresh = tables.build(shaped)
         with monkeypatch.context() as patch:
             if shipped["lark"] == lark.__version__:
-                patch.setattr(tables, "build", lambda *a, **k: pytest.fail("the shipped tables were not used"))
+                patch.setattr(tables, "build", lambda *a, **k: pytest.fail(
+                    f"lark {lark.__version__} no longer reads the tables it made (rbcnc/lang/tables.py _from_tables)"))
             loaded = tables.load(shaped)
         for line in corpus:
             try:

@@ -538,5 +538,5 @@ def _journal_summary(path: str, events: bool = False) -> dict[str, Any] | None:
     except journals.JournalError as exc:
         return {"error": str(exc), "ended": True}
     return {"path": os.path.basename(journal), "ended": seen.finished(), "next": seen.next_index,
-            "done": seen.done, "moves": seen.start.get("moves"), "stopped": seen.stopped, "cut": seen.cut_line,
-            "events": seen.tail, "total": seen.total}
+            "done": seen.next_index, "moves": seen.start.get("moves"), "stopped": seen.stopped, "cut": seen.cut_line,
+            "events": seen.tail, "more": seen.more}

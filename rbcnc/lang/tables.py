@@ -72,10 +72,18 @@ def load(shaped: bool, transformer: Any = None) -> Any:
                               object_pairs_hook=_int_keys)
         if document.get("grammar_sha256") != digest(grammar) or document.get("lark") != __import__("lark").__version__:
             raise ValueError("the tables are not this grammar's")
-        parser = Lark.__new__(Lark)
-        return parser._load({"data": document["data"], "memo": document["memo"]}, transformer=transformer)
+        return _from_tables(Lark, document, transformer)
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return build(shaped, transformer)
+
+
+def _from_tables(lark_class: Any, document: dict, transformer: Any) -> Any:
+    """The one place rbcnc reaches inside a dependency: lark publishes no way to load its tables but a pickle
+    (``Lark.load``), which is code when loaded, so its own loader behind it (``_load``) is called here, for
+    tables made by the very lark version that reads them (``load`` checks; any other builds from the grammar).
+    tests/test_untrusted.py fails, naming lark's version, when that version no longer reads them."""
+    parser = lark_class.__new__(lark_class)
+    return parser._load({"data": document["data"], "memo": document["memo"]}, transformer=transformer)
 
 
 def main() -> None:

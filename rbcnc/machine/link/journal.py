@@ -18,7 +18,6 @@ import hashlib
 import json
 import math
 import os
-import re
 import time
 from dataclasses import dataclass, field
 
@@ -281,23 +280,21 @@ class JournalRecord:
 
 INDEXED = ("sent", "done")  # events that name an operation by its index
 
-_DONE = re.compile(rb'\{"event": "done", "index": (\d{1,9})[,}]')  # a done line as Journal.write writes it
 
 
 @dataclass(slots=True)
 class Glance:
-    """A journal at a glance, for a page: how far the run got and its last events, read without parsing the
-    lines in between (a 30 MB journal took 1.9 s to read whole; a page must not hold anything up so long)."""
+    """A journal at a glance, for a page: how far the run got and its last events, read from its first line
+    and its end only (a 30 MB journal took 1.9 s to read whole, and a page must hold nothing up so long)."""
 
     path: str
     start: dict
-    done: int  # operations done
-    next_index: int
+    next_index: int  # the operation after the last one done (operations 0 … next_index - 1 are done)
     ended: bool
     stopped: dict | None  # the last stopped line
     tail: list  # the last events, in order
-    total: int  # lines in all
-    cut_line: int | None
+    more: bool  # the journal holds events before ``tail``
+    cut_line: bool  # its last line is cut short
 
     def finished(self) -> bool:
         moves = self.start.get("moves")
@@ -305,16 +302,14 @@ class Glance:
                               and self.next_index >= moves)
 
 
+GLANCE_BYTES = 1 << 20  # read from a journal's end at a time
+
+
 def glance(path: str, tail: int = 200) -> Glance:
-    """The journal at ``path`` at a glance (JournalError when it cannot be read or is not a journal).  Only its
-    first line, its last ``tail`` lines and its last stopped line are parsed; the operations done are counted
-    in the lines as this module writes them (``read`` checks every line, for a resume)."""
-    try:
-        data = read_bounded(path, MAX_BYTES, "a journal rbcnc wrote")
-    except TooLarge:
-        raise JournalError(f"{path} is larger than {MAX_BYTES >> 20} MB: not a journal rbcnc wrote") from None
-    except OSError as exc:
-        raise JournalError(f"cannot read the journal {path}: {_plain(exc)}") from None
+    """The journal at ``path`` at a glance (JournalError when it cannot be read or is not a journal): its first
+    line, and its end back to its last done line (a megabyte at a time; the last one usually suffices).  Done
+    lines follow one another in a journal, so the last says how far the run got; ``read`` checks every line,
+    for a resume."""
 
     def parsed(raw: bytes) -> dict | None:
         try:
@@ -323,26 +318,45 @@ def glance(path: str, tail: int = 200) -> Glance:
             return None
         return event if isinstance(event, dict) and _malformed(event) is None else None
 
-    first = parsed(data[:data.find(b"\n")] if b"\n" in data else data)
-    if first is None or first.get("event") != "start" or first.get("rbcnc_journal") != FORMAT:
-        raise JournalError(f"{path} is not an rbcnc journal (its first line is not a journal start)")
-    lines = data[-tail * 4096:].rstrip(b"\n").rsplit(b"\n", tail)[-tail:] if tail else []  # (its lines are short)
-    total = data.count(b"\n")  # (each of these is one pass of memchr: milliseconds for 30 MB)
-    done = data.count(b'\n{"event": "done", "index": ')
-    ended = data.find(b'\n{"event": "end"') >= 0
-    last = data.rfind(b'\n{"event": "done", "index": ')
-    found = _DONE.match(data, last + 1) if last >= 0 else None
-    next_index = int(found.group(1)) + 1 if found else 0  # indices only grow within a journal
-    if not data.endswith(b"\n"):
-        total += 1
-    cut = None
-    if not data.endswith(b"\n") and lines and parsed(lines[-1]) is None:
-        cut = total
-    events = [event for event in map(parsed, lines) if event is not None]
-    at = data.rfind(b'{"event": "stopped"')
-    until = data.find(b"\n", at) if at >= 0 else -1
-    stopped = parsed(data[at:until if until >= 0 else len(data)]) if at >= 0 else None
-    return Glance(path, first, done, next_index, ended, stopped, events, total, cut)
+    try:
+        with open(path, "rb") as handle:
+            size = os.fstat(handle.fileno()).st_size
+            if size > MAX_BYTES:
+                raise JournalError(f"{path} is larger than {MAX_BYTES >> 20} MB: not a journal rbcnc wrote")
+            first = parsed(handle.readline(64 * 1024))
+            if first is None or first.get("event") != "start" or first.get("rbcnc_journal") != FORMAT:
+                raise JournalError(f"{path} is not an rbcnc journal (its first line is not a journal start)")
+            end = b""
+            at = size
+            while at > 0:
+                at = max(0, at - GLANCE_BYTES)
+                handle.seek(at)
+                end = handle.read(GLANCE_BYTES) + end
+                if b'{"event": "done"' in end or len(end) >= MAX_BYTES:
+                    break
+    except OSError as exc:
+        raise JournalError(f"cannot read the journal {path}: {_plain(exc)}") from None
+    lines = end.split(b"\n")
+    cut = bool(lines[-1]) and parsed(lines[-1]) is None
+    whole = lines[1:] if at > 0 else lines  # (the first piece of a chunk may be part of a line)
+    shown: list[dict] = []
+    done = stopped = None
+    for raw in reversed(whole):  # from the end: only the lines shown, the last done and the last stop are parsed
+        if len(shown) < tail and raw:
+            event = parsed(raw)
+            if event is not None:
+                shown.append(event)
+        if done is None and b'{"event": "done"' in raw:
+            done = parsed(raw)
+        if stopped is None and b'{"event": "stopped"' in raw:
+            stopped = parsed(raw)
+        if len(shown) >= tail and done is not None and stopped is not None:
+            break
+    more = at > 0 or sum(1 for raw in whole if raw) > len(shown)
+    shown.reverse()
+    ended = end.find(b'{"event": "end"') >= 0
+    return Glance(path, first, done["index"] + 1 if done else 0, ended,
+                  stopped, shown, more, cut)
 
 
 def _malformed(event: dict) -> str | None:
