@@ -369,3 +369,32 @@ def test_a_connection_the_server_closed_is_replaced(store, server, monkeypatch):
                     "pg_backend_pid()", (database,))
     postgres.record(f"{store}#z40", Trial(19.3, 1004.0))
     assert [t.R for t in postgres.read(f"{store}#z40").trials] == [1004.0]
+
+
+def test_first_records_at_once_all_land_in_the_curve_one_of_them_makes(store, server, tmp_path):
+    """No curve in the store yet; four parts recorded at the same moment: one record makes the curve, the
+    others find it in the same moment's store, and every trial is kept (five tries, fresh databases)."""
+    from rbcnc.store import postgres
+
+    from .linkkit import PROGRAMS
+
+    programs = []
+    for number in range(4):
+        program = tmp_path / f"z{number}.rbp"
+        program.write_text((PROGRAMS / "z-frame.rbp").read_text())
+        assert rbcnc("run", program, "--seed", str(number), "--curves", store).returncode == 0
+        programs.append(program)
+    kept = 0
+    for _ in range(5):
+        url = server.database()
+        postgres.upgrade(url)
+        recorders = [subprocess.Popen([*CLI, "record", str(p), "--radius", str(990 + i), "--line", "14",
+                                       "--curves", url], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                     for i, p in enumerate(programs)]
+        for recorder in recorders:
+            _, err = recorder.communicate(timeout=120)
+            assert recorder.returncode == 0, err
+        found = postgres.find(url, "jing2023", "6063-T5", {"kind": "Z", "H": 40.0, "B": 20.0, "T": 2.0})
+        assert found is not None
+        kept += len(postgres.read(found).trials)
+    assert kept == 20
