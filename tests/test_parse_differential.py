@@ -66,7 +66,7 @@ def test_shape_keeps_digits_that_are_not_numbers():
     shape = shape_of('#<r2> = [#1 * 2] (MSG, part 3) MATERIAL "6063-T5"')
     assert shape.numbers == ("1", "2")
     assert "<r2>" in shape.text and '"6063-T5"' in shape.text
-    assert "()" in shape.text and shape.messages == (("part 3", 18),)  # comments are the line's, not the shape's
+    assert "()" in shape.text and shape.messages == (("part 3", 18, "MSG"),)  # comments are the line's, not the shape's
 
 
 def test_lines_that_differ_only_in_comments_share_a_template():

@@ -17,11 +17,13 @@ from .ops import (
     RAPID,
     STOP,
     UNCLAMP,
+    VALUE_KINDS,
     Adjust,
     Op,
     ordered,
+    printed,
 )
 from .text import format_op, trace
 
-__all__ = ["AXES", "CLAMP", "DWELL", "END", "FEED", "HOME", "KINDS", "MESSAGE", "RAPID", "STOP", "UNCLAMP", "Adjust",
-           "Op", "format_op", "ordered", "trace"]
+__all__ = ["AXES", "CLAMP", "DWELL", "END", "FEED", "HOME", "KINDS", "MESSAGE", "RAPID", "STOP", "UNCLAMP", "VALUE_KINDS",
+           "Adjust", "Op", "format_op", "ordered", "printed", "trace"]

@@ -23,7 +23,8 @@ UNCLAMP = "unclamp"  # M11: clamp released (P), lower roll open (U)
 HOME = "home"  # G28: side rolls to 0, lower roll open, clamp released
 STOP = "stop"  # M0 (optional=False) / M1 (optional=True): wait for the operator
 END = "end"  # M2 / M30
-MESSAGE = "message"  # (MSG, …)
+MESSAGE = "message"  # (MSG, …); (DEBUG, …) and (PRINT, …) with their values, origin "DEBUG" / "PRINT"
+VALUE_KINDS = ("DEBUG", "PRINT")
 
 KINDS = (RAPID, FEED, DWELL, CLAMP, UNCLAMP, HOME, STOP, END, MESSAGE)
 
@@ -92,3 +93,10 @@ class Op(NamedTuple):
 def ordered(targets: dict[str, float]) -> tuple[tuple[str, float], ...]:
     """Targets in the canonical axis order (so traces are stable)."""
     return tuple((axis, targets[axis]) for axis in AXES if axis in targets)
+
+
+def printed(ops: list[Op]) -> list[dict[str, Any]]:
+    """The values a program's DEBUG and PRINT comments gave, in the order they ran: what check, compile, run
+    and verify print beside their results (not diagnostics)."""
+    return [{"line": op.line, "column": op.column, "kind": op.origin, "text": op.message}
+            for op in ops if op.kind == MESSAGE and op.origin in VALUE_KINDS]

@@ -67,8 +67,9 @@ def render_outcome(outcome, verify: bool = False) -> None:
         console.print(
             f"[bold red]machine stopped[/bold red] at line {sim.failed_op.line} ({sim.failed_op.kind}): "
             f"{escape(sim.problem.code)} {escape(sim.problem.message)}", soft_wrap=True)
-    for line, text in sim.messages:
-        console.print(f"[cyan]message[/cyan] (line {line}): {escape(text)}", soft_wrap=True)
+    for line, text, kind in sim.messages:  # in the order they ran: messages, and DEBUG and PRINT with their values
+        label = "message" if kind == "MSG" else kind
+        console.print(f"[cyan]{label}[/cyan] (line {line}): {escape(text)}", soft_wrap=True)
     for line, optional in sim.stops:
         console.print(f"[yellow]{'optional stop' if optional else 'program stop'}[/yellow] at line {line}: passed (simulated)", soft_wrap=True)
     _render_loop(console, sim.applied)

@@ -81,6 +81,19 @@ class Section:
             below += band
         return self.depth
 
+    def to_neutral(self, face: str, radius: float) -> float:
+        """The neutral-axis radius of a bend whose ``face`` ("INNER", "CENTRE", "OUTER") has ``radius``:
+        the inner face lies ``centroid`` inside the neutral axis, the outer face ``depth - centroid`` outside."""
+        if face == "INNER":
+            return radius + self.centroid
+        if face == "OUTER":
+            return radius - (self.depth - self.centroid)
+        return radius
+
+    def from_neutral(self, face: str, radius: float) -> float:
+        """The radius of ``face`` of a bend whose neutral axis has ``radius``."""
+        return radius - (self.to_neutral(face, radius) - radius)
+
     def describe(self) -> str:
         return " ".join([self.kind] + [f"{k}={v:g}" for k, v in self.dims])
 

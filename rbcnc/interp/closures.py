@@ -77,6 +77,8 @@ def closure(node: Any) -> Closure:
         if node.op == "-":
             return lambda n, p: -inner(n, p)
         return inner
+    if cls is Call and node.func == "EXISTS":  # asks of a parameter, not its value: the walk answers it
+        return _walk
     if cls is Call:
         args = tuple(closure(arg) for arg in node.args)
         func, col = node.func, node.col
@@ -84,6 +86,10 @@ def closure(node: Any) -> Closure:
     if cls is Binary:
         return _binary(node)
     raise AssertionError(f"not an expression: {node!r}")
+
+
+def _walk(n: tuple[float, ...], p: Parameters) -> float:
+    raise Irregular
 
 
 def _param(number: Any) -> Closure:

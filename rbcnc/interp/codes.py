@@ -32,7 +32,7 @@ class Code(NamedTuple):
 _CYCLE_SETUP = ("MATERIAL", "SECTION", "STOCK")
 
 #: execution order within a block: messages first, then these groups in turn
-ORDER = ("units", "distance", "feed", "clamp", "non-modal", "motion", "cycle", "stop")
+ORDER = ("units", "distance", "feed", "clamp", "non-modal", "motion", "cycle", "stop", "subprogram")
 
 TABLE: tuple[Code, ...] = (
     Code("G", 21, "units", 1, (), (), (), (), "millimetres (the default): every length word after it is in mm"),
@@ -52,12 +52,16 @@ TABLE: tuple[Code, ...] = (
          "centring: side rolls down, clamp (P kN), the profile's centre to the pinch"),
     Code("G", 71, "cycle", 7, ("E", "R", "Q"), ("E", "R"), _CYCLE_SETUP, ("rapid", "feed"),
          "pre-bend the leading (E1) or trailing (E2) end to radius R, leaving a straight edge Q"),
-    Code("G", 72, "cycle", 7, ("R", "Q", "L", "A"), ("R",), _CYCLE_SETUP, ("rapid", "feed"),
-         "roll bending to radius R in Q passes over L mm or a sweep of A degrees (default: to the end of the stock)"),
+    Code("G", 72, "cycle", 7, ("R", "Q", "L", "A", "C", "H"), (), _CYCLE_SETUP, ("rapid", "feed"),
+         "roll bending to radius R in Q passes over L mm, a sweep of A degrees, or chord C (with R or rise H); "
+         "default: to the end of the stock"),
     Code("M", 0, "stop", 8, (), (), (), ("stop",), "program stop: wait for the operator"),
     Code("M", 1, "stop", 8, (), (), (), ("stop",), "optional stop: wait for the operator when optional stops are on"),
     Code("M", 2, "stop", 8, (), (), (), ("end",), "program end"),
     Code("M", 30, "stop", 8, (), (), (), ("end",), "program end (rewind)"),
+    Code("M", 98, "subprogram", 9, ("P", "L"), ("P",), (), (),
+         "call subprogram O<P> (O… to M99, after the main program's end) L times (default 1)"),
+    Code("M", 99, "subprogram", 9, (), (), (), (), "end of a subprogram: back to the block after its M98"),
 )
 
 CODES: dict[tuple[str, int], Code] = {(code.letter, code.number): code for code in TABLE}
@@ -67,7 +71,7 @@ G_GROUPS = {number: code.group for number, code in G_CODES.items()}
 M_GROUPS = {number: code.group for number, code in M_CODES.items()}
 
 #: letters that can be words, and the extended addresses of v1
-WORD_LETTERS = frozenset("GMFPQRELAZU") | {"X1", "X2"}
+WORD_LETTERS = frozenset("GMFPQRELAZUCH") | {"X1", "X2"}
 LENGTH_AXES = ("Z", "X1", "X2", "U")
 AXIS_WORDS = ("Z", "X1", "X2", "U", "P")
 CYCLE_WORDS = {code.number: code.words + ("F",) for code in TABLE if code.group == "cycle"}

@@ -33,7 +33,7 @@ from rbcnc.forming.materials import FormingError
 
 from .draft import Draft, Span, WordMap
 from .errors import BlockError
-from .records import Explanation, Segment
+from .records import Explanation, Figure, Segment
 from .setup import SetupState
 
 if TYPE_CHECKING:
@@ -88,7 +88,9 @@ def plan_cycle(draft: Draft, code: int, col: int, words: WordMap) -> None:
             raise BlockError("E412", ecol, f"G71 E{end:g}: the end is E1 (leading) or E2 (trailing)")
         if "R" not in words:
             raise BlockError("E411", col, "G71 needs R, the finished radius of the end")
-        radius = _positive(words, "R", code, "the radius", scale) or 0.0  # R is there: checked above
+        written = _positive(words, "R", code, "the radius", scale) or 0.0  # R is there: checked above
+        figure = Figure(setup.face, written)
+        radius = _neutral(draft, figure, words["R"][1], "G71")
         margin = _positive(words, "Q", code, "the straight edge", scale)
         minimum = draft.machine.min_margin
         if margin is not None and margin < minimum:
@@ -99,13 +101,8 @@ def plan_cycle(draft: Draft, code: int, col: int, words: WordMap) -> None:
                 f"use Q{minimum:g} or more, or leave Q out for the minimum",
             )
         _positive(words, "F", code, "the feed rate")
-        _prebend(draft, col, int(end), radius, words["R"][1], minimum if margin is None else margin)
+        _prebend(draft, col, int(end), radius, words["R"][1], minimum if margin is None else margin, figure)
         return
-    if "R" not in words:
-        raise BlockError("E411", col, "G72 needs R, the finished radius (R0 for straight)")
-    radius, rcol = words["R"]
-    if radius < 0:
-        raise BlockError("E412", rcol, f"G72 R{radius:g}: a radius cannot be negative", "R0 means straight")
     passes = 1
     if "Q" in words:
         passes_value, qcol = words["Q"]
@@ -116,19 +113,90 @@ def plan_cycle(draft: Draft, code: int, col: int, words: WordMap) -> None:
             raise BlockError("E412", qcol, f"G72 Q{passes_value:g}: more passes than {draft.machine.name} allows ({most})",
                              "use fewer passes, or raise bending.max_passes in the machine profile")
         passes = int(passes_value)
+    figure, rcol, sweep = _g72_figure(words, setup.face, scale, col)
     length = _positive(words, "L", code, "the length", scale)
-    if "A" in words:
-        sweep, acol = words["A"]
-        if length is not None:
+    radius = _neutral(draft, figure, rcol, "G72") if figure.radius else 0.0
+    if sweep is not None:
+        length = radius * math.radians(sweep)  # the finished arc's length at the neutral axis
+    _positive(words, "F", code, "the feed rate")
+    _roll(draft, col, radius, rcol, passes, length, figure)
+
+
+def _g72_figure(words: WordMap, face: str, scale: float, col: int) -> tuple[Figure, int, float | None]:
+    """A G72's bend as written — R, R with A, R with C, or C with H, on the face RADIUS names — as its figure,
+    the column its radius is said at, and its sweep in degrees (None: L, or to the end of the stock)."""
+    has = {letter for letter in ("R", "A", "C", "H", "L") if letter in words}
+    if "H" in has and "C" not in has:
+        raise BlockError("E411", words["H"][1], "G72 H (the rise) goes with C (the chord)",
+                         "give both, as G72 C1200 H300: the arc that spans 1200 mm and rises 300 mm")
+    if "C" in has:
+        ccol = words["C"][1]
+        other = "L" if "L" in has else "A" if "A" in has else None
+        if other is not None:
+            raise BlockError("E415", words[other][1], f"G72 takes C (the chord) or {other}, not both",
+                             "give the figures the drawing gives: R with C, C with H, R with A, or L")
+        if "R" in has and "H" in has:
+            raise BlockError("E415", words["H"][1], "G72 takes R with C, or C with H, not all three",
+                             "the chord and one of radius and rise fix the arc")
+        chord, _ = words["C"]
+        if not chord > 0:
+            raise BlockError("E412", ccol, f"G72 C{chord:g}: the chord must be positive")
+        chord *= scale
+        if "H" in has:
+            rise, hcol = words["H"]
+            if not rise > 0:
+                raise BlockError("E412", hcol, f"G72 H{rise:g}: the rise must be positive", "a straight is G72 R0 L…")
+            rise *= scale
+            radius = (chord * chord / 4 + rise * rise) / (2 * rise)
+            half = math.asin(min(1.0, chord / (2 * radius)))
+            sweep = math.degrees(2 * half if rise <= chord / 2 else 2 * math.pi - 2 * half)
+            return Figure(face, radius, chord, rise, sweep), ccol, sweep
+        if "R" not in has:
+            raise BlockError("E411", ccol, "G72 C (the chord) needs R (the radius) or H (the rise)",
+                             "for example G72 C1200 H300, or G72 R750 C1200")
+        radius, rcol = words["R"]
+        if not radius > 0:
+            raise BlockError("E412", rcol, f"G72 R{radius:g} C…: a chord spans an arc of a positive radius",
+                             "give a straight its length, L")
+        radius *= scale
+        if chord > 2 * radius:
+            raise BlockError("E412", ccol, f"G72 R{words['R'][0]:g} C{words['C'][0]:g}: the chord is longer than the "
+                             f"arc's diameter ({2 * radius / scale:g})", "a larger R, or give the rise: C… H…")
+        sweep = math.degrees(2 * math.asin(chord / (2 * radius)))
+        rise = radius * (1 - math.cos(math.radians(sweep) / 2))
+        return Figure(face, radius, chord, rise, sweep), rcol, sweep
+    if "R" not in has:
+        raise BlockError("E411", col, "G72 needs R, the finished radius (R0 for straight), or C and H, the chord and "
+                         "rise", "for example G72 R750 Q3, or G72 C1200 H300")
+    radius, rcol = words["R"]
+    if radius < 0:
+        raise BlockError("E412", rcol, f"G72 R{radius:g}: a radius cannot be negative", "R0 means straight")
+    swept: float | None = None
+    if "A" in has:
+        swept, acol = words["A"]
+        if "L" in has:
             raise BlockError("E415", acol, "G72 takes L (the length) or A (the sweep angle), not both",
                              "give the one the drawing gives")
         if radius == 0:
             raise BlockError("E412", acol, "G72 R0 A…: a straight has no sweep angle", "give a straight its length, L")
-        if not 0 < sweep <= 360:
-            raise BlockError("E412", acol, f"G72 A{sweep:g}: the sweep angle is more than 0 and at most 360 degrees")
-        length = radius * scale * math.radians(sweep)  # the finished arc's length at the neutral axis
-    _positive(words, "F", code, "the feed rate")
-    _roll(draft, col, radius * scale, rcol, passes, length)
+        if not 0 < swept <= 360:
+            raise BlockError("E412", acol, f"G72 A{swept:g}: the sweep angle is more than 0 and at most 360 degrees")
+    return Figure(face, radius * scale, None, None, swept), rcol, swept
+
+
+def _neutral(draft: Draft, figure: Figure, col: int, code: str) -> float:
+    """The neutral-axis radius of a bend given on a face; a face radius that leaves no neutral axis is an error
+    at its word."""
+    if not figure.on_face:
+        return figure.radius
+    _, section, _ = draft.setup.piece()
+    radius = section.to_neutral(figure.face, figure.radius)
+    if radius <= 0:
+        least = section.depth - section.centroid
+        raise BlockError("E412", col, f"{code} R{figure.radius:g} on the outer face leaves the neutral axis at "
+                         f"R{radius:.3g}: the outer face lies {least:g} mm outside it on {section.describe()}",
+                         f"an outer radius is more than {least:g} mm; is it the inner face (RADIUS INNER)?")
+    return radius
 
 
 # ---------------------------------------------------------------------- helpers
@@ -250,12 +318,13 @@ def prebend_span(draft: Draft) -> float:
     return draft.machine.rolls.x0 + draft.machine.prebend_overlap
 
 
-def _prebend(draft: Draft, col: int, end: int, radius: float, rcol: int, margin: float) -> None:
+def _prebend(draft: Draft, col: int, end: int, radius: float, rcol: int, margin: float,
+             figure: Figure | None = None) -> None:
     length = draft.stock
     span = prebend_span(draft)
     if margin + span > length:
         raise BlockError("E512", col, f"G71 E{end}: the stock ({length:g} mm) is shorter than the pre-bend needs ({margin + span:g} mm)")
-    what = f"G71 E{end} R{radius:g}"
+    what = f"G71 E{end} " + (figure.words() if figure is not None and figure.on_face else f"R{radius:g}")
     feed, explanation = _feed_for(draft, radius, rcol, what)
     roll = "X2" if end == 1 else "X1"
     start = margin if end == 1 else length - margin
@@ -271,7 +340,7 @@ def _prebend(draft: Draft, col: int, end: int, radius: float, rcol: int, margin:
     block = draft.block
     if end == 2:
         _meet_open_span(draft, col, low, margin)
-    draft.add_segment(col, Segment(block.line, block.column(col), f"G71 E{end}", radius, low, high, feed, 1))
+    draft.add_segment(col, Segment(block.line, block.column(col), f"G71 E{end}", radius, low, high, feed, 1, figure))
 
 
 def _meet_open_span(draft: Draft, col: int, low: float, margin: float) -> None:
@@ -291,7 +360,8 @@ def _meet_open_span(draft: Draft, col: int, low: float, margin: float) -> None:
     ))
 
 
-def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length: float | None) -> None:
+def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length: float | None,
+          figure: Figure | None = None) -> None:
     machine = draft.machine
     stock = draft.stock
     start = draft.at("Z")
@@ -310,13 +380,14 @@ def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length:
             "shorten L or start nearer the leading end",
         )
     rate = draft.feed_rate()
-    what = f"G72 R{radius:g}"
+    shown = figure is not None and radius and (figure.on_face or figure.chord is not None)
+    what = "G72 " + (figure.words() if shown and figure is not None else f"R{radius:g}")
     block = draft.block
     draft.set_span(Span(block.line, finish, assumed) if default_span else None)
     _rolls_down(draft, col, f"{what}: side rolls down")
     if radius == 0:
         draft.move(col, canon.FEED, {"Z": finish}, feed=rate, origin="G72 R0: straight")
-        draft.add_segment(col, Segment(block.line, block.column(col), "G72", 0.0, start, finish, None, 1))
+        draft.add_segment(col, Segment(block.line, block.column(col), "G72", 0.0, start, finish, None, 1, figure))
         return
     feed = None
     measuring = machine.adjusts_feeds and passes > 1
@@ -349,4 +420,4 @@ def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length:
     _rolls_down(draft, col, f"{what}: side rolls down")
     if draft.at("Z") != finish:
         draft.move(col, canon.RAPID, {"Z": finish}, origin=f"{what}: to the end of its span")
-    draft.add_segment(col, Segment(block.line, block.column(col), "G72", radius, start, finish, feed, passes))
+    draft.add_segment(col, Segment(block.line, block.column(col), "G72", radius, start, finish, feed, passes, figure))

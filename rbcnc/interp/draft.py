@@ -119,7 +119,7 @@ def sequence_number(block: Block) -> int | None:
 class Draft:
     __slots__ = (
         "block", "setup", "modal", "position", "ops", "explanations", "segments", "earlier_segments",
-        "warnings", "moved", "curve", "end", "span", "span_set", "open_span", "codes", "words", "_seq", "_choose", "_lookahead",
+        "warnings", "moved", "curve", "end", "jump", "span", "span_set", "open_span", "codes", "words", "_seq", "_choose", "_lookahead",
     )
 
     def __init__(
@@ -146,6 +146,7 @@ class Draft:
         self.moved = False
         self.curve = curve
         self.end = False  # M2/M30: the run ends after this block
+        self.jump: tuple[Any, ...] | None = None  # M98/M99: where the run goes after this block (Interpreter)
         self.span: Span | None = None  # the open span this block leaves (when span_set)
         self.span_set = False
         self.open_span = open_span

@@ -11,7 +11,9 @@ from typing import TYPE_CHECKING, Any
 from rbcnc.lang.ast import Binary, Call, Const, Hole, NamedParam, NumParam, Unary
 
 from .closures import LARGEST, closure, size
+from .errors import BlockError
 from .operators import EQUAL_WITHIN, binary, call_function, numbered_index
+from .params import MAX_NUMBERED
 
 if TYPE_CHECKING:
     from .params import Parameters
@@ -56,7 +58,21 @@ class Evaluator:
         if cls is Unary:
             operand = self.exact(node.operand, numbers)
             return -operand if node.op == "-" else operand
+        if cls is Call and node.func == "EXISTS":
+            return self.exists(node, numbers)
         if cls is Call:
             args = tuple(self.exact(arg, numbers) for arg in node.args)
             return call_function(node.func, args, node.col)
         raise AssertionError(f"not an expression: {node!r}")
+
+    def exists(self, node: Call, numbers: tuple[float, ...]) -> float:
+        """``EXISTS[#<name>]``: 1 where the named parameter is set, else 0 (LinuxCNC).  ``EXISTS[#n]``: 1 where
+        ``#n`` is a parameter (a whole number in 1 … #5000); the number itself is read as any expression is."""
+        (arg,) = node.args
+        if arg.__class__ is NamedParam:
+            return 1.0 if self.params.is_set(arg.name) else 0.0
+        if arg.__class__ is NumParam:
+            index = self.exact(arg.number, numbers)
+            return 1.0 if index.is_integer() and 1.0 <= index <= MAX_NUMBERED else 0.0
+        raise BlockError("E303", node.col, "EXISTS asks of a parameter: EXISTS[#<name>] or EXISTS[#n]",
+                         "give the parameter itself, as EXISTS[#<radius>]")

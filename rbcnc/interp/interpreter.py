@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 from rbcnc import canon
 from rbcnc.canon import Op
-from rbcnc.lang.ast import Assign, Block, Hole, NamedParam, OWord, Setup, Words
+from rbcnc.lang.ast import Assign, Block, Computed, Hole, NamedParam, OWord, Setup, Words
 from rbcnc.lang.diagnostics import CallSite, Diagnostic
 from rbcnc.lang.parser import Program
 from rbcnc.text.suggest import did_you_mean
@@ -31,7 +31,7 @@ from .draft import Draft, Modal, Segments, Span, WordMap, sequence_number
 from .errors import BlockError
 from .expressions import Evaluator, numbered_index
 from .params import Parameters
-from .structure import Link, analyse, show
+from .structure import COMPUTED, Link, analyse, show
 from .words import EXPRESSION, Plain, WordsPrep, prepare
 
 if TYPE_CHECKING:  # (curves and cycles are imported by the first cycle: start-up does not pay for them)
@@ -71,6 +71,8 @@ class Frame:
     call_line: int
     call_col: int
     loops: dict[int, int] = field(default_factory=dict)  # loop pc -> iterations (or repeats left)
+    repeats: int = -1  # an M98 subprogram's runs still to come (L); -1: an O-word call
+    start_pc: int = 0  # an M98 subprogram's O block
 
 
 def node_count(node: Any) -> int:
@@ -123,6 +125,7 @@ class Interpreter:
         self.checkpoints: list[Checkpoint] | None = [] if checkpoints else None  # to resume a changed program from
         self._rejoin: Resume | None = None  # resumed: the earlier compile, whose state this run may meet again
         self._world: tuple[tuple[Any, ...], Any] | None = None  # ((setup, profile, curve), the files they came from)
+        self._jump: int | None = None  # the block an M98 or M99 just committed sends the run to
 
     # ------------------------------------------------------------------ diagnostics
     def call_chain(self) -> tuple[CallSite, ...]:
@@ -170,6 +173,7 @@ class Interpreter:
             self._rejoin = resume if resume.after is not None else None
         self.links = structure.links
         self.subs = structure.subs
+        self.subprograms = structure.subprograms
         self.labels = structure.labels
         old_limit = sys.getrecursionlimit()
         sys.setrecursionlimit(max(old_limit, 20_000))  # deep (but bounded) expressions
@@ -221,13 +225,16 @@ class Interpreter:
                 self._out_of_work(block)
             if block.messages:
                 for message in block.messages:
-                    self.ops.append(
-                        Op(canon.MESSAGE, block.line, message=message.text, block=block, block_col=message.col)
-                    )
+                    text = message.text if message.kind == "MSG" else self._with_values(message.text)
+                    self.ops.append(Op(canon.MESSAGE, block.line, message=text, block=block, block_col=message.col,
+                                       origin=None if message.kind == "MSG" else message.kind))
             body = template.body
             try:
                 if isinstance(body, Words):
                     words_block(block, body)
+                    if self._jump is not None:
+                        pc, self._jump = self._jump, None
+                        continue
                 elif isinstance(body, OWord):
                     pc = self._oword(pc, block, body)
                     continue
@@ -257,6 +264,11 @@ class Interpreter:
     def _setup(self, block: Block, body: Setup) -> None:
         """Plan the statement on a copy of the setup; commit by putting the copy in place."""
         keyword = body.keyword
+        if keyword == "RADIUS":  # which face the radii measure: it may change between cycles
+            planned = replace(self.setup)
+            setup_statements.apply(planned, body, lambda node: self._value(node, block), block.line, self.modal.scale)
+            self.setup = planned
+            return
         if keyword in self.setup.lines:
             raise BlockError(
                 "E501",
@@ -566,6 +578,8 @@ class Interpreter:
                 else:
                     draft.emit(canon.END, col, origin=code.name)
                     draft.end = True
+            elif group == "subprogram":
+                draft.jump = self._plan_subprogram(code.number, col, words)
         return draft
 
     def _plan_clamp(self, draft: Draft, number: int, col: int, words: WordMap) -> None:
@@ -656,6 +670,8 @@ class Interpreter:
             self.report(block, warning)
         if draft.end:
             raise _Stop
+        if draft.jump is not None:
+            self._jump = self._subprogram(*draft.jump)
 
     def _choose_curve(self, col: int) -> CurveChoice:
         """The curve for the cycles (its W502 goes with the block that first needs it)."""
@@ -920,7 +936,16 @@ class Interpreter:
         raise AssertionError(keyword)
 
     def _call(self, pc: int, block: Block, word: OWord, label: str) -> int:
+        if label == COMPUTED:  # O[#<n> + 1] call: the number is the expression's value now
+            value = self._value(cast(Computed, word.label).expr, block)
+            if not value.is_integer() or value < 0:
+                raise BlockError("E210", word.col, f"O[…] call: the subroutine's number is {value:g}, not a whole "
+                                 "number", "a computed call gives the number of an O… sub")
+            label = str(int(value))
         target = self.subs.get(label)
+        if target is None and label in self.subprograms:
+            raise BlockError("E213", word.col, f"{show(label)} is a subprogram (O{label} … M99): it is called with "
+                             f"M98 P{label}", f"write M98 P{label}, or define it as {show(label)} sub … endsub")
         if target is None:
             near = did_you_mean(show(label), [show(name) for name in self.subs])
             raise BlockError(
@@ -943,6 +968,118 @@ class Interpreter:
         self.params.globals["_value"] = 0.0
         self.frames.append(Frame(label, pc + 1, block.line, block.column(word.col)))
         return target[0] + 1
+
+    # ------------------------------------------------------------------ Fanuc-style subprograms (M98 / M99)
+    def _plan_subprogram(self, number: int, col: int, words: WordMap) -> tuple[Any, ...]:
+        """Check an M98 or M99 (nothing changes until the block commits): where it will send the run."""
+        if number == 99:
+            if not self.frames or self.frames[-1].repeats < 0:
+                raise BlockError("E212", col, "M99 ends a subprogram; in the main program it is an error",
+                                 "end the main program with M2 or M30")
+            return (99, col)
+        if "P" not in words:
+            raise BlockError("E411", col, "M98 needs P, the number of the subprogram", "for example M98 P100 L2")
+        value, pcol = words["P"]
+        if not value.is_integer() or value < 0:
+            raise BlockError("E414", pcol, f"M98 P{value:g}: a subprogram's number is a whole number")
+        label = str(int(value))
+        count = 1
+        if "L" in words:
+            times, lcol = words["L"]
+            if not times.is_integer() or times < 0:
+                raise BlockError("E412", lcol, f"M98 L{times:g}: the count is a whole number >= 0")
+            if times > self.options.max_iterations:
+                raise BlockError("E308", lcol, f"M98 L{int(times)} is more than {self.options.max_iterations} runs",
+                                 "raise --max-iterations if this is intended")
+            count = int(times)
+        if label not in self.subprograms:
+            if label in self.subs:
+                raise BlockError("E213", pcol, f"O{label} is a subroutine (O{label} sub … endsub): it is called with "
+                                 f"O{label} call", f"write O{label} call, or define it as a subprogram O{label} … M99 "
+                                 "after the main program's M30")
+            near = did_you_mean(f"O{label}", [f"O{name}" for name in self.subprograms])
+            raise BlockError("E206", pcol, f"subprogram O{label} is not defined",
+                             near or f"define it after the main program's M30: O{label} … M99")
+        if count and len(self.frames) >= MAX_CALL_DEPTH:
+            raise BlockError("E307", col, f"calls nested more than {MAX_CALL_DEPTH} deep",
+                             "is the recursion missing its end?", fatal=True)
+        return (98, col, label, count)
+
+    def _subprogram(self, number: int, col: int, label: str = "", count: int = 1) -> int:
+        """Run a committed M98 or M99: the block the run goes on at."""
+        block = self.current_block
+        assert block is not None
+        if number == 98:
+            if count == 0:  # M98 L0: not run at all
+                return self.pc + 1
+            self._spend(col)
+            start = self.subprograms[label][0]
+            self.params.enter_subprogram()
+            self.frames.append(Frame(label, self.pc + 1, block.line, block.column(col), repeats=count - 1,
+                                     start_pc=start))
+            return start + 1
+        frame = self.frames[-1]
+        if frame.repeats > 0:  # M98 L…: the next run, afresh
+            frame.repeats -= 1
+            frame.loops.clear()
+            self.params.frames[-1].clear()
+            self._spend(col)
+            return frame.start_pc + 1
+        self.frames.pop()
+        self.params.leave_subprogram()
+        return frame.return_pc
+
+    def _with_values(self, text: str) -> str:
+        """A DEBUG or PRINT text with each ``#n``, ``#<name>`` and ``#<_name>`` replaced by its value, as
+        LinuxCNC prints them: ``%lf`` (six decimals) unless ``%d``, ``%f`` (four) or ``%.Nf`` before it says
+        otherwise for what follows; ``######`` for a parameter that is not set or does not exist."""
+        out: list[str] = []
+        form = "%f"
+        at, end = 0, len(text)
+        params = self.params
+        while at < end:
+            char = text[at]
+            if char == "%":
+                following = text[at + 1:at + 2]
+                if following == "d":
+                    form, at = "%.0f", at + 2
+                elif following == "f":
+                    form, at = "%.4f", at + 2
+                elif following == "." and text[at + 2:at + 3].isdigit() and text[at + 3:at + 4] == "f":
+                    form, at = f"%.{text[at + 2]}f", at + 4
+                else:
+                    out.append(char)
+                    at += 1
+                continue
+            if char != "#":
+                out.append(char)
+                at += 1
+                continue
+            at += 1
+            value: float | None = None
+            if at < end and text[at].isdigit():
+                first = at
+                while at < end and text[at].isdigit():
+                    at += 1
+                index = int(text[first:at])
+                value = params.numbered[index] if 1 <= index <= len(params.numbered) - 1 else None
+            elif at < end and text[at] == "<":
+                close = text.find(">", at)
+                if close < 0:
+                    out.append("#")
+                    continue
+                name = "".join(text[at + 1:close].split()).lower()
+                at = close + 1
+                value = params.read_named(name, 0) if name and params.is_set(name) else None
+            else:
+                out.append("#")
+                continue
+            if value is None:
+                out.append("######")
+                continue
+            shown = form % (0.0 if abs(value) < 1e-6 else value)
+            out.append(shown if len(shown) < 30 else "######")
+        return "".join(out)
 
     def _return(self, block: Block, word: OWord) -> int:
         if word.args:

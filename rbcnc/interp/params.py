@@ -12,7 +12,7 @@ CALL_LOCALS = 30  # #1…#30 are saved across a call and hold its arguments (Lin
 class Parameters:
     def __init__(self) -> None:
         self.numbered = [0.0] * (MAX_NUMBERED + 1)
-        self.globals: dict[str, float] = {}
+        self.globals: dict[str, float] = {"_value": 0.0}  # a subroutine's return value: 0 before any (LinuxCNC)
         self.frames: list[dict[str, float]] = [{}]  # named locals, innermost last
         self._saved: list[list[float]] = []
 
@@ -35,6 +35,9 @@ class Parameters:
                 f"{hint} (#<{name}> = …); a {scope} parameter has no default",
             ) from None
 
+    def is_set(self, name: str) -> bool:
+        return name in (self.globals if name.startswith("_") else self.frames[-1])
+
     def write_named(self, name: str, value: float, col: int) -> None:
         if not name:
             raise BlockError("E304", col, "#<> has no name")
@@ -49,4 +52,11 @@ class Parameters:
 
     def leave(self) -> None:
         self.numbered[1 : CALL_LOCALS + 1] = self._saved.pop()
+        self.frames.pop()
+
+    def enter_subprogram(self) -> None:
+        """An M98 call: #1 … #30 stay the caller's (Fanuc's subprograms share them); named locals are its own."""
+        self.frames.append({})
+
+    def leave_subprogram(self) -> None:
         self.frames.pop()

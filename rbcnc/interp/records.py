@@ -6,8 +6,43 @@ the interpreter names them for its types alone.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
+
+FACE_WORDS = {"INNER": "inner face", "CENTRE": "centre line", "OUTER": "outer face"}
+
+
+class Figure(NamedTuple):
+    """A bend as the program gave it: on which face, and by which figures (radius, chord and rise)."""
+
+    face: str = "CENTRE"  # RADIUS in force: INNER, CENTRE or OUTER
+    radius: float = 0.0  # on that face, mm
+    chord: float | None = None  # on that face, mm (G72 C)
+    rise: float | None = None  # on that face, mm (G72 H, or worked out from R and C)
+    sweep: float | None = None  # degrees (G72 A, or worked out from the chord)
+
+    @property
+    def on_face(self) -> bool:
+        return self.face != "CENTRE"
+
+    def words(self) -> str:
+        """The words a listing names the bend by: ``R730 inner``, ``C1200 H300``."""
+        if self.chord is not None:
+            text = f"C{self.chord:g} H{self.rise:g}" if self.rise is not None else f"R{self.radius:g} C{self.chord:g}"
+        else:
+            text = f"R{self.radius:g}"
+        return text + {"INNER": " inner", "OUTER": " outer"}.get(self.face, "")
+
+    def to_json(self) -> dict[str, Any]:
+        return {"face": self.face.lower(), "radius": self.radius, "chord": self.chord, "rise": self.rise,
+                "sweep": self.sweep}
+
+
+def chord_and_rise(radius: float, sweep_degrees: float) -> tuple[float, float]:
+    """The chord and rise (sagitta) of an arc of ``radius`` and sweep."""
+    half = math.radians(sweep_degrees) / 2
+    return 2 * radius * math.sin(half), radius * (1 - math.cos(half))
 
 
 @dataclass(frozen=True, slots=True)
@@ -22,6 +57,7 @@ class Segment:
     end: float
     feed: float | None  # side-roll feed of the final pass
     passes: int
+    figure: Figure | None = None  # the figures as the program gave them (target_radius is the neutral axis's)
 
 
 @dataclass(frozen=True, slots=True)

@@ -119,7 +119,7 @@ def straight(program: Program) -> bool:
 
     for block in program.blocks:
         body = block.template.body
-        if isinstance(body, OWord) and body.keyword is not None:
+        if isinstance(body, OWord):  # a construct, or a subprogram (O100 … M99) after the main program's end
             return False
     return True
 

@@ -43,6 +43,7 @@ class SetupState:
     inch: bool = False  # the program's unit: G20 in force when STOCK was given
     allow: tuple[str, ...] = ()  # more folders a program may name files in (--allow-path, RBCNC_PATH)
     confine: str | None = None  # the only folder it may name files in (the console's programs folder)
+    face: str = "CENTRE"  # RADIUS: the face the cycles' radius words measure (INNER, CENTRE, OUTER)
 
     @property
     def machine(self) -> MachineProfile:
@@ -175,6 +176,11 @@ def apply(state: SetupState, statement: Setup, value: Evaluate, line: int, scale
             raise BlockError("E508", head_col, f"curve file {path!r} does not exist", f"looked for {shown_full}")
         _check_curve(state, full, path, head_col)
         state.curve_path = full
+    elif keyword == "RADIUS":
+        _, positional = _fields(statement, value, ())
+        no_positional(positional)
+        state.face = face_named(head, statement.col)
+        return  # not a once-only statement: it holds until the next RADIUS
     elif keyword == "TOLERANCE":
         _, positional = _fields(statement, value, ())
         if len(positional) != 1 or head is not None:
@@ -184,6 +190,37 @@ def apply(state: SetupState, statement: Setup, value: Evaluate, line: int, scale
             raise BlockError("E412", positional[0].col, f"TOLERANCE must be positive, not {tolerance:g}")
         state.tolerance = tolerance
     state.lines[keyword] = line
+
+
+FACES = ("INNER", "CENTRE", "OUTER")
+_FACE_WORDS = {"INNER": "INNER", "INSIDE": "INNER", "IN": "INNER", "INTRADOS": "INNER",
+               "CENTRE": "CENTRE", "CENTER": "CENTRE", "NEUTRAL": "CENTRE", "MIDDLE": "CENTRE", "MID": "CENTRE",
+               "OUTER": "OUTER", "OUTSIDE": "OUTER", "OUT": "OUTER", "EXTRADOS": "OUTER"}
+
+
+def face_named(head: Any, col: int) -> str:
+    """The face of ``RADIUS INNER|CENTRE|OUTER``; CENTER is CENTRE, and a shop's other words for a face are
+    said with the word to write."""
+    if not isinstance(head, Name):
+        raise BlockError("E503", head.col if head is not None else col, "RADIUS names a face: INNER, CENTRE or OUTER",
+                         "for example RADIUS INNER (the drawing's radii are on the inside of the bend)")
+    word = head.text.upper()
+    face = _FACE_WORDS.get(word)
+    if face is None:
+        from rbcnc.text.suggest import did_you_mean
+
+        guess = did_you_mean(word, list(FACES) + ["CENTER"], cutoff=0.5)
+        raise BlockError("E503", head.col, f"RADIUS {head.text}: the faces are INNER, CENTRE and OUTER",
+                         guess or "INNER: the face toward the centre of the bend; OUTER: the face away from it")
+    if face != word and word != "CENTER":
+        raise BlockError("E503", head.col, f"RADIUS {head.text}: write RADIUS {face}",
+                         f"RADIUS {face} measures the radii on the {face_words(face)}")
+    return face
+
+
+def face_words(face: str) -> str:
+    """A face as a shop says it."""
+    return {"INNER": "inner face", "CENTRE": "centre line", "OUTER": "outer face"}[face]
 
 
 def check_identity(curve: Curve, shown: str, machine: str, material: Material, section: Section, col: int) -> None:

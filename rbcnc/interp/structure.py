@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import NamedTuple, cast
 
-from rbcnc.lang.ast import Block, Const, Hole, OWord
+from rbcnc.lang.ast import Block, Computed, Const, Hole, OWord, Words
 from rbcnc.lang.diagnostics import Diagnostic
 
 # keyword -> allowed number of values
@@ -49,7 +49,25 @@ def label_of(block: Block, word: OWord) -> str | None:
 
 
 def show(label: str) -> str:
-    return f"O{label}"
+    return f"O{label}" if label != COMPUTED else "O[…]"
+
+
+COMPUTED = "[]"  # the label of a computed call (O[#<n> + 1] call): its number is known when the call runs
+
+
+def stop_codes(block: Block) -> tuple[int, ...]:
+    """The M codes of a block written as numbers (M2, M30, M98, M99): what the structure of a program with
+    Fanuc-style subprograms turns on, read before anything runs."""
+    body = block.template.body
+    if body.__class__ is not Words:
+        return ()
+    found = []
+    for word in body.words:
+        if word.letter == "M" and word.value.__class__ in (Hole, Const):
+            value = block.literal(word.value)
+            if value.is_integer():
+                found.append(int(value))
+    return tuple(found)
 
 
 @dataclass(slots=True)
@@ -74,6 +92,7 @@ class Structure:
     # pc -> (role, targets…): see Interpreter._oword for how each is followed
     links: dict[int, Link] = field(default_factory=dict)
     subs: dict[str, tuple[int, int]] = field(default_factory=dict)  # label -> (sub pc, endsub pc)
+    subprograms: dict[str, tuple[int, int]] = field(default_factory=dict)  # Fanuc's O100 … M99: (O pc, M99 pc)
     labels: dict[int, str] = field(default_factory=dict)  # pc -> label
     diagnostics: list[Diagnostic] = field(default_factory=list)
 
@@ -93,7 +112,11 @@ def analyse(blocks: list[Block], block_delete: bool = False, limit: int = 200) -
         diags.append(Diagnostic(code, block.line, block.column(col), message, hint))
 
     def unclosed(entry: _Open, why: str) -> None:
-        closer = {"sub": "endsub", "if": "endif", "while": "endwhile", "do": "while", "repeat": "endrepeat"}
+        closer = {"sub": "endsub", "if": "endif", "while": "endwhile", "do": "while", "repeat": "endrepeat",
+                  "subprogram": "M99"}
+        if entry.kind == "subprogram":
+            report(entry.pc, "E201", f"subprogram {show(entry.label)} is not closed{why}", "end it with M99")
+            return
         report(
             entry.pc,
             "E201",
@@ -123,10 +146,48 @@ def analyse(blocks: list[Block], block_delete: bool = False, limit: int = 200) -
         report(pc, "E202", f"{show(label)} {keyword} closes nothing", f"no open {show(label)} {kind} before it", True)
         return None
 
+    main_ended = False  # a top-level M2/M30 was passed: a bare O<number> now opens a Fanuc-style subprogram
     for pc, block in enumerate(blocks):
         template = block.template
         word = template.body
-        if not isinstance(word, OWord) or (template.delete and block_delete):
+        if template.delete and block_delete:
+            continue
+        if word.__class__ is Words:
+            codes = stop_codes(block)
+            if not codes:
+                continue
+            if 99 in codes:
+                if stack and stack[0].kind == "subprogram":  # (a subprogram opens only with nothing open)
+                    for inner in stack[1:]:
+                        unclosed(inner, f" before M99 at line {block.line}")
+                    opened = stack[0]
+                    del stack[:]
+                    links[opened.pc] = Link("subprogram", pc)
+                    links[pc] = Link("M99", opened.pc)
+                    out.subprograms.setdefault(opened.label, (opened.pc, pc))
+                else:
+                    inside = next((item for item in stack if item.kind == "sub"), None)
+                    col = next(w.col for w in word.words if w.letter == "M")
+                    if len(diags) < limit:
+                        diags.append(Diagnostic(
+                            "E212", block.line, block.column(col),
+                            f"M99 ends a subprogram, and this is inside {show(inside.label)} sub" if inside else
+                            "M99 ends a subprogram (O100 … M99 after the main program's M2 or M30); in the main "
+                            "program it is an error",
+                            f"end {show(inside.label)} with {show(inside.label)} endsub" if inside else
+                            "end the main program with M2 or M30"))
+            elif (2 in codes or 30 in codes) and not stack:
+                main_ended = True
+            continue
+        if not isinstance(word, OWord):
+            continue
+        if isinstance(word.label, Computed):
+            if word.keyword != "call":
+                report(pc, "E210", "only a call may compute its label: O[#<n> + 1] call",
+                       "label a construct with a whole number or a <name>")
+                continue
+            out.labels[pc] = COMPUTED
+            links[pc] = Link("call",)
             continue
         label = label_of(block, word)
         if label is None:
@@ -135,11 +196,22 @@ def analyse(blocks: list[Block], block_delete: bool = False, limit: int = 200) -
         out.labels[pc] = label
         keyword = word.keyword
         if keyword is None:
+            if main_ended and not stack and not label.startswith("<"):
+                if label in out.subprograms:
+                    report(pc, "E205", f"subprogram {show(label)} is already defined at line "
+                           f"{blocks[out.subprograms[label][0]].line}")
+                elif label in out.subs:
+                    report(pc, "E205", f"{show(label)} is already defined as a subroutine at line "
+                           f"{blocks[out.subs[label][0]].line}")
+                stack.append(_Open("subprogram", label, pc))
+                continue
             report(
                 pc,
                 "E209",
                 f"{show(label)} has no keyword",
-                "only the first block may be a bare O<number> (the program name)",
+                "a bare O-word titles the program only before any other block, and opens a subprogram "
+                "(O100 … M99) only after the main program's M2 or M30" if not label.startswith("<") else
+                "a bare O<name> titles the program only before any other block",
             )
             continue
         low, high = ARITY[keyword]
@@ -148,6 +220,9 @@ def analyse(blocks: list[Block], block_delete: bool = False, limit: int = 200) -
             report(pc, "E211", f"{show(label)} {keyword} takes {wanted} value(s), not {len(word.args)}", keyword=True)
             continue
         if keyword == "sub":
+            if label in out.subprograms:
+                report(pc, "E205", f"{show(label)} is already defined as a subprogram (O… M99) at line "
+                       f"{blocks[out.subprograms[label][0]].line}")
             if stack:
                 report(
                     pc,

@@ -11,6 +11,7 @@ import random
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from rbcnc.canon import printed
 from rbcnc.interp.compile import Compiled, compile_file
 from rbcnc.interp.interpreter import Options
 from rbcnc.machine.sim import SimResult, SimulatedMachine, Workpiece
@@ -99,6 +100,7 @@ class RunOutcome:
             "straight_edges": {"leading": edges[0] * scale, "trailing": edges[1] * scale} if edges else None,
             "tolerance_pct": self.tolerance,
             "loop": [a.to_json() for a in self.sim.applied] if self.sim is not None else [],
+            "values": printed(self.compiled.ops),  # what the program's DEBUG and PRINT comments gave
         }
         if self.sim is not None and self.sim.problem is not None:
             failed = self.sim.failed_op

@@ -149,10 +149,17 @@ class Setup(NamedTuple):
 
 
 @_node
+class Computed(NamedTuple):
+    """The label of ``O[#<n> + 1] call`` or ``O#<n> call``: the subroutine's number, worked out when the call runs."""
+
+    expr: Expr
+
+
+@_node
 class OWord(NamedTuple):
     """``O<label> keyword values…``; ``keyword`` is None for ``O1001`` alone."""
 
-    label: Const | Hole | str  # a number node, or a normalised name "frame"
+    label: Const | Hole | str | Computed  # a number node, a normalised name "frame", or a computed number
     keyword: str | None  # lower case
     args: tuple[Expr, ...]
     col: int
@@ -161,10 +168,12 @@ class OWord(NamedTuple):
 
 @_node
 class Message(NamedTuple):
-    """An operator message ``(MSG, text)``."""
+    """An operator message ``(MSG, text)``, or ``(DEBUG, text)`` / ``(PRINT, text)``, whose parameters
+    (``#1``, ``#<name>``) are replaced by their values when the block runs."""
 
     text: str
     col: int
+    kind: str = "MSG"  # "MSG", "DEBUG" or "PRINT"
 
 
 Body = Words | Assign | Setup | OWord | None

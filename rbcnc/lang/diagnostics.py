@@ -40,6 +40,8 @@ CODES: dict[str, tuple[str, str]] = {
     "E209": (ERROR, "O-word without a keyword"),
     "E210": (ERROR, "bad O-word label"),
     "E211": (ERROR, "wrong number of O-word values"),
+    "E212": (ERROR, "M99 outside a subprogram"),
+    "E213": (ERROR, "a subroutine called the other style's way"),
     # E3xx: evaluation
     "E301": (ERROR, "division by zero"),
     "E302": (ERROR, "domain error"),

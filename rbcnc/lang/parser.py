@@ -21,6 +21,7 @@ from .ast import (
     Binary,
     Block,
     Call,
+    Computed,
     Const,
     Field,
     Hole,
@@ -37,7 +38,7 @@ from .ast import (
     Words,
 )
 from .diagnostics import Diagnostic
-from .shape import HOLE, Shape, fast_shape, fast_shapes, shape_of
+from .shape import HOLE, MESSAGE_KINDS, Shape, fast_shape, fast_shapes, shape_of
 
 MAX_LINE = 4096  # characters; LinuxCNC allows 256
 MAX_NESTING = 64  # bracket depth
@@ -102,6 +103,9 @@ class _Builder:
         if keyword is None:
             return OWord(c[1], None, args, c[0].column, 0)
         return OWord(c[1], keyword.value.lower(), args, c[0].column, keyword.column)
+
+    def olabel_expr(self, c: list[Any]) -> Any:
+        return Computed(c[0])
 
     def olabel(self, c: list[Any]) -> Any:
         item = c[0]
@@ -218,7 +222,7 @@ def _expected(names: Iterable[str]) -> str:
     return ", ".join(human)
 
 
-SETUP_KEYWORDS = ("MACHINE", "MATERIAL", "SECTION", "STOCK", "CURVE", "TOLERANCE")
+SETUP_KEYWORDS = ("MACHINE", "MATERIAL", "SECTION", "STOCK", "CURVE", "TOLERANCE", "RADIUS")
 O_KEYWORDS = ("sub", "endsub", "call", "return", "if", "elseif", "else", "endif", "while", "endwhile", "do",
               "repeat", "endrepeat", "break", "continue")
 _LEADING_NAME = re.compile(r"[ \t]*(?:/[ \t]*)?(?:N[ \t]*\$[ \t]*)?([A-Za-z_]{3,})")
@@ -407,7 +411,7 @@ class Parser:
             if "{token}" in message:
                 message = message.replace("{token}", _token_text(line, col))
             return Diagnostic(found.code, line_no, col, message, found.hint)
-        messages = tuple(Message(text, col) for text, col in shape.messages) if shape.messages else ()
+        messages = tuple(Message(text, col, kind) for text, col, kind in shape.messages) if shape.messages else ()
         return Block(line_no, found, numbers, line, messages)
 
     def parse(self, data: bytes | str, path: str = "<string>", budget: int | None = None,
@@ -570,16 +574,49 @@ class Parser:
 
     @staticmethod
     def _program_name(program: Program) -> None:
-        for block in program.blocks:
+        """A bare ``O1001`` or ``O<frame>`` before any other block titles the program (LinuxCNC's habit: the
+        title may follow subroutine definitions, which run only when called)."""
+        blocks = program.blocks
+        index = 0
+        while index < len(blocks):
+            block = blocks[index]
             body = block.template.body
             if body is None:
+                index += 1
                 continue
-            if isinstance(body, OWord) and body.keyword is None and not isinstance(body.label, str):
+            if not isinstance(body, OWord):
+                return
+            if body.keyword == "sub":  # a definition: the title may follow it
                 label = body.label
+                for end in range(index + 1, len(blocks)):
+                    other = blocks[end].template.body
+                    if isinstance(other, OWord) and other.keyword == "endsub" and _same_label(other, blocks[end],
+                                                                                               label, block):
+                        index = end + 1
+                        break
+                else:
+                    return
+                continue
+            if body.keyword is not None:
+                return
+            label = body.label
+            if isinstance(label, str):
+                program.name = f"O<{label}>" if label else None
+            elif isinstance(label, (Const, Hole)):
                 value = block.literal(label)
                 program.name = f"O{int(value)}" if value == int(value) else None
-                block.template = Template(None)
+            else:
+                return
+            block.template = Template(None)
             return
+
+
+def _same_label(word: OWord, block: Block, label: Any, label_block: Block) -> bool:
+    if isinstance(label, str) or isinstance(word.label, str):
+        return bool(word.label == label)
+    if isinstance(label, (Const, Hole)) and isinstance(word.label, (Const, Hole)):
+        return bool(block.literal(word.label) == label_block.literal(label))
+    return False
 
 
 def _over_budget(budget: int, line_no: int) -> Diagnostic:
@@ -593,7 +630,7 @@ def _comment_at_end(line: str) -> bool:
     code's shape and ``()`` (shape.shape_of), whatever the comment says."""
     at = line.find("(")
     return (at >= 0 and line.find(")") == len(line) - 1 and line.find("(", at + 1) < 0 and ";" not in line
-            and '"' not in line and "<" not in line and line[at + 1:].lstrip()[:3].upper() != "MSG")
+            and '"' not in line and "<" not in line and not line[at + 1:].lstrip().upper().startswith(MESSAGE_KINDS))
 
 
 def _shaped(text: str) -> tuple[list[str], tuple[float, ...]] | None:

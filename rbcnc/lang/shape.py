@@ -29,7 +29,7 @@ _NUMBER = rf"([\d.](?:(?<=\d)\d*+(?:[ \t]*+\d++)*+(?:[ \t]*+\.(?:[ \t]*+\d++)*+)
 # In a setup statement a name may hold digits (`SECTION Z1`, `MATERIAL G0`):
 # there a number is only lifted where no name character runs into it.
 _SETUP_NUMBER = r"(?<![A-Za-z0-9_\-.])" + _NUMBER
-_SETUP_LINE = re.compile(r"[ \t]*(?:/[ \t]*)?(?:N[ \t]*\d[\d \t.]*)?(?:MACHINE|MATERIAL|SECTION|STOCK|CURVE|TOLERANCE)", re.I)
+_SETUP_LINE = re.compile(r"[ \t]*(?:/[ \t]*)?(?:N[ \t]*\d[\d \t.]*)?(?:MACHINE|MATERIAL|SECTION|STOCK|CURVE|TOLERANCE|RADIUS)", re.I)
 _PLAIN = re.compile(_NUMBER)
 # Most text has no blank inside a number (no blank between two of [0-9.]): there a number is digits with at most
 # one point, and the pattern need not try blanks after every digit run (a quarter of the split's cost).  One scan
@@ -41,7 +41,8 @@ _PLAIN_SETUP = re.compile(_SETUP_NUMBER)
 _PROTECTED = r'(\([^)\n]*\)?|;[^\n]*|"(?:[^"\\\n]|\\.)*"?|<[^>\n]*>?)|'
 _GUARDED = re.compile(_PROTECTED + _NUMBER)
 _GUARDED_SETUP = re.compile(_PROTECTED + _SETUP_NUMBER)
-_MSG = re.compile(r"\(\s*MSG\s*,(.*)\)\Z", re.IGNORECASE | re.DOTALL)
+_MSG = re.compile(r"\(\s*(MSG|DEBUG|PRINT)\s*,(.*)\)\Z", re.IGNORECASE | re.DOTALL)
+MESSAGE_KINDS = ("MSG", "DEBUG", "PRINT")
 SPECIAL = frozenset('(;"<')  # a comment, a string, a name: what a plain line has none of
 
 
@@ -49,7 +50,7 @@ class Shape(NamedTuple):
     text: str  # the shape: the line with each lifted number replaced by HOLE
     numbers: tuple[str, ...]  # the lifted numbers' source text, in order
     offsets: tuple[tuple[int, int], ...]  # (1-based shape column, extra width) per hole
-    messages: tuple[tuple[str, int], ...]  # (MSG text, 1-based shape column)
+    messages: tuple[tuple[str, int, str], ...]  # (text, 1-based shape column, "MSG" | "DEBUG" | "PRINT")
     exact: bool = False  # True when nothing was lifted because of a stray HOLE
 
 
@@ -113,7 +114,7 @@ def _shape_guarded(line: str, guarded_re: re.Pattern[str]) -> Shape:
     pieces: list[str] = []
     numbers: list[str] = []
     offsets: list[tuple[int, int]] = []
-    messages: list[tuple[str, int]] = []
+    messages: list[tuple[str, int, str]] = []
     pos = 0
     shape_len = 0
     for match in guarded_re.finditer(line):
@@ -124,7 +125,7 @@ def _shape_guarded(line: str, guarded_re: re.Pattern[str]) -> Shape:
         if number is None:
             message = _MSG.match(guarded)
             if message:
-                messages.append((message.group(1).strip(), shape_len + 1))
+                messages.append(_message(message, shape_len + 1))
             # a closed comment stands in the shape as an empty one, so that lines
             # that differ only in their comments share one parse
             empty = "()" if guarded[0] == "(" and guarded.endswith(")") else ";" if guarded[0] == ";" else None
@@ -145,11 +146,19 @@ def _shape_guarded(line: str, guarded_re: re.Pattern[str]) -> Shape:
     return Shape("".join(pieces), tuple(numbers), tuple(offsets), tuple(messages))
 
 
-def _messages_exact(line: str) -> tuple[tuple[str, int], ...]:
+def _message(match: re.Match[str], col: int) -> tuple[str, int, str]:
+    """(text, column, kind): an operator message's text is trimmed (MSG); a DEBUG or PRINT keeps its text as
+    written, as LinuxCNC prints it, its parameters replaced when the block runs."""
+    kind = match.group(1).upper()
+    text = match.group(2)
+    return (text.strip() if kind == "MSG" else text), col, kind
+
+
+def _messages_exact(line: str) -> tuple[tuple[str, int, str], ...]:
     found = []
     for match in _GUARDED.finditer(line):
         guarded = match.group(1)
         message = _MSG.match(guarded) if guarded else None
         if message:
-            found.append((message.group(1).strip(), match.start() + 1))
+            found.append(_message(message, match.start() + 1))
     return tuple(found)

@@ -77,7 +77,7 @@ def load(shaped: bool, transformer: Any = None) -> Any:
         return build(shaped, transformer)
 
 
-def _from_tables(lark_class: Any, document: dict, transformer: Any) -> Any:
+def _from_tables(lark_class: Any, document: dict[str, Any], transformer: Any) -> Any:
     """The one place rbcnc reaches inside a dependency: lark publishes no way to load its tables but a pickle
     (``Lark.load``), which is code when loaded, so its own loader behind it (``_load``) is called here, for
     tables made by the very lark version that reads them (``load`` checks; any other builds from the grammar).

@@ -146,7 +146,7 @@ class SimResult:
     problem: Problem | None = None
     failed_op: Op | None = None
     part: FormedPart | None = None
-    messages: list[tuple[int, str]] = field(default_factory=list)
+    messages: list[tuple[int, str, str]] = field(default_factory=list)  # (line, text, MSG | DEBUG | PRINT)
     stops: list[tuple[int, bool]] = field(default_factory=list)  # (line, optional)
     applied: list = field(default_factory=list)  # forming.control.Applied: what the force loop did
     measured: list = field(default_factory=list)  # forming.control.PassMeasure: the radii measured after passes
@@ -196,7 +196,7 @@ class SimulatedMachine:
             result.cycle_time += seconds
             result.completed = index + 1
             if op.kind == canon.MESSAGE:
-                result.messages.append((op.line, op.message or ""))
+                result.messages.append((op.line, op.message or "", op.origin or "MSG"))
             elif op.kind == canon.STOP:
                 result.stops.append((op.line, op.optional))
             if progress is not None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+from rbcnc.canon import printed
 from rbcnc.interp.compile import Compiled
 from rbcnc.lang.diagnostics import Diagnostic
 
@@ -45,6 +46,9 @@ def render_text(results: list[Compiled], console, limit: int = MAX_TEXT, strict:
         path = _clean(result.path)
         shown = result.diagnostics if not limit else result.diagnostics[:limit]
         lines = result.program.lines if result.program is not None else []
+        for value in printed(result.ops):  # DEBUG and PRINT: what the program asked to see, in the order it ran
+            where = f"{path}:{value['line']}:"
+            out.append(f"{style('bold', where)} {style('cyan', value['kind'])} {_clean(value['text'])}")
         for diag in shown:
             colour = "red" if diag.is_error else "yellow"
             out.append(f"{style('bold', f'{path}:{diag.line}:{diag.column}:')} "
@@ -84,7 +88,8 @@ def render_json(results: list[Compiled]) -> str:
     errors, warnings = summary(results)
     return json.dumps(
         {
-            "files": [{"path": r.path, "diagnostics": [d.to_json() for d in r.diagnostics]} for r in results],
+            "files": [{"path": r.path, "diagnostics": [d.to_json() for d in r.diagnostics], "values": printed(r.ops)}
+                      for r in results],
             "errors": errors,
             "warnings": warnings,
         },
