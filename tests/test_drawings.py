@@ -166,10 +166,16 @@ def test_a_face_contour_is_moved_to_the_neutral_axis_and_layers_select_the_part(
     drawing = pen.save(tmp_path / "layers.dxf")
     everything = rbcnc("import", drawing, *Z)
     assert everything.returncode == 1 and "not one chain" in everything.stderr
+    from rbcnc.interp.compile import compile_source
+
     inner = rbcnc("import", drawing, *Z, "--layer", "part", "--contour", "inner").stdout  # layer names: any case
-    assert "G72 R1020 A45" in inner  # the Z section's neutral axis is 20 mm from its inner face
+    assert "RADIUS INNER" in inner and "G72 R1000 A45" in inner  # the program reads as the drawing does ...
+    arc = [s for s in compile_source(inner).segments if s.target_radius][0]
+    assert arc.target_radius == pytest.approx(1020)  # ... and the Z section's neutral axis is 20 mm outside its inner face
     outer = rbcnc("import", drawing, *Z, "--layer", "PART", "--contour", "outer").stdout
-    assert "G72 R980 A45" in outer
+    assert "RADIUS OUTER" in outer and "G72 R1000 A45" in outer
+    arc = [s for s in compile_source(outer).segments if s.target_radius][0]
+    assert arc.target_radius == pytest.approx(980)
     wrong = rbcnc("import", drawing, *Z, "--layer", "PRAT")
     assert wrong.returncode == 1 and "did you mean PART" in wrong.stderr
 

@@ -244,3 +244,23 @@ def test_an_unknown_method_and_a_change_of_an_unopened_document_are_answered_qui
     assert by_id[3]["result"] is None and by_id[4]["result"] is None
     assert not [a for a in answers if a.get("method") == "window/showMessage"]  # no message box for the editor's slip
     assert "Traceback" not in err
+
+
+def test_debug_values_show_as_information_and_faces_in_hovers(client, tmp_path):
+    uri = f"file://{tmp_path}/arch.rbp"
+    text = ('MATERIAL "6063-T5"\nSECTION BOX H=40 B=20 T=2\nSTOCK LENGTH=1700\n#<c> = 1200\n'
+            "(DEBUG, chord #<c>)\nRADIUS INNER\nG70\nG0 Z100\nG72 C#<c> H300\nM30\n")
+    client.open(uri, text)
+    found = client.diagnostics(uri)
+    values = [d for d in found if d["severity"] == 3]
+    assert [(d["range"]["start"]["line"], d["message"]) for d in values] == [(4, "DEBUG: chord 1200.000000")]
+    assert all(d["severity"] != 1 for d in found)
+
+    def hover(row, column):
+        got = client.request("textDocument/hover", {"textDocument": {"uri": uri},
+                                                    "position": {"line": row, "character": column}})
+        return got["contents"]["value"] if got else ""
+
+    assert "inner face" in hover(5, 2)
+    assert "RADIUS INNER R is the centre line's R − 20.00" in hover(1, 9)
+    assert "G72 C1200 H300 inner" in hover(8, 4) and "R770 at the centre line" in hover(8, 4)

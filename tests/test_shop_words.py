@@ -349,3 +349,85 @@ def test_subprogram_slips():
 def test_a_subprogram_that_calls_itself_for_ever_is_stopped():
     found = errors("M98 P1\nM30\nO1\nM98 P1\nM99\n")
     assert found and found[0][0] == "E307"
+
+
+# ---------------------------------------------------------------------- messages that lead
+def _slip_rows():
+    import pathlib
+    import re
+
+    text = (pathlib.Path(__file__).parent.parent / "docs" / "diagnostics.md").read_text(encoding="utf-8")
+    rows = re.findall(r"^\| `([^`]+)` \| (E\d{3}) \| ([^|]+) \|$", text, re.M)
+    assert len(rows) >= 15
+    return rows
+
+
+@pytest.mark.parametrize("wrote, code, hint", _slip_rows())
+def test_each_slip_in_the_docs_gets_its_hint(wrote, code, hint):
+    text = wrote if not wrote.startswith("G72") else SETUP + wrote + "\n"
+    found = [d for d in compiled(text + "\n").diagnostics if d.is_error]
+    assert found, wrote
+    first = found[0]
+    assert first.code == code
+    assert hint.strip() in f"{first.message} {first.hint or ''}"
+
+
+def test_an_error_that_follows_from_another_is_said_once_naming_it():
+    rejected_clamp = compiled('MATERIAL "6063-T5"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH=1300\nG70 P-5\n'
+                              "G72 R1000 L300\nG72 R1000 L300\nM30\n")
+    found = [(d.code, d.line) for d in rejected_clamp.diagnostics if d.is_error]
+    assert found == [("E412", 4), ("E514", 5)]
+    follow = [d for d in rejected_clamp.diagnostics if d.code == "E514"][0]
+    assert "line 4 was rejected" in follow.message and "follows" in follow.hint
+    broken = compiled("#<r> = [1000 + \nG0 X1=[#<r>]\nG0 X2=[#<r>]\n")
+    found = [(d.code, d.line) for d in broken.diagnostics if d.is_error]
+    assert found == [("E110", 1), ("E304", 2)]
+    assert "line 1 was rejected" in broken.diagnostics[1].message
+    # a parameter never set anywhere is still its own error, at each place
+    alone = compiled("G0 X1=[#<r>]\nG0 X2=[#<q>]\n")
+    assert [(d.code, d.line) for d in alone.diagnostics] == [("E304", 1), ("E304", 2)]
+
+
+def test_verify_says_the_face_and_judges_chord_and_rise(tmp_path):
+    program = tmp_path / "arch.rbp"
+    program.write_text(SETUP.replace("STOCK LENGTH=1800", "STOCK LENGTH=1700") + "RADIUS INNER\nG72 C1200 H300 Q2\n"
+                       "M11\nG28\nM30\n", encoding="utf-8")
+    found = subprocess.run([sys.executable, "-m", "rbcnc", "verify", "--json", "--physics", "prior", str(program)],
+                           capture_output=True, text=True)
+    (segment,) = json.loads(found.stdout)["segments"]
+    assert segment["face"] == "inner" and segment["face_target_radius"] == 750 and segment["target_radius"] == 770
+    assert segment["face_radius"] == pytest.approx(segment["radius"] - 20)
+    assert (segment["target_chord"], segment["target_rise"]) == (1200, 300)
+    scale = segment["face_radius"] / segment["radius"]
+    assert segment["face_chord"] == pytest.approx(segment["chord"] * scale)
+    assert segment["rise_error_pct"] == pytest.approx(100 * (segment["face_rise"] - 300) / 300)
+    assert segment["error_pct"] == pytest.approx(100 * (segment["face_radius"] - 750) / 750)
+    within = all(abs(segment[key]) <= 1.0 for key in ("error_pct", "chord_error_pct", "rise_error_pct"))
+    assert segment["ok"] == within
+    assert found.returncode == (0 if within else 1)
+    text = subprocess.run([sys.executable, "-m", "rbcnc", "verify", "--physics", "prior", str(program)],
+                          capture_output=True, text=True, env={**__import__("os").environ, "COLUMNS": "200"}).stdout
+    assert "750.0 inner" in text and "of 1 200.0" in text and "of 300.0" in text
+
+
+def test_import_of_an_inner_contour_writes_radius_inner_and_verify_reads_the_drawing_so(tmp_path):
+    ezdxf = pytest.importorskip("ezdxf")
+    doc = ezdxf.new(units=4)  # millimetres
+    msp = doc.modelspace()
+    msp.add_line((0, 0), (200, 0))
+    msp.add_arc((200, 1000), 1000, 270, 315)  # R1000, 45°, on from the line
+    drawing = tmp_path / "arc.dxf"
+    doc.saveas(drawing)
+    program = tmp_path / "arc.rbp"
+    made = subprocess.run([sys.executable, "-m", "rbcnc", "import", str(drawing), "--material", "6063-T5",
+                           "--section", "Z H=40 B=20 T=2", "--contour", "inner", "-o", str(program)],
+                          capture_output=True, text=True)
+    assert made.returncode == 0, made.stderr
+    text = program.read_text(encoding="utf-8")
+    assert "RADIUS INNER" in text and "R1000 " in text
+    compared = subprocess.run([sys.executable, "-m", "rbcnc", "verify", str(program), "--against", str(drawing),
+                               "--json", "--physics", "prior"], capture_output=True, text=True)
+    found = json.loads(compared.stdout)
+    shifted = subprocess.run([sys.executable, "-m", "rbcnc", "verify", str(program), "--against", str(drawing),
+                              "--json", "--physics", "prior", "--contour", "centre"], capture_output=True, text=True)
+    assert found["max_deviation_mm"] < json.loads(shifted.stdout)["max_deviation_mm"]  # read as the inner face

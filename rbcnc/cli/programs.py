@@ -90,12 +90,20 @@ def compile_command(file, fmt, explain, block_delete, max_iterations, curves, ma
             expect = "" if spread is None else (f"; expect R{why.radius:.6g} ± {spread['spread_mm']:.1f} mm "
                                                 f"(1 σ: {spread['spread']['fit_basis']} and the yield scatter)")
             lines.append(
-                f"      ; {why.what}: R{why.radius:.6g} -> d {why.feed:.3f} mm  [{why.regime}] {why.fit}; curve: {why.curve}; "
+                f"      ; {why.what}: R{why.radius:.6g}{_face_note(why.what)} -> d {why.feed:.3f} mm  [{why.regime}] "
+                f"{why.fit}; curve: {why.curve}; "
                 f"side roll {why.side_roll_force_kn:.2f} kN, drive {why.drive_torque_nm:.0f} N·m{expect}"
             )
         if explain and op.adjust is not None:
             lines.append("      ; " + _loop_explained(result, op.adjust))
     click.echo("".join(line + "\n" for line in lines), nl=False)
+
+
+def _face_note(what: str) -> str:
+    """Where a bend was given on a face or by its chord, the radius the curve is asked for is the centre line's."""
+    words = what.split(":")[0].split()
+    return " at the centre line" if "inner" in words or "outer" in words or any(w.startswith("C") for w in words[1:]) \
+        else ""
 
 
 def _loop_explained(result, adjust) -> str:

@@ -85,13 +85,23 @@ def render_outcome(outcome, verify: bool = False) -> None:
     for column in ("line", "segment", f"target R ({unit})", f"formed R ({unit})", "error", f"within ±{outcome.tolerance:g} %",
                    "sweep °", f"chord ({unit})", f"rise ({unit})"):
         table.add_column(column, justify="right" if column not in ("segment",) else "left")
+    faces = {"INNER": "inner", "OUTER": "outer"}
     for seg in outcome.segments:
         target = "straight" if seg.target_radius == 0 else shown(seg.target_radius)
         formed = "straight" if seg.radius is None else shop(seg.radius * scale, digits + 1)
+        chord, rise = shown(seg.chord), shown(seg.rise)
+        if seg.face_target is not None and seg.face_radius is not None:  # said on the face the program gave
+            face = faces.get(seg.face, "")
+            target = f"{shown(seg.face_target)} {face}"
+            formed = f"{shop(seg.face_radius * scale, digits + 1)} {face}"
+        if seg.face_chord is not None and seg.face_rise is not None:
+            chord, rise = shown(seg.face_chord), shown(seg.face_rise)
+        if seg.target_chord is not None and seg.target_rise is not None:  # given by chord and rise: judged by them
+            chord = f"{chord} of {shown(seg.target_chord)} ({signed_pct(seg.chord_error_pct or 0.0)})"
+            rise = f"{rise} of {shown(seg.target_rise)} ({signed_pct(seg.rise_error_pct or 0.0)})"
         error = "—" if seg.error_pct is None else signed_pct(seg.error_pct)
         verdict = "[green]yes[/green]" if seg.ok else "[red]NO[/red]"
-        table.add_row(str(seg.line), seg.kind, target, formed, error, verdict, shop(seg.sweep_deg, 2), shown(seg.chord),
-                      shown(seg.rise))
+        table.add_row(str(seg.line), seg.kind, target, formed, error, verdict, shop(seg.sweep_deg, 2), chord, rise)
     console.print(table)
     if outcome.stretches:
         parts = []

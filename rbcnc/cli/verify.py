@@ -39,8 +39,9 @@ from .running import render_outcome, sim_options
 @click.option("--layer", default=None, help="With --against: the drawing's layer that holds the part (default: all).")
 @click.option("--units", type=click.Choice(["mm", "cm", "m", "in", "ft"]), default=None,
               help="With --against: what the drawing is drawn in, whatever its header says ($INSUNITS).")
-@click.option("--contour", type=click.Choice(["centre", "inner", "outer"]), default="centre", show_default=True,
-              help="With --against: what the drawing shows (a face is moved to the neutral axis).")
+@click.option("--contour", type=click.Choice(["centre", "inner", "outer"]), default=None,
+              help="With --against: what the drawing shows (a face is moved to the neutral axis); default: the face "
+                   "the program's RADIUS names for its bends, else the centre line.")
 @click.option("--max-deviation", "max_deviation", type=click.FloatRange(min=0, min_open=True), default=None,
               metavar="MM", help="With --against: exit 1 beyond this (default: TOLERANCE of the part's size, the "
                                  "diagonal of its bounding box).")
@@ -118,6 +119,12 @@ def _verify_parts(compiled, parts, scatter, seed, physics, plot_file, min_cpk, a
     sys.exit(EXIT_OK if capable else EXIT_ERRORS)
 
 
+def _program_face(compiled) -> str:
+    """The face the program gives its bends on (RADIUS), where it gives them all on one: what its drawing shows."""
+    faces = {segment.figure.face for segment in compiled.segments if segment.target_radius and segment.figure}
+    return faces.pop().lower() if len(faces) == 1 else "centre"
+
+
 def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, seed, physics, plot_file, as_json,
                     units=None, batch=1.0, feedback=True):
     from rich.table import Table
@@ -137,6 +144,8 @@ def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, s
         drawn = reader.read(drawing, layer, units)  # the drawing as drawn: the reference is its entities, not the import's
     except DrawingError as exc:
         fail(str(exc))
+    if contour is None:
+        contour = _program_face(compiled)
     shift = 0.0 if contour == "centre" else section.centroid if contour == "inner" else -(section.depth - section.centroid)
     limit = max_deviation if max_deviation is not None else compare.default_limit(drawn, setup.tolerance)
     machine = setup.machine

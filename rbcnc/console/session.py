@@ -261,8 +261,8 @@ class RunManager:
                     return
             elif op.kind == canon.STOP:
                 run.say(f"optional stop (M1) at line {op.line}: passed")
-            elif op.kind == canon.MESSAGE:
-                run.say(f"message (line {op.line}): {op.message}")
+            elif op.kind == canon.MESSAGE:  # (MSG, …), and DEBUG and PRINT with their values
+                run.say(f"{'message' if op.origin is None else op.origin} (line {op.line}): {op.message}")
             seconds = sim.durations[index] if index < len(sim.durations) else 0.0
             if not self._move(run, op, start, seconds):
                 run.end("stopped", f"stopped by the operator at operation {index} (line {op.line}); "

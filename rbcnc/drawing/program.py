@@ -44,6 +44,7 @@ def write(drawing: Drawing, segments: list[Segment], material: str, section_text
         profile = load_profile(machine)
     except (FormingError, ProfileError) as exc:
         raise DrawingError(str(exc)) from None
+    drawn = segments  # as drawn: on the face the drawing shows (RADIUS names it, so the program reads as drawn)
     segments = on_neutral_axis(segments, section, contour, drawing.path)
     developed = sum(s.length for s in segments)
     lead, trail = profile.leading_allowance, profile.trailing_allowance
@@ -55,9 +56,10 @@ def write(drawing: Drawing, segments: list[Segment], material: str, section_text
         + f": {len(segments)} segment(s), developed length {_num(developed)} mm",
         f"; drawing units: {drawing.units}" + ("" if drawing.scale == 1.0 else f", converted to mm (x{drawing.scale:g})"),
         "; the drawing shows " + {"centre": "the centre line (the neutral axis)",
-                                  "inner": f"the inner face: radii moved {_num(section.centroid)} mm to the neutral axis",
-                                  "outer": f"the outer face: radii moved {_num(section.depth - section.centroid)} mm "
-                                           "to the neutral axis"}[contour],
+                                  "inner": f"the inner face: its radii as drawn, the neutral axis {_num(section.centroid)} "
+                                           "mm outside them",
+                                  "outer": f"the outer face: its radii as drawn, the neutral axis "
+                                           f"{_num(section.depth - section.centroid)} mm inside them"}[contour],
         f'MATERIAL "{material}"',
         f"SECTION {section_text.strip()}",
         f"STOCK LENGTH={_num(stock)}    (the part, plus {_num(lead)} mm at the leading end and {_num(trail)} mm "
@@ -68,33 +70,36 @@ def write(drawing: Drawing, segments: list[Segment], material: str, section_text
                         f"end and {_num(trail)} mm at the trailing end, stay straight: cut them off to close it")
     if machine != "jing2023":
         lines.insert(3, f'MACHINE "{machine}"')
+    if contour != "centre":
+        lines.append(f"RADIUS {contour.upper()}         (the radii below are the {contour} face's, as drawn)")
     lines.append("G70                  (centre and clamp)")
     remaining = [s.length for s in segments]
     first, last = segments[0], segments[-1]
     lead_bend = first.kind == "arc" and first.length >= span
     trail_bend = last.kind == "arc" and last.length >= span and (len(segments) > 1 or first.length >= 2 * span)
     if lead_bend:
-        lines.append(f"G71 E1 R{_num(first.radius)} Q{_num(lead)}   (pre-bend the leading end: "
+        lines.append(f"G71 E1 R{_num(drawn[0].radius)} Q{_num(lead)}   (pre-bend the leading end: "
                      f"{_where(first)})")
         remaining[0] -= span
     else:
         lines.append(f"G0 Z{_num(lead)}            (the part's start at the pinch)")
     if trail_bend:
         remaining[-1] -= span
-    for index, (segment, length) in enumerate(zip(segments, remaining), 1):
+    for index, (segment, length, as_drawn) in enumerate(zip(segments, remaining, drawn), 1):
         if length <= 0.01:
             continue
         whole = abs(length - segment.length) < 1e-9
         if segment.kind == "straight":
             lines.append(f"G72 R0 L{_num(length)}          (segment {index}: straight, {_where(segment)})")
         elif whole:
-            lines.append(f"G72 R{_num(segment.radius)} A{_num(segment.sweep_deg)}   (segment {index}: arc, "
+            lines.append(f"G72 R{_num(as_drawn.radius)} A{_num(segment.sweep_deg)}   (segment {index}: arc, "
                          f"{_where(segment)})")
         else:
-            lines.append(f"G72 R{_num(segment.radius)} L{_num(length)}   (segment {index}: arc, the rest after the "
+            lines.append(f"G72 R{_num(as_drawn.radius)} L{_num(length)}   (segment {index}: arc, the rest after the "
                          f"pre-bend, {_where(segment)})")
     if trail_bend:
-        lines.append(f"G71 E2 R{_num(last.radius)} Q{_num(trail)}   (pre-bend the trailing end: {_where(last)})")
+        lines.append(f"G71 E2 R{_num(drawn[-1].radius)} Q{_num(trail)}   (pre-bend the trailing end: "
+                     f"{_where(last)})")
     lines += ["M11", "G28", "M30"]
     return Imported("\n".join(lines) + "\n", developed, stock, lead, segments)
 

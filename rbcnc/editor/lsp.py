@@ -65,7 +65,21 @@ def check(text: str, path: str, previous: Any = None) -> tuple[list[lsp.Diagnost
             range=lsp.Range(start=lsp.Position(line=row, character=start), end=lsp.Position(line=row, character=end)),
             message=message, code=diag.code, source=NAME,
             severity=lsp.DiagnosticSeverity.Error if diag.is_error else lsp.DiagnosticSeverity.Warning))
+    from rbcnc.canon import printed
+
+    for value in printed(result.ops)[:MAX_VALUES]:  # DEBUG and PRINT: what each gave, as information at its line
+        row = max(value["line"] - 1, 0)
+        source = lines[row] if row < len(lines) else ""
+        start = max(value["column"] - 1, 0)
+        end = source.find(")", start) + 1 or len(source)
+        found.append(lsp.Diagnostic(
+            range=lsp.Range(start=lsp.Position(line=row, character=start), end=lsp.Position(line=row, character=end)),
+            message=f"{value['kind']}: {value['text'].strip()}", source=NAME,
+            severity=lsp.DiagnosticSeverity.Information))
     return found, result
+
+
+MAX_VALUES = 500  # DEBUG and PRINT values shown in the editor (a loop may print thousands)
 
 
 def hover_text(text: str, path: str, row: int, character: int, compiled: Any = None) -> str | None:
@@ -120,14 +134,24 @@ def hover_text(text: str, path: str, row: int, character: int, compiled: Any = N
         except FormingError:
             return None
         return (f"**SECTION {section.describe()}**: area {section.area:.1f} mm², I {section.inertia:,.0f} mm⁴, "
-                f"neutral axis {section.centroid:.2f} mm from the inner face, depth {section.depth:g} mm")
-    if token.startswith("R") and compiled is not None:
+                f"neutral axis {section.centroid:.2f} mm from the inner face, depth {section.depth:g} mm\n\n"
+                f"RADIUS INNER R is the centre line's R − {section.centroid:.2f}; RADIUS OUTER R is its "
+                f"R + {section.depth - section.centroid:.2f}")
+    if lines[row].strip().upper().startswith("RADIUS"):
+        face = lines[row].strip()[len("RADIUS"):].split("(")[0].split(";")[0].strip().upper()
+        said = {"INNER": "the inner face of the bend (nearest its centre)", "CENTRE": "the centre line (the neutral axis)",
+                "CENTER": "the centre line (the neutral axis)", "OUTER": "the outer face of the bend"}.get(face)
+        if said:
+            return (f"**RADIUS {face}**: the radius words of the cycles after it (R, and G72's C and H) measure "
+                    f"{said}, until the next RADIUS")
+    if token[:1] in ("R", "C", "H") and compiled is not None:  # a radius word, or a chord or rise
         for index, why in sorted(compiled.explanations.items()):
             op = compiled.ops[index]
             if op.line == row + 1:
                 low, high = compiled.curve.reachable(compiled.setup.tolerance) if compiled.curve else (None, None)
                 reach = f"\n\nreachable: R{low:.0f} … R{high:.0f}" if low else ""
-                return (f"**{why.what}**: R{why.radius:g} → d {why.feed:.3f} mm [{why.regime}] {why.fit}\n\n"
+                return (f"**{why.what}**: R{why.radius:g} at the centre line → d {why.feed:.3f} mm [{why.regime}] "
+                        f"{why.fit}\n\n"
                         f"curve: {why.curve}; side roll {why.side_roll_force_kn:.2f} kN, drive "
                         f"{why.drive_torque_nm:.0f} N·m{reach}")
     return None

@@ -112,11 +112,16 @@ def section(kind: str, dims: dict[str, float]) -> Section:
     wanted = KINDS[kind]
     dims = {k.upper(): float(v) for k, v in dims.items()}
     missing = [w for w in wanted if w not in dims]
+    if missing and kind == "TUBE" and "H" in dims:
+        raise FormingError(f"SECTION TUBE is a round tube (D= T=); a rectangular tube is SECTION BOX "
+                           f"H={dims['H']:g} B={dims.get('B', dims['H']):g} T={dims.get('T', 2):g}")
     if missing:
         raise FormingError(f"SECTION {kind} needs {' '.join(w + '=' for w in missing)} (it takes {' '.join(wanted)})")
     extra = [k for k in dims if k not in wanted]
     if extra:
-        raise FormingError(f"SECTION {kind} takes {' '.join(wanted)}, not {' '.join(extra)}")
+        box = (f"; a rectangular tube is SECTION BOX H={dims.get('H', 40):g} B={dims.get('B', 20):g} "
+               f"T={dims.get('T', 2):g}" if kind == "TUBE" and {"H", "B"} & set(extra) else "")
+        raise FormingError(f"SECTION {kind} takes {' '.join(wanted)}, not {' '.join(extra)}{box}")
     for name in wanted:
         if not dims[name] > 0 or not math.isfinite(dims[name]):
             raise FormingError(f"SECTION {kind} {name}= must be a positive length, not {dims[name]:g}")

@@ -205,12 +205,22 @@ def _safety(interp: Interpreter, previous: Checked | None, start: int) -> tuple[
         seconds, times = time_from(ops, profile, 0, None, marks)
     found = []
     seen = set()
+    unclamped = interp.rejected.get("clamp")  # a G70 or M10 was rejected: "not clamped" follows from it
+    said_unclamped = False
     for index, problem in raw:
         op = ops[index]
         key = (op.line, problem.code, problem.message)
         if key in seen:
             continue
         seen.add(key)
+        if unclamped is not None and problem.code == "E514" and "not clamped" in problem.message:
+            if said_unclamped:
+                continue
+            said_unclamped = True
+            found.append(Diagnostic(problem.code, op.line, op.column,
+                                    f"{problem.message}: the clamp (G70 or M10) at line {unclamped} was rejected",
+                                    f"fix line {unclamped} first; this follows from it (said here once)"))
+            continue
         found.append(Diagnostic(problem.code, op.line, op.column, problem.message, problem.hint))
         if len(found) >= MAX_SAFETY:
             break

@@ -382,6 +382,8 @@ def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length:
     rate = draft.feed_rate()
     shown = figure is not None and radius and (figure.on_face or figure.chord is not None)
     what = "G72 " + (figure.words() if shown and figure is not None else f"R{radius:g}")
+    if figure is not None and figure.chord is not None and figure.sweep is not None:  # what the chord makes
+        what += f" (R{figure.radius:.6g} A{figure.sweep:.3f})"
     block = draft.block
     draft.set_span(Span(block.line, finish, assumed) if default_span else None)
     _rolls_down(draft, col, f"{what}: side rolls down")

@@ -13,6 +13,7 @@ this same run: ``rbcnc check`` stops before the canon reaches a machine.
 
 from __future__ import annotations
 
+import re
 import sys
 from dataclasses import dataclass, field, replace
 from types import ModuleType
@@ -164,6 +165,11 @@ class Interpreter:
         """Run the program; with ``resume`` (interp/resume.py), from a checkpoint of an earlier compile of it."""
         if self.checkpoints is not None and not resume_module().straight(self.program):
             self.checkpoints = None
+        for diag in self.program.diagnostics:  # a line that did not parse but sets a parameter: what reads it follows
+            if diag.is_error and 1 <= diag.line <= len(self.program.lines):
+                setting = _SETS.match(self.program.lines[diag.line - 1])
+                if setting:
+                    self.rejected.setdefault(f"#<{''.join(setting.group(1).split()).lower()}>", diag.line)
         structure = analyse(self.program.blocks, self.options.block_delete)
         self.diagnostics.extend(structure.diagnostics)
         if structure.diagnostics:
@@ -257,6 +263,8 @@ class Interpreter:
         target = body.target
         if isinstance(target, NamedParam):
             self.params.write_named(target.name, value, target.col)
+            if self.rejected:
+                self.rejected.pop(f"#<{target.name}>", None)
         else:
             index = numbered_index(self.evaluator.value(target.number, block.numbers), target.col)
             self.params.numbered[index] = value
@@ -629,6 +637,8 @@ class Interpreter:
         body = block.template.body
         if body.__class__ is Setup:
             return [body.keyword]
+        if body.__class__ is Assign and body.target.__class__ is NamedParam:
+            return [f"#<{body.target.name}>"]
         if body.__class__ is not Words:
             return []
         prep = self._prep.get(id(body)) or prepare(body)
@@ -637,6 +647,13 @@ class Interpreter:
             try:
                 if self.evaluator.value(node, block.numbers) in (0.0, 1.0):
                     gives.append("motion")
+            except BlockError:
+                pass
+        for node, _ in prep.g + prep.m:
+            try:
+                if self.evaluator.value(node, block.numbers) in (70.0, 10.0):  # G70, M10: the clamp
+                    gives.append("clamp")
+                    break
             except BlockError:
                 pass
         if any(letter == "F" for letter, _, _ in prep.other):
@@ -651,6 +668,8 @@ class Interpreter:
                 rejected.pop("motion", None)
             if "F" in draft.words:
                 rejected.pop("feed", None)
+            if any(code.group == "clamp" or code.name == "G70" for code in draft.codes):
+                rejected.pop("clamp", None)
         self.modal = draft.modal
         if draft.ops:
             base = len(self.ops)
@@ -1100,8 +1119,11 @@ def _oword_of(block: Block) -> OWord:
     return cast(OWord, block.template.body)
 
 
+_SETS = re.compile(r"[ \t]*(?:/[ \t]*)?(?:N[ \t]*\d+[ \t]+)?#[ \t]*<([^>\n]*)>[ \t]*=")  # `#<r> = …`
+
+
 def _cause(cause: str) -> str:
-    return {"motion": "the G0/G1", "feed": "the F"}.get(cause, cause)
+    return {"motion": "the G0/G1", "feed": "the F", "clamp": "the clamp (G70 or M10)"}.get(cause, cause)
 
 
 def _unknown_code(letter: str, number: float, col: int) -> BlockError:

@@ -33,6 +33,7 @@ class Parameters:
                 col,
                 f"#<{name}> is read before it is set",
                 f"{hint} (#<{name}> = …); a {scope} parameter has no default",
+                causes=(f"#<{name}>",),
             ) from None
 
     def is_set(self, name: str) -> bool:

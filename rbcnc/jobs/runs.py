@@ -31,6 +31,15 @@ class SegmentResult:
     sweep_deg: float = 0.0  # how far the formed segment turns
     chord: float = 0.0  # between its ends
     rise: float = 0.0  # its height over the chord (sagitta)
+    face: str = "CENTRE"  # the face the program gave this bend on (RADIUS): the figures below are that face's
+    face_target: float | None = None  # the radius the program wrote, on that face
+    face_radius: float | None = None  # the formed radius on that face
+    target_chord: float | None = None  # G72 C: the chord and rise asked for, on that face
+    target_rise: float | None = None
+    face_chord: float | None = None  # the formed chord and rise on that face
+    face_rise: float | None = None
+    chord_error_pct: float | None = None
+    rise_error_pct: float | None = None
 
     def to_json(self, inch: bool = False) -> dict[str, Any]:
         """Lengths in the program's unit (``unit`` says which); the feed in mm along the guide."""
@@ -53,6 +62,15 @@ class SegmentResult:
             "rise": shown(self.rise),
             "unit": "in" if inch else "mm",
             "feed_mm": self.feed,
+            "face": self.face.lower(),
+            "face_target_radius": shown(self.face_target),
+            "face_radius": shown(self.face_radius),
+            "target_chord": shown(self.target_chord),
+            "target_rise": shown(self.target_rise),
+            "face_chord": shown(self.face_chord),
+            "face_rise": shown(self.face_rise),
+            "chord_error_pct": self.chord_error_pct,
+            "rise_error_pct": self.rise_error_pct,
         }
 
 
@@ -159,7 +177,8 @@ def execute(compiled: Compiled, scatter_pct: float | None = None, seed: int | No
         for segment in compiled.segments:
             if segment.line in sent and segment.feed is not None:  # bent at the feed the loop sent
                 segment = dataclasses.replace(segment, feed=sent[segment.line].correction.feed)
-            outcome.segments.append(judge(segment, part, outcome.tolerance, compiled.setup.machine.straight_sagitta))
+            outcome.segments.append(judge(segment, part, outcome.tolerance, compiled.setup.machine.straight_sagitta,
+                                          compiled.setup.section))
         outcome.stretches = whole_part(outcome.segments, float(part.s[-1]), part)
     return outcome
 
@@ -187,9 +206,11 @@ def whole_part(segments: list[SegmentResult], length: float, part) -> list[dict[
     return stretches
 
 
-def judge(segment, part, tolerance: float, straight_sagitta: float = 1.0) -> SegmentResult:
+def judge(segment, part, tolerance: float, straight_sagitta: float = 1.0, section=None) -> SegmentResult:
     """A segment against its target, with its measures (sweep, chord, rise); an R0 one is
-    straight when it bows less than the profile's ``verify.straight_sagitta`` (mm)."""
+    straight when it bows less than the profile's ``verify.straight_sagitta`` (mm).  A bend given on a face
+    (RADIUS) is also said on that face; one given by its chord and rise (G72 C H, G72 R C) is judged by them
+    too, each within ``tolerance`` percent of its own target."""
     measured = part.radius_between(segment.start, segment.end)
     measures = dict(sweep_deg=part.sweep_deg(segment.start, segment.end), chord=part.chord(segment.start, segment.end),
                     rise=part.bow(segment.start, segment.end))
@@ -200,8 +221,26 @@ def judge(segment, part, tolerance: float, straight_sagitta: float = 1.0) -> Seg
     if math.isinf(measured):
         return SegmentResult(segment.line, segment.kind, segment.target_radius, None, None, False, *common, **measures)
     error = 100.0 * (measured - segment.target_radius) / segment.target_radius
-    return SegmentResult(segment.line, segment.kind, segment.target_radius, measured, error, abs(error) <= tolerance,
-                         *common, **measures)
+    result = SegmentResult(segment.line, segment.kind, segment.target_radius, measured, error, abs(error) <= tolerance,
+                           *common, **measures)
+    figure = getattr(segment, "figure", None)
+    if figure is None or (not figure.on_face and figure.chord is None):
+        return result
+    scale = 1.0
+    if figure.on_face and section is not None:
+        result.face = figure.face
+        result.face_target = figure.radius
+        result.face_radius = section.from_neutral(figure.face, measured)
+        scale = result.face_radius / measured  # a face's arc is the centre line's, scaled (one sweep)
+        result.error_pct = 100.0 * (result.face_radius - figure.radius) / figure.radius  # of the target as written
+        result.ok = abs(result.error_pct) <= tolerance
+    result.face_chord, result.face_rise = result.chord * scale, result.rise * scale
+    if figure.chord is not None and figure.rise is not None:
+        result.target_chord, result.target_rise = figure.chord, figure.rise
+        result.chord_error_pct = 100.0 * (result.face_chord - figure.chord) / figure.chord
+        result.rise_error_pct = 100.0 * (result.face_rise - figure.rise) / figure.rise
+        result.ok = result.ok and abs(result.chord_error_pct) <= tolerance and abs(result.rise_error_pct) <= tolerance
+    return result
 
 
 def timeline(path: str, options: Options | None = None) -> tuple[Compiled, list[tuple[float, float]]]:

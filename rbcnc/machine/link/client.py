@@ -929,8 +929,8 @@ class DriveLink:
                     raise LinkError(f"the operator ended the program at the M0 on line {op.line}")
             else:
                 self.say(f"program stop (M0) at line {op.line}: not interactive, passed")
-        elif op.kind == canon.MESSAGE:
-            self.say(f"message (line {op.line}): {op.message}")
+        elif op.kind == canon.MESSAGE:  # (MSG, …), and DEBUG and PRINT with their values
+            self.say(f"{'message' if op.origin is None else op.origin} (line {op.line}): {op.message}")
 
     # ------------------------------------------------------------------ the run
     def run(self, ops: list[Op], plan: StartPlan | None = None, progress=None) -> None:
