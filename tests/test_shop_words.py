@@ -431,3 +431,21 @@ def test_import_of_an_inner_contour_writes_radius_inner_and_verify_reads_the_dra
     shifted = subprocess.run([sys.executable, "-m", "rbcnc", "verify", str(program), "--against", str(drawing),
                               "--json", "--physics", "prior", "--contour", "centre"], capture_output=True, text=True)
     assert found["max_deviation_mm"] < json.loads(shifted.stdout)["max_deviation_mm"]  # read as the inner face
+
+
+def test_a_radius_measured_on_the_face_the_program_names_is_recorded_at_the_centre_line(tmp_path):
+    import yaml
+
+    program = tmp_path / "inner.rbp"
+    program.write_text(SETUP + "RADIUS INNER\nG72 R730 L400\nM11\nG28\nM30\n", encoding="utf-8")
+    curves = tmp_path / "curves"
+    ran = subprocess.run([sys.executable, "-m", "rbcnc", "run", str(program), "--curves", str(curves), "--json"],
+                         capture_output=True, text=True)
+    assert ran.returncode in (0, 1), ran.stderr
+    done = subprocess.run([sys.executable, "-m", "rbcnc", "record", str(program), "--radius", "736", "--line", "7",
+                           "--curves", str(curves)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    (curve,) = curves.glob("*.yaml")
+    trials = yaml.safe_load(curve.read_text(encoding="utf-8"))["trials"]
+    assert [trial["R"] for trial in trials] == [pytest.approx(756.0)]  # the BOX's neutral axis: 20 mm outside
+    assert "R 756.00 mm at the centre line (R 736 measured on the inner face)" in done.stdout

@@ -224,7 +224,9 @@ def run(file, as_json, scatter, seed, physics, batch, measure, feedback, learn, 
 
 @click.command(short_help='Record a radius measured on a bent part.', epilog=examples('rbcnc run programs/three-radius-frame.rbp', 'rbcnc record programs/three-radius-frame.rbp --line 14 --radius 1512.5 --note "tape, J.S."'))
 @click.argument("file", type=FILE)
-@click.option("--radius", type=float, required=True, help="The radius measured on the part, mm.")
+@click.option("--radius", type=float, required=True,
+              help="The radius measured on the part, mm: on the face the program's RADIUS names (the centre line "
+                   "by default).")
 @click.option("--line", "line_no", type=int, default=None, help="Line of the G72 it was measured on.")
 @click.option("--note", default=None, help="A note kept with the trial (who measured, with what).")
 @click.option("--run", "run_file", type=click.Path(dir_okay=False, exists=True), default=None,
@@ -249,7 +251,9 @@ def record(file, radius, line_no, note, run_file, replace, block_delete, max_ite
         verb = "created and recorded into" if done.created else "recorded into"
         if line in done.replaced:
             verb = f"replacing the earlier R {done.replaced[line]:.2f} mm in"
-        click.echo(f"line {line}: d {feed:.3f} mm -> R {measured:.2f} mm, {verb} {done.curve_path}")
+        face = done.on_faces.get(line)
+        said = "" if face is None else f" at the centre line (R {face[1]:g} measured on the {face[0]} face)"
+        click.echo(f"line {line}: d {feed:.3f} mm -> R {measured:.2f} mm{said}, {verb} {done.curve_path}")
     if done.created:
         click.echo(_new_curve_note(done.curve_path))
 

@@ -25,6 +25,7 @@ from rbcnc.lang.ast import (
     Binary,
     Block,
     Call,
+    Computed,
     Const,
     Field,
     Hole,
@@ -148,7 +149,11 @@ def _setup(body: Setup, block: Block, numbers: tuple[str, ...], ctx: _Context) -
 
 def _oword(body: OWord, block: Block, numbers: tuple[str, ...], ctx: _Context) -> str:
     label = body.label
-    shown = f"O<{ctx.name(label)}>" if isinstance(label, str) else "O" + _expr(label, block, numbers, ctx)
+    if isinstance(label, Computed):  # O[#<n> + 1] call, O#<n> call
+        inner = _expr(label.expr, block, numbers, ctx)
+        shown = "O" + (inner if isinstance(label.expr, (NumParam, NamedParam)) or inner.startswith("[") else f"[{inner}]")
+    else:
+        shown = f"O<{ctx.name(label)}>" if isinstance(label, str) else "O" + _expr(label, block, numbers, ctx)
     parts = [shown] + ([body.keyword] if body.keyword else [])
     for arg in body.args:
         text = _expr(arg, block, numbers, ctx)

@@ -95,13 +95,20 @@ def _loop(compiled: Compiled, applied: list, measured: list) -> dict[str, Any]:
     from rbcnc.forming.control import last_by_line
 
     sent = last_by_line(applied)
-    return {"segments": [_segment(s, sent.get(s.line)) for s in compiled.segments],
+    section = compiled.setup.section if compiled.setup is not None else None
+    return {"segments": [_segment(s, sent.get(s.line), section) for s in compiled.segments],
             "loop": [a.to_json() for a in applied], "measured": [m.to_json() for m in measured]}
 
 
-def _segment(segment, applied) -> dict[str, Any]:
+def _segment(segment, applied, section=None) -> dict[str, Any]:
     row = {"line": segment.line, "kind": segment.kind, "target_radius": segment.target_radius, "feed": segment.feed,
            "passes": segment.passes, "from": segment.start, "to": segment.end}
+    figure = getattr(segment, "figure", None)
+    if figure is not None and figure.on_face and section is not None and segment.target_radius:
+        # the program gives this bend on a face (RADIUS): a radius measured there is the centre line's less this
+        row["face"] = figure.face.lower()
+        row["face_target_radius"] = figure.radius
+        row["face_shift"] = section.to_neutral(figure.face, 0.0)
     if applied is not None and segment.feed is not None:
         row["planned_feed"] = segment.feed
         row["feed"] = applied.correction.feed
@@ -128,6 +135,8 @@ class Bent:
     target_radius: float
     feed: float
     force: float | None = None  # N read at rest at the feed (a measuring machine's run)
+    face: str = "centre"  # the face the program gave the bend on (RADIUS), where the operator measures it
+    face_shift: float = 0.0  # mm from a radius on that face to the centre line's
 
 
 def latest(program: str, run_file: str | None = None) -> dict[str, Any]:
@@ -174,7 +183,12 @@ def bent_segments(record: dict[str, Any]) -> list[Bent]:
             continue
         if not isinstance(feed, (int, float)) or not math.isfinite(feed) or not feed > 0:
             raise RunRecordError(f"the run record's segment at line {line} has no usable feed")
-        found.append(Bent(line, "G72", float(target), float(feed), usable_force(item.get("force_N"))))
+        face, shift = item.get("face"), item.get("face_shift")
+        if face not in ("inner", "outer") or not isinstance(shift, (int, float)) or isinstance(shift, bool) \
+                or not math.isfinite(shift) or abs(shift) > 1000:
+            face, shift = "centre", 0.0
+        found.append(Bent(line, "G72", float(target), float(feed), usable_force(item.get("force_N")), face,
+                          float(shift)))
     return found
 
 

@@ -267,6 +267,7 @@ class Recorded:
     created: bool
     trials: list[tuple[int, float, float]]  # (line, feed, radius)
     replaced: dict[int, float] = field(default_factory=dict)  # line -> the radius recorded before (--replace)
+    on_faces: dict[int, tuple[str, float]] = field(default_factory=dict)  # line -> (face, radius as measured there)
 
     def to_json(self) -> dict[str, Any]:
         return {"curve": self.curve_path, "created": self.created,
@@ -310,9 +311,12 @@ def _curve_target(record: dict[str, Any], options: Options | None) -> tuple[str,
 
 
 def record_from_run(record: dict[str, Any], radii: dict[int, float], options: Options | None = None,
-                    note: str | None = None, replace: bool = False) -> Recorded:
+                    note: str | None = None, replace: bool = False, on_face: bool = True) -> Recorded:
     """Record measured radii (by G72 line) against the feeds the run record says were bent: one part,
-    one trial per line — a line of this run already in the curve is refused (``replace``: replaced)."""
+    one trial per line — a line of this run already in the curve is refused (``replace``: replaced).
+    ``on_face``: each radius was measured on the face the program gives its bend on (RADIUS INNER: the inside
+    of the bend, as the operator reads the drawing), and the curve gets the centre line's; False: the radii are
+    the centre line's already (the simulator's)."""
     from rbcnc.forming.bends import Trial
     from rbcnc.jobs import run_records
     from rbcnc.store.curves import read_curve, record_once
@@ -326,6 +330,14 @@ def record_from_run(record: dict[str, Any], radii: dict[int, float], options: Op
                               + (f"; the G72 lines are {lines}" if lines else ""))
         if not radius > 0 or not math.isfinite(radius):
             raise RecordError(f"a measured radius must be positive, not {radius:g}")
+    on_faces = {line: (bent[line].face, radius) for line, radius in radii.items()
+                 if on_face and bent[line].face != "centre"}
+    if on_face:
+        radii = {line: radius + bent[line].face_shift for line, radius in radii.items()}
+        for line, radius in radii.items():
+            if not radius > 0:
+                raise RecordError(f"line {line}: R{radius - bent[line].face_shift:g} on the {bent[line].face} face "
+                                  "leaves no centre line: is it the radius of that face?")
     target, created = _curve_target(record, options)
     if not replace and not created:  # all or none: refused before the first line is written
         trials = read_curve(target).trials
@@ -347,7 +359,7 @@ def record_from_run(record: dict[str, Any], radii: dict[int, float], options: Op
         if was is not None:
             replaced[line] = was.R
         done.append((line, feed, radius))
-    return Recorded(target, created, done, replaced)
+    return Recorded(target, created, done, replaced, on_faces)
 
 
 def record_passes(record: dict[str, Any], options: Options | None = None) -> Recorded | None:
@@ -403,7 +415,7 @@ def learn(outcome: RunOutcome, record: dict[str, Any], options: Options | None =
     if not radii:
         return None
     return record_from_run(record, {line: r for line, r in radii.items() if r is not None}, options,
-                           f"simulated ({outcome.physics})")
+                           f"simulated ({outcome.physics})", on_face=False)
 
 
 class RecordError(ValueError):
