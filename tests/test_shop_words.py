@@ -218,6 +218,16 @@ m2
                                "call with arg1=-1.000000 got 0.000000", "call with arg1=0.000000 got 4712.000000"]
 
 
+def test_the_line_and_a_parameter_numbered_by_a_function_as_linuxcnc_gives_them():
+    # LinuxCNC tests/interp/return-value (its first message, line 6) and namedparam-bug424
+    program = "; test that #<_value> is accessible and is 0\n\n;\n;\n#<expect> = 0\n" \
+              "(debug,line #<_line>: _value: - expected #<expect>, got #<_value>)\n#<a>=2\n#atan[1]/[1]=3\n#3=4\n" \
+              "G0 X1=#<a> X2=#45\n(DEBUG, #3 #<_line>)\n"
+    assert values(program) == ["line 6.000000: _value: - expected 0.000000, got 0.000000", " 4.000000 11.000000"]
+    assert [dict(axes) for kind, axes in moves(program)] == [{"X1": 2.0, "X2": 3.0}]
+    assert errors("#<_line> = 5\n")[0][0] == "E304"
+
+
 def test_exists_as_linuxcnc_answers_it():
     # LinuxCNC tests/interp/exists: X EXISTS[#1] Y EXISTS[#99999] Z EXISTS[#<a>] A EXISTS[#<b>] gives 1 0 1 0
     program = "#<a>=999\n(DEBUG, %d#<q>)\n#1 = EXISTS[#1]\n#2 = EXISTS[#99999]\n#3 = EXISTS[#<a>]\n" \

@@ -218,6 +218,7 @@ class Interpreter:
                     continue
             self.pc = pc
             self.current_block = block
+            self.params.line = block.line
             if template.delete and block_delete:
                 pc += 1
                 continue

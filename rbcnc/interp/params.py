@@ -15,8 +15,11 @@ class Parameters:
         self.globals: dict[str, float] = {"_value": 0.0}  # a subroutine's return value: 0 before any (LinuxCNC)
         self.frames: list[dict[str, float]] = [{}]  # named locals, innermost last
         self._saved: list[list[float]] = []
+        self.line = 0  # the line of the block running: #<_line> (LinuxCNC's), read only
 
     def read_named(self, name: str, col: int) -> float:
+        if name == "_line":
+            return float(self.line)
         table = self.globals if name.startswith("_") else self.frames[-1]
         try:
             return table[name]
@@ -37,11 +40,14 @@ class Parameters:
             ) from None
 
     def is_set(self, name: str) -> bool:
-        return name in (self.globals if name.startswith("_") else self.frames[-1])
+        return name == "_line" or name in (self.globals if name.startswith("_") else self.frames[-1])
 
     def write_named(self, name: str, value: float, col: int) -> None:
         if not name:
             raise BlockError("E304", col, "#<> has no name")
+        if name == "_line":
+            raise BlockError("E304", col, "#<_line> is the line of the block running: it is read, never set",
+                             "use a name of your own")
         (self.globals if name.startswith("_") else self.frames[-1])[name] = value
 
     def enter(self, args: list[float]) -> None:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from operator import itemgetter
 from typing import Any, NamedTuple
 
-from rbcnc.lang.ast import Const, Expr, Hole, Unary, Words
+from rbcnc.lang.ast import Const, Expr, Hole, NamedParam, Unary, Words
 
 from .codes import AXIS_WORDS, WORD_LETTERS
 from .errors import BlockError
@@ -77,6 +77,16 @@ def _plain(g: list[tuple[Expr, int]], m: list[tuple[Expr, int]], other: list[tup
                  cols.get("Z", 0), cols[axes[0][0]] if axes else 0, tuple(axis for axis, _, _ in axes), pick)
 
 
+def _reads_line(node: Any) -> bool:
+    """The block reads #<_line> (its own line number): the general path, which says the line, takes it."""
+    if node.__class__ is NamedParam:
+        return bool(node.name == "_line")
+    fields = getattr(type(node), "_fields", None)
+    if fields is None:
+        return any(_reads_line(item) for item in node) if isinstance(node, tuple) else False
+    return any(_reads_line(getattr(node, name)) for name in fields if name != "col")
+
+
 def prepare(body: Words) -> WordsPrep:
     g, m, other = [], [], []
     seen: dict[str, int] = {}
@@ -101,7 +111,7 @@ def prepare(body: Words) -> WordsPrep:
                     "E401",
                     word.col,
                     f"{letter} is not a word of .rbp",
-                    "the words are G M F P Q R E L A Z U X1= X2=",
+                    "the words are G M F P Q R E L A C H Z U X1= X2=",
                 )
         if letter in seen and error is None:
             error = BlockError(
@@ -110,7 +120,7 @@ def prepare(body: Words) -> WordsPrep:
         seen[letter] = word.col
         other.append((letter, word.value, word.col))
     simple = all(letter in _SIMPLE for letter, _, _ in other)
-    plain = _plain(g, m, other) if simple and error is None else None
+    plain = _plain(g, m, other) if simple and error is None and not _reads_line(body) else None
     return WordsPrep(tuple(g), tuple(m), tuple(other), error, simple, plain)
 
 

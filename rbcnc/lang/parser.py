@@ -125,6 +125,12 @@ class _Builder:
     def num_param(self, c: list[Any]) -> Any:
         return NumParam(c[1], c[0].column)
 
+    def num_param_call(self, c: list[Any]) -> Any:  # #SIN[90]: the parameter a function's value numbers
+        return NumParam(Call(c[1].value.upper(), (c[2],), c[1].column), c[0].column)
+
+    def num_param_atan(self, c: list[Any]) -> Any:  # #ATAN[1]/[1]
+        return NumParam(Call("ATAN", (c[2], c[4]), c[1].column), c[0].column)
+
     def named_param(self, c: list[Any]) -> Any:
         return NamedParam(_name(c[1].value), c[0].column)
 
