@@ -69,7 +69,7 @@ def import_to(tmp_path, drawing, *extra):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("build", ["lines-and-arcs", "lwpolyline", "polyline"])
-def test_lines_arcs_and_bulged_polylines_round_trip_within_5_hundredths(tmp_path, build):
+def test_lines_arcs_and_bulged_polylines_round_trip_within_2_tenths(tmp_path, build):
     drawing = tmp_path / "part.dxf"
     if build == "lines-and-arcs":
         Pen().line(150).arc(1200, 40).line(200).arc(800, 30).line(150).save(drawing)
@@ -101,7 +101,10 @@ def test_lines_arcs_and_bulged_polylines_round_trip_within_5_hundredths(tmp_path
     assert "STOCK LENGTH=" in text and rbcnc("check", program).returncode == 0
     verify = rbcnc("verify", program, "--physics", "prior", "--against", drawing, "--json")
     data = json.loads(verify.stdout)
-    assert verify.returncode == 0 and data["max_deviation_mm"] <= 0.05, data
+    # one continuous pass: at each tangent point the side roll ramps over the transition length (52 mm), where
+    # the drawing's curvature steps; that costs about Δκ·h²/6, 0.14 mm between a straight and R800 (a pass that
+    # stopped at each tangent point to raise the roll at rest matched it to 0.05 mm, and marked the profile there)
+    assert verify.returncode == 0 and data["max_deviation_mm"] <= 0.2, data
     assert data["reference"] == "the drawing's own entities"
     assert len(data["entities"]) == (5 if build == "lines-and-arcs" else 1)  # judged entity by entity
     assert {"max_deviation_mm", "rms_deviation_mm", "handle"} <= set(data["entities"][0])
@@ -115,7 +118,9 @@ def test_curved_ends_are_pre_bent_and_an_inch_drawing_is_converted(tmp_path):
     assert "inches, converted to mm (x25.4)" in text
     assert "G71 E1 R1016 Q60" in text and "G71 E2 R1016 Q60" in text
     data = json.loads(rbcnc("verify", program, "--physics", "prior", "--against", drawing, "--json").stdout)
-    assert data["max_deviation_mm"] <= 0.1, data
+    # the arcs and the straight roll as one continuous pass: the side roll ramps over the transition length
+    # (the side roll's radius, 52 mm) at each tangent point, where the drawing's curvature steps
+    assert data["max_deviation_mm"] <= 0.25, data
 
 
 @pytest.mark.slow
@@ -246,7 +251,7 @@ def test_files_written_by_other_programs(tmp_path):
     assert ok.returncode == 0 and "unitless (taken as mm)" in program.read_text()
     data = json.loads(rbcnc("verify", program, "--physics", "prior", "--against", DRAWINGS / "minimal-r12.dxf",
                             "--json").stdout)
-    assert data["max_deviation_mm"] <= 0.05
+    assert data["max_deviation_mm"] <= 0.1  # (one continuous pass: its ramps across the tangent points)
     expected = {"AC1003_LINE_Example.dxf": "branches",  # its circle of two semicircles is no overlap
                 "cc_dxflib.dxf": "is 3D", "Leica_Disto_S910.dxf": "is 3D",
                 "6_closed_loop_with_arcs.dxf": "corner"}

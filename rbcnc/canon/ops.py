@@ -61,6 +61,7 @@ class Op(NamedTuple):
     block: Any = None
     block_col: int = 1
     adjust: Adjust | None = None  # a feed the loop at the machine may move within a checked band
+    blend: bool = False  # a FEED of a continuous pass that runs on into the next operation without stopping
 
     @property
     def column(self) -> int:
@@ -87,6 +88,7 @@ class Op(NamedTuple):
             "optional": self.optional,
             "origin": self.origin,
             "adjust": None if self.adjust is None else self.adjust.to_json(),
+            "blend": self.blend,
         }
 
 

@@ -24,14 +24,16 @@ that fails any check leaves nothing behind.
 
 from __future__ import annotations
 
+import bisect
 import math
 from functools import lru_cache
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from rbcnc import canon
+from rbcnc.forming.geometry import contact_distance
 from rbcnc.forming.materials import FormingError
 
-from .draft import Draft, Span, WordMap
+from .draft import Draft, Rolling, Span, WordMap
 from .errors import BlockError
 from .records import Explanation, Figure, Segment
 from .setup import SetupState
@@ -199,6 +201,128 @@ def _neutral(draft: Draft, figure: Figure, col: int, code: str) -> float:
     return radius
 
 
+def _continuous(draft: Draft, col: int, radius: float, rcol: int, start: float, finish: float, rate: float,
+                what: str, figure: Figure | None) -> None:
+    """One segment of a continuous pass: consecutive G72s of one pass roll as one, the exit-side roll never down
+    between them.  Where the radius changes, the side roll ramps from one feed to the next while the profile
+    runs (coordinated as G1 is), over the machine's transition length centred on the boundary (at most a quarter
+    of either segment); the first segment raises the roll at rest, as a pass does, and the last lowers it."""
+    machine = draft.machine
+    rolling = draft.rolling
+    feed, explanation = (0.0, None) if radius == 0 else _feed_for(draft, radius, rcol, f"{what} pass 1/1")
+    half = machine.transition_length / 2
+    length = finish - start
+    if rolling is not None and rolling.feed <= 0 < feed and start < contact_distance(feed, machine.rolls):
+        # the roll is down and the leading end has not reached it yet: only a roll raised at rest under the clamped
+        # end bends it there (the four-roll pre-bend), so the straight runs to its end and the roll rises here
+        draft.move(col, canon.FEED, {"Z": start}, feed=rate, origin=f"G72 (line {rolling.line}) to its end")  # stops
+        rolling = None
+    label = f"{what} pass 1/1" + (" (continuous)" if rolling is not None else "")
+    if rolling is None:  # the pass begins: the roll rises at rest, where the force loop may read the piece
+        _rolls_down(draft, col, f"{what}: side rolls down")
+        if feed > 0:
+            draft.move(col, canon.RAPID, {"X1": 0.0, "X2": feed}, origin=f"{label}: X2 up", explain=explanation,
+                       adjust=_band(draft, "X2", feed, radius))
+    else:  # the ramp across the boundary, from the last segment's feed to this one's
+        ramp_to = start + min(half, length / 4)
+        origin = (f"{label}: X2 {rolling.feed:.3f} -> {feed:.3f} mm while the profile runs "
+                  f"(line {rolling.line} into line {draft.block.line})")
+        points = _ramp(draft, rcol, rolling, radius, feed, start, ramp_to) if feed != rolling.feed else [(ramp_to, feed)]
+        at, was = rolling.stop, rolling.feed
+        for to, step in points:
+            speed = rate
+            if step != was:  # Z slows where the side roll could not keep up at the cycle's feed (as G1 must)
+                fastest = machine.limits("X2").rate * 60.0 * 0.95  # mm/min of the roll, a margin below its limit
+                speed = min(rate, fastest * (to - at) / abs(step - was))
+            draft.move(col, canon.FEED, {"Z": to, "X2": step}, feed=speed, explain=explanation, origin=origin,
+                       blend=True)
+            at, was = to, step
+    onward = draft.continues()
+    stop = finish - min(half, length / 4) if onward else finish
+    draft.move(col, canon.FEED, {"Z": stop}, feed=draft.feed_rate(), origin=label, explain=explanation, blend=onward)
+    if onward:
+        draft.set_rolling(Rolling("X2", feed, radius, finish, stop, draft.block.line))
+    else:
+        draft.set_rolling(None)
+        _rolls_down(draft, col, f"{what}: side rolls down")
+    block = draft.block
+    draft.add_segment(col, Segment(block.line, block.column(col), "G72", radius, start, finish,
+                                   feed if radius else None, 1, figure))
+
+
+RAMP_STEPS = 16  # at most, pieces of a continuous pass's ramp, each linear in the feed
+RAMP_PIECE = 0.75  # mm of feed a piece changes by at most (a small change is one piece)
+_TABLE_POINTS = 241  # feeds the finished-curvature table of a curve samples, from 0 to the side roll's travel
+_TABLES: dict[tuple[Any, float], tuple[list[float], list[float]]] = {}
+
+
+def _curvatures(model: Model, travel: float) -> tuple[list[float], list[float]]:
+    """Feeds 0 … ``travel`` and the finished curvature each gives (0 where the part springs back straight), never
+    falling: a continuous pass's ramp is shaped on it.  Worked out once a curve per process (a few hundred of its
+    predictions), never kept in a file."""
+    key = (model.key, travel)
+    found = _TABLES.get(key)
+    if found is not None:
+        return found
+    feeds = [travel * index / (_TABLE_POINTS - 1) for index in range(_TABLE_POINTS)]
+    curvature: list[float] = []
+    for feed in feeds:
+        try:
+            value = 1.0 / model.radius_for(feed).value if feed > 0 else 0.0
+        except FormingError:
+            value = 0.0
+        curvature.append(max(value, curvature[-1]) if curvature else value)
+    if len(_TABLES) > 32:
+        _TABLES.clear()
+    found = _TABLES[key] = (feeds, curvature)
+    return found
+
+
+def _feed_giving(table: tuple[list[float], list[float]], curvature: float) -> float:
+    """The least feed whose finished curvature is ``curvature`` (interpolated in the table)."""
+    feeds, values = table
+    if curvature <= 0:
+        return 0.0
+    index = bisect.bisect_left(values, curvature)
+    if index >= len(values):
+        return feeds[-1]
+    if index == 0 or values[index] == values[index - 1]:
+        return feeds[index]
+    share = (curvature - values[index - 1]) / (values[index] - values[index - 1])
+    return feeds[index - 1] + share * (feeds[index] - feeds[index - 1])
+
+
+def _ramp(draft: Draft, rcol: int, rolling: Rolling, after: float, feed: float, boundary: float,
+          end: float) -> list[tuple[float, float]]:
+    """The ramp of a continuous pass from the last segment's feed (its constant feed stopped at
+    ``rolling.stop``) to ``feed`` for radius ``after`` (0: straight) at ``end``: (Z, feed) at the end of each of
+    its pieces, each linear in the feed (one for each RAMP_PIECE mm of feed, at most RAMP_STEPS, and one at least
+    on either side of the boundary where the two sides differ in length).  The feeds are those whose finished
+    curvature changes evenly along each side of the boundary, and at the boundary is the mean of the two
+    radii's weighted by the lengths of the sides: the part turns as much across the ramp as it would with the
+    curvature stepping at the boundary, as drawn.  A ramp even in the feed would bend less (a feed below the
+    elastic limit bends nothing, and the curvature a feed gives is not in proportion to it)."""
+    before, was, stop = rolling.radius, rolling.feed, rolling.stop
+    first = 1.0 / before if before else 0.0
+    last = 1.0 / after if after else 0.0
+    left, right = boundary - stop, end - boundary
+    middle = (first * left + last * right) / (left + right)
+    pieces = max(1, min(RAMP_STEPS, math.ceil(abs(feed - was) / RAMP_PIECE)))
+    if abs(left - right) > 1e-6:
+        pieces = max(pieces, 2)
+    if pieces == 1:
+        return [(end, feed)]
+    table = _curvatures(draft.model(rcol).model, draft.machine.limits("X2").max)
+    on_left = max(1, min(pieces - 1, round(pieces * left / (left + right))))
+    knots = [(stop + left * index / on_left, first + (middle - first) * index / on_left) for index in range(1, on_left + 1)]
+    on_right = pieces - on_left
+    knots += [(boundary + right * index / on_right, middle + (last - middle) * index / on_right)
+              for index in range(1, on_right + 1)]
+    low, high = sorted((was, feed))
+    points = [(z, round(min(max(_feed_giving(table, curvature), low), high), 6)) for z, curvature in knots[:-1]]
+    return points + [(end, feed)]
+
+
 # ---------------------------------------------------------------------- helpers
 def _feed_for(draft: Draft, radius: float, rcol: int, what: str) -> tuple[float, Explanation]:
     from rbcnc.forming.curve import feed_within_reach
@@ -254,8 +378,9 @@ def pass_feeds(passes: int, margin: float | None) -> list[tuple[float, float | N
     """Each pass's aim, as (share of the target's curvature, or None) and (share of the target's feed, or None).
     As planned (``margin`` None): pass k of Q at k/Q of the target's curvature, the last at R.  On a machine that
     measures: the pass before the last at (1 − margin) of the target's feed; with three passes or more, the one
-    before it there and the pass before the last at 1 − FEED_MARGIN["fit"] of it (its feed already corrected by a
-    measurement); the passes before share the curvature."""
+    before it there and the pass before the last at 1 − FEED_MARGIN["fit"] of it, or half the margin where that is
+    less (its feed already corrected by a measurement; the feeds rise pass by pass); the passes before share the
+    curvature."""
     plan: list[tuple[float, float | None]]
     if margin is None or passes == 1:
         plan = [(k / passes, None) for k in range(1, passes + 1)]
@@ -265,7 +390,9 @@ def pass_feeds(passes: int, margin: float | None) -> list[tuple[float, float | N
         return plan
     first = passes - 2
     plan = [(0.0, 1.0 - margin) if k == first else (k / (first + 1), None) for k in range(1, first + 1)]
-    return plan + [(0.0, 1.0 - FEED_MARGIN["fit"]), (1.0, None)]
+    # the pass after the measured one rises toward the target: never at the measured pass's own feed (a repeated
+    # feed bends nothing and costs its cycle time), at most half its margin below the target
+    return plan + [(0.0, 1.0 - min(FEED_MARGIN["fit"], margin / 2)), (1.0, None)]
 
 
 def _band(draft: Draft, roll: str, feed: float, radius: float, measure: bool = False) -> canon.Adjust | None:
@@ -364,7 +491,8 @@ def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length:
           figure: Figure | None = None) -> None:
     machine = draft.machine
     stock = draft.stock
-    start = draft.at("Z")
+    rolling = draft.rolling if passes == 1 else None  # a continuous pass goes on from the G72 before
+    start = rolling.boundary if rolling is not None else draft.at("Z")
     default_span = length is None
     assumed = None
     if length is None:
@@ -386,6 +514,9 @@ def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length:
         what += f" (R{figure.radius:.6g} A{figure.sweep:.3f})"
     block = draft.block
     draft.set_span(Span(block.line, finish, assumed) if default_span else None)
+    if passes == 1 and (rolling is not None or draft.continues()):
+        _continuous(draft, col, radius, rcol, start, finish, rate, what, figure)
+        return
     _rolls_down(draft, col, f"{what}: side rolls down")
     if radius == 0:
         draft.move(col, canon.FEED, {"Z": finish}, feed=rate, origin="G72 R0: straight")

@@ -47,6 +47,18 @@ class Modal:
 WordMap = dict[str, tuple[float, int]]  # a block's words: letter -> (value, template column)
 
 
+class Rolling(NamedTuple):
+    """A continuous pass under way (docs/language.md, "Continuous passes"): a G72 of one pass left its side roll
+    up, its constant feed stopped short of its end, for the next G72 to ramp on from."""
+
+    roll: str  # the side roll that bends: X2 (a single pass runs forward)
+    feed: float  # mm: where that roll stands
+    radius: float  # the finished radius it bends (0: straight)
+    boundary: float  # Z where the segment ends and the next begins
+    stop: float  # Z where the constant feed stopped (the ramp starts here)
+    line: int  # the G72 that left it
+
+
 class Span(NamedTuple):
     """A G72 that rolled to its default end, assuming what a later G71 E2 leaves."""
 
@@ -119,7 +131,7 @@ def sequence_number(block: Block) -> int | None:
 class Draft:
     __slots__ = (
         "block", "setup", "modal", "position", "ops", "explanations", "segments", "earlier_segments",
-        "warnings", "moved", "curve", "end", "jump", "span", "span_set", "open_span", "codes", "words", "_seq", "_choose", "_lookahead",
+        "warnings", "moved", "curve", "end", "jump", "rolling", "rolling_out", "rolling_set", "_continues", "span", "span_set", "open_span", "codes", "words", "_seq", "_choose", "_lookahead",
     )
 
     def __init__(
@@ -133,6 +145,8 @@ class Draft:
         choose: Callable[[int], CurveChoice],
         lookahead: Callable[[], tuple[float | None, int | None]],
         open_span: Span | None,
+        rolling: Rolling | None = None,
+        continues: Callable[[], bool] | None = None,
     ) -> None:
         self.block = block
         self.setup = setup  # read only: setup statements change it through their own plan
@@ -147,6 +161,10 @@ class Draft:
         self.curve = curve
         self.end = False  # M2/M30: the run ends after this block
         self.jump: tuple[Any, ...] | None = None  # M98/M99: where the run goes after this block (Interpreter)
+        self.rolling = rolling  # the continuous pass the last G72 left under way (read only)
+        self.rolling_out: Rolling | None = None  # the one this block leaves (when rolling_set)
+        self.rolling_set = False
+        self._continues = continues
         self.span: Span | None = None  # the open span this block leaves (when span_set)
         self.span_set = False
         self.open_span = open_span
@@ -197,6 +215,14 @@ class Draft:
                 ))
         return self.curve
 
+    def continues(self) -> bool:
+        """The next block is a G72 of one pass that goes on with this one's pass (a continuous pass)."""
+        return self._continues() if self._continues is not None else False
+
+    def set_rolling(self, rolling: Rolling | None) -> None:
+        self.rolling_out = rolling
+        self.rolling_set = True
+
     def following_end2(self) -> tuple[float | None, int | None]:
         """The straight edge of the next G71 E2 the program reaches (evaluated), and its line."""
         return self._lookahead()
@@ -211,14 +237,14 @@ class Draft:
             self.explanations[len(self.ops) - 1] = explain
 
     def move(self, col: int, kind: str, targets: dict[str, float], feed: float | None = None, origin: str | None = None,
-             explain: Explanation | None = None, adjust: canon.Adjust | None = None) -> None:
+             explain: Explanation | None = None, adjust: canon.Adjust | None = None, blend: bool = False) -> None:
         """Move the axes that are not already there (a rapid with nothing to do is left out)."""
         position = self.position
         changed = {axis: value for axis, value in targets.items() if position.get(axis) != value}
         if not changed and kind == canon.RAPID:
             return
         self.emit(col=col, kind=kind, axes=canon.ordered(changed or targets), feed=feed, origin=origin,
-                  explain=explain, adjust=adjust)
+                  explain=explain, adjust=adjust, blend=blend)
 
     def set_span(self, span: Span | None) -> None:
         """The G72 default span this block leaves open (None: it closes the open one)."""

@@ -21,14 +21,14 @@ from typing import TYPE_CHECKING, Any, cast
 
 from rbcnc import canon
 from rbcnc.canon import Op
-from rbcnc.lang.ast import Assign, Block, Computed, Hole, NamedParam, OWord, Setup, Words
+from rbcnc.lang.ast import Assign, Block, Computed, Const, Hole, NamedParam, OWord, Setup, Words
 from rbcnc.lang.diagnostics import CallSite, Diagnostic
 from rbcnc.lang.parser import Program
 from rbcnc.text.suggest import did_you_mean
 
 from . import setup as setup_statements
 from .codes import AXIS_WORDS, G_CODES, INCH, LENGTH_AXES, M_CODES, TABLE, Code, owners
-from .draft import Draft, Modal, Segments, Span, WordMap, sequence_number
+from .draft import Draft, Modal, Rolling, Segments, Span, WordMap, sequence_number
 from .errors import BlockError
 from .expressions import Evaluator, numbered_index
 from .params import Parameters
@@ -113,6 +113,7 @@ class Interpreter:
         self.moved = False
         self.rejected: dict[str, int] = {}  # what a rejected block would have given -> its line
         self.open_span: Span | None = None  # the last G72 that rolled to its default end
+        self.rolling: Rolling | None = None  # a continuous pass under way (cycles._continuous)
         self.frames: list[Frame] = []
         self._prep: dict[int, WordsPrep] = {}
         self._budget = 10 * self.options.max_iterations
@@ -189,6 +190,8 @@ class Interpreter:
             pass
         finally:
             sys.setrecursionlimit(old_limit)
+        if self.rolling is not None and self.current_block is not None:  # the program ended inside a pass
+            self._close_rolling(self.current_block)
         return self.ops
 
     def _loop(self, pc: int = 0) -> None:
@@ -304,7 +307,7 @@ class Interpreter:
         if prep.error is not None:
             raise prep.error
         plain = prep.plain
-        if plain is not None and not self.rejected:
+        if plain is not None and not self.rejected and self.rolling is None:
             modal = self.modal
             if modal.scale == 1.0 and not modal.incremental and self._plain(block, plain, modal):
                 return
@@ -331,13 +334,18 @@ class Interpreter:
         for letter, node, col in prep.other:
             words_in[letter] = (numbers[node.slot] if node.__class__ is Hole else value(node, numbers), col)
         if prep.simple and not prep.m and "cycle" not in codes and "non-modal" not in codes:
+            if self.rolling is not None:  # a move ends a continuous pass (checked first: a rejected move keeps it)
+                self._motion_block(block, codes, words_in, close=True)
+                return
             self._motion_block(block, codes, words_in)
         else:
             self._commit(block, self._plan(block, codes, words_in))
 
     # ------------------------------------------------------------------ the common block, planned and committed inline
-    def _motion_block(self, block: Block, codes: dict[str, tuple[Code, int]], words: WordMap) -> None:
-        """Modal codes, feed and one move of Z X1 X2 U: every check first, then the changes."""
+    def _motion_block(self, block: Block, codes: dict[str, tuple[Code, int]], words: WordMap,
+                      close: bool = False) -> None:
+        """Modal codes, feed and one move of Z X1 X2 U: every check first, then the changes (``close``: a
+        continuous pass under way ends first)."""
         modal = self.modal
         units = codes.get("units")
         distance = codes.get("distance")
@@ -359,6 +367,8 @@ class Interpreter:
                 _g1_ready(words, feed, col)
         # commit
         modal.scale, modal.incremental, modal.feed = scale, incremental, feed
+        if close:
+            self._close_rolling(block)
         rejected = self.rejected
         if motion is not None:
             modal.motion = motion[0].number
@@ -430,10 +440,10 @@ class Interpreter:
             # Op._make: the record's fields in order, without the keyword call (a tenth of this path)
             if code == 0:
                 op = Op._make((canon.RAPID, block.line, targets, None, None, None, False, seq, "G0", block,
-                               plain.g_col or plain.first_col, None))
+                               plain.g_col or plain.first_col, None, False))
             else:
                 op = Op._make((canon.FEED, block.line, targets, feed, None, None, False, seq, "G1", block,
-                               plain.g_col or plain.z_col, None))
+                               plain.g_col or plain.z_col, None, False))
             self.ops.append(op)
             position = self.position
             for axis, target in targets:
@@ -454,7 +464,7 @@ class Interpreter:
         the work budget runs out (the loop then says so there).  How many were taken (0: none, and the loop
         takes ``pc`` itself)."""
         modal = self.modal
-        if self.rejected or modal.scale != 1.0 or modal.incremental:
+        if self.rejected or modal.scale != 1.0 or modal.incremental or self.rolling is not None:
             return 0
         blocks = self.program.blocks
         preps, weights = self._prep, self._weights
@@ -562,7 +572,7 @@ class Interpreter:
         feed = _feed_word(words["F"], scale) if "F" in words else modal.feed
         planned = Modal(scale, incremental, motion[0].number if motion is not None else modal.motion, feed)
         draft = Draft(block, self.setup, planned, self.position, self.segments, self.curve, self._choose_curve,
-                      self._following_end2, self.open_span)
+                      self._following_end2, self.open_span, self.rolling, self._next_continues)
         draft.codes = tuple(present)
         draft.words = words
         steps = [item for item in codes.values() if item[0].group != "motion"]
@@ -671,6 +681,10 @@ class Interpreter:
                 rejected.pop("feed", None)
             if any(code.group == "clamp" or code.name == "G70" for code in draft.codes):
                 rejected.pop("clamp", None)
+        if self.rolling is not None and not draft.rolling_set:  # this block does not go on with the pass
+            self._close_rolling(block)
+        elif draft.rolling_set:
+            self.rolling = draft.rolling_out
         self.modal = draft.modal
         if draft.ops:
             base = len(self.ops)
@@ -692,6 +706,46 @@ class Interpreter:
             raise _Stop
         if draft.jump is not None:
             self._jump = self._subprogram(*draft.jump)
+
+    def _next_continues(self) -> bool:
+        """The block after this one is a G72 of one pass, next in the text and so next to run: the pass goes on
+        into it without the side roll going down (a continuous pass)."""
+        blocks = self.program.blocks
+        at = self.pc + 1
+        if at >= len(blocks):
+            return False
+        self.reads_to = max(self.reads_to, at)
+        later = blocks[at]
+        body = later.template.body
+        if body.__class__ is not Words or (later.template.delete and self.options.block_delete) or later.messages:
+            return False
+        prep = self._prep.get(id(body))
+        if prep is None:
+            prep = self._prep[id(body)] = prepare(body)
+        if prep.error is not None or len(prep.g) != 1 or prep.m:
+            return False
+        node = prep.g[0][0]
+        if node.__class__ not in (Hole, Const) or later.literal(node) != 72.0:
+            return False
+        for letter, value, _ in prep.other:
+            if letter == "Q" and not (value.__class__ in (Hole, Const) and later.literal(value) == 1.0):
+                return False
+        return True
+
+    def _close_rolling(self, block: Block) -> None:
+        """A continuous pass whose next block did not go on with it (it was rejected, or is not a G72): the
+        constant feed runs on to its segment's end and the side rolls go down, before this block's moves."""
+        rolling = self.rolling
+        self.rolling = None
+        if rolling is None:
+            return
+        rate = self.modal.feed if self.modal.feed is not None else self.setup.machine.default_bending_feed
+        for kind, axes, feed, origin in ((canon.FEED, {"Z": rolling.boundary}, rate, "the pass to its end"),
+                                         (canon.RAPID, {"X1": 0.0, "X2": 0.0}, None, "side rolls down")):
+            op = Op(kind, rolling.line, canon.ordered(axes), feed=feed, origin=f"G72 (line {rolling.line}): {origin}",
+                    block=block, block_col=1)
+            self.ops.append(op)
+            self.position.update(axes)
 
     def _choose_curve(self, col: int) -> CurveChoice:
         """The curve for the cycles (its W502 goes with the block that first needs it)."""
@@ -744,7 +798,7 @@ class Interpreter:
             self._ops_counted, self._budget, list(params.numbered), dict(params.globals),
             [dict(frame) for frame in params.frames], replace(modal),
             self.setup, dict(self.position), self.moved, dict(self.rejected), self.open_span, self.curve,
-            set(self._seen), world[1]))
+            set(self._seen), world[1], self.rolling))
 
     def _restore(self, checkpoint: Checkpoint, kept: Kept) -> None:
         """The state of ``checkpoint``, kept by an earlier compile of this program as it was before a change."""
@@ -766,6 +820,7 @@ class Interpreter:
         self.moved = checkpoint.moved
         self.rejected = dict(checkpoint.rejected)
         self.open_span = checkpoint.open_span
+        self.rolling = checkpoint.rolling
         self.curve = checkpoint.curve
         self._seen = set(checkpoint.seen)
         self.reads_to = checkpoint.reads_to
@@ -779,6 +834,7 @@ class Interpreter:
                 and len(self.segments) == old.segments and self._ops_counted == old.ops_counted
                 and self._work == old.work + kept.work - self.program.work and self._budget == old.budget
                 and self.modal == old.modal and self.position == old.position and self.moved == old.moved and self.open_span == old.open_span
+                and self.rolling == old.rolling
                 and self.curve is old.curve and (self.setup is old.setup or self.setup == old.setup)
                 and self.rejected == old.rejected and params.numbered == old.numbered
                 and params.globals == old.globals and params.frames == old.frames and self._seen == old.seen
@@ -803,6 +859,7 @@ class Interpreter:
         if kept.setup is not None:
             self.setup = kept.setup
         self.curve, self.rejected = kept.curve, dict(kept.rejected)
+        self.rolling = None  # (the earlier compile ended any pass under way: its operations say so)
         reach = self.reads_to  # what the changed blocks read: the checkpoints taken over hold it too
         self.reads_to = max(reach, kept.reads_to)
         if self.checkpoints is not None:

@@ -65,6 +65,7 @@ class Checkpoint:
     curve: CurveChoice | None
     seen: set[tuple[Any, ...]]
     world: tuple[Any, ...] | None  # the files the state came from (None: not to be trusted later)
+    rolling: Any = None  # a continuous pass under way there (draft.Rolling)
 
 
 @dataclass(slots=True)

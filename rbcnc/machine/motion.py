@@ -71,8 +71,21 @@ def _stage_time(axes_targets, position: dict, profile: MachineProfile) -> float:
     return max((trapezoid_time(v - position[a], axes[a].rate, axes[a].accel) for a, v in axes_targets), default=0.0)
 
 
-def op_duration(op: Op, position: dict, profile: MachineProfile) -> float:
-    """Seconds ``op`` takes from ``position`` (which it does not change)."""
+def blended_time(distance: float, rate: float, accel: float, from_rest: bool, to_rest: bool) -> float:
+    """Time of a piece of a continuous pass: at ``rate`` throughout, with half a trapezoid's ramp where it starts
+    or ends at rest (a chain of pieces takes the time of one move of their length)."""
+    distance = abs(distance)
+    if distance <= 0:
+        return 0.0
+    if from_rest and to_rest:
+        return trapezoid_time(distance, rate, accel)
+    return distance / rate + (rate / (2 * accel) if from_rest or to_rest else 0.0)
+
+
+def op_duration(op: Op, position: dict, profile: MachineProfile, after_blend: bool | None = None) -> float:
+    """Seconds ``op`` takes from ``position`` (which it does not change).  ``after_blend``: the operation before
+    ran on into this one (a continuous pass, Op.blend); None: every move from rest to rest (the drive link's
+    deadlines, which its single set-point handshake makes true)."""
     axes = profile.axes
     if op.kind == canon.DWELL:
         return op.seconds or 0.0
@@ -82,11 +95,17 @@ def op_duration(op: Op, position: dict, profile: MachineProfile) -> float:
         distance = abs(z_to - z_from) if z_to is not None else 0.0
         z_limits = axes["Z"]
         rate = min((op.feed or z_limits.rate * 60) / 60, z_limits.rate)
-        seconds = trapezoid_time(distance, rate, z_limits.accel)
+        chained = after_blend is not None and (after_blend or op.blend)
+        if chained:
+            seconds = blended_time(distance, rate, z_limits.accel, not after_blend, not op.blend)
+        else:
+            seconds = trapezoid_time(distance, rate, z_limits.accel)
         for side in ("X1", "X2"):
             target = op.target(side)
             if target is not None:
-                seconds = max(seconds, trapezoid_time(target - position[side], axes[side].rate, axes[side].accel))
+                moved = target - position[side]
+                seconds = max(seconds, abs(moved) / axes[side].rate if chained else
+                              trapezoid_time(moved, axes[side].rate, axes[side].accel))
         return seconds
     if op.kind == canon.HOME:
         rolls, rest = home_stages(op)
@@ -117,11 +136,19 @@ def time_from(ops: list[Op], profile: MachineProfile, start: int = 0,
     seen: dict[int, tuple[float, dict[str, float]]] = {}
     z_accel = profile.axes["Z"].accel
     at_feed: dict[float | None, tuple[float, float, float]] = {}  # a feed's Z (rate, knee, ramp): a program has few feeds
+    previous_blend = start > 0 and ops[start - 1].blend
     for index in range(start, len(ops)):
         if index in marks:
             seen[index] = (total, dict(position))
         op = ops[index]
         kind = op.kind
+        if kind == feed_kind and (op.blend or previous_blend):  # a piece of a continuous pass
+            total += op_duration(op, position, profile, previous_blend)
+            for axis, value in op.axes:
+                position[axis] = value
+            previous_blend = op.blend
+            continue
+        previous_blend = False
         if kind == rapid or kind == feed_kind:
             longest = 0.0
             feed = op.feed

@@ -98,6 +98,12 @@ class MachineProfile(NamedTuple):
     drive_torque_nm: float = 500.0  # limits.drive_torque_Nm: what the upper roll's drive can give
     leading_allowance: float = 60.0  # handling.leading_allowance, mm of stock before a drawn part (import)
     trailing_allowance: float = 60.0  # handling.trailing_allowance, mm after it
+
+    @property
+    def transition_length(self) -> float:
+        """mm of profile over which a continuous pass ramps the side roll from one radius's feed to the next:
+        the side roll's radius, the length of its contact arc's reach along the profile (the roll geometry)."""
+        return self.rolls.side_diameter / 2
     correction_band: float = 0.0  # bending.correction_band: ± share of a planned feed the force loop may move it
     gauge: Gauge | None = None  # gauge: a radius meter downstream of the rolls (measured passes)
 

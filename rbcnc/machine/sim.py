@@ -186,7 +186,7 @@ class SimulatedMachine:
                 break
             if op.adjust is not None and self.controller is not None and self._forming is not None:
                 op = self._adjusted(index, op, result)
-            seconds = op_duration(op, self.position, self.profile)
+            seconds = op_duration(op, self.position, self.profile, index > 0 and ops[index - 1].blend)
             if self._forming is not None:
                 self._forming.follow(op, self.position, self.monitor.clamped())
             self.monitor.apply(op)

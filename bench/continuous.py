@@ -1,0 +1,119 @@
+"""Benchmark: continuous passes — drawings of changing curvature, their cycle time beside one pass of their
+length, and the bent part against the drawing.
+
+Three drawings, each imported by ``rbcnc import`` as a shop would (a polyline with bulges, an ellipse, a
+line-arc-line), then:
+
+- **cycle time** (``rbcnc dry-run``'s estimate) beside one G72 pass over the same length (the peer: the least a
+  pass of that length can take on this machine);
+- **the bent part against the drawing** (``rbcnc verify --against``: the drawing's own entities, after the
+  best rigid fit), on the project's plant (``--physics plant``) and on the compiler's own prior (``prior``:
+  what the ramps alone cost).
+
+Run: python bench/continuous.py
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+SECTION = ["--material", "6063-T5", "--section", "Z H=40 B=20 T=2"]
+
+
+def rbcnc(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "rbcnc", *args], capture_output=True, text=True, cwd=ROOT)
+
+
+def spiral(path: pathlib.Path, arcs: int = 800, length: float = 1414.0) -> None:
+    """A spiral as CAD writes it: a polyline of ``arcs`` bulges, its curvature from 1/3000 to 1/600 mm⁻¹."""
+    import ezdxf
+
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 4
+    x = y = heading = 0.0
+    points = []
+    step = length / arcs
+    for index in range(arcs):
+        curvature = 1 / 3000 + (1 / 600 - 1 / 3000) * (index + 0.5) / arcs
+        sweep = step * curvature
+        chord = 2 / curvature * math.sin(sweep / 2)
+        points.append((x, y, math.tan(sweep / 4)))
+        x += chord * math.cos(heading + sweep / 2)
+        y += chord * math.sin(heading + sweep / 2)
+        heading += sweep
+    points.append((x, y, 0.0))
+    doc.modelspace().add_lwpolyline(points, format="xyb")
+    doc.saveas(path)
+
+
+def ellipse(path: pathlib.Path) -> None:
+    import ezdxf
+
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 4
+    doc.modelspace().add_ellipse((0, 0), major_axis=(1500, 0), ratio=0.6, start_param=-math.pi / 2, end_param=0)
+    doc.saveas(path)
+
+
+def line_arc_line(path: pathlib.Path) -> None:
+    import ezdxf
+
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 4
+    msp = doc.modelspace()
+    msp.add_line((0, 0), (300, 0))
+    msp.add_arc((300, 800), 800, 270, 315)
+    end = (300 + 800 * math.sin(math.radians(45)), 800 - 800 * math.cos(math.radians(45)))
+    msp.add_line(end, (end[0] + 300 * math.cos(math.radians(45)), end[1] + 300 * math.sin(math.radians(45))))
+    doc.saveas(path)
+
+
+def seconds(program: pathlib.Path) -> float:
+    found = rbcnc("dry-run", "--json", str(program))
+    return float(json.loads(found.stdout)["cycle_time_s"])
+
+
+def one_pass(program: pathlib.Path, folder: pathlib.Path) -> float:
+    """The peer: one G72 over the drawing's developed length, from the same start, on the same stock."""
+    text = program.read_text(encoding="utf-8")
+    stock = float(text.split("STOCK LENGTH=")[1].split()[0])
+    developed = float(text.split("developed length ")[1].split()[0])
+    peer = folder / f"{program.stem}-one-pass.rbp"
+    peer.write_text(f'MATERIAL "6063-T5"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH={stock}\nG70\nG0 Z60\n'
+                    f"G72 R1500 L{developed}\nM11\nG28\nM30\n", encoding="utf-8")
+    return seconds(peer)
+
+
+def deviation(program: pathlib.Path, drawing: pathlib.Path, physics: str) -> float:
+    found = rbcnc("verify", str(program), "--against", str(drawing), "--physics", physics, "--json")
+    return float(json.loads(found.stdout)["max_deviation_mm"])
+
+
+def main() -> None:
+    print(f"# continuous passes, {time.strftime('%Y-%m-%d')}, python {sys.version.split()[0]}")
+    print(f"{'drawing':<16} {'G72s':>5} {'cycle s':>9} {'one pass s':>11} {'ratio':>6} {'plant mm':>9} {'prior mm':>9}")
+    with tempfile.TemporaryDirectory() as folder_name:
+        folder = pathlib.Path(folder_name)
+        for name, make in (("spiral 800 arcs", spiral), ("quarter ellipse", ellipse), ("line-arc-line", line_arc_line)):
+            drawing = folder / f"{name.split()[0]}.dxf"
+            make(drawing)
+            program = folder / f"{name.split()[0]}.rbp"
+            made = rbcnc("import", str(drawing), *SECTION, "-o", str(program))
+            if made.returncode != 0:
+                print(f"{name}: import failed: {made.stderr.strip()}")
+                continue
+            blocks = sum(1 for line in program.read_text(encoding="utf-8").splitlines() if line.startswith("G72"))
+            took, peer = seconds(program), one_pass(program, folder)
+            print(f"{name:<16} {blocks:>5} {took:>9.1f} {peer:>11.1f} {took / peer:>6.2f} "
+                  f"{deviation(program, drawing, 'plant'):>9.3f} {deviation(program, drawing, 'prior'):>9.3f}")
+
+
+if __name__ == "__main__":
+    main()

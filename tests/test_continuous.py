@@ -1,0 +1,126 @@
+"""Consecutive G72s of one pass roll as one continuous pass: the side roll never goes down between them, and
+where the radius changes it ramps while the profile runs; and the passes of a G72 rise pass by pass."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from rbcnc import canon
+from rbcnc.interp.compile import compile_source
+from rbcnc.interp.cycles import FEED_MARGIN, pass_feeds
+from rbcnc.machine.motion import cycle_time
+from rbcnc.machine.profile import load_profile
+
+HEAD = 'MATERIAL "6063-T5"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH=2000\nG70\nG0 Z300\n'
+MACHINE = load_profile("jing2023")
+
+
+def compiled(text: str):
+    result = compile_source(text, "<test>")
+    assert not result.errors, result.diagnostics
+    return result
+
+
+def test_consecutive_g72s_roll_as_one_pass_with_the_side_roll_up_throughout():
+    result = compiled(HEAD + "G72 R1200 L300\nG72 R1000 L300\nG72 R0 L200\nG72 R900 L300\nM11\nG28\nM30\n")
+    ops = result.ops
+    rise = next(i for i, op in enumerate(ops) if op.kind == canon.RAPID and (op.target("X2") or 0) > 0)
+    down = next(i for i, op in enumerate(ops) if i > rise and op.kind == canon.RAPID and op.target("X2") == 0)
+    inside = ops[rise + 1:down]
+    assert inside and all(op.kind == canon.FEED for op in inside)  # no rapid, no stop of the roll between segments
+    assert all(op.blend for op in inside[:-1]) and not inside[-1].blend  # one chain, ending at rest
+    zs = [op.target("Z") for op in inside]
+    assert zs == sorted(zs) and zs[-1] == pytest.approx(300 + 1100)  # Z only forward, to the end of the last segment
+    # the side roll changes only while Z moves, across each boundary, within the transition length
+    half = MACHINE.transition_length / 2
+    for boundary in (600.0, 900.0, 1100.0):
+        ramp = [op for op in inside if op.target("X2") is not None]
+        near = [op.target("Z") for op in ramp if abs(op.target("Z") - boundary) <= half + 1e-6]
+        assert near, boundary
+    assert all(op.target("Z") is not None for op in inside)
+    # the segments are the program's, each with its own feed
+    assert [round(s.target_radius) for s in result.segments] == [1200, 1000, 0, 900]
+
+
+def test_the_ramp_from_a_straight_bends_as_much_as_a_step_would():
+    """The pieces of a ramp follow the finished curvature, not the feed: a part whose straight runs into an arc
+    turns as far as the drawing's step would (within a hundredth of its sweep) on the simulator's plant."""
+    from rbcnc.jobs import runs
+
+    text = HEAD + "G72 R0 L250\nG72 R1000 A40\nG72 R0 L250\nM11\nG28\nM30\n"
+    outcome = runs.execute(compiled(text), physics="prior")
+    assert outcome.sim.problem is None
+    assert outcome.sim.part.measures()["sweep_deg"] == pytest.approx(40.0, abs=0.05)
+
+
+def test_the_spiral_of_many_arcs_takes_about_the_time_of_one_pass():
+    arcs = 200
+    lines = []
+    for k in range(arcs):
+        radius = 3000 - 2400 * (k + 0.5) / arcs
+        lines.append(f"G72 R{radius:.3f} L5")
+    many = compiled(HEAD + "\n".join(lines) + "\nM11\nG28\nM30\n")
+    one = compiled(HEAD + f"G72 R1000 L{5 * arcs}\nM11\nG28\nM30\n")
+    ratio = cycle_time(many.ops, MACHINE) / cycle_time(one.ops, MACHINE)
+    assert ratio < 1.2
+    assert not any(op.kind == canon.RAPID and op.target("X2") == 0 for op in many.ops[6:-4])
+
+
+def test_a_pass_of_several_or_a_move_between_ends_the_continuous_pass():
+    result = compiled(HEAD + "G72 R1200 L300\nG72 R1000 Q2 L300\nG72 R900 L300\nG0 Z1500\nG72 R800 L200\nM30\n")
+    downs = [i for i, op in enumerate(result.ops) if op.kind == canon.RAPID and op.target("X2") == 0
+             and op.target("X1") is None]
+    assert len(downs) >= 3  # after the single pass before the Q2, after the Q2's passes, and before the G0
+
+
+def test_a_rejected_g72_closes_the_pass_without_a_false_interlock():
+    result = compile_source(HEAD + "G72 R1200 L300\nG72 R5 L300\nM11\nG28\nM30\n", "<test>")
+    codes = [d.code for d in result.diagnostics if d.is_error]
+    assert codes == ["E510"]  # the unreachable radius, and nothing after it (the roll went down before M11)
+    ends = [op for op in result.ops if op.origin and op.origin.startswith("G72 (line 6)")]
+    assert [op.kind for op in ends] == [canon.FEED, canon.RAPID]
+    assert ends[0].target("Z") == pytest.approx(600)
+
+
+def test_the_roll_rises_at_rest_where_the_leading_end_has_not_reached_it():
+    result = compiled('MATERIAL "6063-T5"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH=2000\nG70\nG0 Z60\n'
+                      "G72 R0 L100\nG72 R1000 L400\nM30\n")
+    rise = [op for op in result.ops if op.kind == canon.RAPID and (op.target("X2") or 0) > 0]
+    assert len(rise) == 1 and result.ops[result.ops.index(rise[0]) - 1].target("Z") == pytest.approx(160)
+
+
+@pytest.mark.parametrize("passes", range(2, 9))
+@pytest.mark.parametrize("margin", [None, FEED_MARGIN["fit"], FEED_MARGIN["one-trial"], FEED_MARGIN["prior"], 0.3])
+def test_the_passes_of_a_g72_rise_pass_by_pass(passes, margin):
+    plan = pass_feeds(passes, margin)
+    assert len(plan) == passes and plan[-1] == (1.0, None)
+    feed_shares = [feed for _, feed in plan if feed is not None]
+    assert feed_shares == sorted(feed_shares) and len(set(feed_shares)) == len(feed_shares)  # no pass repeats one
+    curvature_shares = [share for share, feed in plan if feed is None]
+    assert curvature_shares == sorted(curvature_shares) and len(set(curvature_shares)) == len(curvature_shares)
+    if margin is not None:
+        assert min(feed_shares) == pytest.approx(1 - margin)  # the measured pass keeps its margin
+
+
+def test_a_q3_on_a_machine_that_measures_never_rolls_one_feed_twice():
+    result = compiled(HEAD + "G72 R1200 Q3 L400\nM30\n")
+    feeds = [op.target("X1") or op.target("X2") for op in result.ops if op.adjust is not None]
+    assert len(feeds) == 3 and len(set(round(f, 6) for f in feeds)) == 3
+
+
+def test_dry_run_json_says_which_moves_run_on(tmp_path):
+    program = tmp_path / "c.rbp"
+    program.write_text(HEAD + "G72 R1200 L300\nG72 R1000 L300\nM30\n", encoding="utf-8")
+    found = subprocess.run([sys.executable, "-m", "rbcnc", "dry-run", "--json", str(program)], capture_output=True,
+                           text=True)
+    assert found.returncode == 0, found.stderr
+    moves = json.loads(found.stdout)["moves"]
+    chain = [m for m in moves if m["blend"]]
+    assert chain and all(m["kind"] == "feed" for m in chain)
+    total = sum(m["duration_s"] for m in moves)
+    assert math.isclose(total, json.loads(found.stdout)["cycle_time_s"], rel_tol=1e-9)
