@@ -124,3 +124,50 @@ def test_dry_run_json_says_which_moves_run_on(tmp_path):
     assert chain and all(m["kind"] == "feed" for m in chain)
     total = sum(m["duration_s"] for m in moves)
     assert math.isclose(total, json.loads(found.stdout)["cycle_time_s"], rel_tol=1e-9)
+
+
+@pytest.mark.slow
+def test_a_continuous_pass_on_the_drives_and_resumed_from_the_middle_of_it(drives, tmp_path):
+    """On drive-sim: the pass runs piece by piece with the side roll never down between the segments; killed in
+    the middle of a ramp, it is resumed from its journal and finishes the part with the same moves."""
+    import os
+    import signal
+    import time
+
+    program = tmp_path / "c.rbp"
+    program.write_text(HEAD + "G72 R1200 L300\nG72 R1000 L300\nG72 R0 L200\nG72 R900 L300\nM11\nG28\nM30\n",
+                       encoding="utf-8")
+    cli = [sys.executable, "-m", "rbcnc.cli"]
+    piece = ["--material", "6063-T5", "--section", "Z H=40 B=20 T=2"]
+    rack = drives(*piece, speedup=100)
+    journal = tmp_path / "whole.jsonl"
+    done = subprocess.run(cli + ["run", str(program), "--link", rack.url, "--journal", str(journal)],
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    events = [json.loads(line) for line in journal.read_text().splitlines() if line.strip()]
+    assert events[-1]["event"] == "end"
+    rack.stop()
+    ops = compiled(program.read_text()).ops
+    ramp = next(i for i, op in enumerate(ops) if op.blend and op.target("X2") is not None and i > 8)
+    rack = drives(*piece, speedup=100)
+    cut = tmp_path / "cut.jsonl"
+    proc = subprocess.Popen(cli + ["run", str(program), "--link", rack.url, "--journal", str(cut)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    deadline = time.monotonic() + 60
+    while proc.poll() is None and time.monotonic() < deadline:
+        if cut.exists() and f'"index": {ramp}'.encode() in cut.read_bytes():
+            os.kill(proc.pid, signal.SIGSTOP)
+            break
+        time.sleep(0.0005)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(10)
+    deadline = time.monotonic() + 5
+    while not all(state["statusword"] & 0x004F == 0x0008 for state in rack.registers().values()):
+        assert time.monotonic() < deadline, "the drives' watchdog did not stop them"
+        time.sleep(0.02)
+    resumed = subprocess.run(cli + ["run", str(program), "--link", rack.url, "--resume", str(cut), "--reset-faults"],
+                             capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr[-1500:]
+    after = [json.loads(line) for line in cut.read_text().splitlines() if line.strip()]
+    assert after[-1]["event"] == "end"
+    assert {e["index"] for e in after if e["event"] == "done"} >= set(range(ramp, len(ops) - 1))

@@ -308,9 +308,13 @@ def test_rbcncs_own_export_imports_again_to_the_same_radius(tmp_path):
     assert rbcnc("export", ROOT / "programs" / "z-frame.rbp", "--physics", "prior", "-o", exported).returncode == 0
     proc, program = import_to(tmp_path, exported, "--layer", "CENTRE")
     assert proc.returncode == 0, proc.stderr
-    radii = [float(r) for r in re.findall(r"G72 R([\d.]+) A([\d.]+)", program.read_text()) for r in r[:1]]
-    main = max(radii, key=lambda r: abs(r - 1000) < 50)
-    assert main == pytest.approx(1000, rel=0.005)  # the part's R1000, within 0.5 %
+    text = program.read_text()
+    # the same program: the held ends are read as the export says they are held (not added a second time), and
+    # the straight edges the pre-bends leave are straights, not radii beyond reach
+    assert "STOCK LENGTH=1300 " in text
+    blocks = [line.split("(")[0].split() for line in text.splitlines() if line.startswith(("G71", "G72"))]
+    assert [words[:2] for words in blocks] == [["G71", "E1"], ["G72", "R1000"], ["G71", "E2"]], blocks
+    assert blocks[0][2] == "R1000" and blocks[0][3] == "Q60" and blocks[1][2] == "L760"
 
 
 def test_a_fresh_import_passes_fmt_check(tmp_path):
@@ -398,10 +402,11 @@ def test_two_separate_parts_are_named_as_two_and_the_gap_is_between_them(tmp_pat
     pen = Pen().line(300)
     pen.msp.add_line((0, -500), (400, -500))  # another part, well away
     proc = rbcnc("import", pen.save(tmp_path / "two.dxf"), *Z)
-    assert proc.returncode == 1 and "holds 2 separate lines" in proc.stderr and "--layer" in proc.stderr
-    assert "between LINE" in proc.stderr
-    first = proc.stderr.split("nearest ends: ")[1]
-    assert first.startswith("500.000 mm")  # the nearest end of the other line, not the far end of the same one
+    assert proc.returncode == 1 and "holds 2 separate parts" in proc.stderr and "--layer" in proc.stderr
+    assert re.search(r"1: LINE \w+ \(400.0 mm\); 2: LINE \w+ \(300.0 mm\)", proc.stderr)  # each part, its length
+    first = proc.stderr.split("nearest ends of different parts: ")[1]
+    assert first.startswith("500.000 mm")  # the nearest end of the other part, not the far end of the same one
+    assert "ends closer than 0.01 mm join; --join MM" in proc.stderr
 
 
 @pytest.mark.parametrize("placement", [{"rotation": 30}, {"xscale": 2, "yscale": 2}, {"xscale": -1}])
@@ -444,3 +449,54 @@ def test_a_part_drawn_at_a_constant_elevation_is_planar_and_one_that_varies_is_3
     msp.add_line(msp[1].end_point, (msp[1].end_point.x + 100, msp[1].end_point.y, 300))
     tilted = rbcnc("import", doc.saveas(tmp_path / "tilted.dxf") or tmp_path / "tilted.dxf", *Z)
     assert tilted.returncode == 1 and "is 3D" in tilted.stderr and "z = 250" in tilted.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("quarter", [(0.0, math.pi / 2), (math.pi, 1.5 * math.pi)])
+def test_an_imported_ellipse_agrees_with_its_drawing_whichever_way_it_turns(tmp_path, quarter):
+    """A part drawn turning left is the part the machine bends, seen from its other side: verify --against
+    fits the part to the drawing with a mirror allowed (it said 496 mm for a part that lies 0.2 mm off)."""
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 4
+    doc.modelspace().add_ellipse((0, 0), major_axis=(1500, 0), ratio=0.6, start_param=quarter[0], end_param=quarter[1])
+    drawing = tmp_path / "ellipse.dxf"
+    doc.saveas(drawing)
+    proc, program = import_to(tmp_path, drawing)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(rbcnc("verify", program, "--physics", "prior", "--against", drawing, "--json").stdout)
+    assert data["max_deviation_mm"] < 0.3 and data["ok"], data
+
+
+def test_join_closes_small_gaps_lists_each_and_verify_reads_what_the_import_read_with(tmp_path):
+    pen = Pen(layer="PART").line(200)
+    pen.x += 0.05  # a 0.05 mm gap between the line and the arc
+    pen.arc(1000, 30).line(200)
+    pen.msp.add_line((0, -500), (300, -500), dxfattribs={"layer": "FRAME"})
+    drawing = pen.save(tmp_path / "gap.dxf")
+    refused = rbcnc("import", drawing, *Z, "--layer", "PART")
+    assert refused.returncode == 1 and "0.050 mm between" in refused.stderr and "--join 0.061" in refused.stderr
+    proc, program = import_to(tmp_path, drawing, "--layer", "PART", "--join", "0.1")
+    assert proc.returncode == 0, proc.stderr
+    assert "joined: 0.050 mm between" in proc.stderr
+    text = program.read_text()
+    assert "; rbcnc import: contour=centre units=mm layer=PART tolerance_mm=0.2 join_mm=0.1" in text
+    assert "; joined (--join 0.1): 0.050 mm between" in text
+    # verify --against takes the layer and the join from the program: nothing repeated
+    data = json.loads(rbcnc("verify", program, "--physics", "prior", "--against", drawing, "--json").stdout)
+    assert data["max_deviation_mm"] < 0.2, data
+
+
+def test_a_repeated_vertex_with_a_bulge_draws_the_arc_that_follows_it(tmp_path):
+    b = math.tan(math.radians(30) / 4)
+    end = (200 + 1000 * math.sin(math.radians(30)), 1000 - 1000 * math.cos(math.radians(30)))
+    points = [(0, 0, 0.3), (0, 0, 0.0), (200, 0, b), (200, 0, b), end + (0,),
+              (end[0] + 200 * math.cos(math.radians(30)), end[1] + 200 * math.sin(math.radians(30)), 0)]
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 4
+    doc.modelspace().add_lwpolyline(points, format="xyb")
+    drawing = tmp_path / "repeated.dxf"
+    doc.saveas(drawing)
+    proc, program = import_to(tmp_path, drawing)
+    assert proc.returncode == 0, proc.stderr  # no "corner of 0.8° at (0.000, 0.000)", a place the drawing lacks
+    blocks = [line.split("(")[0].split() for line in program.read_text().splitlines() if line.startswith("G72")]
+    assert blocks == [["G72", "R0", "L200"], ["G72", "R1000", "A30"], ["G72", "R0", "L200"]]

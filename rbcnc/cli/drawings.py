@@ -45,11 +45,13 @@ from .common import (
               help="What the drawing is drawn in, whatever its header says ($INSUNITS).")
 @click.option("--no-blocks", "no_blocks", is_flag=True, help="Do not read inside blocks (INSERTs are named, not exploded).")
 @click.option("--contour", type=click.Choice(["centre", "inner", "outer"]), default="centre", show_default=True,
-              help="What the drawing shows: the centre line, or a face of the profile (moved to the neutral axis).")
+              help="What the drawing shows: the centre line, or a face of the profile (RADIUS INNER|OUTER).")
+@click.option("--join", "join_mm", type=click.FloatRange(min=0.01, max=5.0), default=0.01, show_default=True,
+              metavar="MM", help="Join ends closer than MM (each gap joined is listed).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
               help="PART.rbp to write (default: the program on standard output).")
 def import_command(drawing, material_name, section_text, machine, layer, tolerance_mm, units, no_blocks, contour,
-                   output):
+                   join_mm, output):
     """Read a part's centre line from a DXF drawing (lines, arcs, polylines with bulges, splines,
     ellipses) and write the program that bends it: one G72 per arc, R0 for the straights, pre-bends
     of curved ends, STOCK from the developed length; the program is checked before it is written."""
@@ -57,11 +59,13 @@ def import_command(drawing, material_name, section_text, machine, layer, toleran
     from rbcnc.interp.compile import compile_source
 
     try:
-        found = reader.read(drawing, layer, units, not no_blocks)
+        found = reader.without_held_ends(reader.read(drawing, layer, units, not no_blocks, join_mm))
         imported = program.write(found, part.segments(found, tolerance_mm), material_name, section_text, machine,
-                                 contour, layer)
+                                 contour, layer, tolerance_mm)
     except reader.DrawingError as exc:
         fail(str(exc))
+    for gap in found.joined:
+        click.echo(f"joined: {gap}", err=True)
     if found.ignored:
         click.echo(f"left out: {reader.left_out(found.ignored)} (not lines of the part)", err=True)
     from rbcnc.editor.fmt import format_text
@@ -119,7 +123,9 @@ def export(file, output, physics, block_delete, max_iterations, curves, max_work
     if outcome.sim is None or outcome.sim.part is None or outcome.sim.problem is not None:
         fail("the simulated machine did not finish the part: nothing to export")
     try:
-        exporting.write(outcome.sim.part, compiled.setup.piece()[1], output)
+        machine = compiled.setup.machine
+        exporting.write(outcome.sim.part, compiled.setup.piece()[1], output,
+                        (machine.leading_allowance, machine.trailing_allowance))
     except (OSError, ValueError) as exc:
         fail(why_not_written(exc, output))
     click.echo(f"wrote {output}")

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 
 import click
@@ -138,14 +139,27 @@ def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, s
         fail("the simulated machine did not finish the part: nothing to compare")
     setup = compiled.setup
     _, section, stock = setup.piece()
+    from rbcnc.drawing.program import read_header
+
+    read_with = read_header(compiled.program.lines if compiled.program is not None else [])  # what the import read
     try:
         from rbcnc.drawing import reader
 
-        drawn = reader.read(drawing, layer, units)  # the drawing as drawn: the reference is its entities, not the import's
+        if layer is None:
+            layer = read_with.get("layer")
+        if units is None and read_with.get("units") in ("mm", "cm", "m", "in", "ft"):
+            units = read_with["units"]
+        try:
+            join = float(read_with.get("join_mm", "0.01"))
+        except ValueError:
+            join = 0.01
+        join = min(max(join, 0.01), 5.0) if math.isfinite(join) else 0.01
+        drawn = reader.read(drawing, layer, units, join=join)  # the drawing as drawn: its entities, not the import's
     except DrawingError as exc:
         fail(str(exc))
     if contour is None:
-        contour = _program_face(compiled)
+        contour = read_with.get("contour") if read_with.get("contour") in ("centre", "inner", "outer") else \
+            _program_face(compiled)
     shift = 0.0 if contour == "centre" else section.centroid if contour == "inner" else -(section.depth - section.centroid)
     limit = max_deviation if max_deviation is not None else compare.default_limit(drawn, setup.tolerance)
     machine = setup.machine

@@ -9,7 +9,8 @@ compared with that bar).  A face contour is moved to the neutral axis along
 each point's normal.  The simulated finished centre line of the part (the
 stock less the handling allowances) is sampled at the same arc lengths; the
 two are brought together by the best rigid motion (least squares, Kabsch: no
-scaling, no mirroring) and the distance between corresponding points is the
+scaling), a mirror allowed (a part drawn turning left is the part the machine
+bends turning right, seen from the other side), and the distance between corresponding points is the
 deviation — its maximum and RMS for the whole part and for each of the
 drawing's entities.
 """
@@ -51,6 +52,7 @@ class Comparison:
     start: float = 0.0  # where on the stock the drawn part begins, mm
     drawn: Any = None  # (n, 2) the drawing's points
     formed: Any = None  # (n, 2) the formed part's, moved onto the drawing
+    mirrored: bool = False  # the formed part was mirrored to lie on the drawing (it is drawn turning the other way)
 
     @property
     def ok(self) -> bool:
@@ -58,7 +60,7 @@ class Comparison:
 
     def to_json(self) -> dict[str, Any]:
         return {**self.part.to_json(), "limit_mm": self.limit_mm, "ok": self.ok, "part_starts_at_mm": self.start,
-                "reference": "the drawing's own entities",
+                "reference": "the drawing's own entities", "mirrored": self.mirrored,
                 "entities": [{"index": i, "kind": s.kind, "handle": s.handle, "length": s.length, **d.to_json()}
                              for i, (s, d) in enumerate(self.segments, 1)]}
 
@@ -119,7 +121,13 @@ def compare(part: Any, drawing: Drawing, stock: float, leading: float, trailing:
     formed = np.column_stack([np.interp(start + s_drawn, part.s, part.x), np.interp(start + s_drawn, part.s, part.y)])
     moved = _rigid_fit(formed, drawn)
     distance = np.hypot(*(moved - drawn).T)
-    result = Comparison(_stats(distance), limit_mm=limit_mm, start=start, drawn=drawn, formed=moved)
+    mirror = _rigid_fit(formed * np.array([1.0, -1.0]), drawn)  # the same part seen from its other side
+    mirrored_distance = np.hypot(*(mirror - drawn).T)
+    mirrored = float(np.mean(mirrored_distance ** 2)) < float(np.mean(distance ** 2))
+    if mirrored:
+        moved, distance = mirror, mirrored_distance
+    result = Comparison(_stats(distance), limit_mm=limit_mm, start=start, drawn=drawn, formed=moved,
+                        mirrored=mirrored)
     for entity, mask in entities:
         result.segments.append((entity, _stats(distance[mask])))
     return result

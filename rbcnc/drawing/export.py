@@ -24,7 +24,10 @@ def faces(part: Any, section: Any) -> dict[str, Any]:
     return {"CENTRE": centre, "INNER": inner, "OUTER": outer}
 
 
-def write(part: Any, section: Any, out: str) -> str:
+def write(part: Any, section: Any, out: str, held: tuple[float, float] | None = None) -> str:
+    """``held``: the ends (leading, trailing mm) the machine held the part by; a DXF says so in its header
+    (reader.HELD_VARIABLE), so that rbcnc import reads the part without them and adds them again as stock,
+    never twice."""
     lines = faces(part, section)
     lower = out.lower()
     if lower.endswith(".dxf"):
@@ -34,8 +37,14 @@ def write(part: Any, section: Any, out: str) -> str:
 
         from rbcnc.files.atomic import write_atomic
 
+        from .reader import HELD_VARIABLE
+
         doc = ezdxf.new("R2010")
         doc.header["$INSUNITS"] = 4
+        if held is not None:
+            leading_end = lines["CENTRE"][0]
+            doc.header.custom_vars.append(HELD_VARIABLE, f"{held[0]:g},{held[1]:g},{float(leading_end[0]):.6f},"
+                                                         f"{float(leading_end[1]):.6f}")
         colours = {"CENTRE": 1, "INNER": 3, "OUTER": 5}
         for name, colour in colours.items():
             doc.layers.add(name, color=colour)

@@ -150,7 +150,9 @@ def _fit_free(run: list[Piece], tolerance: float) -> list[Segment]:
         stretch = points[start:best + 1]
         length = sum(math.dist(a, b) for a, b in zip(stretch, stretch[1:]))
         radius, turn = _circle(stretch)
-        if radius is None or radius > STRAIGHT_RADIUS:
+        if radius is None or radius > STRAIGHT_RADIUS or _off_line(stretch) <= tolerance / 2:
+            # a straight within half the tolerance is a straight (its points' noise is no radius to bend: a
+            # straight leg of a sampled part read as R50 814 is beyond any machine's reach)
             out.append(Segment("straight", length, 0.0, 0, handles, source))
         else:
             out.append(Segment("arc", length, radius, turn, handles, source))
@@ -286,6 +288,13 @@ def _deviation(points: list[tuple[float, float]]) -> float:
     b = points[len(points) // 2]
     centre = _centre(a, b, c)
     return max(abs(math.dist(p, centre) - radius) for p in points)
+
+
+def _off_line(points: list[tuple[float, float]]) -> float:
+    """How far the points lie from the line through the first and last."""
+    a, c = points[0], points[-1]
+    chord = math.dist(a, c) or 1e-12
+    return max(abs((p[0] - a[0]) * (c[1] - a[1]) - (p[1] - a[1]) * (c[0] - a[0])) / chord for p in points)
 
 
 def _centre(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float]) -> tuple[float, float]:

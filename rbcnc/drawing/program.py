@@ -30,8 +30,33 @@ def _num(value: float) -> str:
     return "0" if text in ("-0", "") else text
 
 
+HEADER = "; rbcnc import:"  # the line verify --against reads what the import read the drawing with from
+
+
+def header(drawing: Drawing, contour: str, layer: str | None, tolerance_mm: float) -> str:
+    """What the import read the drawing with, in the program, so that verify --against reads it the same."""
+    units = {1.0: "mm", 10.0: "cm", 1000.0: "m", 25.4: "in", 304.8: "ft"}.get(drawing.scale)
+    words = [f"contour={contour}", f"units={units}" if units else None, f"layer={layer}" if layer and
+             layer.isprintable() and " " not in layer and "=" not in layer else None,
+             f"tolerance_mm={tolerance_mm:g}", f"join_mm={drawing.join:g}"]
+    return f"{HEADER} " + " ".join(word for word in words if word)
+
+
+def read_header(lines: list[str]) -> dict[str, str]:
+    """The import's header of a program (its first lines), as words; {} without one."""
+    for line in lines[:12]:
+        if line.startswith(HEADER):
+            found = {}
+            for word in line[len(HEADER):].split()[:8]:
+                key, sep, value = word.partition("=")
+                if sep and key in ("contour", "units", "layer", "tolerance_mm", "join_mm") and len(value) <= 64:
+                    found[key] = value
+            return found
+    return {}
+
+
 def write(drawing: Drawing, segments: list[Segment], material: str, section_text: str, machine: str = "jing2023",
-          contour: str = "centre", layer: str | None = None) -> Imported:
+          contour: str = "centre", layer: str | None = None, tolerance_mm: float = 0.2) -> Imported:
     """The program's text for ``segments`` (raises DrawingError when the parts do not fit the machine)."""
     from rbcnc.forming.materials import FormingError
     from rbcnc.forming.materials import material as library_material
@@ -55,6 +80,7 @@ def write(drawing: Drawing, segments: list[Segment], material: str, section_text
         f"; imported by rbcnc from {name}" + (f", layer {layer}" if layer else "")
         + f": {len(segments)} segment(s), developed length {_num(developed)} mm",
         f"; drawing units: {drawing.units}" + ("" if drawing.scale == 1.0 else f", converted to mm (x{drawing.scale:g})"),
+        header(drawing, contour, layer, tolerance_mm),
         "; the drawing shows " + {"centre": "the centre line (the neutral axis)",
                                   "inner": f"the inner face: its radii as drawn, the neutral axis {_num(section.centroid)} "
                                            "mm outside them",
@@ -65,6 +91,8 @@ def write(drawing: Drawing, segments: list[Segment], material: str, section_text
         f"STOCK LENGTH={_num(stock)}    (the part, plus {_num(lead)} mm at the leading end and {_num(trail)} mm "
         "at the trailing end to hold it by)",
     ]
+    for gap in drawing.joined[:20]:
+        lines.insert(3, f"; joined (--join {drawing.join:g}): {gap}")
     if drawing.closed:  # a ring: rolled whole, end to end; the ends held to bend it are its flats
         lines.insert(3, f"; a closed ring: the whole of it is rolled; the flats, {_num(lead)} mm at the leading "
                         f"end and {_num(trail)} mm at the trailing end, stay straight: cut them off to close it")

@@ -98,13 +98,18 @@ class Drawing:
     scale: float  # mm per drawing unit
     layers: list[str] = field(default_factory=list)
     ignored: list[str] = field(default_factory=list)  # what was not read, and why
+    joined: list[str] = field(default_factory=list)  # each gap --join closed: how wide, between what, where
+    join: float = 0.01  # mm: ends closer than this were joined
+    held: tuple[float, float, tuple[float, float]] | None = None  # rbcnc's export: (leading, trailing mm held, where
+    #   the leading end lies, mm): the line holds the ends the machine held the part by
 
 
 def _where(point: tuple[float, float]) -> str:
     return f"({point[0]:.3f}, {point[1]:.3f})"
 
 
-def read(path: str, layer: str | None = None, units: str | None = None, blocks: bool = True) -> Drawing:
+def read(path: str, layer: str | None = None, units: str | None = None, blocks: bool = True,
+         join: float | None = None) -> Drawing:
     """Read ``path`` and chain its centre line (all layers, or only ``layer``); ``units`` (mm, cm, m, in,
     ft) overrides what the drawing's header says; ``blocks``: a part inside a block (INSERT) is read
     exploded, with the INSERT's position, rotation, scale and mirror (ezdxf's virtual entities)."""
@@ -174,7 +179,9 @@ def read(path: str, layer: str | None = None, units: str | None = None, blocks: 
         raise DrawingError(f"{path}: no LINE, ARC, CIRCLE, LWPOLYLINE, POLYLINE, SPLINE or ELLIPSE to take a centre line from"
                            + (f" on layer {layer}" if layer else "")
                            + (f" (it holds only {held}, which are not lines of a part)" if held else "") + blocked)
-    chained, closed = chain(pieces, path)
+    join = SNAP if join is None else max(join, SNAP)
+    joined: list[str] = []
+    chained, closed = chain(pieces, path, join, joined)
     length = sum(piece.length for piece in chained)
     if not PLAUSIBLE_MM[0] <= length <= PLAUSIBLE_MM[1]:
         said = "by --units" if units is not None else f"by its header ($INSUNITS {code})" if stated else "by default"
@@ -186,7 +193,62 @@ def read(path: str, layer: str | None = None, units: str | None = None, blocks: 
         raise DrawingError(f"{path}: read in {unit_name.split(' (')[0]} ({said}), the part is {mm(length)} mm long, "
                            "which no bent part is; if it is drawn in other units, say so"
                            + (f" ({other})" if other else " with --units mm|cm|m|in|ft"))
-    return Drawing(path, chained, closed, unit_name, scale, layers, ignored)
+    return Drawing(path, chained, closed, unit_name, scale, layers, ignored, joined, join, _held(doc, scale))
+
+
+HELD_VARIABLE = "RBCNC_HELD_ENDS"  # a custom header property rbcnc's export writes: "leading,trailing,x,y" (mm)
+
+
+def _held(doc: Any, scale: float) -> tuple[float, float, tuple[float, float]] | None:
+    """The held ends rbcnc's own export says its lines include (its custom header property), else None."""
+    try:
+        if not doc.header.custom_vars.has_tag(HELD_VARIABLE):
+            return None
+        values = [float(v) for v in str(doc.header.custom_vars.get(HELD_VARIABLE)).split(",")[:4]]
+    except (ValueError, TypeError, AttributeError):
+        return None
+    if len(values) != 4 or not all(math.isfinite(v) for v in values) or not 0 <= values[0] <= 1e4 \
+            or not 0 <= values[1] <= 1e4:
+        return None
+    return values[0], values[1], (values[2] * scale, values[3] * scale)
+
+
+def without_held_ends(drawing: Drawing) -> Drawing:
+    """The drawing's line less the ends rbcnc's export says were held (an import adds them again as STOCK)."""
+    if drawing.held is None or drawing.closed:
+        return drawing
+    leading, trailing, at = drawing.held
+    pieces = list(drawing.pieces)
+    if math.dist(pieces[-1].end, at) < math.dist(pieces[0].start, at):  # chained from the trailing end
+        leading, trailing = trailing, leading
+    total = sum(piece.length for piece in pieces)
+    if leading + trailing >= total - 1.0:
+        return drawing
+    pieces = _cut_start(pieces, leading)
+    pieces = [piece.reversed() for piece in reversed(_cut_start([p.reversed() for p in reversed(pieces)], trailing))]
+    return Drawing(drawing.path, pieces, False, drawing.units, drawing.scale, drawing.layers, drawing.ignored,
+                   drawing.joined, drawing.join, None)
+
+
+def _cut_start(pieces: list[Piece], amount: float) -> list[Piece]:
+    left = amount
+    while pieces and left > 0:
+        piece = pieces[0]
+        if piece.length <= left + 1e-9:
+            left -= piece.length
+            pieces = pieces[1:]
+            continue
+        share = left / piece.length
+        if piece.center is None:
+            start = (piece.start[0] + (piece.end[0] - piece.start[0]) * share,
+                     piece.start[1] + (piece.end[1] - piece.start[1]) * share)
+        else:
+            a0 = math.atan2(piece.start[1] - piece.center[1], piece.start[0] - piece.center[0]) + piece.sweep * share
+            start = (piece.center[0] + piece.radius * math.cos(a0), piece.center[1] + piece.radius * math.sin(a0))
+        pieces = [Piece(start, piece.end, piece.handle, piece.kind, piece.center, piece.radius, piece.ccw,
+                        piece.free)] + pieces[1:]
+        left = 0.0
+    return pieces
 
 
 LINE_KINDS = frozenset(("LINE", "ARC", "CIRCLE", "LWPOLYLINE", "POLYLINE", "SPLINE", "ELLIPSE"))  # (and INSERTs of them)
@@ -345,7 +407,8 @@ def _pieces(entity: Any, scale: float, path: str, plane: _Plane) -> list[Piece]:
         kept = vertices[:1]  # a repeated vertex (and a closed polyline's last one repeating the first) draws nothing
         for vertex in vertices[1:]:
             if math.dist((vertex[0] * scale, vertex[1] * scale), (kept[-1][0] * scale, kept[-1][1] * scale)) < SNAP:
-                kept[-1] = (kept[-1][0], kept[-1][1], vertex[2] if abs(kept[-1][2]) < 1e-12 else kept[-1][2])
+                # the segment from here on is the later vertex's: its bulge draws; the zero-length one's draws nothing
+                kept[-1] = (kept[-1][0], kept[-1][1], vertex[2])
                 continue
             kept.append(vertex)
         vertices = kept
@@ -394,9 +457,10 @@ def _flattened(entity: Any, distance: float, path: str) -> list[Any]:
                            "points or knots are degenerate): redraw it, or save it as a polyline") from None
 
 
-def _not_one_chain(pieces: list[Piece], ends: dict[int, list[tuple[int, bool]]], loose: list[int], path: str) -> str:
-    """Why the pieces are not one chain: how many separate lines they make, and the gaps between
-    *different* lines, smallest first (the two ends of one line are no gap)."""
+def _not_one_chain(pieces: list[Piece], ends: dict[int, list[tuple[int, bool]]], loose: list[int], path: str,
+                   join: float = SNAP) -> str:
+    """Why the pieces are not one chain: the separate parts they make (each with its entities and length), and
+    the gaps between *different* parts, smallest first (the two ends of one part are no gap)."""
     parent = list(range(len(pieces)))
 
     def root(i: int) -> int:
@@ -435,28 +499,47 @@ def _not_one_chain(pieces: list[Piece], ends: dict[int, list[tuple[int, bool]]],
                                                f"{_where(pb)}")
     shown = [text for _, text in sorted(gaps.values())[:3]]
     count = len(lines)
-    first = [f"{pieces[members[0]].kind} {pieces[members[0]].handle}" for members in list(lines.values())[:3]]
-    return (f"{path}: the drawing holds {count} separate lines ({', '.join(first)}{' …' if count > 3 else ''}), "
-            f"not one chain; the nearest ends: " + "; ".join(shown) + " (ends closer than 0.01 mm join); "
-            "draw the part as one line, or choose its layer with --layer")
+    parts = []
+    for members in sorted(lines.values(), key=lambda found: -sum(pieces[i].length for i in found))[:5]:
+        names = []
+        for i in members:
+            name = f"{pieces[i].kind} {pieces[i].handle}"
+            if name not in names:
+                names.append(name)
+        length = sum(pieces[i].length for i in members)
+        parts.append(f"{', '.join(names[:4])}{' …' if len(names) > 4 else ''} ({length:.1f} mm)")
+    listed = "; ".join(f"{number}: {text}" for number, text in enumerate(parts, 1)) + (" …" if count > 5 else "")
+    smallest = min((distance for distance, _ in gaps.values()), default=math.inf)
+    suggest = f"; --join {math.ceil(smallest * 1000 * 1.2) / 1000:g} joins the nearest" if smallest <= 5.0 else ""
+    return (f"{path}: the drawing holds {count} separate parts, not one chain — {listed}. The nearest ends of "
+            f"different parts: " + "; ".join(shown) + f" (ends closer than {join:g} mm join; --join MM joins "
+            f"ends closer than MM{suggest}). Choose the part's layer with --layer, or draw it as one line")
 
 
-def chain(pieces: list[Piece], path: str) -> tuple[list[Piece], bool]:
-    """Order and orient the pieces into one chain; (pieces, closed)."""
+def chain(pieces: list[Piece], path: str, join: float = SNAP, joined: list[str] | None = None
+          ) -> tuple[list[Piece], bool]:
+    """Order and orient the pieces into one chain; (pieces, closed).  Ends closer than ``join`` mm are one
+    point; each gap wider than SNAP that this closes is said in ``joined``."""
     def cell(point: tuple[float, float]) -> tuple[int, int]:
-        return (round(point[0] / SNAP), round(point[1] / SNAP))
+        return (round(point[0] / join), round(point[1] / join))
 
     ends: dict[int, list[tuple[int, bool]]] = {}  # a joint (its first point's number) -> the pieces ending there
     joints: list[tuple[float, float]] = []
     cells: dict[tuple[int, int], list[int]] = {}
 
+    closed_gaps: list[tuple[float, tuple[float, float], int, int]] = []  # (width, where, joint, piece)
+    naming: list[int] = [-1]  # the piece whose ends are being placed
+
     def near(point: tuple[float, float]) -> int:
-        """The joint within SNAP of ``point`` (0.01 mm, as measured: not a grid's cell), or a new one."""
+        """The joint within ``join`` of ``point`` (as measured: not a grid's cell), or a new one."""
         k = cell(point)
         for dx in (-1, 0, 1):  # a point on a cell's edge may round either way
             for dy in (-1, 0, 1):
                 for joint in cells.get((k[0] + dx, k[1] + dy), ()):
-                    if math.dist(point, joints[joint]) <= SNAP:
+                    distance = math.dist(point, joints[joint])
+                    if distance <= join:
+                        if distance > SNAP and naming[0] >= 0:
+                            closed_gaps.append((distance, point, joint, naming[0]))
                         return joint
         joints.append(point)
         cells.setdefault(k, []).append(len(joints) - 1)
@@ -464,6 +547,7 @@ def chain(pieces: list[Piece], path: str) -> tuple[list[Piece], bool]:
 
     seen_pairs: dict[tuple[int, int, int, tuple[int, int]], str] = {}
     for index, piece in enumerate(pieces):
+        naming[0] = index
         a, b = near(piece.start), near(piece.end)
         ends.setdefault(a, []).append((index, True))
         ends.setdefault(b, []).append((index, False))
@@ -478,10 +562,17 @@ def chain(pieces: list[Piece], path: str) -> tuple[list[Piece], bool]:
             names = ", ".join(f"{pieces[i].kind} {pieces[i].handle}" for i, _ in users)
             where = pieces[users[0][0]].start if users[0][1] else pieces[users[0][0]].end
             raise DrawingError(f"{path}: the line branches at {_where(where)} ({names}): a part is one chain")
+    naming[0] = -1
+    if joined is not None:
+        for width, where, joint, index in sorted(closed_gaps, key=lambda gap: -gap[0])[:50]:
+            other = next((pieces[i] for i, _ in ends.get(joint, ()) if i != index), None)
+            between = f"{pieces[index].kind} {pieces[index].handle}" + (
+                f" and {other.kind} {other.handle}" if other is not None else "")
+            joined.append(f"{width:.3f} mm between {between} at {_where(where)}")
     loose = [p for p, users in ends.items() if len(users) == 1]
     closed = not loose
     if len(loose) > 2:
-        raise DrawingError(_not_one_chain(pieces, ends, loose, path))
+        raise DrawingError(_not_one_chain(pieces, ends, loose, path, join))
     start_key = loose[0] if loose else near(pieces[0].start)
     # start an open chain at its leftmost end (a stable, readable choice)
     if len(loose) == 2:
