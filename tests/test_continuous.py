@@ -171,3 +171,36 @@ def test_a_continuous_pass_on_the_drives_and_resumed_from_the_middle_of_it(drive
     after = [json.loads(line) for line in cut.read_text().splitlines() if line.strip()]
     assert after[-1]["event"] == "end"
     assert {e["index"] for e in after if e["event"] == "done"} >= set(range(ramp, len(ops) - 1))
+
+
+def test_a_changing_radius_turns_as_its_curvature_says_and_its_feed_follows_it():
+    from rbcnc.jobs import runs
+
+    result = compiled(HEAD + "G72 R0 L200\nG72 R0 K1000 L300\nG72 R1000 A30\nG72 R1000 K600 L300\nM11\nG28\nM30\n")
+    clothoid = [op for op in result.ops if op.line == 7 and op.kind == canon.FEED and op.target("X2") is not None]
+    feeds = [op.target("X2") for op in clothoid]
+    assert len(feeds) > 5 and feeds == sorted(feeds)  # the feed rises along the transition curve
+    segments = {s.line: s for s in result.segments}
+    assert segments[7].end - segments[7].start == pytest.approx(300)
+    assert segments[7].target_radius == pytest.approx(2000)  # the radius of the same sweep over the same length
+    assert segments[9].target_radius == pytest.approx(750)
+    outcome = runs.execute(result, physics="prior")
+    judged = {s.line: s for s in outcome.segments}
+    for line, sweep in ((7, math.degrees(300 / 2000)), (8, 30.0), (9, math.degrees(300 / 750))):
+        assert judged[line].sweep_deg == pytest.approx(sweep, rel=0.01), line
+        assert judged[line].ok
+
+
+@pytest.mark.parametrize("words, code", [("G72 R1000 K600 Q2 L300", "E412"), ("G72 R1000 K600 C300 H20", "E415"),
+                                         ("G72 R0 K0 L300", "E412"), ("G72 K600 L300", "E411"),
+                                         ("G72 R1000 K600", "E411"), ("G72 R1000 K20 L300", "E510"),
+                                         ("G72 R1000 K600 L300 A20", "E415")])
+def test_changing_radius_slips(words, code):
+    found = compile_source(HEAD + words + "\nM30\n", "<test>")
+    assert [d.code for d in found.diagnostics if d.is_error][:1] == [code]
+
+
+def test_a_changing_radius_given_by_its_sweep():
+    result = compiled(HEAD + "G72 R1000 K500 A30\nM30\n")
+    (segment,) = result.segments
+    assert segment.end - segment.start == pytest.approx(math.radians(30) * 2 / (1 / 1000 + 1 / 500))

@@ -52,9 +52,9 @@ TABLE: tuple[Code, ...] = (
          "centring: side rolls down, clamp (P kN), the profile's centre to the pinch"),
     Code("G", 71, "cycle", 7, ("E", "R", "Q"), ("E", "R"), _CYCLE_SETUP, ("rapid", "feed"),
          "pre-bend the leading (E1) or trailing (E2) end to radius R, leaving a straight edge Q"),
-    Code("G", 72, "cycle", 7, ("R", "Q", "L", "A", "C", "H"), (), _CYCLE_SETUP, ("rapid", "feed"),
+    Code("G", 72, "cycle", 7, ("R", "Q", "L", "A", "C", "H", "K"), (), _CYCLE_SETUP, ("rapid", "feed"),
          "roll bending to radius R in Q passes over L mm, a sweep of A degrees, or chord C (with R or rise H); "
-         "default: to the end of the stock"),
+         "with K, the radius changes evenly in curvature from R to K (a clothoid); default: to the end of the stock"),
     Code("M", 0, "stop", 8, (), (), (), ("stop",), "program stop: wait for the operator"),
     Code("M", 1, "stop", 8, (), (), (), ("stop",), "optional stop: wait for the operator when optional stops are on"),
     Code("M", 2, "stop", 8, (), (), (), ("end",), "program end"),
@@ -71,7 +71,7 @@ G_GROUPS = {number: code.group for number, code in G_CODES.items()}
 M_GROUPS = {number: code.group for number, code in M_CODES.items()}
 
 #: letters that can be words, and the extended addresses of v1
-WORD_LETTERS = frozenset("GMFPQRELAZUCH") | {"X1", "X2"}
+WORD_LETTERS = frozenset("GMFPQRELAZUCHK") | {"X1", "X2"}
 LENGTH_AXES = ("Z", "X1", "X2", "U")
 AXIS_WORDS = ("Z", "X1", "X2", "U", "P")
 CYCLE_WORDS = {code.number: code.words + ("F",) for code in TABLE if code.group == "cycle"}

@@ -115,6 +115,9 @@ def plan_cycle(draft: Draft, code: int, col: int, words: WordMap) -> None:
             raise BlockError("E412", qcol, f"G72 Q{passes_value:g}: more passes than {draft.machine.name} allows ({most})",
                              "use fewer passes, or raise bending.max_passes in the machine profile")
         passes = int(passes_value)
+    if "K" in words:
+        _clothoid(draft, col, words, passes, scale)
+        return
     figure, rcol, sweep = _g72_figure(words, setup.face, scale, col)
     length = _positive(words, "L", code, "the length", scale)
     radius = _neutral(draft, figure, rcol, "G72") if figure.radius else 0.0
@@ -122,6 +125,64 @@ def plan_cycle(draft: Draft, code: int, col: int, words: WordMap) -> None:
         length = radius * math.radians(sweep)  # the finished arc's length at the neutral axis
     _positive(words, "F", code, "the feed rate")
     _roll(draft, col, radius, rcol, passes, length, figure)
+
+
+def _clothoid(draft: Draft, col: int, words: WordMap, passes: int, scale: float) -> None:
+    """``G72 R<from> K<to> L|A``: a segment whose curvature changes evenly along its length from 1/R to 1/K (R0 or
+    K0: straight at that end), a clothoid, rolled as a piece of a continuous pass (one pass)."""
+    kcol = words["K"][1]
+    for letter in ("C", "H"):
+        if letter in words:
+            raise BlockError("E415", words[letter][1], f"G72 K (the radius it ends at) takes L or A, not {letter}",
+                             "give the length (L) or the sweep (A) of the changing stretch")
+    if passes != 1:
+        raise BlockError("E412", words["Q"][1], "G72 … K: a changing radius rolls in one pass",
+                         "leave Q out (or Q1)")
+    if "R" not in words:
+        raise BlockError("E411", col, "G72 K needs R, the radius it starts at (R0: straight there)",
+                         "for example G72 R1500 K600 L400")
+    start, rcol = words["R"]
+    end, _ = words["K"]
+    for value, where, letter in ((start, rcol, "R"), (end, kcol, "K")):
+        if value < 0:
+            raise BlockError("E412", where, f"G72 {letter}{value:g}: a radius cannot be negative", "0 means straight")
+    if start == 0 and end == 0:
+        raise BlockError("E412", kcol, "G72 R0 K0: straight at both ends is a straight", "write G72 R0 L…")
+    if "L" in words and "A" in words:
+        raise BlockError("E415", words["A"][1], "G72 takes L (the length) or A (the sweep angle), not both",
+                         "give the one the drawing gives")
+    face = draft.setup.face
+    figure = Figure(face, start * scale, None, None, words["A"][0] if "A" in words else None, end * scale)
+    neutral = [_neutral(draft, Figure(face, value * scale), where, "G72") if value else 0.0
+               for value, where in ((start, rcol), (end, kcol))]
+    curvature = [1.0 / r if r else 0.0 for r in neutral]
+    if "A" in words:
+        sweep, acol = words["A"]
+        if not 0 < sweep <= 360:
+            raise BlockError("E412", acol, f"G72 A{sweep:g}: the sweep angle is more than 0 and at most 360 degrees")
+        length = math.radians(sweep) * 2 / (curvature[0] + curvature[1])  # the sweep of an even change
+    else:
+        given = _positive(words, "L", 72, "the length", scale)
+        if given is None:
+            raise BlockError("E411", col, "G72 … K needs L or A: the length (or sweep) over which the radius changes",
+                             "for example G72 R1500 K600 L400")
+        length = given
+    _positive(words, "F", 72, "the feed rate")
+    rolling = draft.rolling
+    begin = rolling.boundary if rolling is not None else draft.at("Z")
+    finish = begin + length
+    stock = draft.stock
+    if finish > stock or begin < 0:
+        raise BlockError("E512", col, f"G72 would roll past the end of the stock: Z{begin:g} … Z{finish:g} of 0 … "
+                         f"{stock:g}", "shorten L or start nearer the leading end")
+    rate = draft.feed_rate()
+    what = "G72 " + figure.words()
+    draft.set_span(None)
+    feeds = [_feed_for(draft, r, where, f"{what}: its {end_name} end")[0] if r else 0.0
+             for r, where, end_name in ((neutral[0], rcol, "first"), (neutral[1], kcol, "last"))]
+    explanation = None if not neutral[0] else _feed_for(draft, neutral[0], rcol, f"{what} pass 1/1")[1]
+    _continuous(draft, col, neutral[0], rcol, begin, finish, rate, what, figure, end_radius=neutral[1],
+                end_feed=feeds[1], first_feed=feeds[0], explanation=explanation)
 
 
 def _g72_figure(words: WordMap, face: str, scale: float, col: int) -> tuple[Figure, int, float | None]:
@@ -202,14 +263,22 @@ def _neutral(draft: Draft, figure: Figure, col: int, code: str) -> float:
 
 
 def _continuous(draft: Draft, col: int, radius: float, rcol: int, start: float, finish: float, rate: float,
-                what: str, figure: Figure | None) -> None:
+                what: str, figure: Figure | None, end_radius: float | None = None, end_feed: float | None = None,
+                first_feed: float | None = None, explanation: Explanation | None = None) -> None:
     """One segment of a continuous pass: consecutive G72s of one pass roll as one, the exit-side roll never down
     between them.  Where the radius changes, the side roll ramps from one feed to the next while the profile
     runs (coordinated as G1 is), over the machine's transition length centred on the boundary (at most a quarter
-    of either segment); the first segment raises the roll at rest, as a pass does, and the last lowers it."""
+    of either segment); the first segment raises the roll at rest, as a pass does, and the last lowers it.  A
+    segment whose radius changes along it (``end_radius``: G72 K) has the feed follow the curvature from one
+    end's to the other's."""
     machine = draft.machine
     rolling = draft.rolling
-    feed, explanation = (0.0, None) if radius == 0 else _feed_for(draft, radius, rcol, f"{what} pass 1/1")
+    if first_feed is not None:
+        feed = first_feed
+    else:
+        feed, explanation = (0.0, None) if radius == 0 else _feed_for(draft, radius, rcol, f"{what} pass 1/1")
+    last_radius = radius if end_radius is None else end_radius
+    last_feed = feed if end_feed is None else end_feed
     half = machine.transition_length / 2
     length = finish - start
     if rolling is not None and rolling.feed <= 0 < feed and start < contact_distance(feed, machine.rolls):
@@ -218,36 +287,83 @@ def _continuous(draft: Draft, col: int, radius: float, rcol: int, start: float, 
         draft.move(col, canon.FEED, {"Z": start}, feed=rate, origin=f"G72 (line {rolling.line}) to its end")  # stops
         rolling = None
     label = f"{what} pass 1/1" + (" (continuous)" if rolling is not None else "")
+    onward = draft.continues()
+    in_half = min(half, length / 4) if rolling is not None else 0.0
+    out_half = min(half, length / 4) if onward else 0.0
+    fastest = machine.limits("X2").rate * 60.0 * 0.95  # mm/min of the roll, a margin below its limit
     if rolling is None:  # the pass begins: the roll rises at rest, where the force loop may read the piece
         _rolls_down(draft, col, f"{what}: side rolls down")
         if feed > 0:
             draft.move(col, canon.RAPID, {"X1": 0.0, "X2": feed}, origin=f"{label}: X2 up", explain=explanation,
-                       adjust=_band(draft, "X2", feed, radius))
+                       adjust=_band(draft, "X2", feed, radius) if end_radius is None else None)
     else:  # the ramp across the boundary, from the last segment's feed to this one's
-        ramp_to = start + min(half, length / 4)
+        ramp_to = start + in_half
         origin = (f"{label}: X2 {rolling.feed:.3f} -> {feed:.3f} mm while the profile runs "
                   f"(line {rolling.line} into line {draft.block.line})")
-        points = _ramp(draft, rcol, rolling, radius, feed, start, ramp_to) if feed != rolling.feed else [(ramp_to, feed)]
-        at, was = rolling.stop, rolling.feed
-        for to, step in points:
-            speed = rate
-            if step != was:  # Z slows where the side roll could not keep up at the cycle's feed (as G1 must)
-                fastest = machine.limits("X2").rate * 60.0 * 0.95  # mm/min of the roll, a margin below its limit
-                speed = min(rate, fastest * (to - at) / abs(step - was))
-            draft.move(col, canon.FEED, {"Z": to, "X2": step}, feed=speed, explain=explanation, origin=origin,
-                       blend=True)
-            at, was = to, step
-    onward = draft.continues()
-    stop = finish - min(half, length / 4) if onward else finish
-    draft.move(col, canon.FEED, {"Z": stop}, feed=draft.feed_rate(), origin=label, explain=explanation, blend=onward)
+        at_ramp_end = _radius_at(radius, last_radius, in_half / length) if end_radius is not None else radius
+        aim = feed if end_radius is None else _feed_at(draft, rcol, at_ramp_end)
+        points = _ramp(draft, rcol, rolling, at_ramp_end, aim, start, ramp_to) if aim != rolling.feed else \
+            [(ramp_to, aim)]
+        _pieces(draft, col, points, rolling.stop, rolling.feed, rate, fastest, explanation, origin)
+    stop = finish - out_half
+    if end_radius is None:
+        draft.move(col, canon.FEED, {"Z": stop}, feed=draft.feed_rate(), origin=label, explain=explanation,
+                   blend=onward)
+    else:  # the radius changes along the segment: the feed follows the curvature, piece by piece
+        here = draft.position["Z"]
+        was = draft.position.get("X2", 0.0)
+        first = 1.0 / radius if radius else 0.0
+        last = 1.0 / last_radius if last_radius else 0.0
+        pieces = max(2, min(32, math.ceil(abs(last_feed - was) / RAMP_PIECE)))
+        table = _curvatures(draft.model(rcol).model, machine.limits("X2").max)
+        points = []
+        for index in range(1, pieces + 1):
+            z = here + (stop - here) * index / pieces
+            share = (z - start) / length
+            points.append((z, _feed_giving(table, first + (last - first) * share)))
+        _pieces(draft, col, points, here, was, rate, fastest, explanation, label, last_blend=onward)
     if onward:
-        draft.set_rolling(Rolling("X2", feed, radius, finish, stop, draft.block.line))
+        draft.set_rolling(Rolling("X2", draft.position.get("X2", last_feed), last_radius, finish, stop,
+                                  draft.block.line))
     else:
         draft.set_rolling(None)
         _rolls_down(draft, col, f"{what}: side rolls down")
     block = draft.block
-    draft.add_segment(col, Segment(block.line, block.column(col), "G72", radius, start, finish,
+    target = radius if end_radius is None else _mean_radius(radius, last_radius)
+    draft.add_segment(col, Segment(block.line, block.column(col), "G72", target, start, finish,
                                    feed if radius else None, 1, figure))
+
+
+def _pieces(draft: Draft, col: int, points: list[tuple[float, float]], at: float, was: float, rate: float,
+            fastest: float, explanation: Explanation | None, origin: str, last_blend: bool = True) -> None:
+    """FEED pieces to each (Z, X2) of ``points``, Z slowed where the side roll could not keep up (as G1 must)."""
+    for index, (to, step) in enumerate(points):
+        speed = rate
+        if step != was and to > at:
+            speed = min(rate, fastest * (to - at) / abs(step - was))
+        draft.move(col, canon.FEED, {"Z": to, "X2": round(step, 6)}, feed=speed, explain=explanation, origin=origin,
+                   blend=last_blend or index < len(points) - 1)
+        at, was = to, step
+
+
+def _radius_at(first: float, last: float, share: float) -> float:
+    """The radius a share of the way along a segment whose curvature changes evenly from 1/first to 1/last."""
+    a = 1.0 / first if first else 0.0
+    b = 1.0 / last if last else 0.0
+    curvature = a + (b - a) * share
+    return 1.0 / curvature if curvature > 0 else 0.0
+
+
+def _mean_radius(first: float, last: float) -> float:
+    """The radius of the arc that turns as far over the same length (of the mean curvature)."""
+    curvature = ((1.0 / first if first else 0.0) + (1.0 / last if last else 0.0)) / 2
+    return 1.0 / curvature if curvature > 0 else 0.0
+
+
+def _feed_at(draft: Draft, rcol: int, radius: float) -> float:
+    if not radius:
+        return 0.0
+    return _feed_giving(_curvatures(draft.model(rcol).model, draft.machine.limits("X2").max), 1.0 / radius)
 
 
 RAMP_STEPS = 16  # at most, pieces of a continuous pass's ramp, each linear in the feed

@@ -21,6 +21,7 @@ class Figure(NamedTuple):
     chord: float | None = None  # on that face, mm (G72 C)
     rise: float | None = None  # on that face, mm (G72 H, or worked out from R and C)
     sweep: float | None = None  # degrees (G72 A, or worked out from the chord)
+    to_radius: float | None = None  # G72 K: the radius at the segment's end, on that face (0: straight there)
 
     @property
     def on_face(self) -> bool:
@@ -31,12 +32,12 @@ class Figure(NamedTuple):
         if self.chord is not None:
             text = f"C{self.chord:g} H{self.rise:g}" if self.rise is not None else f"R{self.radius:g} C{self.chord:g}"
         else:
-            text = f"R{self.radius:g}"
+            text = f"R{self.radius:g}" + (f" K{self.to_radius:g}" if self.to_radius is not None else "")
         return text + {"INNER": " inner", "OUTER": " outer"}.get(self.face, "")
 
     def to_json(self) -> dict[str, Any]:
         return {"face": self.face.lower(), "radius": self.radius, "chord": self.chord, "rise": self.rise,
-                "sweep": self.sweep}
+                "sweep": self.sweep, "to_radius": self.to_radius}
 
 
 def chord_and_rise(radius: float, sweep_degrees: float) -> tuple[float, float]:

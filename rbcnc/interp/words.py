@@ -111,7 +111,7 @@ def prepare(body: Words) -> WordsPrep:
                     "E401",
                     word.col,
                     f"{letter} is not a word of .rbp",
-                    "the words are G M F P Q R E L A C H Z U X1= X2=",
+                    "the words are G M F P Q R E L A C H K Z U X1= X2=",
                 )
         if letter in seen and error is None:
             error = BlockError(

@@ -221,9 +221,12 @@ def judge(segment, part, tolerance: float, straight_sagitta: float = 1.0, sectio
     if math.isinf(measured):
         return SegmentResult(segment.line, segment.kind, segment.target_radius, None, None, False, *common, **measures)
     error = 100.0 * (measured - segment.target_radius) / segment.target_radius
+    figure = getattr(segment, "figure", None)
+    if figure is not None and figure.to_radius is not None:  # a changing radius (G72 K): judged by how far it turns
+        wanted = math.degrees((segment.end - segment.start) / segment.target_radius)
+        error = 100.0 * (measures["sweep_deg"] - wanted) / wanted
     result = SegmentResult(segment.line, segment.kind, segment.target_radius, measured, error, abs(error) <= tolerance,
                            *common, **measures)
-    figure = getattr(segment, "figure", None)
     if figure is None or (not figure.on_face and figure.chord is None):
         return result
     scale = 1.0
@@ -232,8 +235,9 @@ def judge(segment, part, tolerance: float, straight_sagitta: float = 1.0, sectio
         result.face_target = figure.radius
         result.face_radius = section.from_neutral(figure.face, measured)
         scale = result.face_radius / measured  # a face's arc is the centre line's, scaled (one sweep)
-        result.error_pct = 100.0 * (result.face_radius - figure.radius) / figure.radius  # of the target as written
-        result.ok = abs(result.error_pct) <= tolerance
+        if figure.to_radius is None:  # (a changing radius is judged by how far it turns, on any face)
+            result.error_pct = 100.0 * (result.face_radius - figure.radius) / figure.radius  # of the target as written
+            result.ok = abs(result.error_pct) <= tolerance
     result.face_chord, result.face_rise = result.chord * scale, result.rise * scale
     if figure.chord is not None and figure.rise is not None:
         result.target_chord, result.target_rise = figure.chord, figure.rise
