@@ -204,3 +204,33 @@ def test_a_changing_radius_given_by_its_sweep():
     result = compiled(HEAD + "G72 R1000 K500 A30\nM30\n")
     (segment,) = result.segments
     assert segment.end - segment.start == pytest.approx(math.radians(30) * 2 / (1 / 1000 + 1 / 500))
+
+
+def test_a_spiral_drawn_as_many_arcs_imports_as_a_few_changing_radii(tmp_path):
+    ezdxf = pytest.importorskip("ezdxf")
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 4
+    x = y = heading = 0.0
+    points = []
+    arcs, length = 400, 1200.0
+    for index in range(arcs):  # a spiral as CAD writes it: a polyline of bulges, the curvature rising evenly
+        curvature = 1 / 3000 + (1 / 700 - 1 / 3000) * (index + 0.5) / arcs
+        sweep = length / arcs * curvature
+        chord = 2 / curvature * math.sin(sweep / 2)
+        points.append((x, y, math.tan(sweep / 4)))
+        x += chord * math.cos(heading + sweep / 2)
+        y += chord * math.sin(heading + sweep / 2)
+        heading += sweep
+    points.append((x, y, 0.0))
+    doc.modelspace().add_lwpolyline(points, format="xyb")
+    drawing = tmp_path / "spiral.dxf"
+    doc.saveas(drawing)
+    program = tmp_path / "spiral.rbp"
+    made = subprocess.run([sys.executable, "-m", "rbcnc", "import", str(drawing), "--material", "6063-T5",
+                           "--section", "Z H=40 B=20 T=2", "-o", str(program)], capture_output=True, text=True)
+    assert made.returncode == 0, made.stderr
+    blocks = [line for line in program.read_text().splitlines() if line.startswith("G72")]
+    assert 1 <= len(blocks) <= 5 and all(" K" in line for line in blocks), blocks
+    found = subprocess.run([sys.executable, "-m", "rbcnc", "verify", str(program), "--physics", "prior", "--against",
+                            str(drawing), "--json"], capture_output=True, text=True)
+    assert json.loads(found.stdout)["max_deviation_mm"] < 0.2

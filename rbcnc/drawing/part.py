@@ -25,16 +25,85 @@ FLATTENED_TURN = math.radians(0.01)  # a joint turning more than this is a curve
 
 @dataclass(frozen=True, slots=True)
 class Segment:
-    kind: str  # "straight" or "arc"
+    kind: str  # "straight", "arc", or "clothoid" (the curvature changing evenly from 1/radius to 1/end_radius)
     length: float  # mm along the centre line
-    radius: float  # mm (0 for a straight)
+    radius: float  # mm (0 for a straight; a clothoid's at its start, 0: straight there)
     turn: int  # +1 left, -1 right, 0 straight
     handles: tuple[str, ...]
     source: str  # the DXF entity types
+    end_radius: float = 0.0  # a clothoid's radius at its end (0: straight there)
 
     @property
     def sweep_deg(self) -> float:
+        if self.kind == "clothoid":
+            return math.degrees(self.length * (_curvature(self.radius) + _curvature(self.end_radius)) / 2)
         return math.degrees(self.length / self.radius) if self.radius else 0.0
+
+
+def _curvature(radius: float) -> float:
+    return 1.0 / radius if radius else 0.0
+
+
+CLOTHOID_LEAST = 3  # arcs in a row that one changing radius (G72 R K) may stand for
+
+
+def _clothoids(found: list[Segment], tolerance: float) -> list[Segment]:
+    """Runs of arcs whose curvature changes evenly along them (a spiral, an ellipse's or a spline's stretches)
+    become one changing radius each (a clothoid, G72 R… K…) where its centre line keeps within half the tolerance
+    of theirs: each run as long as that holds (found by bisection), at least CLOTHOID_LEAST arcs."""
+    import numpy as np
+
+    out: list[Segment] = []
+    index = 0
+    while index < len(found):
+        low, high, best = index + CLOTHOID_LEAST, len(found), None
+        while low <= high:
+            middle = (low + high) // 2
+            fitted = _clothoid_fit(found[index:middle], tolerance / 2, np)
+            if fitted is not None:
+                best, low = (middle, fitted), middle + 1
+            else:
+                high = middle - 1
+        if best is None:
+            out.append(found[index])
+            index += 1
+            continue
+        end, fitted = best
+        out.append(fitted)
+        index = end
+    return out
+
+
+def _clothoid_fit(run: list[Segment], tolerance: float, np: Any) -> Segment | None:
+    """The one clothoid for ``run`` (arcs turning one way), or None where none keeps within ``tolerance``."""
+    if len(run) < CLOTHOID_LEAST or any(s.kind != "arc" for s in run) or len({s.turn for s in run}) != 1:
+        return None
+    lengths = np.array([s.length for s in run])
+    kappa = np.array([1.0 / s.radius for s in run])
+    total = float(lengths.sum())
+    middles = np.cumsum(lengths) - lengths / 2
+    # the even change of curvature that turns as far and as evenly (least squares, weighted by length)
+    weights = lengths / total
+    mean_s, mean_k = float(np.sum(weights * middles)), float(np.sum(weights * kappa))
+    spread = float(np.sum(weights * (middles - mean_s) ** 2))
+    slope = float(np.sum(weights * (middles - mean_s) * (kappa - mean_k)) / spread) if spread > 0 else 0.0
+    start = mean_k - slope * mean_s
+    end = start + slope * total
+    if start < -1e-9 or end < -1e-9:
+        return None
+    start, end = max(start, 0.0), max(end, 0.0)
+    sample = np.linspace(0.0, total, max(64, 4 * len(run)))
+    drawn, _ = _chained(kappa, lengths, sample, 0.0, 0.0, 0.0)
+    pieces = 64
+    piece_lengths = np.full(pieces, total / pieces)
+    piece_kappa = start + (end - start) * (np.arange(pieces) + 0.5) / pieces
+    bent, _ = _chained(piece_kappa, piece_lengths, sample, 0.0, 0.0, 0.0)
+    if float(np.max(np.hypot(*(bent - drawn).T))) > tolerance:
+        return None
+    handles = tuple(dict.fromkeys(h for s in run for h in s.handles))
+    source = "+".join(dict.fromkeys(part for s in run for part in s.source.split("+")))
+    return Segment("clothoid", total, 1.0 / start if start > 0 else 0.0, run[0].turn, handles, source,
+                   1.0 / end if end > 0 else 0.0)
 
 
 def _flattened(pieces: list[Piece]) -> set[int]:
@@ -80,10 +149,11 @@ def segments(drawing: Drawing, tolerance_mm: float = 0.2) -> list[Segment]:
                               piece.kind)
         found.append(segment)
     flush_run()
-    merged = _merge(found)
+    merged = _clothoids(_merge(found), tolerance_mm)
     turns = {s.turn for s in merged if s.turn}
     if turns == {-1}:
-        merged = [Segment(s.kind, s.length, s.radius, 1 if s.turn else 0, s.handles, s.source) for s in merged]
+        merged = [Segment(s.kind, s.length, s.radius, 1 if s.turn else 0, s.handles, s.source, s.end_radius)
+                  for s in merged]
     elif len(turns) == 2:
         first_left = next(s for s in merged if s.turn == 1)
         first_right = next(s for s in merged if s.turn == -1)
@@ -102,6 +172,14 @@ def on_neutral_axis(found: list[Segment], section: Any, contour: str, path: str)
     shift = section.centroid if contour == "inner" else -(section.depth - section.centroid)
     adjusted = []
     for s in found:
+        if s.kind == "clothoid":  # both ends moved; the length follows the sweep at the neutral axis
+            ends = [radius + shift if radius else 0.0 for radius in (s.radius, s.end_radius)]
+            if any(0 < radius <= section.depth / 2 for radius in ends):
+                raise DrawingError(f"{path}: the curve of {s.source} {s.handles[0]} is tighter than the section itself")
+            sweep = s.length * (_curvature(s.radius) + _curvature(s.end_radius)) / 2
+            length = 2 * sweep / (_curvature(ends[0]) + _curvature(ends[1]))
+            adjusted.append(Segment(s.kind, length, ends[0], s.turn, s.handles, s.source, ends[1]))
+            continue
         if s.kind != "arc":
             adjusted.append(s)
             continue
@@ -314,7 +392,10 @@ def centre_line(segments_: list[Segment], step: float = 1.0) -> tuple[list[float
         count = max(1, int(math.ceil(segment.length / step)))
         ds = segment.length / count
         kappa = 1.0 / segment.radius if segment.radius else 0.0
-        for _ in range(count):
+        for piece in range(count):
+            if segment.kind == "clothoid":  # the curvature at the piece's middle
+                first, last = _curvature(segment.radius), _curvature(segment.end_radius)
+                kappa = first + (last - first) * (piece + 0.5) / count
             if kappa:
                 new_heading = heading + kappa * ds
                 x += (math.sin(new_heading) - math.sin(heading)) / kappa

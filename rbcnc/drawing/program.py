@@ -119,6 +119,9 @@ def write(drawing: Drawing, segments: list[Segment], material: str, section_text
         whole = abs(length - segment.length) < 1e-9
         if segment.kind == "straight":
             lines.append(f"G72 R0 L{_num(length)}          (segment {index}: straight, {_where(segment)})")
+        elif segment.kind == "clothoid":
+            lines.append(f"G72 R{_num(as_drawn.radius)} K{_num(as_drawn.end_radius)} L{_num(length)}   (segment "
+                         f"{index}: a changing radius, {_where(segment)})")
         elif whole:
             lines.append(f"G72 R{_num(as_drawn.radius)} A{_num(segment.sweep_deg)}   (segment {index}: arc, "
                          f"{_where(segment)})")

@@ -46,7 +46,7 @@ INDENT = "  "
 OPENERS = ("sub", "if", "while", "do", "repeat")
 CLOSERS = ("endsub", "endif", "endwhile", "endrepeat")
 MIDDLES = ("else", "elseif")
-WORD_ORDER = ("Z", "X1", "X2", "U", "P", "E", "R", "Q", "L", "A", "F")
+WORD_ORDER = ("Z", "X1", "X2", "U", "P", "E", "R", "K", "C", "H", "Q", "L", "A", "F")
 PRECEDENCE = {"**": 4, "*": 3, "/": 3, "MOD": 3, "+": 2, "-": 2, "EQ": 1, "NE": 1, "GT": 1, "GE": 1, "LT": 1,
               "LE": 1, "AND": 0, "OR": 0, "XOR": 0}
 _COMMENT = re.compile(r'\([^)]*\)|;.*$|"(?:[^"\\]|\\.)*"')
