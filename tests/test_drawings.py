@@ -500,3 +500,15 @@ def test_a_repeated_vertex_with_a_bulge_draws_the_arc_that_follows_it(tmp_path):
     assert proc.returncode == 0, proc.stderr  # no "corner of 0.8° at (0.000, 0.000)", a place the drawing lacks
     blocks = [line.split("(")[0].split() for line in program.read_text().splitlines() if line.startswith("G72")]
     assert blocks == [["G72", "R0", "L200"], ["G72", "R1000", "A30"], ["G72", "R0", "L200"]]
+
+
+def test_verify_reads_an_inner_contour_from_the_import_and_the_plot_says_so(tmp_path):
+    pen = Pen().line(200).arc(1000, 30).line(200)
+    drawing = pen.save(tmp_path / "inner.dxf")
+    proc, program = import_to(tmp_path, drawing, "--contour", "inner")
+    assert proc.returncode == 0, proc.stderr
+    found = rbcnc("verify", program, "--physics", "prior", "--against", drawing, "--json")
+    data = json.loads(found.stdout)
+    assert data["contour"] == "inner" and data["max_deviation_mm"] < 0.2, data  # no --contour repeated
+    shown = rbcnc("verify", program, "--physics", "prior", "--against", drawing, "--contour", "centre", "--json")
+    assert json.loads(shown.stdout)["max_deviation_mm"] > data["max_deviation_mm"]

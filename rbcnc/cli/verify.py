@@ -164,7 +164,7 @@ def _verify_against(compiled, drawing, layer, contour, max_deviation, scatter, s
     limit = max_deviation if max_deviation is not None else compare.default_limit(drawn, setup.tolerance)
     machine = setup.machine
     found = compare.compare(outcome.sim.part, drawn, stock, machine.leading_allowance, machine.trailing_allowance,
-                            limit, shift)
+                            limit, shift, contour)
     if plot_file:
         try:
             compare.plot(found, plot_file, compiled.path)

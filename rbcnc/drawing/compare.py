@@ -53,6 +53,7 @@ class Comparison:
     drawn: Any = None  # (n, 2) the drawing's points
     formed: Any = None  # (n, 2) the formed part's, moved onto the drawing
     mirrored: bool = False  # the formed part was mirrored to lie on the drawing (it is drawn turning the other way)
+    contour: str = "centre"  # what the drawing shows: its centre line, or the inner or outer face
 
     @property
     def ok(self) -> bool:
@@ -60,7 +61,7 @@ class Comparison:
 
     def to_json(self) -> dict[str, Any]:
         return {**self.part.to_json(), "limit_mm": self.limit_mm, "ok": self.ok, "part_starts_at_mm": self.start,
-                "reference": "the drawing's own entities", "mirrored": self.mirrored,
+                "reference": "the drawing's own entities", "mirrored": self.mirrored, "contour": self.contour,
                 "entities": [{"index": i, "kind": s.kind, "handle": s.handle, "length": s.length, **d.to_json()}
                              for i, (s, d) in enumerate(self.segments, 1)]}
 
@@ -110,7 +111,7 @@ def drawn_line(drawing: Drawing, step: float, shift: float = 0.0) -> tuple[Any, 
 
 
 def compare(part: Any, drawing: Drawing, stock: float, leading: float, trailing: float, limit_mm: float,
-            shift: float = 0.0) -> Comparison:
+            shift: float = 0.0, contour: str = "centre") -> Comparison:
     """``part``: the simulated FormedPart; the drawn part starts ``leading`` mm into the stock
     (centred on it when the stock is not the part plus the two allowances)."""
     import numpy as np
@@ -127,7 +128,7 @@ def compare(part: Any, drawing: Drawing, stock: float, leading: float, trailing:
     if mirrored:
         moved, distance = mirror, mirrored_distance
     result = Comparison(_stats(distance), limit_mm=limit_mm, start=start, drawn=drawn, formed=moved,
-                        mirrored=mirrored)
+                        mirrored=mirrored, contour=contour)
     for entity, mask in entities:
         result.segments.append((entity, _stats(distance[mask])))
     return result
@@ -160,8 +161,11 @@ def plot(comparison: Comparison, out: str, title: str) -> str:
     plt = figures.pyplot()
     fig, ax = plt.subplots(figsize=(10, 6))
     drawn, formed = comparison.drawn, comparison.formed
-    ax.plot(drawn[:, 0], drawn[:, 1], "--", color="grey", label="drawing (centre line)")
-    ax.plot(formed[:, 0], formed[:, 1], "-", color="C0", label="formed part (simulated, best fit)")
+    shows = {"centre": "its centre line", "inner": "its inner face, moved to the neutral axis",
+             "outer": "its outer face, moved to the neutral axis"}.get(comparison.contour, comparison.contour)
+    ax.plot(drawn[:, 0], drawn[:, 1], "--", color="grey", label=f"drawing ({shows})")
+    ax.plot(formed[:, 0], formed[:, 1], "-", color="C0",
+            label="formed part (simulated, best fit" + (", mirrored)" if comparison.mirrored else ")"))
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
