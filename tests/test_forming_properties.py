@@ -63,7 +63,17 @@ def test_curve_feed_falls_as_the_radius_grows(trials, model_name):
         # the physics and local models keep a prior's shape; a power law through distinct radii has b < 0
         # unless the trials themselves say otherwise
         ordered = sorted(recorded, key=lambda t: t.R)
-        if model_name == "powerlaw" and any(a.d <= b.d for a, b in zip(ordered, ordered[1:])):
+        contradict = any(a.d <= b.d for a, b in zip(ordered, ordered[1:]) if a.R < b.R)
+        if model_name == "powerlaw" and contradict:
+            return
+        if contradict:
+            # trials that say a wider radius took more feed: the curve follows them between them, and keeps
+            # the prior's shape beyond them (never a trend carried past the trials)
+            low, high = ordered[0].R, ordered[-1].R
+            outside = [r for r in (600, 700, 800, 900, 1200, 1600, 2200, 3000, 4000) if r < low or r > high]
+            below = [model.feed_for(r).value for r in outside if r < low]
+            above = [model.feed_for(r).value for r in outside if r > high]
+            assert below == sorted(below, reverse=True) and above == sorted(above, reverse=True)
             return
         assert feeds == sorted(feeds, reverse=True)
 

@@ -159,6 +159,7 @@ def block_progress(compiled, first: str, done: int = 0):
             text = source_text(lines, op.line)
             bar.update(task, completed=index + 1, block=f"line {op.line}: {text[:40]}", note=note)
 
+        update.console = bar.console  # type: ignore[attr-defined]  # what is said while it runs goes above the bar
         yield update
 
 

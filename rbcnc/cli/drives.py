@@ -58,9 +58,10 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
 
     console = terminal(stderr=True)
     lines = source_lines(program) if program else []
+    speaker = [console]  # the progress bar's console while it runs: a message goes above the bar, not into it
     link = DriveLink(compiled.setup.machine, endpoint, interactive=sys.stdin.isatty() and not as_json,
                      confirm=lambda: click.confirm("continue?", default=True),
-                     say=lambda text: console.print(escape(text), soft_wrap=True),
+                     say=lambda text: speaker[0].print(escape(text), soft_wrap=True),
                      controller=compiled.curve.controller() if compiled.curve is not None and feedback else None,
                      measure=measure, ask=ask_radius if measure == "ask" else None)
     record = None
@@ -74,6 +75,7 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
             link.run(compiled.ops, plan)
         else:
             with block_progress(compiled, "checking the drives", plan.first) as update:
+                speaker[0] = getattr(update, "console", console)
                 shown = [0.0]
 
                 def live(status) -> None:  # the drives' forces, ten times a second
@@ -112,12 +114,36 @@ def _drive(compiled, plan, endpoint, url, program, journal_path, as_json, verbos
             for line, feed, radius in passes.trials:
                 console.print(f"recorded: line {line}, a measured pass: d {feed:.3f} mm -> R {radius:.2f} mm into "
                               f"{escape(passes.curve_path)}", soft_wrap=True)
+    speaker[0] = console
+    nxt = next_step(program, compiled) if record_path is not None else None
     if as_json:
         print_json({"ok": True, "moves": len(compiled.ops), "first": plan.first, "wall_s": elapsed, "journal": journal_path,
-                     "run_record": record_path, "passes_recorded": None if passes is None else passes.to_json()})
+                     "run_record": record_path, "passes_recorded": None if passes is None else passes.to_json(),
+                     "next_step": nxt})
     else:
         click.echo(f"done: operations {plan.first} … {len(compiled.ops) - 1} on {endpoint} in {elapsed:.1f} s"
                    + (f"; journal {journal_path}" if journal_path else ""))
+        if nxt:
+            click.echo(f"next: {nxt}")
+
+
+def next_step(program: str, compiled) -> str | None:
+    """What the operator does after a part, said with the exact command: measure each rolled segment and record
+    it (the curve learns it, and the next part is bent from it), then run the next part."""
+    import shlex
+
+    lines = [s.line for s in compiled.segments if s.kind == "G72" and s.target_radius > 0]
+    if not lines:
+        return None
+    face = {"INNER": " on its inner face", "OUTER": " on its outer face"}
+    faces = {face.get(s.figure.face, "") for s in compiled.segments
+             if s.kind == "G72" and s.target_radius > 0 and s.figure is not None}
+    said = faces.pop() if len(faces) == 1 else ""
+    quoted = shlex.quote(program)
+    commands = "; ".join(f"rbcnc record {quoted} --line {line} --radius R" for line in lines[:4])
+    more = f" (and lines {', '.join(str(n) for n in lines[4:])})" if len(lines) > 4 else ""
+    return (f"measure the radius of each rolled segment{said} and record it: {commands}{more}; then run the "
+            "next part, which is bent from what was measured")
 
 
 def _report_stop(exc, lines, journal_path, as_json, verbose, advice, operator_waiting=False) -> None:

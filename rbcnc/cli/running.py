@@ -54,7 +54,7 @@ def _render_loop(console, applied) -> None:
                       soft_wrap=True)
 
 
-def render_outcome(outcome, verify: bool = False) -> None:
+def render_outcome(outcome, verify: bool = False, learned: bool = False) -> None:
     from rich.table import Table
 
     from rbcnc.text.numbers import shop, signed_pct
@@ -120,24 +120,33 @@ def render_outcome(outcome, verify: bool = False) -> None:
         part = sim.part.measures()
         text = (f"the part       developed length {shown(part['developed_length'])} {unit}, chord end to end "
                 f"{shown(part['chord'])} {unit}, sweep {shop(part['sweep_deg'], 2)}°")
-        if part["ring_gap"] is not None:
-            text += f", ring gap {shown(part['ring_gap'])} {unit}"
+        if part["ring_gap"] is not None:  # its ends apart (a gap) or past each other (an overlap: cut it)
+            gap = part["ring_gap"]
+            text += (f", ring gap {shown(gap)} {unit}" if gap >= 0 else
+                     f", ring overlap {shown(-gap)} {unit} (its ends run past each other: cut that off to close it)")
         console.print(text, soft_wrap=True)
     if outcome.yield_factor != 1.0:
         console.print(f"piece yield     {outcome.yield_factor * 100:.2f} % of nominal (scatter)", soft_wrap=True)
     unasked = [st for st in outcome.stretches if st["kind"] == "straight" and not st["asked"]]
+    first_part = not outcome.ok and outcome.segments and any(d.code == "W502" for d in outcome.compiled.diagnostics)
     if verify:
-        verdict = "[bold green]OK[/bold green]: every segment within" if outcome.ok else "[bold red]FAIL[/bold red]: not every segment within"
+        verdict = "[bold green]OK[/bold green]: every segment within" if outcome.ok else \
+            "[bold yellow]NOT YET MEASURED[/bold yellow]: the machine has no curve yet, and not every segment is within" \
+            if first_part else "[bold red]FAIL[/bold red]: not every segment within"
         console.print(f"{verdict} ±{outcome.tolerance:g} % (TOLERANCE)"
                       + (f"; {'but' if outcome.ok else 'and'} {len(unasked)} straight{'s' if len(unasked) > 1 else ''} "
                          "no block asks for (see check's W507)" if unasked else ""), soft_wrap=True)
-    if not outcome.ok and outcome.segments and any(d.code == "W502" for d in outcome.compiled.diagnostics):
+    if first_part:
         import shlex
 
+        worst = max((abs(s.error_pct) for s in outcome.segments if s.error_pct is not None), default=0.0)
+        learn = "" if learned else ", or run --learn on the simulator"
         console.print("[yellow]why[/yellow]: this program's feeds come from the physical prior (no curve yet, W502), "
-                      "which is a few per cent off on a real machine: measure the part and record it (rbcnc record "
-                      f"{escape(shlex.quote(outcome.compiled.path))} --radius R --line N), or run --learn on the "
-                      "simulator; the next part is bent from what was measured", soft_wrap=True)
+                      f"which is a few per cent off on a real machine (here up to {worst:.1f} %): the part is not "
+                      "wrong, the machine is not yet measured. The one step that fixes it: measure the part and "
+                      f"record it (rbcnc record {escape(shlex.quote(outcome.compiled.path))} --radius R --line N){learn};"
+                      " the next part is bent from what was measured (verify still exits 1, as CI expects of a part "
+                      "not within TOLERANCE)", soft_wrap=True)
 
 
 SIM_OPTIONS = [
@@ -210,7 +219,7 @@ def run(file, as_json, scatter, seed, physics, batch, measure, feedback, learn, 
             data["learned"] = None if recorded is None else recorded.to_json()
         print_json(data)
     else:
-        render_outcome(outcome)
+        render_outcome(outcome, learned=learn)
         if recorded is not None:
             verb = "created and recorded into" if recorded.created else "recorded into"
             for line, feed, radius in recorded.trials:

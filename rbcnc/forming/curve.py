@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 from rbcnc.text.numbers import shop
 
@@ -217,6 +218,11 @@ class Model:
             from .physics_fit import fit
 
             self.physics = fit(self.trials, prior)
+            if self.physics is not None and not _falls(self.physics, prior):
+                # trials that pull the physics out of shape (a tighter radius bent at less feed than a wider one
+                # near it): a curve whose feed rises with the radius bends nothing right; the prior, corrected
+                # locally by the trials, keeps its shape
+                self.physics = None
         self._corrections: list[tuple[float, float]] | None = None
         # what the model's answers depend on, whole: two compiles of one curve share their feeds (FEEDS)
         self.key = ContentKey((prior, curve.model, tuple((t.d, t.R, t.F, t.force) for t in curve.trials)))
@@ -275,7 +281,11 @@ class Model:
         det = s_w * (s_wuu + ridge) - s_wu * s_wu
         if det <= 0:
             return s_wr / s_w
-        return ((s_wuu + ridge) * s_wr - s_wu * s_wur) / det
+        found = ((s_wuu + ridge) * s_wr - s_wu * s_wur) / det
+        # never more than any trial says: a trend between two trials that disagree, carried far beyond them,
+        # would make the feed rise with the radius
+        residuals = [r for _, r in points]
+        return min(max(found, min(residuals)), max(residuals))
 
     # ------------------------------------------------------------ predictions
     def _detail(self) -> dict:
@@ -369,3 +379,20 @@ def feed_within_reach(model: Model, radius: float, tolerance_pct: float = 1.0, i
         raise FormingError(f"R{shop(radius)} needs a side-roll feed of {prediction.value:.3f} mm, outside the "
                            f"travel 0 … {travel:g} mm: the curve's trials say this machine cannot bend it")
     return prediction
+
+
+def _falls(physics: Any, prior: Prior) -> bool:
+    """The fitted physics asks less feed for every larger radius over the machine's reach (sampled)."""
+    try:
+        smallest, largest = reachable(prior)
+    except FormingError:
+        return True
+    top = min(largest, smallest * 1e3)
+    radii = [smallest * (top / smallest) ** (index / 15) for index in range(16)]
+    feeds = []
+    for radius in radii:
+        try:
+            feeds.append(physics.feed_for(radius))
+        except (FormingError, ValueError):
+            continue
+    return all(later < earlier for earlier, later in zip(feeds, feeds[1:]))
