@@ -31,6 +31,18 @@ class Client:
             headers[key.lower()] = value.strip()
         return json.loads(self.proc.stdout.read(int(headers["content-length"])))
 
+    def answer(self, method, params):
+        """The whole response to a request: its result, or its error."""
+        self.next_id += 1
+        wanted = self.next_id
+        self._send({"jsonrpc": "2.0", "id": wanted, "method": method, "params": params})
+        while True:
+            message = self._read()
+            if message.get("id") == wanted and "method" not in message:
+                return message
+            if "method" in message and "id" not in message:
+                self.notifications.append(message)
+
     def request(self, method, params):
         self.next_id += 1
         wanted = self.next_id

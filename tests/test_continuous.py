@@ -144,6 +144,8 @@ def test_a_continuous_pass_on_the_drives_and_resumed_from_the_middle_of_it(drive
     done = subprocess.run(cli + ["run", str(program), "--link", rack.url, "--journal", str(journal)],
                           capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
+    assert f"next: measure the radius of each rolled segment and record it: rbcnc record {program} --line 6 " \
+           "--radius R" in done.stdout.replace("\n", " ")
     events = [json.loads(line) for line in journal.read_text().splitlines() if line.strip()]
     assert events[-1]["event"] == "end"
     rack.stop()

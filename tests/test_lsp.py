@@ -264,3 +264,25 @@ def test_debug_values_show_as_information_and_faces_in_hovers(client, tmp_path):
     assert "inner face" in hover(5, 2)
     assert "RADIUS INNER R is the centre line's R − 20.00" in hover(1, 9)
     assert "G72 C1200 H300 inner" in hover(8, 4) and "R770 at the centre line" in hover(8, 4)
+
+
+def test_rename_a_named_parameter_and_a_subroutine_everywhere_and_refuse_a_bad_name(client, tmp_path):
+    uri = f"file://{tmp_path}/r.rbp"
+    text = ("#<r> = 1000\n#<q> = 2\nO<arc> sub\n  (DEBUG, #<r>)\nO<arc> endsub\nO<arc> call\n"
+            "G0 X1=[#<r> / 100]\n")
+    client.open(uri, text)
+    client.diagnostics(uri)
+
+    def rename(line, character, new):
+        return client.answer("textDocument/rename", {"textDocument": {"uri": uri},
+                                                     "position": {"line": line, "character": character},
+                                                     "newName": new})
+
+    found = rename(0, 2, "radius")["result"]
+    edits = found["changes"][uri]
+    assert sorted((e["range"]["start"]["line"], e["newText"]) for e in edits) == [(0, "#<radius>"), (3, "#<radius>"), (6, "#<radius>")]  # (a DEBUG shows it: renamed too)
+    sub = rename(5, 2, "O<bend>")["result"]["changes"][uri]
+    assert sorted(e["range"]["start"]["line"] for e in sub) == [2, 4, 5] and {e["newText"] for e in sub} == {"O<bend>"}
+    for new, why in (("2r", "not a name"), ("_r", "local"), ("q", "already used")):
+        refused = rename(0, 2, new)
+        assert "error" in refused and why in refused["error"]["message"], (new, refused)

@@ -459,3 +459,16 @@ def test_a_radius_measured_on_the_face_the_program_names_is_recorded_at_the_cent
     trials = yaml.safe_load(curve.read_text(encoding="utf-8"))["trials"]
     assert [trial["R"] for trial in trials] == [pytest.approx(756.0)]  # the BOX's neutral axis: 20 mm outside
     assert "R 756.00 mm at the centre line (R 736 measured on the inner face)" in done.stdout
+
+
+def test_a_first_verify_with_no_curve_says_the_machine_is_not_yet_measured(tmp_path):
+    program = tmp_path / "first.rbp"
+    program.write_text(SETUP + "G72 R900 Q2 L400\nM11\nG28\nM30\n", encoding="utf-8")
+    found = subprocess.run([sys.executable, "-m", "rbcnc", "verify", str(program)], capture_output=True, text=True,
+                           env={**__import__("os").environ, "COLUMNS": "250"})
+    if found.returncode == 0:
+        pytest.skip("the prior happened to be within TOLERANCE on this plant")
+    assert found.returncode == 1  # CI reads it as not within TOLERANCE
+    text = " ".join(found.stdout.split())
+    assert "NOT YET MEASURED" in text and "FAIL" not in text
+    assert "the machine is not yet measured" in text and f"rbcnc record {program} --radius R --line N" in text

@@ -173,7 +173,9 @@ def named_parameters(text: str) -> dict[str, list[tuple[int, int, int, bool]]]:
     """name -> [(line, start, end, is an assignment to it)] of every #<name>."""
     found: dict[str, list[tuple[int, int, int, bool]]] = {}
     for row, line in enumerate(text.split("\n")):
-        code = re.sub(r"\([^)]*\)|;.*$", lambda m: " " * len(m.group(0)), line)
+        # comments are blanked, but for DEBUG and PRINT, whose parameters are the program's (their values shown)
+        code = re.sub(r"\([^)]*\)|;.*$", lambda m: m.group(0) if re.match(r"\(\s*(DEBUG|PRINT)\s*,", m.group(0), re.I)
+                      else " " * len(m.group(0)), line)
         for match in re.finditer(r"#\s*<([^>]*)>(\s*=)?", code):
             name = "".join(match.group(1).split()).lower()
             assigned = match.group(2) is not None and re.fullmatch(r"\s*(/\s*)?(N\s*\d+\s*)?",
@@ -223,7 +225,12 @@ def build_server() -> Any:
     import sys
     from concurrent.futures import ThreadPoolExecutor
 
-    from pygls.exceptions import FeatureNotificationError, JsonRpcMethodNotFound, JsonRpcServerNotInitialized
+    from pygls.exceptions import (
+        FeatureNotificationError,
+        JsonRpcInvalidParams,
+        JsonRpcMethodNotFound,
+        JsonRpcServerNotInitialized,
+    )
     from pygls.lsp.server import LanguageServer
 
     class Server(LanguageServer):
@@ -237,7 +244,7 @@ def build_server() -> Any:
                                  "body that is not JSON); exiting so that the editor starts a fresh server\n")
                 sys.stderr.flush()
                 os._exit(1)
-            if isinstance(error, (JsonRpcServerNotInitialized, JsonRpcMethodNotFound)):
+            if isinstance(error, (JsonRpcServerNotInitialized, JsonRpcMethodNotFound, JsonRpcInvalidParams)):
                 return  # answered with its error code, as the protocol says: nothing went wrong here
             if source is FeatureNotificationError:  # (a didChange of a document never opened, say): no answer is
                 sys.stderr.write(f"rbcnc lsp: a notification was passed over ({type(error).__name__}: "
@@ -415,6 +422,50 @@ def build_server() -> Any:
         if found is None:
             return []
         return locations(params.text_document.uri, [_range(row, a, b) for row, a, b, _ in found[1]])
+
+    @request(lsp.TEXT_DOCUMENT_RENAME)
+    def rename(params: lsp.RenameParams) -> lsp.WorkspaceEdit | None:
+        """A named parameter, a subroutine or a numbered label renamed at every use in the program; a new name
+        that is not a name, that would move a parameter between local and global, or that is taken, is refused
+        (InvalidParams, with the reason)."""
+        found = _sub_at(params)
+        if found is None:
+            return None
+        name, uses = found
+        uri = params.text_document.uri
+        source = document(uri).source
+        lines = source.split("\n")
+        row, character = from_client(lines, params.position)
+        token = (word_at(lines[row], character) or ("",))[0] if row < len(lines) else ""
+        new = "".join(params.new_name.split())
+        for prefix in ("#<", "O<", "o<"):
+            if new.startswith(prefix) and new.endswith(">"):
+                new = new[2:-1]
+        if token.startswith("#<") or token.upper().startswith("O<"):
+            if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", new):
+                raise JsonRpcInvalidParams(f"{params.new_name!r} is not a name: letters, digits and _, "
+                                           "not starting with a digit")
+            new = new.lower()
+            if token.startswith("#<"):
+                if name.startswith("_") != new.startswith("_"):
+                    raise JsonRpcInvalidParams(f"#<{name}> is {'global' if name.startswith('_') else 'local'}: "
+                                               "a name starting with _ is global, so the new name must "
+                                               + ("start with _" if name.startswith("_") else "not start with _"))
+                taken = named_parameters(source)
+                shown = f"#<{new}>"
+            else:
+                taken = subroutines(source)
+                shown = f"O<{new}>"
+        else:
+            if not new.isdigit():
+                raise JsonRpcInvalidParams(f"{params.new_name!r}: a numbered label is a whole number")
+            new = str(int(new))
+            taken = labels(source)
+            shown = f"O{new}"
+        if new != name and new in taken:
+            raise JsonRpcInvalidParams(f"{shown} is already used in this program: renaming would join the two")
+        edits = [lsp.TextEdit(range=to_client(lines, _range(line, a, b)), new_text=shown) for line, a, b, _ in uses]
+        return lsp.WorkspaceEdit(changes={uri: edits})
 
     @request(lsp.TEXT_DOCUMENT_DOCUMENT_SYMBOL)
     def symbols(params: lsp.DocumentSymbolParams) -> list[lsp.DocumentSymbol]:
