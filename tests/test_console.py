@@ -591,3 +591,18 @@ def test_a_large_program_is_checked_only_once_the_run_on_the_drives_has_ended(dr
     assert shown.status_code == 200
     assert finished["state"] == "done", finished["report"]
     assert after.status_code == 200 and "big.rbp" in after.text
+
+
+def test_the_parts_page_shows_local_times_no_empty_table_and_the_console_has_an_icon(tmp_path):
+    http, _ = client(shop_folder(tmp_path))
+    with http:
+        http.get("/")
+        empty = http.get("/programs/z-frame.rbp/history")
+        icon = http.get("/static/favicon.svg")
+    assert "No part of this program has been run yet" in empty.text and 'id="history"' not in empty.text
+    assert icon.status_code == 200 and b"<svg" in icon.content and 'rel="icon"' in empty.text
+    from rbcnc.console.app import _local_time
+
+    first, day = _local_time("2026-12-22T00:44:33.587595+00:00", None)
+    same, _ = _local_time("2026-12-22T00:50:01.000001+00:00", day)
+    assert len(first) == len("2026-12-22 00:44:33") and ":" in same and len(same) == len("00:50:01")

@@ -301,6 +301,7 @@ def test_the_link_closes_the_loop_on_the_drives_and_a_recorded_radius_carries_th
     assert "yield ×0.9" in shown and " sent, reads " in shown  # journal show says what the loop did
     piece = plant(0.92)
     g72 = next(e for e in adjusted if e["line"] == 6)
+    assert f"X2={g72['feed']:.3f} (planned " in shown  # the done row: what was sent, beside what was planned
     formed = 1 / piece.state(g72["feed"]).finished_curvature
     assert abs(formed - 900) / 900 < 0.003
     proc = rbcnc("record", "p.rbp", "--radius", f"{formed:.2f}", "--line", "6", cwd=tmp_path)

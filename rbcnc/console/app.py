@@ -503,7 +503,8 @@ def _history(path: str, store) -> list[dict[str, Any]]:
         if isinstance(record, dict) and record.get("rbcnc_run") == run_records.FORMAT and record.get("program") == want:
             records.append(record)
     everything = store.all_trials() if records else []
-    rows = []
+    rows: list[dict[str, Any]] = []
+    day_above: str | None = None
     for record in reversed(records[-200:]):
         prefix = f"run {record.get('when')}, line "
         segments = []
@@ -517,9 +518,25 @@ def _history(path: str, store) -> list[dict[str, Any]]:
             target = float(item["target_radius"])
             segments.append({"line": line, "target": target, "feed": item.get("feed"), "measured": radius,
                              "error": None if radius is None else 100.0 * (radius - target) / target})
-        rows.append({"when": record.get("when"), "where": record.get("where"), "physics": record.get("physics"),
+        shown, day_above = _local_time(record.get("when"), day_above)
+        rows.append({"when": record.get("when"), "shown": shown,
+                     "where": record.get("where"), "physics": record.get("physics"),
                      "segments": segments})
     return rows
+
+
+def _local_time(when: Any, day_above: str | None) -> tuple[str, str | None]:
+    """A run's time as people read it: local, to the second, with the date only where it changes from the row
+    above; and its date."""
+    import datetime
+
+    try:
+        moment = datetime.datetime.fromisoformat(str(when)).astimezone()
+    except (TypeError, ValueError):
+        return str(when or ""), day_above
+    day = moment.strftime("%Y-%m-%d")
+    clock = moment.strftime("%H:%M:%S")
+    return (clock if day == day_above else f"{day} {clock}"), day
 
 
 SHOWN_EVENTS = 200  # the journal page shows a journal's last events, and says so when there are more

@@ -182,12 +182,26 @@ def render_journal(record, console) -> None:
     console.print(f"[bold]{escape(record.path)}[/bold]: {escape(str(start.get('program')))} "
                   f"(sha256 {str(start.get('sha256'))[:12]}…), {start.get('moves')} operations", soft_wrap=True)
     rows: list[tuple[str, ...]] = []
+    sent_feeds = {}  # operation -> (axis, the feed the force loop sent): a done row says it beside the planned one
+    for event in record.events:
+        if event.get("event") == "adjusted" and isinstance(event.get("index"), int) \
+                and isinstance(event.get("feed"), (int, float)) and isinstance(event.get("axis"), str):
+            sent_feeds[event["index"]] = (event["axis"], float(event["feed"]))
     for event in record.events:
         kind = event.get("event", "?")
         when = event.get("t")
         stamp = datetime.datetime.fromtimestamp(when).strftime("%H:%M:%S.%f")[:-3] if isinstance(when, (int, float)) else ""
         if kind in ("sent", "done"):
-            what = " ".join(f"{axis}={value:.3f}" for axis, value in (event.get("axes") or {}).items()) or event.get("kind", "")
+            moved = sent_feeds.get(event.get("index")) if kind == "done" else None
+            parts = []
+            for axis, value in (event.get("axes") or {}).items():
+                if not isinstance(value, (int, float)):
+                    continue
+                if moved is not None and moved[0] == axis and abs(moved[1] - value) > 5e-4:
+                    parts.append(f"{axis}={moved[1]:.3f} (planned {value:.3f})")
+                else:
+                    parts.append(f"{axis}={value:.3f}")
+            what = " ".join(parts) or event.get("kind", "")
         elif kind == "stopped":
             what = f"{event.get('reason')}; quick stop confirmed: {' '.join(event.get('quick_stop') or []) or 'none'}"
             if event.get("not_taken") or event.get("unconfirmed"):
