@@ -332,6 +332,11 @@ def test_stop_on_the_drives_goes_through_the_links_stop_path_and_resume_finishes
     assert finished["state"] == "done", (finished["report"], [e for e in sim.writes() if e.get("event") == "watchdog"])
     record = json.loads((folder / "z-frame.runs.jsonl").read_text().splitlines()[-1])
     assert record["where"] == sim.url
+    # the done page's axes are the drives' last reading (M11, G28: the lower roll open, no clamp force)
+    final = sim.registers()
+    for axis in ("Z", "X1", "X2", "U", "P"):
+        assert finished["positions"][axis] == pytest.approx(final[axis]["actual"], abs=0.01), axis
+    assert finished["positions"]["U"] == pytest.approx(20.0, abs=0.01) and abs(finished["positions"]["P"]) < 0.01
 
 
 def test_an_m0_on_the_drives_holds_them_until_continue(drives, tmp_path):

@@ -459,7 +459,7 @@ def _radii(compiled) -> list[dict[str, Any]]:
     rows, seen = [], set()
     for index, why in sorted(compiled.explanations.items()):
         op = compiled.ops[index]
-        key = (op.line, round(why.radius, 6), round(why.feed, 6))
+        key = (op.line, why.what, round(why.radius, 6), round(why.feed, 6))  # every pass, even at one feed
         if key in seen:
             continue
         seen.add(key)

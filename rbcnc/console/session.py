@@ -315,8 +315,10 @@ class RunManager:
                          ask=run.measure)
         link.confirm = lambda: run.hold(link.op.line if link.op else 0)  # the link polls the drives meanwhile
         last = [0.0]
+        latest: list[Any] = [None]  # the drives' last reading: what the done (or stopped) page shows
 
         def observe(status) -> None:  # the link's polls, at most 20 updates a second
+            latest[0] = status
             now = time.monotonic()
             if now - last[0] >= TICK and link.op is not None:
                 last[0] = now
@@ -328,14 +330,22 @@ class RunManager:
         record = run_records.build(compiled, url, None, prepared.journal_path)  # the program as it was checked
         if run._stop.is_set():
             link.request_stop("stopped by the operator at the console")
+        def truth() -> None:  # the axes and forces as the drives last reported them, never the plan's
+            status = latest[0]
+            if status is not None:
+                run._publish(positions={axis: status[axis].actual for axis in AXES},
+                             forces={axis: status[axis].force for axis in AXES if status[axis].force is not None})
+
         try:
             link.run(compiled.ops, prepared.plan, lambda index, op: run.at(index, op))
         except LinkError as exc:
+            truth()
             advice = linked.stop_advice(exc, run.program, url, prepared.journal_path if link.journal else None)
             report = linked.stop_report(exc, run.lines, prepared.journal_path if link.journal else None, None)
             run.end("stopped" if exc.sent or link.wrote else "failed", report.text,
                     "Resume finishes the part from its journal" if advice and "--resume" in advice else advice)
             return
+        truth()
         try:
             record = run_records.with_loop(record, compiled, link.applied)
             run.record_path = run_records.append(compiled.path, record)

@@ -26,7 +26,7 @@ function follow() {
     var state = JSON.parse(event.data);
     text("state", state.state);
     document.getElementById("state").className = "badge " + state.state;
-    text("index", state.index === null ? "—" : state.index + 1);  // counted from 1: "20 of 20" when done
+    text("index", state.index === null ? "—" : state.index);  // numbered from 0, as the journal and --from-block
     text("total", state.total);
     text("line", state.line || "—");
     text("source", state.source || "");
