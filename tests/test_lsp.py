@@ -286,3 +286,26 @@ def test_rename_a_named_parameter_and_a_subroutine_everywhere_and_refuse_a_bad_n
     for new, why in (("2r", "not a name"), ("_r", "local"), ("q", "already used")):
         refused = rename(0, 2, new)
         assert "error" in refused and why in refused["error"]["message"], (new, refused)
+
+
+@pytest.mark.parametrize("line, fixed", [
+    ("SECTION TUBE 40x20x2", "SECTION BOX H=40 B=20 T=2"),
+    ("G72 R=750 Q3  (the arch)", "G72 R750 Q3"),
+    ('MATERIAL 6061-T6', 'MATERIAL "6061-T6"'),
+    ("TOLERANCE 0.5%", "TOLERANCE 0.5"),
+    ("RADIUS INSIDE", "RADIUS INNER"),
+])
+def test_a_quick_fix_writes_the_line_a_slips_hint_gives(client, tmp_path, line, fixed):
+    uri = f"file://{tmp_path}/slip.rbp"
+    client.open(uri, line + "\n")
+    diag = next(d for d in client.diagnostics(uri) if d["severity"] == 1)
+    actions = client.request("textDocument/codeAction", {"textDocument": {"uri": uri}, "range": diag["range"],
+                                                         "context": {"diagnostics": [diag]}})
+    fix = next(a for a in actions if a["title"] == f"Write {fixed}")
+    (edit,) = fix["edit"]["changes"][uri]
+    text = line + "\n"
+    start, end = edit["range"]["start"]["character"], edit["range"]["end"]["character"]
+    changed = text[:start] + edit["newText"] + text[end:]
+    assert changed.split("(")[0].strip() == fixed
+    client.change(uri, changed, 2)
+    assert diag["code"] not in {d["code"] for d in client.diagnostics(uri, 2)}  # the slip is gone

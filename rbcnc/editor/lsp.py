@@ -531,6 +531,16 @@ def build_server() -> Any:
                     diagnostics=[diag], edit=lsp.WorkspaceEdit(changes={params.text_document.uri: [lsp.TextEdit(
                         range=_range(row, code_end, code_end), new_text=" F1000")]})))
                 continue
+            written = re.search(r"write: (.+?)(?: \(|\n|$)", diag.message)  # a slip's hint: the line as it should read
+            if written and diag.range.start.line < len(rows):
+                row = diag.range.start.line
+                code_end = len(re.split(r"\(|;", rows[row])[0].rstrip())
+                indent = len(rows[row]) - len(rows[row].lstrip())
+                actions.append(lsp.CodeAction(
+                    title=f"Write {written.group(1).strip()}", kind=lsp.CodeActionKind.QuickFix, diagnostics=[diag],
+                    edit=lsp.WorkspaceEdit(changes={params.text_document.uri: [lsp.TextEdit(
+                        range=_range(row, indent, max(code_end, indent)), new_text=written.group(1).strip())]})))
+                continue
             mean = _MEAN.search(diag.message)
             if not mean or diag.range.end.character - diag.range.start.character <= 1:
                 continue  # a fix needs the word it replaces

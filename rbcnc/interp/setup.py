@@ -213,7 +213,7 @@ def face_named(head: Any, col: int) -> str:
         raise BlockError("E503", head.col, f"RADIUS {head.text}: the faces are INNER, CENTRE and OUTER",
                          guess or "INNER: the face toward the centre of the bend; OUTER: the face away from it")
     if face != word and word != "CENTER":
-        raise BlockError("E503", head.col, f"RADIUS {head.text}: write RADIUS {face}",
+        raise BlockError("E503", head.col, f"RADIUS {head.text} is not one of its faces; write: RADIUS {face}",
                          f"RADIUS {face} measures the radii on the {face_words(face)}")
     return face
 
