@@ -122,6 +122,7 @@ def test_hover_on_parameters_sections_and_radii(client, tmp_path):
     assert "neutral axis" in hover(section, 9)
     radius = hover(r_use, lines[r_use].index("R#<r>"))
     assert "d " in radius and "mm" in radius and "reachable" in radius
+    assert "expect R" in radius and " ± " in radius and "curve: " in radius  # the radius to expect, its spread
 
 
 @pytest.mark.slow

@@ -150,8 +150,11 @@ def hover_text(text: str, path: str, row: int, character: int, compiled: Any = N
             if op.line == row + 1:
                 low, high = compiled.curve.reachable(compiled.setup.tolerance) if compiled.curve else (None, None)
                 reach = f"\n\nreachable: R{low:.0f} … R{high:.0f}" if low else ""
+                spread = why.spread()
+                expect = "" if spread is None else (f"\n\nexpect R{why.radius:.6g} ± {spread['spread_mm']:.1f} mm "
+                                                    f"(1 σ: {spread['spread']['fit_basis']} and the yield scatter)")
                 return (f"**{why.what}**: R{why.radius:g} at the centre line → d {why.feed:.3f} mm [{why.regime}] "
-                        f"{why.fit}\n\n"
+                        f"{why.fit}{expect}\n\n"
                         f"curve: {why.curve}; side roll {why.side_roll_force_kn:.2f} kN, drive "
                         f"{why.drive_torque_nm:.0f} N·m{reach}")
     return None
