@@ -89,6 +89,7 @@ def test_run_measure_record_and_the_next_part_gets_new_feeds(tmp_path):
         assert done["state"] == "done" and done["index"] == done["total"] - 1
         run = http.get("/run")
         assert 'id="measure"' in run.text and 'name="r14"' in run.text
+        assert 'id="next-part"' in run.text and 'action="/programs/z-frame.rbp/run"' in run.text  # one step on
         simulated = float(re.search(r'name="r14" id="r14"[^>]*value="([\d.]+)"', run.text).group(1))
         recorded = post(http, "/run/record", {"r14": "1012.5", "note": "tape, J.S."})
         assert recorded.status_code == 303, recorded.text

@@ -90,6 +90,7 @@ def test_the_adaptive_loop_in_the_browser(browser, tmp_path):
         shot(page, "5-run-live")
 
         page.wait_for_selector("#measure", timeout=60_000)  # done: the page reloads with the form
+        assert page.is_visible("#next-part")  # and one step to the next part
         shot(page, "6-measure")
         page.fill("#r15", "1008.4")
         page.fill("input[name=note]", "tape, browser test")
