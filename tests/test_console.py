@@ -90,6 +90,9 @@ def test_run_measure_record_and_the_next_part_gets_new_feeds(tmp_path):
         run = http.get("/run")
         assert 'id="measure"' in run.text and 'name="r14"' in run.text
         assert 'id="next-part"' in run.text and 'action="/programs/z-frame.rbp/run"' in run.text  # one step on
+        picture = http.get("/run/part.svg")
+        assert picture.status_code == 200 and b"as bent" in picture.content and b"target contour" in \
+            picture.content and 'id="part-live"' in run.text  # the part in view, kept on the done page
         simulated = float(re.search(r'name="r14" id="r14"[^>]*value="([\d.]+)"', run.text).group(1))
         recorded = post(http, "/run/record", {"r14": "1012.5", "note": "tape, J.S."})
         assert recorded.status_code == 303, recorded.text
@@ -315,6 +318,7 @@ def test_stop_on_the_drives_goes_through_the_links_stop_path_and_resume_finishes
         pressed = time.time()
         post(http, "/run/stop")
         stopped = wait_state(http, ("stopped", "failed"))
+        drawn = http.get("/run/part.svg")  # the part as far as the drives bent it, from their own readings
         z_then = sim.registers()["Z"]["actual"]
         journal_page = http.get("/programs/z-frame.rbp/journal")
         run_page = http.get("/run")
@@ -323,6 +327,7 @@ def test_stop_on_the_drives_goes_through_the_links_stop_path_and_resume_finishes
         resumed = post(http, "/programs/z-frame.rbp/resume", {})
         finished = wait_state(http, ("done", "stopped", "failed"), timeout=120)
     assert stopped["state"] == "stopped" and "stopped by the operator at the console" in stopped["report"]
+    assert drawn.status_code == 200 and b"the drives' readings" in drawn.content
     assert _quick_stops(sim, pressed) == {"Z", "X1", "X2", "U", "P"}
     assert z_later == z_then  # Z stands
     events = [json.loads(x) for x in (folder / "z-frame.journal.jsonl").read_text().splitlines() if x.strip()]
@@ -612,3 +617,21 @@ def test_the_parts_page_shows_local_times_no_empty_table_and_the_console_has_an_
     first, day = _local_time("2026-12-22T00:44:33.587595+00:00", None)
     same, _ = _local_time("2026-12-22T00:50:01.000001+00:00", day)
     assert len(first) == len("2026-12-22 00:44:33") and ":" in same and len(same) == len("00:50:01")
+
+
+def test_the_picture_on_the_drives_is_bent_from_their_own_readings():
+    """The moves the drives' readings make bend the piece as the simulator would: a side roll read at 20 mm
+    while Z ran from 300 to 700 bends that stretch, and only that stretch."""
+    from rbcnc.interp.compile import compile_source
+    from rbcnc.jobs import runs
+
+    compiled = compile_source('MATERIAL "6063-T5"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH=1300\nG70\nM30\n', "<t>")
+    readings = [{"Z": 650.0, "X1": 0.0, "X2": 0.0, "U": 0.0, "P": 8.0},
+                {"Z": 300.0, "X1": 0.0, "X2": 0.0, "U": 0.0, "P": 8.0},
+                {"Z": 300.0, "X1": 0.0, "X2": 20.0, "U": 0.0, "P": 8.0}]
+    readings += [{"Z": 300.0 + 10 * k, "X1": 0.0, "X2": 20.0, "U": 0.0, "P": 8.0} for k in range(1, 41)]
+    part = runs.formed_so_far(compiled, runs.moves_read(readings), "plant")
+    bent = part.curvature > 0
+    assert bent[(part.s > 320) & (part.s < 680)].all() and not bent[(part.s < 280) | (part.s > 720)].any()
+    svg = runs.live_svg(compiled, part, "as bent so far")
+    assert "as bent so far" in svg and "target contour" in svg

@@ -138,6 +138,34 @@ def create_app(settings: Settings) -> Starlette:
             return refused(request, f"{name}: the simulated machine stopped before the part was finished", 422)
         return Response(svg, media_type="image/svg+xml", headers={"Cache-Control": "no-store"})
 
+    live_pictures: dict[tuple[int, int], str] = {}  # (run, version) -> its picture: one drawing per change
+
+    async def run_picture(request: Request) -> Response:
+        """The part being bent, as the run stands (on the drives: from their own readings)."""
+        from rbcnc.console.session import so_far
+        from rbcnc.jobs import runs
+
+        current = manager.current
+        if current is None or current.compiled is None:
+            return refused(request, "no run to draw", 404)
+        key = (current.number, current.version)
+        svg = live_pictures.get(key)
+        if svg is None:
+            def draw() -> str | None:
+                part = so_far(current, settings.physics)
+                if part is None:
+                    return None
+                where = "the simulated machine" if current.where == "sim" else "the drives' readings"
+                said = "as bent" if current.state == "done" else "as bent so far"
+                return runs.live_svg(current.compiled, part, f"{current.program}: {said} ({where})")
+
+            svg = await heavy.run(draw)
+            if svg is None:
+                return refused(request, "this run bends nothing to draw", 404)
+            live_pictures.clear()
+            live_pictures[key] = svg
+        return Response(svg, media_type="image/svg+xml", headers={"Cache-Control": "no-store"})
+
     async def verify(request: Request) -> Response:
         name, checked = await verifiable(request)
         if isinstance(checked, Response):
@@ -405,6 +433,7 @@ def create_app(settings: Settings) -> Starlette:
         Route("/programs/{name}", program),
         Route("/programs/{name}/verify", verify),
         Route("/programs/{name}/verify.svg", verify_plot),
+        Route("/run/part.svg", run_picture),
         Route("/programs/{name}/history", history),
         Route("/programs/{name}/journal", journal_page),
         Route("/programs/{name}/run", start_run, methods=["POST"]),

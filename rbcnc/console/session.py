@@ -68,6 +68,8 @@ class ConsoleRun:
     _stop: threading.Event = field(default_factory=threading.Event, repr=False)
     link: Any = field(default=None, repr=False)
     thread: threading.Thread | None = field(default=None, repr=False)
+    compiled: Any = field(default=None, repr=False)  # what runs: its operations and segments (the live picture)
+    trace: list[dict[str, float]] = field(default_factory=list, repr=False)  # on the drives: their readings
 
     # ------------------------------------------------------------------ state
     @property
@@ -242,6 +244,7 @@ class RunManager:
         from rbcnc.jobs import run_records, runs
         from rbcnc.machine.safety import Monitor
 
+        run.compiled = compiled
         outcome = runs.execute(compiled, physics=self.physics)
         sim = outcome.sim
         if sim is None or compiled.setup is None:
@@ -317,8 +320,15 @@ class RunManager:
         last = [0.0]
         latest: list[Any] = [None]  # the drives' last reading: what the done (or stopped) page shows
 
+        run.compiled = compiled
+
         def observe(status) -> None:  # the link's polls, at most 20 updates a second
             latest[0] = status
+            reading = {axis: status[axis].actual for axis in AXES}
+            trace = run.trace
+            if not trace or any(abs(reading[axis] - trace[-1][axis]) > TRACE_STEP for axis in AXES):
+                if len(trace) < TRACE_MOST:  # what the picture of the part is bent from: the drives' own moves
+                    trace.append(reading)
             now = time.monotonic()
             if now - last[0] >= TICK and link.op is not None:
                 last[0] = now
@@ -354,6 +364,31 @@ class RunManager:
             run.end("done", f"the part is done, but its run record could not be written: {exc.strerror or exc}")
             return
         run.end("done")
+
+
+TRACE_STEP = 0.05  # mm (kN for P) an axis moves before the next reading is kept for the picture
+TRACE_MOST = 50_000  # readings kept of one run (a few per mm of a long part)
+
+
+def so_far(run: ConsoleRun, physics: str) -> Any:
+    """The part as bent so far (jobs.runs.formed_so_far): on the simulated machine, the program's operations
+    done and the one under way cut where the axes stand; on the drives, the moves their readings make."""
+    from rbcnc.jobs import runs
+
+    compiled = run.compiled
+    if compiled is None:
+        return None
+    if run.where != "sim":
+        return runs.formed_so_far(compiled, runs.moves_read(list(run.trace)), physics)
+    index = run.index if run.index is not None else -1
+    ops = list(compiled.ops[:max(index, 0)])
+    if 0 <= index < len(compiled.ops) and run.state not in ("done",):
+        op = compiled.ops[index]
+        here = dict(run.positions)
+        ops.append(op._replace(axes=tuple((axis, here.get(axis, value)) for axis, value in op.axes)))
+    elif run.state == "done":
+        ops = list(compiled.ops)
+    return runs.formed_so_far(compiled, ops, physics)
 
 
 def _guarded(run: ConsoleRun, target, *args: Any) -> None:

@@ -503,6 +503,62 @@ def _segment_notes(outcome: RunOutcome) -> list[tuple[float, float, str]]:
     return notes
 
 
+def formed_so_far(compiled: Compiled, ops: list, physics: str = "plant"):
+    """The part as the operations done so far bent it, by the simulator's own physics (``ops``: the program's
+    operations up to where the run stands, the one under way cut at the axes' positions now; on the drives,
+    the moves their own readings make): the picture of a run under way.  None without a piece to bend."""
+    workpiece, _ = _workpiece(compiled, None, None, physics)
+    if workpiece is None or compiled.setup is None:
+        return None
+    return SimulatedMachine(compiled.setup.machine, workpiece).run(ops).part
+
+
+def moves_read(trace: list[dict[str, float]], line: int = 0) -> list:
+    """The moves a run on the drives made, from the drives' own readings in order (each a dict of axes):
+    rests and feeds of the canon, for the simulator to bend the piece as the drives moved it."""
+    from rbcnc import canon
+    from rbcnc.canon import Op
+
+    ops = []
+    if trace:  # from the machine's start to the first reading: the clamp first, then the profile, then the rolls
+        first = trace[0]
+        stages: tuple[tuple[str, ...], ...] = (("U", "P"), ("Z",), ("X1", "X2"))
+        for axes in stages:
+            moved: dict[str, float] = {axis: first[axis] for axis in axes if axis in first}
+            if moved:
+                ops.append(Op(canon.RAPID, line, canon.ordered(moved), origin="read"))
+    for before, after in zip(trace, trace[1:]):
+        changed = {axis: value for axis, value in after.items() if abs(value - before.get(axis, value)) > 1e-6}
+        if not changed:
+            continue
+        if "Z" in changed:  # the profile ran: the side rolls where they stood then, moving with it
+            ops.append(Op(canon.FEED, line, canon.ordered({axis: after[axis] for axis in ("Z", "X1", "X2")
+                                                            if axis in after}), feed=6000.0, origin="read"))
+        else:
+            ops.append(Op(canon.RAPID, line, canon.ordered(changed), origin="read"))
+    return ops
+
+
+def live_svg(compiled: Compiled, part, title: str) -> str:
+    """The part being bent over its target contour (the run page's picture)."""
+    import numpy as np
+
+    from rbcnc.forming.geometry import contour
+    from rbcnc.report.svgchart import Chart
+
+    target = np.zeros_like(part.s)
+    for segment in compiled.segments:
+        if segment.target_radius > 0:
+            mask = (part.s >= segment.start) & (part.s <= segment.end)
+            target[mask] = 1.0 / segment.target_radius
+    tx, ty = contour(part.s, target)
+    chart = Chart()
+    shape = chart.panel(title=title, xlabel="x (mm)", ylabel="y (mm)", equal=True)
+    shape.line(tx, ty, "--", "grey", "target contour")
+    shape.line(part.x, part.y, "-", "C0", "as bent so far")
+    return chart.svg()
+
+
 def part_svg(outcome: RunOutcome) -> str:
     """The picture of :func:`part_figure` as SVG text, drawn without matplotlib (svgchart.py)."""
     from rbcnc.forming.geometry import contour

@@ -44,6 +44,12 @@ function follow() {
     show("pass", state.state === "measure");
     if (state.asking) { text("pass-line", state.asking.line); text("pass-aim", state.asking.aim); }
     live.dataset.version = state.version;
+    var picture = document.getElementById("part-live");
+    var now = Date.now();
+    if (picture && (!picture.dataset.drawn || now - Number(picture.dataset.drawn) > 1000)) {
+      picture.dataset.drawn = String(now);  // the part as bent so far, redrawn once a second
+      picture.src = "/run/part.svg?v=" + state.version;
+    }
   };
   source.addEventListener("end", function () {
     source.close();
