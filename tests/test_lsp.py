@@ -310,3 +310,23 @@ def test_a_quick_fix_writes_the_line_a_slips_hint_gives(client, tmp_path, line, 
     assert changed.split("(")[0].strip() == fixed
     client.change(uri, changed, 2)
     assert diag["code"] not in {d["code"] for d in client.diagnostics(uri, 2)}  # the slip is gone
+
+
+def test_completion_knows_where_it_is(client, tmp_path):
+    uri = f"file://{tmp_path}/c.rbp"
+    text = "#<radius> = 900\nSECTION Z \nRADIUS \nG72 R10 \nX = #<ra\n(a comment G72 \n"
+    client.open(uri, text)
+    client.diagnostics(uri)
+    lines = text.split("\n")
+
+    def labels(row):
+        found = client.request("textDocument/completion", {"textDocument": {"uri": uri},
+                                                           "position": {"line": row, "character": len(lines[row])}})
+        return [item["label"] for item in (found["items"] if isinstance(found, dict) else found)]
+
+    assert labels(1) == ["H=", "B=", "T="]  # a section kind's own dimensions
+    assert labels(2) == ["INNER", "CENTRE", "OUTER"]
+    assert labels(3) == ["Q", "L", "A", "C", "H", "K", "F"]  # the words G72 takes, less the one given
+    assert labels(4) == ["radius"]  # a named parameter, after #<
+    assert labels(5) == []  # nothing inside a comment
+    assert "G72" in labels(6)  # a new line: anything

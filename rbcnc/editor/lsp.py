@@ -200,6 +200,56 @@ def labels(text: str) -> dict[str, list[tuple[int, int, int, bool]]]:
     return found
 
 
+WORD_MEANINGS = {"R": "radius (mm)", "Q": "passes (G72), straight edge (G71)", "L": "length (mm)", "A": "sweep (degrees)",
+                 "C": "chord (mm)", "H": "rise over the chord (mm)", "K": "the radius it ends at (mm)",
+                 "E": "which end: E1 leading, E2 trailing", "P": "force (kN), dwell (s) or subprogram",
+                 "F": "feed rate (mm/min)", "Z": "profile travel (mm)", "X1": "left side roll (mm)",
+                 "X2": "right side roll (mm)", "U": "lower roll opening (mm)"}
+
+
+def completions_at(text: str, before: str) -> list[lsp.CompletionItem] | None:
+    """What fits where the cursor stands (``before``: its line up to the cursor): a named parameter after
+    ``#<``, a section's kind or its dimensions on a SECTION line, a face after RADIUS, a code's words after the
+    code; None where anything may come (completions)."""
+    from rbcnc.forming.sections import KINDS
+    from rbcnc.interp.codes import CODES
+    from rbcnc.jobs import listings
+
+    code = re.split(r"[(;]", before)[0] if "(" not in before.split(";")[0] or before.count("(") <= before.count(")") \
+        else None
+    if code is None:
+        return []  # inside a comment
+    if re.search(r"#\s*<[^>]*$", code):
+        names = dict.fromkeys(m.group(1).strip() for m in re.finditer(r"#\s*<([^>]*)>", text))
+        return [lsp.CompletionItem(label=name, kind=lsp.CompletionItemKind.Variable, detail="named parameter",
+                                   insert_text=name + ">") for name in names if name]
+    setup = re.match(r"\s*(?:N\d+\s+)?(SECTION|RADIUS)\b\s*(\w*)?", code, re.I)
+    if setup:
+        if setup.group(1).upper() == "RADIUS":
+            return [lsp.CompletionItem(label=face, kind=lsp.CompletionItemKind.EnumMember, detail=what)
+                    for face, what in (("INNER", "radii on the inner face of the bend"),
+                                       ("CENTRE", "radii on the centre line (the default)"),
+                                       ("OUTER", "radii on the outer face"))]
+        kind = (setup.group(2) or "").upper()
+        if kind in KINDS and re.search(r"\s$", code):
+            given = {m.group(1).upper() for m in re.finditer(r"(\w+)\s*=", code)}
+            return [lsp.CompletionItem(label=f"{name}=", kind=lsp.CompletionItemKind.Field,
+                                       detail=listings.DIMENSIONS[name]) for name in KINDS[kind] if name not in given]
+        return [lsp.CompletionItem(label=name, kind=lsp.CompletionItemKind.EnumMember, detail=example)
+                for name, example in listings.SECTION_EXAMPLES.items()]
+    found = [CODES.get((letter.upper(), int(number))) for letter, number in re.findall(r"\b([GM])\s*(\d+)\b", code)]
+    codes = [c for c in found if c is not None]
+    if codes and re.search(r"\s$", code):
+        upper = code.upper()
+        used = {m.group(1) for m in re.finditer(r"(?<![A-Z0-9])([A-FH-LN-Z])\s*[-+.\d\[#]", upper)}
+        used |= {m.group(1) for m in re.finditer(r"(X[12])\s*=", upper)}
+        words = dict.fromkeys(word for c in codes
+                              for word in c.words + (("F",) if c.group in ("motion", "cycle") else ()))
+        return [lsp.CompletionItem(label=word + ("=" if len(word) > 1 else ""), kind=lsp.CompletionItemKind.Field,
+                                   detail=WORD_MEANINGS.get(word, "")) for word in words if word not in used]
+    return None
+
+
 def completions(text: str) -> list[lsp.CompletionItem]:
     from rbcnc.interp.codes import TABLE
     from rbcnc.jobs import listings
@@ -490,7 +540,12 @@ def build_server() -> Any:
     @request(lsp.TEXT_DOCUMENT_COMPLETION)
     def complete(params: lsp.CompletionParams) -> lsp.CompletionList:
         opened = document(params.text_document.uri)
-        return lsp.CompletionList(is_incomplete=False, items=completions(opened.source))
+        lines = opened.source.split("\n")
+        row, character = from_client(lines, params.position)
+        before = lines[row][:character] if row < len(lines) else ""
+        fitting = completions_at(opened.source, before)
+        return lsp.CompletionList(is_incomplete=False,
+                                  items=completions(opened.source) if fitting is None else fitting)
 
     @request(lsp.TEXT_DOCUMENT_FORMATTING)
     def formatting(params: lsp.DocumentFormattingParams) -> list[lsp.TextEdit]:
