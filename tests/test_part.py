@@ -36,7 +36,11 @@ def test_a_sweep_angle_bends_the_arc_a_drawing_gives(tmp_path):
 def test_a_ring_reports_its_gap_and_json_carries_the_measures():
     data = json.loads(rbcnc("verify", "--json", "--physics", "prior", PROGRAMS / "ring.rbp").stdout)
     part = data["part"]
-    assert part["sweep_deg"] > 330 and part["ring_gap"] == pytest.approx(part["chord"])
+    if part["sweep_deg"] <= 360:
+        assert part["sweep_deg"] > 330 and part["ring_gap"] == pytest.approx(part["chord"])
+    else:  # its ends run past each other: an overlap (negative), the length beyond one full turn
+        developed = part["developed_length"]
+        assert -developed * (part["sweep_deg"] - 360) / part["sweep_deg"] == pytest.approx(part["ring_gap"], rel=0.2)
     assert data["unit"] == "mm" and {"sweep_deg", "chord", "rise", "from", "to"} <= set(data["segments"][1])
 
 
@@ -140,3 +144,17 @@ def test_capability_statistics_and_the_cli(tmp_path):
     assert again["segments"] == data["segments"]  # --seed: the same parts
     plant = rbcnc("verify", "--parts", "50", "--seed", "3", PROGRAMS / "z-frame.rbp")
     assert plant.returncode == 1 and "NOT capable" in plant.stdout and "Cpk" in plant.stdout
+
+
+def test_a_ring_whose_ends_run_past_each_other_is_an_overlap_as_long_as_it_runs_on():
+    import numpy as np
+
+    from rbcnc.forming.geometry import contour
+    from rbcnc.machine.sim import FormedPart
+
+    radius = 600.0
+    s = np.linspace(0.0, 2 * math.pi * radius + 200.0, 20001)  # one full turn and 200 mm more
+    curvature = np.full_like(s, 1 / radius)
+    x, y = contour(s, curvature)
+    measured = FormedPart(s, curvature, curvature, x, y).measures()
+    assert measured["sweep_deg"] > 360 and measured["ring_gap"] == pytest.approx(-200.0, abs=0.5)

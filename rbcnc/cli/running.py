@@ -125,6 +125,11 @@ def render_outcome(outcome, verify: bool = False, learned: bool = False) -> None
             text += (f", ring gap {shown(gap)} {unit}" if gap >= 0 else
                      f", ring overlap {shown(-gap)} {unit} (its ends run past each other: cut that off to close it)")
         console.print(text, soft_wrap=True)
+        if part["ring_gap"] is not None and edges:  # a ring: what its flats are, and the stock they need
+            console.print(f"ring flats     the straight edges, leading {shown(edges[0])} and trailing "
+                          f"{shown(edges[1])} {unit}, are not part of the circle: cut them off to close the ring, "
+                          "and give the stock their length on top of the circle's (STOCK LENGTH = 2πR + the flats)",
+                          soft_wrap=True)
     if outcome.yield_factor != 1.0:
         console.print(f"piece yield     {outcome.yield_factor * 100:.2f} % of nominal (scatter)", soft_wrap=True)
     unasked = [st for st in outcome.stretches if st["kind"] == "straight" and not st["asked"]]

@@ -112,8 +112,16 @@ class FormedPart:
         start, end = float(self.s[0]), float(self.s[-1])
         sweep = self.sweep_deg(start, end)
         chord = self.chord(start, end)
-        return {"developed_length": end - start, "chord": chord, "sweep_deg": sweep,
-                "ring_gap": chord if sweep >= 330.0 else None}
+        gap = chord if sweep >= 330.0 else None
+        if gap is not None and sweep > 360.0:
+            # the ends run past each other: an overlap, as long as the part runs on beyond one full turn
+            import numpy as np
+
+            self.heading(start)
+            turned = np.abs(self.theta - self.theta[0])
+            full = float(np.interp(2 * math.pi, turned, self.s)) if turned[-1] >= 2 * math.pi else end
+            gap = -(end - full)
+        return {"developed_length": end - start, "chord": chord, "sweep_deg": sweep, "ring_gap": gap}
 
     def radius_between(self, start: float, end: float, trim: float = 0.05) -> float:
         """Least-squares circle fit (Kåsa) to the points of start … end, its ends trimmed."""
