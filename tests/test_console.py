@@ -115,6 +115,9 @@ def test_run_measure_record_and_the_next_part_gets_new_feeds(tmp_path):
     assert again.status_code == 409  # recorded once: the same part is not counted twice
     rows = cells(history.text, "history")
     assert any("1 012.50" in "".join(row) and "+1.25 %" in "".join(row) for row in rows)
+    assert any("".join(row).endswith("NOK") for row in rows), rows  # +1.25 % on a TOLERANCE of 0.5 %
+    assert "Today: <b>1</b> part" in history.text and "0 OK" in history.text and "1 not within ±0.5 %" in history.text
+    assert "the simulated machine" in history.text
     assert plot.status_code == 200 and b"<svg" in plot.content
     record = json.loads((folder / "z-frame.runs.jsonl").read_text().splitlines()[-1])
     stored = next((folder / "curves").glob("*.yaml")).read_text()

@@ -178,7 +178,11 @@ def create_app(settings: Settings) -> Starlette:
         if path is None:
             return missing(request, name)
         rows = await heavy.run(_history, path, folder.store)
-        return page(request, "history.html", name=name, rows=rows)
+        checked = await heavy.run(folder.check, name)
+        setup = checked.compiled.setup if checked is not None and checked.compiled is not None else None
+        tolerance = setup.tolerance if setup is not None else 1.0
+        return page(request, "history.html", name=name, rows=rows, tolerance=tolerance,
+                    today=_today(rows, tolerance))
 
     async def journal_page(request: Request) -> Response:
         name, path = program_or_404(request)
@@ -552,6 +556,31 @@ def _history(path: str, store) -> list[dict[str, Any]]:
                      "where": record.get("where"), "physics": record.get("physics"),
                      "segments": segments})
     return rows
+
+
+def _today(rows: list[dict[str, Any]], tolerance: float) -> dict[str, int]:
+    """Today's parts of the program: how many, how many OK (every rolled segment measured within TOLERANCE),
+    how many not (a segment measured outside it), how many not measured yet."""
+    import datetime
+
+    day = datetime.datetime.now().astimezone().strftime("%Y-%m-%d")
+    counts = {"parts": 0, "ok": 0, "nok": 0, "unmeasured": 0}
+    for row in rows:
+        try:
+            when = datetime.datetime.fromisoformat(str(row.get("when"))).astimezone().strftime("%Y-%m-%d")
+        except (TypeError, ValueError):
+            continue
+        if when != day:
+            continue
+        counts["parts"] += 1
+        errors = [s.get("error") for s in row.get("segments") or []]
+        if not errors or any(error is None for error in errors):
+            counts["unmeasured"] += 1
+        elif all(abs(error) <= tolerance for error in errors):
+            counts["ok"] += 1
+        else:
+            counts["nok"] += 1
+    return counts
 
 
 def _local_time(when: Any, day_above: str | None) -> tuple[str, str | None]:
