@@ -102,6 +102,7 @@ def test_run_measure_record_and_the_next_part_gets_new_feeds(tmp_path):
         history = http.get("/programs/z-frame.rbp/history")
         plot = http.get(curve_url.split("?")[0] + "/plot.svg")
     assert 900 < simulated < 1100
+    assert "R–d curve: 6063-T5 Z H=40 B=20 T=2 on jing2023" in curve.text  # named by what it is, not its file
     trials = cells(curve.text, "trials")
     assert len(trials) == 2 and "1 012.50" in trials[1][0] + "".join(trials[1])
     assert "line 14: tape, J.S." in curve.text

@@ -69,6 +69,7 @@ def create_app(settings: Settings) -> Starlette:
     env = Environment(loader=FileSystemLoader(os.path.join(HERE, "templates")), autoescape=select_autoescape(["html"]))
     env.filters["mm"] = lambda value, digits=1: "—" if value is None else _shop(value, digits)
     env.filters["pct"] = lambda value: "—" if value is None else _signed(value)
+    env.filters["local"] = lambda value: _local_time(value, None)[0] if value else ""  # a time as people read it
     gate = Gate(settings.token, settings.loopback and not settings.token_given, settings.allowed_hosts,
                 f"rbcnc_token_{settings.port}")
 
