@@ -90,6 +90,7 @@ def test_run_measure_record_and_the_next_part_gets_new_feeds(tmp_path):
         run = http.get("/run")
         assert 'id="measure"' in run.text and 'name="r14"' in run.text
         assert 'id="next-part"' in run.text and 'action="/programs/z-frame.rbp/run"' in run.text  # one step on
+        assert 'id="segments"' in run.text and "1 000.0" in run.text  # the segment table: target and formed
         picture = http.get("/run/part.svg")
         assert picture.status_code == 200 and b"as bent" in picture.content and b"target contour" in \
             picture.content and 'id="part-live"' in run.text  # the part in view, kept on the done page
