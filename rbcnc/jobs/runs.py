@@ -555,7 +555,7 @@ def live_svg(compiled: Compiled, part, title: str) -> str:
     chart = Chart()
     shape = chart.panel(title=title, xlabel="x (mm)", ylabel="y (mm)", equal=True)
     shape.line(tx, ty, "--", "grey", "target contour")
-    shape.line(part.x, part.y, "-", "C0", "as bent so far")
+    shape.line(part.x, part.y, "-", "C0", "the part as bent")
     return chart.svg()
 
 
