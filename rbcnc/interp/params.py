@@ -12,7 +12,7 @@ CALL_LOCALS = 30  # #1…#30 are saved across a call and hold its arguments (Lin
 class Parameters:
     def __init__(self) -> None:
         self.numbered = [0.0] * (MAX_NUMBERED + 1)
-        self.globals: dict[str, float] = {"_value": 0.0}  # a subroutine's return value: 0 before any (LinuxCNC)
+        self.globals: dict[str, float] = {"_value": 0.0, "_value_returned": 0.0}  # 0 before any return (LinuxCNC)
         self.frames: list[dict[str, float]] = [{}]  # named locals, innermost last
         self._saved: list[list[float]] = []
         self.line = 0  # the line of the block running: #<_line> (LinuxCNC's), read only
