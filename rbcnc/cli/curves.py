@@ -186,7 +186,7 @@ def curve_pull(source, out):
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable result on stdout.")
 @forming_errors
 def curve_history(path, radius, as_json):
-    """Every trial in the order it was recorded — when, by whom and where (the database store keeps the user,
+    """Every trial in the order it was recorded — when it was bent, when recorded, by whom and where (the database store keeps the user,
     host and role; a file keeps what its trials say), from which program — and the feed the curve gave for
     --radius before and after it."""
     from rich.table import Table
@@ -198,12 +198,14 @@ def curve_history(path, radius, as_json):
         print_json(found)
         return
     table = Table(title=f"{path}: the feed for R{found['radius']:g}, trial by trial", title_justify="left")
-    for column in ("#", "recorded", "by", "d (mm)", "R (mm)", "program", "feed after", "change", "regime"):
+    for column in ("#", "bent", "recorded", "by", "d (mm)", "R (mm)", "program", "feed after", "change", "regime"):
         table.add_column(column, justify="right" if column in ("#", "d (mm)", "R (mm)", "feed after", "change") else "left")
-    table.add_row("", "", "", "", "", "(prior)", f"{found['prior_feed']:.3f}", "", "prior")
+    table.add_row("", "", "", "", "", "", "(prior)", f"{found['prior_feed']:.3f}", "", "prior")
     for row in found["trials"]:
         who = "@".join(filter(None, [row.get("user"), row.get("host")])) or "—"
-        table.add_row(str(row["seq"]), escape(str(row.get("recorded") or "—")), escape(who), f"{row['d']:.3f}",
+        bent = row.get("at") or "—"  # when the part was bent, kept through push and pull; recorded: when stored
+        table.add_row(str(row["seq"]), escape(str(bent)), escape(str(row.get("recorded") or "—")), escape(who),
+                      f"{row['d']:.3f}",
                       f"{row['R']:.1f}", escape(row.get("program") or ""), f"{row['feed_after']:.3f}",
                       f"{row['change_mm']:+.3f}", row["regime"] + (" (left out)" if row.get("left_out") else ""))
     terminal().print(table)
