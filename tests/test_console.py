@@ -87,6 +87,8 @@ def test_run_measure_record_and_the_next_part_gets_new_feeds(tmp_path):
         assert started.status_code == 303 and started.headers["location"] == "/run"
         done = wait_state(http, ("done", "failed", "stopped"))
         assert done["state"] == "done" and done["index"] == done["total"] - 1
+        assert [s["line"] for s in done["ended"]] == [13, 14, 15]  # every segment, each as it ended
+        assert all(s["radius"] and s["target_radius"] == 1000 for s in done["ended"])
         run = http.get("/run")
         assert 'id="measure"' in run.text and 'name="r14"' in run.text
         assert 'id="next-part"' in run.text and 'action="/programs/z-frame.rbp/run"' in run.text  # one step on

@@ -87,6 +87,7 @@ def test_the_adaptive_loop_in_the_browser(browser, tmp_path):
         page.wait_for_function("document.getElementById('state') && document.getElementById('state').textContent === 'running'")
         z_first = float(page.inner_text("#pos-Z"))
         page.wait_for_function(f"parseFloat(document.getElementById('pos-Z').textContent) !== {z_first}")  # live axes
+        assert page.locator("#live-segments").count() == 1  # the segments, each as it ends
         shot(page, "5-run-live")
 
         page.wait_for_selector("#measure", timeout=60_000)  # done: the page reloads with the form

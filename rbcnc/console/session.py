@@ -69,6 +69,7 @@ class ConsoleRun:
     link: Any = field(default=None, repr=False)
     thread: threading.Thread | None = field(default=None, repr=False)
     compiled: Any = field(default=None, repr=False)  # what runs: its operations and segments (the live picture)
+    ends: list[tuple[int, dict[str, Any]]] = field(default_factory=list, repr=False)  # (its last operation, segment)
     trace: list[dict[str, float]] = field(default_factory=list, repr=False)  # on the drives: their readings
 
     # ------------------------------------------------------------------ state
@@ -99,7 +100,15 @@ class ConsoleRun:
                     "positions": dict(self.positions), "forces": dict(self.forces), "messages": [list(m) for m in self.messages[-5:]],
                     "report": self.report, "next_step": self.next_step, "version": self.version,
                     "journal": self.journal_path, "record": self.record_path, "asking": self.asking,
-                    "elapsed_s": (self.finished or time.time()) - self.started}
+                    "elapsed_s": (self.finished or time.time()) - self.started, "ended": self.ended()}
+
+    def ended(self) -> list[dict[str, Any]]:
+        """The segments bent so far, each once its last operation is done: its target and formed radius (on the
+        simulated machine) or the feed sent (on the drives)."""
+        if self.index is None:
+            return []
+        done = self.state == "done"
+        return [segment for last, segment in self.ends if done or last < self.index]
 
     def at(self, index: int, op: Op, positions: dict[str, float] | None = None,
            forces: dict[str, float] | None = None) -> None:
@@ -247,6 +256,7 @@ class RunManager:
         run.compiled = compiled
         outcome = runs.execute(compiled, physics=self.physics)
         sim = outcome.sim
+        run.ends = _segment_ends(compiled, [s.to_json() for s in outcome.segments])
         if sim is None or compiled.setup is None:
             run.end("failed", "the program did not pass the checker: nothing ran")
             return
@@ -321,6 +331,8 @@ class RunManager:
         latest: list[Any] = [None]  # the drives' last reading: what the done (or stopped) page shows
 
         run.compiled = compiled
+        run.ends = _segment_ends(compiled, [{"line": s.line, "kind": s.kind, "target_radius": s.target_radius,
+                                             "radius": None, "feed_mm": s.feed} for s in compiled.segments])
 
         def observe(status) -> None:  # the link's polls, at most 20 updates a second
             latest[0] = status
@@ -364,6 +376,14 @@ class RunManager:
             run.end("done", f"the part is done, but its run record could not be written: {exc.strerror or exc}")
             return
         run.end("done")
+
+
+def _segment_ends(compiled: Any, segments: list[dict[str, Any]]) -> list[tuple[int, dict[str, Any]]]:
+    """Each segment with the index of the last operation of its block: it has ended when the run is past it."""
+    last: dict[int, int] = {}
+    for index, op in enumerate(compiled.ops):
+        last[op.line] = index
+    return [(last.get(int(segment.get("line") or 0), len(compiled.ops)), segment) for segment in segments]
 
 
 TRACE_STEP = 0.05  # mm (kN for P) an axis moves before the next reading is kept for the picture

@@ -44,6 +44,19 @@ function follow() {
     show("pass", state.state === "measure");
     if (state.asking) { text("pass-line", state.asking.line); text("pass-aim", state.asking.aim); }
     live.dataset.version = state.version;
+    var table = document.getElementById("live-segments");
+    if (table && state.ended) {  // each segment as it ends: its target and formed radius (or the feed sent)
+      var body = table.tBodies[0];
+      while (body.rows.length > state.ended.length) { body.deleteRow(-1); }
+      for (var k = body.rows.length; k < state.ended.length; k++) {
+        var s = state.ended[k], row = body.insertRow(-1);
+        var cells = [s.line, s.kind, s.target_radius ? s.target_radius.toFixed(1) : "straight",
+                     s.radius ? s.radius.toFixed(2) : (s.feed_mm ? s.feed_mm.toFixed(3) : "—"),
+                     s.error_pct === null || s.error_pct === undefined ? "—" :
+                       (s.error_pct >= 0 ? "+" : "") + s.error_pct.toFixed(2) + " %"];
+        cells.forEach(function (value) { row.insertCell(-1).textContent = value; });
+      }
+    }
     var picture = document.getElementById("part-live");
     var now = Date.now();
     if (picture && (!picture.dataset.drawn || now - Number(picture.dataset.drawn) > 1000)) {
