@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import socket
 
 HEAD_TIMEOUT = 10.0  # s for a request line and its headers
 MAX_HEAD = 64 * 1024  # bytes of them
@@ -31,17 +32,19 @@ def one_request(head: bytes) -> bytes:
     return b"\r\n".join([lines[0], *kept, b"Connection: close"]) + b"\r\n\r\n"
 
 
-async def _pipe(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-    with contextlib.suppress(ConnectionError, asyncio.IncompleteReadError):
+async def _forward(reader: asyncio.StreamReader, sock: socket.socket) -> None:
+    """The rest of the request (its body) to the console, then its half-close.  A console that has answered and
+    closed before the body ended (a refusal needs no body) ends this copy only: the answer is read apart."""
+    loop = asyncio.get_running_loop()
+    with contextlib.suppress(OSError, asyncio.IncompleteReadError):
         while data := await reader.read(PIPE_CHUNK):
-            writer.write(data)
-            await writer.drain()
-        if writer.can_write_eof():
-            writer.write_eof()
+            await loop.sock_sendall(sock, data)
+        sock.shutdown(socket.SHUT_WR)
 
 
 async def _connection(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, inner: str) -> None:
-    upstream: asyncio.StreamWriter | None = None
+    loop = asyncio.get_running_loop()
+    upstream: socket.socket | None = None
     try:
         try:
             head = await asyncio.wait_for(reader.readuntil(b"\r\n\r\n"), HEAD_TIMEOUT)
@@ -53,18 +56,27 @@ async def _connection(reader: asyncio.StreamReader, writer: asyncio.StreamWriter
             return
         except (asyncio.IncompleteReadError, ConnectionError):
             return
-        up_reader, upstream = await asyncio.open_unix_connection(inner)
-        upstream.write(one_request(head))
-        to_console = asyncio.ensure_future(_pipe(reader, upstream))
-        await _pipe(up_reader, writer)  # the answer, whole: then the connection is done
+        # a socket of its own, not a stream: a failed write of the body (the console answered and closed before
+        # it ended) must not take the answer already received with it
+        upstream = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        upstream.setblocking(False)
+        await loop.sock_connect(upstream, inner)
+        await loop.sock_sendall(upstream, one_request(head))
+        to_console = asyncio.ensure_future(_forward(reader, upstream))
+        with contextlib.suppress(OSError):
+            while data := await loop.sock_recv(upstream, PIPE_CHUNK):  # the answer, whole: then the connection is done
+                writer.write(data)
+                await writer.drain()
         to_console.cancel()
+        with contextlib.suppress(OSError):
+            await writer.drain()  # every byte of the answer on its way before the close
     except OSError:
         return
     finally:
-        for stream in (writer, upstream):
-            if stream is not None:
-                with contextlib.suppress(Exception):
-                    stream.close()
+        with contextlib.suppress(Exception):
+            writer.close()
+        if upstream is not None:
+            upstream.close()
 
 
 async def start(listening, inner: str) -> asyncio.AbstractServer:

@@ -332,7 +332,8 @@ class RunManager:
 
         run.compiled = compiled
         run.ends = _segment_ends(compiled, [{"line": s.line, "kind": s.kind, "target_radius": s.target_radius,
-                                             "radius": None, "feed_mm": s.feed} for s in compiled.segments])
+                                             "radius": None, "feed_mm": s.feed, "error_pct": None}
+                                            for s in compiled.segments])
 
         def observe(status) -> None:  # the link's polls, at most 20 updates a second
             latest[0] = status
