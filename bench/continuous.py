@@ -24,6 +24,7 @@ import tempfile
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
 SECTION = ["--material", "6063-T5", "--section", "Z H=40 B=20 T=2"]
 
 
@@ -31,26 +32,11 @@ def rbcnc(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "rbcnc", *args], capture_output=True, text=True, cwd=ROOT)
 
 
-def spiral(path: pathlib.Path, arcs: int = 800, length: float = 1414.0) -> None:
-    """A spiral as CAD writes it: a polyline of ``arcs`` bulges, its curvature from 1/3000 to 1/600 mm⁻¹."""
-    import ezdxf
+def spiral(path: pathlib.Path) -> None:
+    """A spiral as CAD writes it: a polyline of 800 bulges, 1 414 mm, its curvature from 1/3000 to 1/600 mm⁻¹."""
+    from tests.drawkit import spiral as drawn
 
-    doc = ezdxf.new("R2010")
-    doc.header["$INSUNITS"] = 4
-    x = y = heading = 0.0
-    points = []
-    step = length / arcs
-    for index in range(arcs):
-        curvature = 1 / 3000 + (1 / 600 - 1 / 3000) * (index + 0.5) / arcs
-        sweep = step * curvature
-        chord = 2 / curvature * math.sin(sweep / 2)
-        points.append((x, y, math.tan(sweep / 4)))
-        x += chord * math.cos(heading + sweep / 2)
-        y += chord * math.sin(heading + sweep / 2)
-        heading += sweep
-    points.append((x, y, 0.0))
-    doc.modelspace().add_lwpolyline(points, format="xyb")
-    doc.saveas(path)
+    drawn(path, arcs=800, length=1414.0, tightest=600.0)
 
 
 def ellipse(path: pathlib.Path) -> None:

@@ -44,15 +44,7 @@ class Client:
                 self.notifications.append(message)
 
     def request(self, method, params):
-        self.next_id += 1
-        wanted = self.next_id
-        self._send({"jsonrpc": "2.0", "id": wanted, "method": method, "params": params})
-        while True:
-            message = self._read()
-            if message.get("id") == wanted and "method" not in message:
-                return message.get("result")
-            if "method" in message and "id" not in message:
-                self.notifications.append(message)
+        return self.answer(method, params).get("result")
 
     def notify(self, method, params):
         self._send({"jsonrpc": "2.0", "method": method, "params": params})

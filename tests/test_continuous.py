@@ -209,24 +209,11 @@ def test_a_changing_radius_given_by_its_sweep():
 
 
 def test_a_spiral_drawn_as_many_arcs_imports_as_a_few_changing_radii(tmp_path):
-    ezdxf = pytest.importorskip("ezdxf")
-    doc = ezdxf.new("R2010")
-    doc.header["$INSUNITS"] = 4
-    x = y = heading = 0.0
-    points = []
-    arcs, length = 400, 1200.0
-    for index in range(arcs):  # a spiral as CAD writes it: a polyline of bulges, the curvature rising evenly
-        curvature = 1 / 3000 + (1 / 700 - 1 / 3000) * (index + 0.5) / arcs
-        sweep = length / arcs * curvature
-        chord = 2 / curvature * math.sin(sweep / 2)
-        points.append((x, y, math.tan(sweep / 4)))
-        x += chord * math.cos(heading + sweep / 2)
-        y += chord * math.sin(heading + sweep / 2)
-        heading += sweep
-    points.append((x, y, 0.0))
-    doc.modelspace().add_lwpolyline(points, format="xyb")
+    pytest.importorskip("ezdxf")
+    from .drawkit import spiral
+
     drawing = tmp_path / "spiral.dxf"
-    doc.saveas(drawing)
+    spiral(drawing, arcs=400, length=1200.0, tightest=700.0)  # a polyline of bulges, the curvature rising evenly
     program = tmp_path / "spiral.rbp"
     made = subprocess.run([sys.executable, "-m", "rbcnc", "import", str(drawing), "--material", "6063-T5",
                            "--section", "Z H=40 B=20 T=2", "-o", str(program)], capture_output=True, text=True)
