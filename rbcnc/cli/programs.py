@@ -90,7 +90,7 @@ def compile_command(file, fmt, explain, block_delete, max_iterations, curves, ma
             expect = "" if spread is None else (f"; expect R{why.radius:.6g} ± {spread['spread_mm']:.1f} mm "
                                                 f"(1 σ: {spread['spread']['fit_basis']} and the yield scatter)")
             lines.append(
-                f"      ; {why.what}: R{why.radius:.6g}{_face_note(why.what)} -> d {why.feed:.3f} mm  [{why.regime}] "
+                f"      ; {why.what}: R{why.radius:.6g}{_face_note(why)} -> d {why.feed:.3f} mm  [{why.regime}] "
                 f"{why.fit}; curve: {why.curve}; "
                 f"side roll {why.side_roll_force_kn:.2f} kN, drive {why.drive_torque_nm:.0f} N·m{expect}"
             )
@@ -99,11 +99,9 @@ def compile_command(file, fmt, explain, block_delete, max_iterations, curves, ma
     click.echo("".join(line + "\n" for line in lines), nl=False)
 
 
-def _face_note(what: str) -> str:
-    """Where a bend was given on a face or by its chord, the radius the curve is asked for is the centre line's."""
-    words = what.split(":")[0].split()
-    return " at the centre line" if "inner" in words or "outer" in words or any(w.startswith("C") for w in words[1:]) \
-        else ""
+def _face_note(why) -> str:
+    """Where a bend was given on a face or by other figures, the radius the curve is asked for is the centre line's."""
+    return " at the centre line" if why.figure is not None and why.figure.not_centre_radius else ""
 
 
 def _loop_explained(result, adjust) -> str:

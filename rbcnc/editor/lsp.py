@@ -215,10 +215,9 @@ def completions_at(text: str, before: str) -> list[lsp.CompletionItem] | None:
     from rbcnc.interp.codes import CODES
     from rbcnc.jobs import listings
 
-    code = re.split(r"[(;]", before)[0] if "(" not in before.split(";")[0] or before.count("(") <= before.count(")") \
-        else None
-    if code is None:
+    if ";" in before or before.count("(") > before.count(")"):
         return []  # inside a comment
+    code = re.sub(r"\([^)]*\)", " ", before)  # the closed comments before the cursor say nothing of the words
     if re.search(r"#\s*<[^>]*$", code):
         names = dict.fromkeys(m.group(1).strip() for m in re.finditer(r"#\s*<([^>]*)>", text))
         return [lsp.CompletionItem(label=name, kind=lsp.CompletionItemKind.Variable, detail="named parameter",

@@ -148,18 +148,13 @@ def _clothoid(draft: Draft, col: int, words: WordMap, passes: int, scale: float)
             raise BlockError("E412", where, f"G72 {letter}{value:g}: a radius cannot be negative", "0 means straight")
     if start == 0 and end == 0:
         raise BlockError("E412", kcol, "G72 R0 K0: straight at both ends is a straight", "write G72 R0 L…")
-    if "L" in words and "A" in words:
-        raise BlockError("E415", words["A"][1], "G72 takes L (the length) or A (the sweep angle), not both",
-                         "give the one the drawing gives")
+    sweep = _sweep_angle(words, straight=False)
     face = draft.setup.face
-    figure = Figure(face, start * scale, None, None, words["A"][0] if "A" in words else None, end * scale)
+    figure = Figure(face, start * scale, None, None, sweep, end * scale)
     neutral = [_neutral(draft, Figure(face, value * scale), where, "G72") if value else 0.0
                for value, where in ((start, rcol), (end, kcol))]
     curvature = [1.0 / r if r else 0.0 for r in neutral]
-    if "A" in words:
-        sweep, acol = words["A"]
-        if not 0 < sweep <= 360:
-            raise BlockError("E412", acol, f"G72 A{sweep:g}: the sweep angle is more than 0 and at most 360 degrees")
+    if sweep is not None:
         length = math.radians(sweep) * 2 / (curvature[0] + curvature[1])  # the sweep of an even change
     else:
         given = _positive(words, "L", 72, "the length", scale)
@@ -178,11 +173,11 @@ def _clothoid(draft: Draft, col: int, words: WordMap, passes: int, scale: float)
     rate = draft.feed_rate()
     what = "G72 " + figure.words()
     draft.set_span(None)
-    feeds = [_feed_for(draft, r, where, f"{what}: its {end_name} end")[0] if r else 0.0
-             for r, where, end_name in ((neutral[0], rcol, "first"), (neutral[1], kcol, "last"))]
-    explanation = None if not neutral[0] else _feed_for(draft, neutral[0], rcol, f"{what} pass 1/1")[1]
+    first_feed, explanation = _feed_for(draft, neutral[0], rcol, f"{what} pass 1/1", figure) if neutral[0] \
+        else (0.0, None)
+    last_feed = _feed_for(draft, neutral[1], kcol, f"{what}: its last end", figure)[0] if neutral[1] else 0.0
     _continuous(draft, col, neutral[0], rcol, begin, finish, rate, what, figure, end_radius=neutral[1],
-                end_feed=feeds[1], first_feed=feeds[0], explanation=explanation)
+                end_feed=last_feed, first_feed=first_feed, explanation=explanation)
 
 
 def _g72_figure(words: WordMap, face: str, scale: float, col: int) -> tuple[Figure, int, float | None]:
@@ -234,17 +229,23 @@ def _g72_figure(words: WordMap, face: str, scale: float, col: int) -> tuple[Figu
     radius, rcol = words["R"]
     if radius < 0:
         raise BlockError("E412", rcol, f"G72 R{radius:g}: a radius cannot be negative", "R0 means straight")
-    swept: float | None = None
-    if "A" in has:
-        swept, acol = words["A"]
-        if "L" in has:
-            raise BlockError("E415", acol, "G72 takes L (the length) or A (the sweep angle), not both",
-                             "give the one the drawing gives")
-        if radius == 0:
-            raise BlockError("E412", acol, "G72 R0 A…: a straight has no sweep angle", "give a straight its length, L")
-        if not 0 < swept <= 360:
-            raise BlockError("E412", acol, f"G72 A{swept:g}: the sweep angle is more than 0 and at most 360 degrees")
+    swept = _sweep_angle(words, straight=radius == 0)
     return Figure(face, radius * scale, None, None, swept), rcol, swept
+
+
+def _sweep_angle(words: WordMap, straight: bool) -> float | None:
+    """A G72's A (degrees), checked: not with L, not for a straight, more than 0 and at most 360; None without."""
+    if "A" not in words:
+        return None
+    sweep, acol = words["A"]
+    if "L" in words:
+        raise BlockError("E415", acol, "G72 takes L (the length) or A (the sweep angle), not both",
+                         "give the one the drawing gives")
+    if straight:
+        raise BlockError("E412", acol, "G72 R0 A…: a straight has no sweep angle", "give a straight its length, L")
+    if not 0 < sweep <= 360:
+        raise BlockError("E412", acol, f"G72 A{sweep:g}: the sweep angle is more than 0 and at most 360 degrees")
+    return float(sweep)
 
 
 def _neutral(draft: Draft, figure: Figure, col: int, code: str) -> float:
@@ -264,7 +265,8 @@ def _neutral(draft: Draft, figure: Figure, col: int, code: str) -> float:
 
 def _continuous(draft: Draft, col: int, radius: float, rcol: int, start: float, finish: float, rate: float,
                 what: str, figure: Figure | None, end_radius: float | None = None, end_feed: float | None = None,
-                first_feed: float | None = None, explanation: Explanation | None = None) -> None:
+                first_feed: float | None = None, explanation: Explanation | None = None,
+                onward: bool | None = None) -> None:
     """One segment of a continuous pass: consecutive G72s of one pass roll as one, the exit-side roll never down
     between them.  Where the radius changes, the side roll ramps from one feed to the next while the profile
     runs (coordinated as G1 is), over the machine's transition length centred on the boundary (at most a quarter
@@ -276,7 +278,8 @@ def _continuous(draft: Draft, col: int, radius: float, rcol: int, start: float, 
     if first_feed is not None:
         feed = first_feed
     else:
-        feed, explanation = (0.0, None) if radius == 0 else _feed_for(draft, radius, rcol, f"{what} pass 1/1")
+        feed, explanation = (0.0, None) if radius == 0 else _feed_for(draft, radius, rcol, f"{what} pass 1/1",
+                                                                      figure)
     last_radius = radius if end_radius is None else end_radius
     last_feed = feed if end_feed is None else end_feed
     half = machine.transition_length / 2
@@ -287,7 +290,8 @@ def _continuous(draft: Draft, col: int, radius: float, rcol: int, start: float, 
         draft.move(col, canon.FEED, {"Z": start}, feed=rate, origin=f"G72 (line {rolling.line}) to its end")  # stops
         rolling = None
     label = f"{what} pass 1/1" + (" (continuous)" if rolling is not None else "")
-    onward = draft.continues()
+    if onward is None:
+        onward = draft.continues()
     in_half = min(half, length / 4) if rolling is not None else 0.0
     out_half = min(half, length / 4) if onward else 0.0
     fastest = machine.limits("X2").rate * 60.0 * 0.95  # mm/min of the roll, a margin below its limit
@@ -315,7 +319,7 @@ def _continuous(draft: Draft, col: int, radius: float, rcol: int, start: float, 
         first = 1.0 / radius if radius else 0.0
         last = 1.0 / last_radius if last_radius else 0.0
         pieces = max(2, min(32, math.ceil(abs(last_feed - was) / RAMP_PIECE)))
-        table = _curvatures(draft.model(rcol).model, machine.limits("X2").max)
+        table = _table(draft, rcol)
         points = []
         for index in range(1, pieces + 1):
             z = here + (stop - here) * index / pieces
@@ -363,7 +367,7 @@ def _mean_radius(first: float, last: float) -> float:
 def _feed_at(draft: Draft, rcol: int, radius: float) -> float:
     if not radius:
         return 0.0
-    return _feed_giving(_curvatures(draft.model(rcol).model, draft.machine.limits("X2").max), 1.0 / radius)
+    return _feed_giving(_table(draft, rcol), 1.0 / radius)
 
 
 RAMP_STEPS = 16  # at most, pieces of a continuous pass's ramp, each linear in the feed
@@ -392,6 +396,11 @@ def _curvatures(model: Model, travel: float) -> tuple[list[float], list[float]]:
         _TABLES.clear()
     found = _TABLES[key] = (feeds, curvature)
     return found
+
+
+def _table(draft: Draft, rcol: int) -> tuple[list[float], list[float]]:
+    """The finished-curvature table of the curve the cycles compile with, over the side roll's travel."""
+    return _curvatures(draft.model(rcol).model, draft.machine.limits("X2").max)
 
 
 def _feed_giving(table: tuple[list[float], list[float]], curvature: float) -> float:
@@ -428,7 +437,7 @@ def _ramp(draft: Draft, rcol: int, rolling: Rolling, after: float, feed: float, 
         pieces = max(pieces, 2)
     if pieces == 1:
         return [(end, feed)]
-    table = _curvatures(draft.model(rcol).model, draft.machine.limits("X2").max)
+    table = _table(draft, rcol)
     on_left = max(1, min(pieces - 1, round(pieces * left / (left + right))))
     knots = [(stop + left * index / on_left, first + (middle - first) * index / on_left) for index in range(1, on_left + 1)]
     on_right = pieces - on_left
@@ -440,7 +449,8 @@ def _ramp(draft: Draft, rcol: int, rolling: Rolling, after: float, feed: float, 
 
 
 # ---------------------------------------------------------------------- helpers
-def _feed_for(draft: Draft, radius: float, rcol: int, what: str) -> tuple[float, Explanation]:
+def _feed_for(draft: Draft, radius: float, rcol: int, what: str,
+              figure: Figure | None = None) -> tuple[float, Explanation]:
     from rbcnc.forming.curve import feed_within_reach
 
     choice = draft.model(rcol)
@@ -464,7 +474,7 @@ def _feed_for(draft: Draft, radius: float, rcol: int, what: str) -> tuple[float,
                          f"{machine.name}'s upper roll gives {machine.drive_torque_nm:g} N·m",
                          "a larger radius, a lighter section, or a stronger machine (limits.drive_torque_Nm)")
     return feed, Explanation(radius, feed, choice.describe(), prediction.regime, prediction.describe(), what,
-                             load.side_roll_force_kn, load.drive_torque, choice.model, prediction)
+                             load.side_roll_force_kn, load.drive_torque, choice.model, prediction, figure)
 
 
 # How far below the target's feed a measured pass rolls on a machine that measures, by how much the curve
@@ -568,7 +578,7 @@ def _prebend(draft: Draft, col: int, end: int, radius: float, rcol: int, margin:
     if margin + span > length:
         raise BlockError("E512", col, f"G71 E{end}: the stock ({length:g} mm) is shorter than the pre-bend needs ({margin + span:g} mm)")
     what = f"G71 E{end} " + (figure.words() if figure is not None and figure.on_face else f"R{radius:g}")
-    feed, explanation = _feed_for(draft, radius, rcol, what)
+    feed, explanation = _feed_for(draft, radius, rcol, what, figure)
     roll = "X2" if end == 1 else "X1"
     start = margin if end == 1 else length - margin
     finish = start + span if end == 1 else start - span
@@ -630,8 +640,9 @@ def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length:
         what += f" (R{figure.radius:.6g} A{figure.sweep:.3f})"
     block = draft.block
     draft.set_span(Span(block.line, finish, assumed) if default_span else None)
-    if passes == 1 and (rolling is not None or draft.continues()):
-        _continuous(draft, col, radius, rcol, start, finish, rate, what, figure)
+    onward = passes == 1 and draft.continues()  # the next block goes on with this pass
+    if passes == 1 and (rolling is not None or onward):
+        _continuous(draft, col, radius, rcol, start, finish, rate, what, figure, onward=onward)
         return
     _rolls_down(draft, col, f"{what}: side rolls down")
     if radius == 0:
@@ -655,7 +666,7 @@ def _roll(draft: Draft, col: int, radius: float, rcol: int, passes: int, length:
             except FormingError:
                 continue  # so light that it springs back straight: skipped, as a light first pass is
         try:
-            feed, explanation = _feed_for(draft, pass_radius, rcol, label)
+            feed, explanation = _feed_for(draft, pass_radius, rcol, label, figure)
         except BlockError:
             if k == passes:
                 raise

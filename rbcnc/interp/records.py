@@ -10,8 +10,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
-FACE_WORDS = {"INNER": "inner face", "CENTRE": "centre line", "OUTER": "outer face"}
-
 
 class Figure(NamedTuple):
     """A bend as the program gave it: on which face, and by which figures (radius, chord and rise)."""
@@ -26,6 +24,12 @@ class Figure(NamedTuple):
     @property
     def on_face(self) -> bool:
         return self.face != "CENTRE"
+
+    @property
+    def not_centre_radius(self) -> bool:
+        """The program's figures are not the centre line's radius (a face, a chord, a changing radius): the
+        radius the curve is asked for is worked out from them."""
+        return self.on_face or self.chord is not None or self.to_radius is not None
 
     def words(self) -> str:
         """The words a listing names the bend by: ``R730 inner``, ``C1200 H300``."""
@@ -73,6 +77,7 @@ class Explanation:
     drive_torque_nm: float = 0.0  # what the upper roll's drive gives
     model: Any = field(default=None, compare=False, repr=False)  # the curve model and prediction behind the feed,
     prediction: Any = field(default=None, compare=False, repr=False)  # for the spread (worked out when asked)
+    figure: Figure | None = field(default=None, compare=False, repr=False)  # the bend as the program gave it
 
     def spread(self) -> dict[str, Any] | None:
         """The radius spread to expect (1 σ, mm, with what it comes from); None without a model."""

@@ -480,11 +480,12 @@ def plot_part(outcome: RunOutcome, out: str) -> str:
     return figures.save(part_figure(outcome), out)
 
 
-def _target_curvature(outcome: RunOutcome, part):
+def _target_curvature(compiled: Compiled, part):
+    """The curvature the program asks for at each of the part's points (0: straight)."""
     import numpy as np
 
     target = np.zeros_like(part.s)
-    for segment in outcome.compiled.segments:
+    for segment in compiled.segments:
         if segment.target_radius > 0:
             mask = (part.s >= segment.start) & (part.s <= segment.end)
             target[mask] = 1.0 / segment.target_radius
@@ -541,17 +542,10 @@ def moves_read(trace: list[dict[str, float]], line: int = 0) -> list:
 
 def live_svg(compiled: Compiled, part, title: str) -> str:
     """The part being bent over its target contour (the run page's picture)."""
-    import numpy as np
-
     from rbcnc.forming.geometry import contour
     from rbcnc.report.svgchart import Chart
 
-    target = np.zeros_like(part.s)
-    for segment in compiled.segments:
-        if segment.target_radius > 0:
-            mask = (part.s >= segment.start) & (part.s <= segment.end)
-            target[mask] = 1.0 / segment.target_radius
-    tx, ty = contour(part.s, target)
+    tx, ty = contour(part.s, _target_curvature(compiled, part))
     chart = Chart()
     shape = chart.panel(title=title, xlabel="x (mm)", ylabel="y (mm)", equal=True)
     shape.line(tx, ty, "--", "grey", "target contour")
@@ -567,7 +561,7 @@ def part_svg(outcome: RunOutcome) -> str:
     part = outcome.sim.part if outcome.sim is not None else None
     if part is None:
         raise ValueError("no formed part to plot: the run did not finish")
-    target = _target_curvature(outcome, part)
+    target = _target_curvature(outcome.compiled, part)
     tx, ty = contour(part.s, target)
     verdict = "within" if outcome.ok else "NOT within"
     chart = Chart()
@@ -593,7 +587,7 @@ def part_figure(outcome: RunOutcome):
     part = outcome.sim.part if outcome.sim is not None else None
     if part is None:
         raise ValueError("no formed part to plot: the run did not finish")
-    target_curvature = _target_curvature(outcome, part)
+    target_curvature = _target_curvature(outcome.compiled, part)
     tx, ty = contour(part.s, target_curvature)
     fig, (ax_shape, ax_curv) = plt.subplots(2, 1, figsize=(10, 8))
     ax_shape.plot(tx, ty, "--", color="grey", label="target contour")
