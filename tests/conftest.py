@@ -21,6 +21,10 @@ def pytest_configure(config):
     first ``verify`` took 2.4 s instead of 0.7 s, and in one CI run a console page waited out its 30 s.)
     A module changed since is compiled from source as before: its bytecode no longer matches it.
     """
+    if not os.environ.get("RBCNC_CONFIG"):  # the OPC UA server's key and users: never the user's own folder
+        import tempfile
+
+        os.environ["RBCNC_CONFIG"] = tempfile.mkdtemp(prefix="rbcnc-config-")
     if hasattr(config, "workerinput") or not os.environ.get("PYTHONDONTWRITEBYTECODE"):
         return
     import compileall

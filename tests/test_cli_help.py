@@ -49,7 +49,7 @@ def rbcnc(*args, cwd=None, env=None, timeout=120):
 def test_the_top_level_list_has_one_complete_sentence_per_command():
     listing = rbcnc("--help").stdout
     rows = [line.strip() for line in listing.split("Commands:")[1].splitlines() if line.strip()]
-    assert len(rows) == len(main.list_commands(click.Context(main))) == 21
+    assert len(rows) == len(main.list_commands(click.Context(main))) == 23
     for row in rows:
         name, summary = row.split(None, 1)
         assert summary.endswith(".") and "..." not in summary and summary[0].isupper(), row

@@ -408,10 +408,10 @@ def test_a_refused_start_on_the_drives_says_why(drives, tmp_path):
     with http:
         http.get("/")
         answer = post(http, "/programs/z-frame.rbp/run", {"on": "link"})
-        state = wait_state(http, ("failed", "stopped", "done"))
-    assert state["state"] == "failed" and "refused to start, nothing was sent" in state["report"]
-    assert "X1: stands at 5.000" in state["report"]
-    assert answer.status_code == 303
+        state = http.get("/run/state")
+    assert answer.status_code == 422, answer.text
+    assert "refused to start, nothing was sent" in answer.text and "X1: stands at 5.000" in answer.text
+    assert state.json() == {"state": "idle"}, state.text  # nothing changed: the machine is as it was
 
 
 # ---------------------------------------------------------------------- rbcnc serve itself

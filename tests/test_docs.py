@@ -71,7 +71,7 @@ def test_every_profile_field_is_documented():
             continue
         for key in keys:
             full = f"{where}.{key}" if where else key
-            if full not in ("rolls", "axes", "clamp", "bending", "link", "verify", "simulation", "limits", "handling", "gauge", "link.timing", "link.bases",
+            if full not in ("rolls", "axes", "clamp", "bending", "link", "verify", "simulation", "limits", "handling", "gauge", "identification", "link.timing", "link.bases",
                             "link.offsets", "link.window", "link.scale"):
                 wanted.add(full)
     wanted |= {"link.bases", "link.offsets", "link.window", "link.scale", "link.force_per_permille"}

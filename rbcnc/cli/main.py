@@ -38,6 +38,8 @@ COMMANDS = {  # name: (module in rbcnc.cli, the command's function)
     "help": ("reference", "help_command"),
     "lsp": ("servers", "lsp_command"),
     "serve": ("servers", "serve_command"),
+    "opcua": ("servers", "opcua_command"),
+    "opcua-user": ("servers", "opcua_user"),
 }
 
 

@@ -28,7 +28,7 @@ from rbcnc.interp.interpreter import Options
 
 from .folder import MAX_PROGRAM_BYTES, NotInFolder, ProgramFolder, inside, source_lines
 from .security import LOOPBACK_NAMES, Gate, GateMiddleware
-from .session import RunBusy, RunManager
+from .session import Refused, RunBusy, RunManager, errors_said
 from .work import Busy, HeavyWork
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -50,10 +50,9 @@ class Settings:
     options: Options = field(default_factory=Options)
 
 
-def create_app(settings: Settings) -> Starlette:
-    """The console for ``settings`` (also what the tests drive through an HTTP client)."""
-    from jinja2 import Environment, FileSystemLoader, select_autoescape
-
+def machine_for(settings: Settings) -> tuple[ProgramFolder, RunManager]:
+    """The programs folder and the machine's one run, which every face of the machine shares (the console's
+    pages, its OPC UA server)."""
     folder = ProgramFolder(settings.programs, settings.curves)
     options = Options(curves_dir=folder.curves, max_work=settings.options.max_work, confine=folder.root,
                       max_iterations=settings.options.max_iterations)
@@ -65,6 +64,15 @@ def create_app(settings: Settings) -> Starlette:
         return current is not None and current.active and current.where != "sim"
 
     folder.drives_watch = drives_watch
+    return folder, manager
+
+
+def create_app(settings: Settings, machine: tuple[ProgramFolder, RunManager] | None = None) -> Starlette:
+    """The console for ``settings`` (also what the tests drive through an HTTP client)."""
+    from jinja2 import Environment, FileSystemLoader, select_autoescape
+
+    folder, manager = machine or machine_for(settings)
+    options = folder.options
     heavy = HeavyWork()  # checks, simulations, plots, fits: never in Stop's way (work.py)
     env = Environment(loader=FileSystemLoader(os.path.join(HERE, "templates")), autoescape=select_autoescape(["html"]))
     env.filters["mm"] = lambda value, digits=1: "—" if value is None else _shop(value, digits)
@@ -271,26 +279,13 @@ def create_app(settings: Settings) -> Starlette:
         if path is None:
             return missing(request, name)
         form = await request.form()
-        target = form.get("on", "sim")
         checked = await heavy.run(folder.check, name)
-        if checked.errors:
-            return refused(request, f"{name} does not pass the checker ({_errors(checked.errors)}): it does not run", 422)
-        try:
-            if target == "link":
-                if settings.link is None:
-                    return refused(request, "this console has no drive link (start it with --link URL)", 400)
-                await asyncio.to_thread(manager.start_link, name, path, settings.link, None,
-                                        form.get("reset_faults") == "1", form.get("measure") == "ask")
-            else:
-                manager.start_sim(name, checked.compiled)
-        except RunBusy as exc:
-            return refused(request, str(exc))
-        except Exception as exc:  # noqa: BLE001 - linked.SetupError: the start was refused, nothing sent
-            from rbcnc.jobs import linked
-
-            if isinstance(exc, linked.SetupError):
-                return refused(request, str(exc), 422)
-            raise
+        try:  # the one start path of the machine (the OPC UA server's Start takes it too)
+            await asyncio.to_thread(manager.start_checked, name, path, checked, settings.link,
+                                    form.get("on", "sim") == "link", form.get("reset_faults") == "1",
+                                    form.get("measure") == "ask")
+        except Refused as exc:
+            return refused(request, str(exc), exc.status)
         return RedirectResponse("/run", status_code=303)
 
     async def resume(request: Request) -> Response:
@@ -415,7 +410,7 @@ def create_app(settings: Settings) -> Starlette:
         compiled = await heavy.run(compile_source, data, path, options)
         if compiled.errors:
             return page(request, "error.html", 422, title="Not kept",
-                        message=f"{name} does not pass the checker ({_errors(compiled.errors)}): it was not kept.",
+                        message=f"{name} does not pass the checker ({errors_said(compiled.errors)}): it was not kept.",
                         diagnostics=compiled.diagnostics[:50])
         from rbcnc.files.atomic import write_atomic
 
@@ -468,10 +463,6 @@ def create_app(settings: Settings) -> Starlette:
 
 
 # ---------------------------------------------------------------------- helpers
-def _errors(count: int) -> str:
-    return f"{count} error{'' if count == 1 else 's'}"
-
-
 def _where(settings: Settings) -> str:
     return f"drives at {settings.link}" if settings.link else "the simulated machine"
 

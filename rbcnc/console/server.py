@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 
-from .app import Settings, create_app
+from .app import Settings, create_app, machine_for
 from .security import LOOPBACK_NAMES, is_loopback, new_token
 
 
@@ -36,9 +36,10 @@ def url_of(settings: Settings, host: str) -> str:
     return base if settings.loopback and not settings.token_given else f"{base}?token={settings.token}"
 
 
-def serve(settings: Settings, host: str, say) -> None:
+def serve(settings: Settings, host: str, say, opcua=None) -> None:
     """Serve the console until a signal: uvicorn in a thread of its own behind the front (front.py), the
-    signals in this one — a signal stops a run first, then closes the server, then takes its course."""
+    signals in this one — a signal stops a run first, then closes the server, then takes its course.
+    ``opcua`` (OpcUaSettings): the OPC UA server too, over the same run, on an event loop of its own."""
     import asyncio
     import signal
     import socket
@@ -51,9 +52,15 @@ def serve(settings: Settings, host: str, say) -> None:
 
     from . import front
 
-    app = create_app(settings)
+    machine = machine_for(settings)
+    app = create_app(settings, machine)
     manager = app.state.manager
-    listening = _bind(host, settings.port)  # before the URL is printed: a port in use is said as such
+    opc = _start_opcua(machine, settings, opcua, say) if opcua is not None else None  # refused: nothing listens
+    try:
+        listening = _bind(host, settings.port)  # before the URL is printed: a port in use is said as such
+    except OSError:
+        _stop_opcua(opc)
+        raise
     private = tempfile.mkdtemp(prefix="rbcnc-console-")  # 0700: only this user reaches uvicorn behind the front
     inner_path = os.path.join(private, "console.sock")
     inner = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
@@ -97,6 +104,7 @@ def serve(settings: Settings, host: str, say) -> None:
     try:
         asyncio.run(main())
     finally:
+        _stop_opcua(opc)
         inner.close()
         for path in (inner_path, private):
             try:
@@ -124,3 +132,77 @@ def _bind(host: str, port: int):
         raise
     sock.set_inheritable(True)
     return sock
+
+
+def _start_opcua(machine, settings: Settings, opcua, say):
+    """The OPC UA server over the console's own run, started and listening (or its refusal raised)."""
+    import threading
+
+    from . import users
+    from .opcua import MachineServer, serve_in_thread, wait_ready
+
+    folder, manager = machine
+    server = MachineServer(manager, folder, settings.link, opcua, users.load(opcua.users), say)
+    ready, errors = threading.Event(), list[BaseException]()
+    thread, stop = serve_in_thread(server, ready, errors)
+    wait_ready(ready, errors)
+    say(f"OPC UA listening on {server.url}  (machine {server.profile.name}; security {', '.join(opcua.policies)}; "
+        f"{len(server.users.hashes)} user{'' if len(server.users.hashes) == 1 else 's'} may call methods)")
+    return thread, stop
+
+
+def _stop_opcua(opc) -> None:
+    if opc is None:
+        return
+    thread, stop = opc
+    stop()
+    thread.join(10)
+
+
+def serve_opcua(settings: Settings, opcua, say) -> None:
+    """``rbcnc opcua``: the OPC UA server alone (a machine without a console), until a signal, which stops a
+    run first (the drives through the link's stop path), then the server, then takes its course."""
+    import asyncio
+    import signal
+
+    from rbcnc.machine.link.client import ending_signals
+
+    from . import users
+    from .opcua import MachineServer
+
+    folder, manager = machine_for(settings)
+    server = MachineServer(manager, folder, settings.link, opcua, users.load(opcua.users), say)
+    said: list[int] = []
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        ended = asyncio.Event()
+
+        def on_signal(sig: int) -> None:
+            said.append(sig)
+            current = manager.current
+            if current is not None and current.active:
+                current.press_stop(f"the OPC UA server was shut down (signal {sig})")
+            ended.set()
+
+        await server.start()
+        for sig in ending_signals():
+            try:
+                loop.add_signal_handler(sig, on_signal, sig)
+            except (OSError, ValueError, RuntimeError):
+                continue
+        say(f"rbcnc OPC UA server listening on {server.url}  (machine {server.profile.name}; programs {settings.programs}; "
+            f"{'drives at ' + settings.link if settings.link else 'the simulated machine'}; security "
+            f"{', '.join(opcua.policies)}; {len(server.users.hashes)} user(s); Ctrl-C stops it)")
+        try:
+            await server.run(ended)
+        finally:
+            await asyncio.to_thread(manager.shutdown, "the OPC UA server was shut down")
+            await server.stop()
+
+    previous = {sig: signal.getsignal(sig) for sig in ending_signals()}
+    asyncio.run(main())
+    if said:
+        handler = previous.get(said[0])
+        signal.signal(said[0], handler if handler is not None else signal.SIG_DFL)
+        signal.raise_signal(said[0])

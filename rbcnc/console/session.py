@@ -26,10 +26,23 @@ from .folder import source_lines
 
 TICK = 0.05  # seconds between progress updates of a simulated run (20 a second)
 ACTIVE = ("starting", "running", "m0", "measure", "stopping")
+START_WAIT = 30.0  # s a start on the drives waits for their start checks before it is answered
 
 
 class RunBusy(RuntimeError):
     """A second Run while one is under way (the message says which)."""
+
+
+class Refused(RuntimeError):
+    """A start refused before anything moved: the message says why; ``status`` is the console's HTTP answer."""
+
+    def __init__(self, message: str, status: int = 409) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+def errors_said(count: int) -> str:
+    return f"{count} error{'' if count == 1 else 's'}"
 
 
 @dataclass
@@ -71,6 +84,8 @@ class ConsoleRun:
     compiled: Any = field(default=None, repr=False)  # what runs: its operations and segments (the live picture)
     ends: list[tuple[int, dict[str, Any]]] = field(default_factory=list, repr=False)  # (its last operation, segment)
     trace: list[dict[str, float]] = field(default_factory=list, repr=False)  # on the drives: their readings
+    on_end: Any = field(default=None, repr=False)  # the manager's: the part's results and the notices
+    refused_start: bool = False  # on the drives: it ended before anything was sent (the start was refused)
 
     # ------------------------------------------------------------------ state
     @property
@@ -83,6 +98,13 @@ class ConsoleRun:
                 setattr(self, name, value)
             self.version += 1
             self._changed.notify_all()
+
+    def wait_started(self, timeout: float) -> None:
+        """Block until the run is past its start (moving, holding or ended), or ``timeout``."""
+        deadline = time.monotonic() + timeout
+        seen = -1
+        while self.state == "starting" and time.monotonic() < deadline:
+            seen = self.wait_change(seen if seen >= 0 else self.version, min(0.2, max(0.0, deadline - time.monotonic())))
 
     def wait_change(self, seen: int, timeout: float) -> int:
         """Block until the version passes ``seen`` (or ``timeout``); the version now."""
@@ -189,11 +211,37 @@ class ConsoleRun:
         return None
 
     def end(self, state: str, report: str | None = None, next_step: str | None = None) -> None:
-        self._publish(state=state, report=report, next_step=next_step, finished=time.time())
+        finished = time.time()
+        if self.on_end is not None and state == "done":  # the results are kept before anyone sees "done"
+            self.on_end(self, state, report, finished)
+        self._publish(state=state, report=report, next_step=next_step, finished=finished)
+        if self.on_end is not None and state != "done":
+            self.on_end(self, state, report, finished)
+
+
+@dataclass(frozen=True)
+class PartResult:
+    """A part that ended: what the OPC UA server's Results show (a value a segment, on the program's face)."""
+
+    program: str
+    when: float  # seconds since the epoch
+    ok: bool
+    target_radii: tuple[float, ...]
+    formed_radii: tuple[float, ...]  # NaN: a segment that did not bend (it sprang back straight)
+
+
+@dataclass(frozen=True)
+class Notice:
+    """What the machine's watchers are told: a fault, a stop, a refused start (the console's words)."""
+
+    kind: str  # "fault", "stopped", "refused", "ended"
+    message: str
+    program: str | None = None
 
 
 class RunManager:
-    """The console's one run: refuses a second, keeps the last for its result page."""
+    """The machine's one run, for every face of it (the console's pages, the OPC UA server): refuses a
+    second, keeps the last for its result page, counts the parts and tells its listeners what happened."""
 
     def __init__(self, options: Options, physics: str = "plant", speedup: float = 1.0) -> None:
         self.options = options
@@ -202,6 +250,64 @@ class RunManager:
         self.current: ConsoleRun | None = None
         self._lock = threading.Lock()
         self._count = 0
+        self.parts_done = 0  # parts ended since the manager was made
+        self.last_part: PartResult | None = None
+        self.listeners: list[Any] = []  # called with a Notice, from whichever thread it happened in
+
+    def notify(self, notice: Notice) -> None:
+        for listener in list(self.listeners):
+            try:
+                listener(notice)
+            except Exception:  # noqa: BLE001 - a watcher's failure never stops a run or a start
+                continue
+
+    def start_checked(self, name: str, path: str, checked: Any, link: str | None, on_link: bool,
+                      reset_faults: bool = False, ask: bool = False) -> ConsoleRun:
+        """Start ``name`` (checked by the folder: ``checked.errors``, ``checked.compiled``) on the simulated
+        machine or the drives, with every check a console run makes; Refused (and a notice) when it does not
+        start, with nothing changed."""
+        from rbcnc.jobs import linked
+
+        try:
+            if checked.errors:
+                raise Refused(f"{name} does not pass the checker ({errors_said(checked.errors)}): it does not run",
+                              422)
+            if not on_link:
+                return self.start_sim(name, checked.compiled)
+            if link is None:
+                raise Refused("this console has no drive link (start it with --link URL)", 400)
+            previous = self.current
+            run = self.start_link(name, path, link, None, reset_faults, ask)
+            run.wait_started(START_WAIT)  # the drives' own start checks (positions, faults) answer first
+            if not (run.state == "failed" and run.refused_start):
+                return run
+            with self._lock:  # refused by the drives before anything was sent: the machine is as it was
+                if self.current is run:
+                    self.current = previous
+            raise Refused(run.report or "the drives refused the start", 422)
+        except RunBusy as exc:
+            refused = Refused(str(exc), 409)
+        except linked.SetupError as exc:
+            refused = Refused(str(exc), 422)
+        except Refused as exc:
+            refused = exc
+        self.notify(Notice("refused", f"start of {name} refused: {refused}", name))
+        raise refused
+
+    def _ended(self, run: ConsoleRun, state: str, report: str | None, finished: float) -> None:
+        if run.refused_start:  # a refused start (start_checked says so): not a fault of the machine
+            return
+        if state == "done":
+            try:
+                self.last_part = part_result(run, self.physics, finished)
+            except Exception as exc:  # noqa: BLE001 - the part is done: its results are said missing, not the run
+                self.last_part = PartResult(run.program, finished, False, (), ())
+                run.say(f"the part's results could not be worked out: {type(exc).__name__}: {exc}")
+            self.parts_done += 1
+            self.notify(Notice("ended", f"{run.program}: part done", run.program))
+        elif state in ("stopped", "failed"):
+            self.notify(Notice("stopped" if state == "stopped" else "fault",
+                               f"{run.program}: {report or state}", run.program))
 
     def _claim(self, program: str, path: str, where: str, total: int, resumed: bool = False) -> ConsoleRun:
         with self._lock:
@@ -212,7 +318,8 @@ class RunManager:
                 raise RunBusy(f"{current.program} is running on {where_now} ({current.state}{at}): "
                               "stop it or let it finish first")
             self._count += 1
-            self.current = ConsoleRun(self._count, program, path, where, total, source_lines(path), resumed)
+            self.current = ConsoleRun(self._count, program, path, where, total, source_lines(path), resumed,
+                                      on_end=self._ended)
             return self.current
 
     def _start(self, run: ConsoleRun, target, *args: Any) -> ConsoleRun:
@@ -229,11 +336,14 @@ class RunManager:
                    reset_faults: bool = False, ask: bool = False) -> ConsoleRun:
         from rbcnc.jobs import linked
 
+        previous = self.current
         run = self._claim(program, path, url, 0, resumed=resume is not None)
         try:
             prepared = linked.prepare(path, url, self.options, None, resume, None, reset_faults)
-        except linked.SetupError as exc:
-            run.end("failed", str(exc))
+        except linked.SetupError:
+            with self._lock:  # refused before anything was sent: the machine's state is as it was
+                if self.current is run:
+                    self.current = previous
             raise
         run.total = len(prepared.compiled.ops)
         run.journal_path = prepared.journal_path
@@ -365,6 +475,7 @@ class RunManager:
             truth()
             advice = linked.stop_advice(exc, run.program, url, prepared.journal_path if link.journal else None)
             report = linked.stop_report(exc, run.lines, prepared.journal_path if link.journal else None, None)
+            run.refused_start = not (exc.sent or link.wrote)  # the drives refused it: nothing was sent
             run.end("stopped" if exc.sent or link.wrote else "failed", report.text,
                     "Resume finishes the part from its journal" if advice and "--resume" in advice else advice)
             return
@@ -410,6 +521,31 @@ def so_far(run: ConsoleRun, physics: str) -> Any:
     elif run.state == "done":
         ops = list(compiled.ops)
     return runs.formed_so_far(compiled, ops, physics)
+
+
+def part_result(run: ConsoleRun, physics: str, when: float) -> PartResult:
+    """The results of a part that ended: on the simulated machine, its segments as simulated; on the drives,
+    the part the drives' own readings bent (the simulator's physics on the moves they made), each segment
+    judged against its target as verify judges it."""
+    segments = run.segments
+    if run.where != "sim" and run.compiled is not None and run.compiled.setup is not None:
+        from rbcnc.jobs import runs
+
+        compiled = run.compiled
+        part = so_far(run, physics)
+        if part is not None:
+            setup = compiled.setup
+            segments = [runs.judge(segment, part, setup.tolerance, setup.machine.straight_sagitta,
+                                   setup.section).to_json() for segment in compiled.segments]
+    targets, formed = [], []
+    for segment in segments:
+        on_face = segment.get("face") not in (None, "centre") and segment.get("face_target_radius") is not None
+        target = segment.get("face_target_radius") if on_face else segment.get("target_radius")
+        radius = segment.get("face_radius") if on_face else segment.get("radius")
+        targets.append(float(target) if target is not None else float("nan"))
+        formed.append(float(radius) if radius is not None else float("nan"))
+    ok = bool(segments) and all(bool(segment.get("ok")) for segment in segments)
+    return PartResult(run.program, when, ok, tuple(targets), tuple(formed))
 
 
 def _guarded(run: ConsoleRun, target, *args: Any) -> None:

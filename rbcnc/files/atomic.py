@@ -12,12 +12,13 @@ import os
 import tempfile
 
 
-def write_atomic(path: str, data: str | bytes) -> None:
+def write_atomic(path: str, data: str | bytes, new_mode: int | None = None) -> None:
     """Replace ``path`` with ``data``: all of it or, if anything fails, none of it.
 
     A symlink is written through (the temporary file is made beside its
     target, which is replaced); the file keeps its mode, and its owner and
-    group where this user may set them."""
+    group where this user may set them.  A new file gets ``new_mode`` (a private
+    file: 0o600), else what the umask leaves of 0o666."""
     target = os.path.realpath(path)
     folder = os.path.dirname(target)
     try:
@@ -41,7 +42,7 @@ def write_atomic(path: str, data: str | bytes) -> None:
             else:
                 umask = os.umask(0)
                 os.umask(umask)
-                os.fchmod(handle.fileno(), 0o666 & ~umask)
+                os.fchmod(handle.fileno(), (0o666 & ~umask) if new_mode is None else new_mode)
             os.fsync(handle.fileno())
         os.replace(handle.name, target)
     except BaseException:

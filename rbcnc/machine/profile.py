@@ -106,6 +106,7 @@ class MachineProfile(NamedTuple):
         return self.rolls.side_diameter / 2
     correction_band: float = 0.0  # bending.correction_band: ± share of a planned feed the force loop may move it
     gauge: Gauge | None = None  # gauge: a radius meter downstream of the rolls (measured passes)
+    identification: dict[str, str] | None = None  # identification: manufacturer, model, serial_number (OPC UA)
 
     @property
     def measures_force(self) -> bool:
@@ -225,8 +226,9 @@ def _kind(value) -> str:
 
 _KEYS = {
     "": ("rbcnc-machine", "name", "description", "rolls", "position_accuracy", "axes", "clamp", "bending", "link",
-         "max_dwell", "max_cycle_time", "verify", "simulation", "limits", "handling", "gauge"),
+         "max_dwell", "max_cycle_time", "verify", "simulation", "limits", "handling", "gauge", "identification"),
     "gauge": ("distance_mm", "chord_mm", "accuracy_mm"),
+    "identification": ("manufacturer", "model", "serial_number"),
     "limits": ("side_roll_force_kN", "drive_torque_Nm"),
     "handling": ("leading_allowance", "trailing_allowance"),
     "verify": ("straight_sagitta",),
@@ -386,7 +388,24 @@ def build_profile(doc, path: str) -> MachineProfile:
         trailing_allowance=_allowance(read, doc, "trailing_allowance", bending),
         correction_band=read.optional(bending, "correction_band", "bending", CORRECTION_BAND, low=0, high=0.5),
         gauge=_gauge(read, doc, read.table(link_doc, "bases"), link),
+        identification=_identification(read, doc),
     )
+
+
+def _identification(read: _Reader, doc: dict) -> dict[str, str] | None:
+    """The optional ``identification:`` section: what the machine's plate says (the OPC UA server shows it)."""
+    if doc.get("identification") is None:
+        return None
+    table = _optional_table(read, doc, "identification")
+    found = {}
+    for key in ("manufacturer", "model", "serial_number"):
+        value = table.get(key)
+        if value is None:
+            continue
+        if not isinstance(value, str | int) or isinstance(value, bool) or len(str(value)) > 200:
+            read.fail(f"identification.{key}", "must be text of at most 200 characters")
+        found[key] = str(value)
+    return found
 
 
 def _gauge(read: _Reader, doc: dict, bases_doc: dict, link: LinkMap) -> Gauge | None:

@@ -1,0 +1,519 @@
+"""The machine on the shop's network: an OPC UA server (asyncua) over the console's one run.
+
+An MES, a SCADA or a dashboard reads the machine and gives it jobs over OPC
+UA.  The server shows the run the console's :class:`RunManager` holds — the
+same object the console's pages read — so a part started from either shows
+in both, and Start and Stop go through the manager's one start path and the
+link's one stop path.  The address space follows the OPC UA companion
+specifications' browse names (OPC 40001-1 Machinery, 40001-3 Job
+Management), in rbcnc's own namespace (``NAMESPACE``): docs/opcua.md says
+why and lists every node.
+
+The values are read from the run on the server's own event loop ten times a
+second and written only when they change; Stop is answered on that loop at
+once (it sets the link's stop request, nothing more), while a Start's check
+runs in a thread of its own.  Anonymous sessions browse, read and subscribe;
+only a user of the users file (``users.py``) calls a method, and nobody
+writes.  The server's key and certificate are made on first start in the
+private folder (``files/private.py``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import datetime
+import math
+import os
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from .folder import NotInFolder, ProgramFolder
+from .security import is_loopback
+from .session import ConsoleRun, Notice, Refused, RunManager
+from .users import Users
+
+NAMESPACE = "urn:rbcnc:opcua"
+PATH = "rbcnc"  # opc.tcp://HOST:PORT/rbcnc
+UPDATE = 0.1  # s between reads of the run: subscriptions see a change within this
+PROBE = 1.0  # s between reads of idle drives (positions, faults, whether they answer)
+POLICIES = ("none", "sign", "encrypt")  # None, Basic256Sha256 Sign, Basic256Sha256 SignAndEncrypt
+AXES_SHOWN = ("Z", "X1", "X2", "U", "P")
+JOB_STATES = {"starting": "Running", "running": "Running", "stopping": "Running", "m0": "Held", "measure": "Held",
+              "stopped": "Stopped", "done": "Ended", "failed": "Faulted"}
+
+
+class OpcUaRefused(RuntimeError):
+    """The server will not start as asked (the message says why and what to do)."""
+
+
+@dataclass
+class OpcUaSettings:
+    host: str = "127.0.0.1"
+    port: int = 4840
+    policies: tuple[str, ...] = POLICIES
+    users: str | None = None  # the users file (default: the private folder's)
+    machine: str | None = None  # the machine profile (default: rbcnc's default machine)
+
+
+def exposure_problem(settings: OpcUaSettings, users: Users) -> str | None:
+    """Why the server must not listen as asked (None: it may): off loopback it needs a user and a policy
+    other than None, as the console needs its token."""
+    unknown = [policy for policy in settings.policies if policy not in POLICIES]
+    if unknown or not settings.policies:
+        return f"unknown security policy {', '.join(unknown) or '(none given)'}: choose from {', '.join(POLICIES)}"
+    if is_loopback(settings.host):
+        return None
+    if not users.hashes:
+        return (f"OPC UA on {settings.host} (off loopback) needs at least one user: add one with "
+                f"rbcnc opcua-user NAME{'' if settings.users is None else ' --users ' + settings.users}")
+    if set(settings.policies) <= {"none"}:
+        return (f"OPC UA on {settings.host} (off loopback) needs a security policy other than None: "
+                "--opcua-security sign,encrypt")
+    return None
+
+
+@dataclass
+class _Shown:
+    """The nodes the server writes, and what they last held (a value is written only when it changed)."""
+
+    nodes: dict[str, Any] = field(default_factory=dict)
+    types: dict[str, Any] = field(default_factory=dict)
+    values: dict[str, Any] = field(default_factory=dict)
+
+
+class MachineServer:
+    """The OPC UA server of one machine, over ``manager`` (the console's run) and ``folder`` (its programs)."""
+
+    def __init__(self, manager: RunManager, folder: ProgramFolder, link: str | None, settings: OpcUaSettings,
+                 users: Users, say=None) -> None:
+        from rbcnc.machine import DEFAULT_MACHINE
+        from rbcnc.machine.profile import load_profile
+
+        self.manager = manager
+        self.folder = folder
+        self.link = link
+        self.settings = settings
+        self.users = users
+        self.say = say or (lambda text: None)
+        self.profile = load_profile(settings.machine or DEFAULT_MACHINE)
+        self.shown = _Shown()
+        self.server: Any = None
+        self.events: Any = None
+        self.notices: asyncio.Queue[Notice] | None = None
+        self.loop: asyncio.AbstractEventLoop | None = None
+        self.drives: dict[str, Any] | None = None  # the idle drives' last reading (None: not read, or no answer)
+        self.drives_answer = link is None  # the simulated machine is always there
+        self.verified: dict[tuple[str, str], bool] = {}  # (name, password digest) -> a check that passed
+        self.url = f"opc.tcp://{_shown_host(settings.host)}:{settings.port}/{PATH}"
+
+    # ------------------------------------------------------------------ the server
+    async def start(self) -> None:
+        from asyncua import Server, ua
+
+        problem = exposure_problem(self.settings, self.users)
+        if problem:
+            raise OpcUaRefused(problem)
+        import logging
+
+        logging.getLogger("asyncua").setLevel(logging.ERROR)  # its chatter (session timeouts, …) is not the operator's
+        self.loop = asyncio.get_running_loop()
+        self.notices = asyncio.Queue()
+        server = Server(user_manager=_user_manager(self))
+        await server.init()
+        server.set_endpoint(self.url)
+        server.set_server_name(f"rbcnc {self.profile.name}")
+        await server.set_application_uri(f"urn:rbcnc:{self.profile.name}")
+        wanted = {"none": ua.SecurityPolicyType.NoSecurity,
+                  "sign": ua.SecurityPolicyType.Basic256Sha256_Sign,
+                  "encrypt": ua.SecurityPolicyType.Basic256Sha256_SignAndEncrypt}
+        rules: Any = _rules()  # (asyncua's annotation names its own ruleset class; the interface is the base's)
+        server.set_security_policy([wanted[policy] for policy in self.settings.policies], permission_ruleset=rules)
+        server.set_identity_tokens([ua.AnonymousIdentityToken, ua.UserNameIdentityToken])
+        if set(self.settings.policies) - {"none"}:
+            key, cert = await _certificate(self.settings.host, f"urn:rbcnc:{self.profile.name}")
+            await server.load_certificate(cert)
+            await server.load_private_key(key)
+        await self._build(server)
+        await server.start()
+        self.server = server
+        self.manager.listeners.append(self._heard)
+
+    async def stop(self) -> None:
+        if self._heard in self.manager.listeners:
+            self.manager.listeners.remove(self._heard)
+        if self.server is not None:
+            await self.server.stop()
+            self.server = None
+
+    async def run(self, ended: asyncio.Event) -> None:
+        """Keep the values and the events up to date until ``ended`` is set."""
+        probe = asyncio.ensure_future(self._probe_drives()) if self.link is not None else None
+        try:
+            while not ended.is_set():
+                try:
+                    await self._update()
+                    await self._raise_events()
+                except Exception as exc:  # noqa: BLE001 - a value that could not be shown never ends the server
+                    self.say(f"OPC UA: a value could not be updated: {type(exc).__name__}: {exc}")
+                try:
+                    await asyncio.wait_for(ended.wait(), UPDATE)
+                except TimeoutError:
+                    pass
+        finally:
+            if probe is not None:
+                probe.cancel()
+
+    # ------------------------------------------------------------------ the address space
+    async def _build(self, server) -> None:
+        from asyncua import ua
+
+        ns = await server.register_namespace(NAMESPACE)
+        machines = await server.nodes.objects.add_folder(ns, "Machines")
+        machine = await machines.add_object(ns, self.profile.name)
+        self.machine_node = machine
+        said = self.profile.identification or {}
+        identification = await machine.add_object(ns, "Identification")
+        from rbcnc import __version__
+
+        await identification.add_variable(ns, "Manufacturer", ua.LocalizedText(said.get("manufacturer", "")))
+        await identification.add_variable(ns, "Model", ua.LocalizedText(said.get("model", self.profile.description)))
+        await identification.add_variable(ns, "SerialNumber", said.get("serial_number", ""), ua.VariantType.String)
+        await identification.add_variable(ns, "SoftwareRevision", f"rbcnc {__version__}", ua.VariantType.String)
+        blocks = await machine.add_object(ns, "MachineryBuildingBlocks")
+        item = await blocks.add_object(ns, "MachineryItemState")
+        mode = await blocks.add_object(ns, "MachineryOperationMode")
+        await self._variable(ns, item, "CurrentState", "item_state", ua.LocalizedText("NotAvailable"),
+                             ua.VariantType.LocalizedText)
+        await self._variable(ns, mode, "CurrentState", "operation_mode",
+                             ua.LocalizedText("None" if self.link is None else "Processing"), ua.VariantType.LocalizedText)
+        monitoring = await machine.add_object(ns, "Monitoring")
+        for axis in AXES_SHOWN:
+            node = await monitoring.add_object(ns, axis)
+            await self._variable(ns, node, "ActualPosition", f"position.{axis}", 0.0, ua.VariantType.Double)
+            await self._variable(ns, node, "Force", f"force.{axis}", math.nan, ua.VariantType.Double)
+        job = await machine.add_object(ns, "Job")
+        await self._variable(ns, job, "Program", "program", "", ua.VariantType.String)
+        await self._variable(ns, job, "State", "job_state", "Ready", ua.VariantType.String)
+        for name, key in (("Operation", "operation"), ("OperationCount", "operations"), ("Line", "line"),
+                          ("PartsDone", "parts")):
+            await self._variable(ns, job, name, key, 0, ua.VariantType.UInt32)
+        program = _argument("Program", ua.ObjectIds.String, "a program of the console's programs folder, by name")
+        accepted = _argument("Accepted", ua.ObjectIds.Boolean, "the part was started")
+        reason = _argument("Reason", ua.ObjectIds.String, "why not (empty when started)")
+        await job.add_method(ns, "Start", self._start, [program], [accepted, reason])
+        await job.add_method(ns, "Stop", self._stop, [], [])
+        await job.add_method(ns, "Continue", self._continue, [], [])
+        results = await machine.add_object(ns, "Results")
+        last = await results.add_object(ns, "LastPart")
+        await self._variable(ns, last, "Program", "last.program", "", ua.VariantType.String)
+        await self._variable(ns, last, "When", "last.when", datetime.datetime(1601, 1, 1, tzinfo=datetime.UTC),
+                             ua.VariantType.DateTime)
+        await self._variable(ns, last, "Ok", "last.ok", False, ua.VariantType.Boolean)
+        await self._variable(ns, last, "TargetRadii", "last.targets", [], ua.VariantType.Double, array=True)
+        await self._variable(ns, last, "FormedRadii", "last.formed", [], ua.VariantType.Double, array=True)
+        self.events = await server.get_event_generator(ua.ObjectIds.BaseEventType, machine)
+
+    async def _variable(self, ns: int, parent, name: str, key: str, value: Any, kind: Any, array: bool = False) -> None:
+        from asyncua import ua
+
+        node = await parent.add_variable(ns, name, ua.Variant(value, kind, is_array=array) if array else value, kind)
+        if array:
+            await node.write_value_rank(1)
+            await node.write_array_dimensions([0])
+        self.shown.nodes[key] = node
+        self.shown.types[key] = (kind, array)
+        self.shown.values[key] = value
+
+    # ------------------------------------------------------------------ values
+    def values(self) -> dict[str, Any]:
+        """Every value the server shows, read from the run (the console's own state) and the drives."""
+        from asyncua import ua
+
+        run = self.manager.current
+        found: dict[str, Any] = {}
+        positions: dict[str, float] = {}
+        forces: dict[str, float] = {}
+        if run is not None:
+            snap = run.snapshot()
+            positions, forces = snap["positions"], snap["forces"]
+            found["program"] = run.program
+            found["job_state"] = JOB_STATES.get(run.state, "Ready")
+            index = snap["index"]
+            found["operation"] = 0 if index is None else (snap["total"] if run.state == "done" else index + 1)
+            found["operations"] = int(snap["total"] or 0)
+            found["line"] = int(snap["line"] or 0)
+        if (run is None or not run.active) and self.drives is not None:
+            positions = {axis: status.actual for axis, status in self.drives.items()}
+            forces = {axis: status.force for axis, status in self.drives.items() if status.force is not None}
+        if not positions:
+            from rbcnc.machine.safety import Monitor
+
+            positions = dict(Monitor(self.profile).position)
+        for axis in AXES_SHOWN:
+            found[f"position.{axis}"] = float(positions.get(axis, 0.0))
+            force = forces.get(axis)
+            if axis == "P":
+                found[f"force.{axis}"] = float(positions.get("P", 0.0))  # the clamp's force is its position, kN
+            elif axis in ("X1", "X2") and force is not None:
+                found[f"force.{axis}"] = float(force) / 1000.0  # N -> kN
+            else:
+                found[f"force.{axis}"] = math.nan  # not reported (Z's drive reports torque, not force)
+        found["parts"] = self.manager.parts_done
+        last = self.manager.last_part
+        if last is not None:
+            found["last.program"] = last.program
+            found["last.when"] = datetime.datetime.fromtimestamp(last.when, datetime.UTC)
+            found["last.ok"] = last.ok
+            found["last.targets"] = list(last.target_radii)
+            found["last.formed"] = list(last.formed_radii)
+        found["item_state"] = ua.LocalizedText(self._item_state(run))
+        return found
+
+    def _item_state(self, run: ConsoleRun | None) -> str:
+        if run is not None and run.active:
+            return "Executing"
+        if not self.drives_answer:
+            return "NotAvailable"
+        if (run is not None and run.state in ("stopped", "failed")) or self._drive_fault():
+            return "OutOfService"  # a fault or a stop not yet cleared (the next start clears it)
+        return "NotExecuting"
+
+    def _drive_fault(self) -> bool:
+        from rbcnc.machine.link.cia402 import is_fault
+
+        return self.drives is not None and any(is_fault(status.statusword) for status in self.drives.values())
+
+    async def _update(self) -> None:
+        from asyncua import ua
+
+        for key, value in self.values().items():
+            if _same(self.shown.values.get(key), value):
+                continue
+            kind, array = self.shown.types[key]
+            self.shown.values[key] = value
+            await self.shown.nodes[key].write_value(ua.DataValue(ua.Variant(value, kind, is_array=array)))
+
+    async def _probe_drives(self) -> None:
+        """Read the idle drives once a second (their positions, a fault, whether they answer at all), on a
+        connection of the probe's own that arms no watchdog; never while a run has the drives."""
+        from rbcnc.machine.link.client import DriveLink, parse_url
+
+        endpoint = parse_url(self.link or "")
+        while True:
+            run = self.manager.current
+            if run is None or not run.active:
+                def read() -> dict[str, Any] | None:
+                    probe = DriveLink(self.profile, endpoint, handle_signals=False)
+                    try:
+                        return probe.status()
+                    except Exception:  # noqa: BLE001 - no answer, a refused read: the drives are not there
+                        return None
+                    finally:
+                        probe.bus.close()
+
+                status = await asyncio.to_thread(read)
+                if self.manager.current is None or not self.manager.current.active:
+                    self.drives = status
+                    self.drives_answer = status is not None
+            else:
+                self.drives, self.drives_answer = None, True
+            await asyncio.sleep(PROBE)
+
+    # ------------------------------------------------------------------ events
+    def _heard(self, notice: Notice) -> None:
+        """A notice from the manager (any thread): onto the server's loop, raised as an event there."""
+        loop, queue = self.loop, self.notices
+        if loop is None or queue is None or loop.is_closed():
+            return
+        try:
+            loop.call_soon_threadsafe(queue.put_nowait, notice)
+        except RuntimeError:  # the loop is closing
+            pass
+
+    async def _raise_events(self) -> None:
+        assert self.notices is not None
+        while not self.notices.empty():
+            notice = self.notices.get_nowait()
+            if notice.kind == "ended":
+                continue  # a part done is a result, not an event
+            self.events.event.Severity = {"fault": 800, "stopped": 600, "refused": 400}.get(notice.kind, 300)
+            self.events.event.SourceName = self.profile.name
+            await self.events.trigger(message=notice.message[:1000])
+
+    # ------------------------------------------------------------------ methods
+    async def _start(self, parent, program) -> list:
+        from asyncua import ua
+
+        name = program.Value if hasattr(program, "Value") else program
+        accepted, reason = await asyncio.to_thread(self._start_named, name if isinstance(name, str) else "")
+        if accepted:
+            await self._update()  # Job/State says Running before the answer arrives
+        return [ua.Variant(accepted, ua.VariantType.Boolean), ua.Variant(reason, ua.VariantType.String)]
+
+    def _start_named(self, name: str) -> tuple[bool, str]:
+        """The console's start path for a program of its folder: (accepted, why not)."""
+        if not name:
+            return self._refuse("Start needs a program's name (a .rbp of the programs folder)")
+        try:
+            path = self.folder.path(name)
+        except NotInFolder:
+            return self._refuse(f"{name[:80]!r} is not a program of the programs folder")
+        if not os.path.isfile(path):
+            return self._refuse(f"{name} is not in the programs folder")
+        checked = self.folder.check(name)
+        setup = checked.compiled.setup
+        if not checked.errors and setup is not None and setup.machine.name != self.profile.name:
+            return self._refuse(f"{name} is for the machine {setup.machine.name}; this is {self.profile.name}")
+        try:
+            self.manager.start_checked(name, path, checked, self.link, self.link is not None)
+        except Refused as exc:
+            return False, str(exc)
+        return True, ""
+
+    def _refuse(self, why: str) -> tuple[bool, str]:
+        self.manager.notify(Notice("refused", f"start refused: {why}"))
+        return False, why
+
+    async def _stop(self, parent) -> list:
+        run = self.manager.current  # on the loop, at once: the link's one stop path takes it at its next poll
+        if run is not None:
+            run.press_stop("stopped over OPC UA")
+        return []
+
+    async def _continue(self, parent) -> Any:
+        from asyncua import ua
+
+        run = self.manager.current
+        if run is None or not run.press_continue():  # no run holds at an M0
+            bad: Any = ua.StatusCodes.BadInvalidState
+            return ua.StatusCode(bad)
+        return []
+
+
+def _same(before: Any, after: Any) -> bool:
+    if isinstance(before, float) and isinstance(after, float):
+        return before == after or (math.isnan(before) and math.isnan(after))
+    if isinstance(before, list) and isinstance(after, list):
+        return len(before) == len(after) and all(_same(a, b) for a, b in zip(before, after))
+    return bool(before == after)
+
+
+def _argument(name: str, kind: int, what: str):
+    from asyncua import ua
+
+    argument = ua.Argument()
+    argument.Name = name
+    number: Any = kind
+    argument.DataType = ua.NodeId(number)
+    argument.ValueRank = -1
+    argument.ArrayDimensions = []
+    argument.Description = ua.LocalizedText(what)
+    return argument
+
+
+def _shown_host(host: str) -> str:
+    return f"[{host}]" if ":" in host else host
+
+
+async def _certificate(host: str, uri: str) -> tuple[str, str]:
+    """The server's key and certificate, made once in the private folder (the key 0600)."""
+    from pathlib import Path
+
+    from asyncua.crypto.cert_gen import setup_self_signed_certificate
+    from cryptography.x509.oid import ExtendedKeyUsageOID
+
+    from rbcnc.files import private
+
+    where = private.folder("opcua")
+    key, cert = os.path.join(where, "server-key.pem"), os.path.join(where, "server-cert.der")
+    name = socket.gethostname()  # (the DNS name clients check; an address is not one)
+    await setup_self_signed_certificate(Path(key), Path(cert), uri, name, [ExtendedKeyUsageOID.SERVER_AUTH],
+                                        {"commonName": f"rbcnc {name}", "organizationName": "rbcnc"})
+    os.chmod(key, 0o600)
+    return key, cert
+
+
+def _rules():
+    """Who may do what (asyncua's PermissionRuleset interface): anonymous sessions browse, read and subscribe;
+    users also call methods; nobody writes or changes the address space."""
+    from asyncua import ua
+    from asyncua.crypto.permission_rules import USER_TYPES, PermissionRuleset, UserRole
+
+    denied: set[Any] = {ua.ObjectIds.WriteRequest_Encoding_DefaultBinary}
+    kinds: list[Any] = [kind for kind in USER_TYPES if kind not in denied]
+    reading = {ua.NodeId(kind) for kind in kinds}
+    call: Any = ua.ObjectIds.CallRequest_Encoding_DefaultBinary
+    allowed = {UserRole.User: reading, UserRole.Admin: reading, UserRole.Anonymous: reading - {ua.NodeId(call)}}
+
+    class Rules(PermissionRuleset):
+        def check_validity(self, user, action_type_id, body) -> bool:
+            return action_type_id in allowed.get(user.role, set())
+
+    return Rules()
+
+
+def _user_manager(server: MachineServer):
+    """asyncua's UserManager interface: anonymous is Anonymous; a name and password must be in the users file."""
+    import hashlib
+
+    from asyncua.crypto.permission_rules import User, UserRole
+    from asyncua.server.user_managers import UserManager
+
+    class Users(UserManager):
+        def get_user(self, iserver, username=None, password=None, certificate=None):
+            if username is None:  # an anonymous token (the server offers no certificate tokens; ``certificate``
+                return User(role=UserRole.Anonymous)  # is the secure channel's, not a user's)
+            text = password.decode("utf-8", "replace") if isinstance(password, bytes) else (password or "")
+            key = (username, hashlib.sha256(text.encode("utf-8")).hexdigest())
+            if key in server.verified or server.users.check(username, text):
+                server.verified[key] = True
+                return User(role=UserRole.User, name=username)
+            return None
+
+    return Users()
+
+
+# ---------------------------------------------------------------------- serving it
+def serve_in_thread(machine: MachineServer, ready: threading.Event, errors: list[BaseException]):
+    """The server on an event loop of its own in a thread (beside the console's): (thread, stop)."""
+    state: dict[str, Any] = {}
+
+    async def main() -> None:
+        ended = asyncio.Event()
+        state["loop"], state["ended"] = asyncio.get_running_loop(), ended
+        try:
+            await machine.start()
+        except BaseException as exc:  # noqa: BLE001 - said by the caller, which waits for ready
+            errors.append(exc)
+            ready.set()
+            return
+        ready.set()
+        try:
+            await machine.run(ended)
+        finally:
+            await machine.stop()
+
+    def stop() -> None:
+        loop, ended = state.get("loop"), state.get("ended")
+        if loop is not None and ended is not None and not loop.is_closed():
+            try:
+                loop.call_soon_threadsafe(ended.set)
+            except RuntimeError:
+                pass
+
+    thread = threading.Thread(target=lambda: asyncio.run(main()), name="rbcnc-opcua", daemon=True)
+    thread.start()
+    return thread, stop
+
+
+def wait_ready(ready: threading.Event, errors: list[BaseException], timeout: float = 60.0) -> None:
+    """Wait for a server started in a thread; its failure raised here (OpcUaRefused, OSError)."""
+    deadline = time.monotonic() + timeout
+    while not ready.wait(0.1):
+        if time.monotonic() > deadline:
+            raise OpcUaRefused("the OPC UA server did not start within a minute")
+    if errors:
+        raise errors[0]

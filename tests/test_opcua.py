@@ -1,0 +1,319 @@
+"""The OPC UA server, through asyncua's client: browse, read, subscribe, Start, Stop, events, security."""
+
+import asyncio
+import os
+import stat
+
+import pytest
+
+from .consolekit import post, shop_folder, wait_state
+from .opcuakit import METHODS, PASSWORD, PATHS, USER, Machine, at, call, connected, machine_node, read, until
+
+BAD = "O1 if\nO1 endif\n%\n"  # does not pass the checker (E211)
+
+
+@pytest.fixture
+def machine(tmp_path):
+    made = []
+
+    def start(*args, **kwargs):
+        folder = kwargs.pop("folder", None) or shop_folder(tmp_path)
+        (folder / "broken.rbp").write_text(BAD)
+        kwargs.setdefault("users", () if made else ((USER, PASSWORD),))  # (the users file is the test's own)
+        found = Machine(folder, tmp_path, *args, **kwargs)
+        made.append(found)
+        return found
+
+    yield start
+    for found in made:
+        found.close()
+
+
+def test_every_browse_path_of_the_spec_reads_with_its_type(machine):
+    from asyncua import ua
+
+    m = machine()
+
+    async def main():
+        async with connected(m.url) as client:
+            found = {}
+            for path, kind in PATHS.items():
+                node = await at(client, path)
+                value = await node.read_data_value()
+                assert value.StatusCode.is_good(), path
+                assert value.Value.VariantType == getattr(ua.VariantType, kind), (path, value.Value.VariantType)
+                found[path] = value.Value.Value
+            for path in METHODS:
+                node = await at(client, path)
+                assert await node.read_node_class() == ua.NodeClass.Method, path
+            start = await at(client, "Job/Start")
+            arguments = await (await start.get_child(["0:InputArguments"])).read_value()
+            outputs = await (await start.get_child(["0:OutputArguments"])).read_value()
+            machine_object, _ = await machine_node(client)
+            notifier = await machine_object.read_event_notifier()
+            return found, [a.Name for a in arguments], [a.Name for a in outputs], notifier
+
+    found, arguments, outputs, notifier = asyncio.run(main())
+    assert found["Identification/Model"].Text.startswith("Four-roll CNC profile bending machine")
+    assert found["Identification/SoftwareRevision"].startswith("rbcnc ")
+    assert found["MachineryBuildingBlocks/MachineryItemState/CurrentState"].Text == "NotExecuting"
+    assert found["MachineryBuildingBlocks/MachineryOperationMode/CurrentState"].Text == "None"  # simulated
+    assert found["Job/State"] == "Ready" and found["Job/PartsDone"] == 0
+    assert found["Monitoring/U/ActualPosition"] > 0  # the lower roll starts open (G28's state)
+    assert arguments == ["Program"] and outputs == ["Accepted", "Reason"]
+    assert ua.EventNotifier.SubscribeToEvents in notifier
+
+
+def test_anonymous_reads_but_calls_and_writes_nothing(machine):
+    from asyncua import ua
+    from asyncua.ua.uaerrors import BadUserAccessDenied
+
+    m = machine()
+
+    async def main():
+        async with connected(m.url) as client:
+            for path in METHODS:
+                with pytest.raises(BadUserAccessDenied):
+                    await call(client, path, *(["z-frame.rbp"] if path.endswith("Start") else []))
+            with pytest.raises(BadUserAccessDenied):
+                await (await at(client, "Job/Program")).write_value(ua.Variant("z-frame.rbp", ua.VariantType.String))
+            return await read(client, "Job/State")
+
+    assert asyncio.run(main()) == "Ready"
+    assert m.manager.current is None  # nothing started
+
+
+def test_a_wrong_password_gets_no_session(machine):
+    from asyncua.ua.uaerrors import BadUserAccessDenied
+
+    m = machine()
+
+    async def main():
+        async with connected(m.url, USER, "not-the-password"):
+            pass
+
+    with pytest.raises(BadUserAccessDenied):
+        asyncio.run(main())
+
+
+def test_a_job_from_the_mes_start_bent_results_read_and_the_console_shows_it(machine):
+    m = machine()
+
+    async def main():
+        async with connected(m.url, USER, PASSWORD) as client:
+            accepted = await call(client, "Job/Start", "z-frame.rbp")
+            running = await read(client, "Job/State")
+            shown = m.http.get("/run/state").json()  # one machine, one truth: the console shows the same run
+            busy = await call(client, "Job/Start", "ring.rbp")
+            await until(client, "Job/State", lambda state: state == "Ended")
+            values = {path: await read(client, path) for path in PATHS if path.startswith(("Results", "Job"))}
+            return accepted, running, shown, busy, values
+
+    accepted, running, shown, busy, values = asyncio.run(main())
+    assert accepted == [True, ""]
+    assert running in ("Running", "Ended") and shown["program"] == "z-frame.rbp"
+    assert busy[0] is False and "z-frame.rbp is running" in busy[1]
+    assert values["Job/PartsDone"] == 1 and values["Job/Program"] == "z-frame.rbp"
+    assert values["Job/Operation"] == values["Job/OperationCount"] > 0
+    assert values["Results/LastPart/Program"] == "z-frame.rbp"
+    record = m.manager.current.segments  # what the console's result page shows of the part
+    assert values["Results/LastPart/TargetRadii"] == [s["target_radius"] for s in record]
+    assert values["Results/LastPart/FormedRadii"] == pytest.approx([s["radius"] for s in record])
+    assert values["Results/LastPart/Ok"] is all(s["ok"] for s in record)
+    assert values["Results/LastPart/When"].year >= 2024
+
+
+def test_a_part_started_in_the_console_shows_in_opc_ua(machine):
+    m = machine()
+    m.http.get("/")
+    answer = post(m.http, "/programs/ring.rbp/run", {"on": "sim"})
+    assert answer.status_code == 303, answer.text
+
+    async def main():
+        async with connected(m.url) as client:
+            program = await until(client, "Job/Program", lambda name: name == "ring.rbp")
+            await until(client, "Job/State", lambda state: state == "Ended")
+            return program, await read(client, "Job/PartsDone")
+
+    assert asyncio.run(main()) == ("ring.rbp", 1)
+    assert wait_state(m.http, ("done",))["program"] == "ring.rbp"
+
+
+def test_a_refused_start_changes_nothing_says_why_and_raises_an_event(machine):
+    from asyncua import ua
+
+    m = machine()
+
+    class Events:
+        def __init__(self):
+            self.seen = []
+
+        def event_notification(self, event):
+            self.seen.append(event)
+
+    async def main():
+        async with connected(m.url, USER, PASSWORD) as client:
+            handler = Events()
+            subscription = await client.create_subscription(50, handler)
+            machine_object, _ = await machine_node(client)
+            await subscription.subscribe_events(machine_object, ua.ObjectIds.BaseEventType)
+            broken = await call(client, "Job/Start", "broken.rbp")
+            missing = await call(client, "Job/Start", "../etc/passwd")
+            for _ in range(100):
+                if len(handler.seen) >= 2:
+                    break
+                await asyncio.sleep(0.05)
+            return broken, missing, handler.seen, await read(client, "Job/State")
+
+    broken, missing, seen, state = asyncio.run(main())
+    assert broken[0] is False and "broken.rbp does not pass the checker (2 errors): it does not run" in broken[1]
+    assert missing[0] is False and "not a program of the programs folder" in missing[1]
+    assert state == "Ready" and m.manager.current is None
+    messages = [event.Message.Text for event in seen]
+    assert any("broken.rbp does not pass the checker" in text for text in messages), messages
+    assert all(event.SourceName == "jing2023" for event in seen)
+
+
+def test_values_come_by_subscription_at_least_twice_a_second_while_running(machine):
+    import time
+
+    m = machine(speedup=20.0)
+
+    class Changes:
+        def __init__(self):
+            self.at = []
+
+        def datachange_notification(self, node, value, data):
+            self.at.append((time.monotonic(), value))
+
+    async def main():
+        async with connected(m.url, USER, PASSWORD) as client:
+            handler = Changes()
+            subscription = await client.create_subscription(100, handler)
+            await subscription.subscribe_data_change(await at(client, "Monitoring/Z/ActualPosition"))
+            await call(client, "Job/Start", "z-frame.rbp")
+            began = time.monotonic()
+            await asyncio.sleep(3.0)
+            await call(client, "Job/Stop")
+            state = await until(client, "Job/State", lambda state: state == "Stopped")
+            return handler.at, began, state, await read(client, "MachineryBuildingBlocks/MachineryItemState/CurrentState")
+
+    changes, began, state, item = asyncio.run(main())
+    moving = [when for when, _ in changes if when >= began + 0.5]  # after the clamp closes, Z feeds the profile
+    assert len(moving) >= 5, changes
+    gaps = [b - a for a, b in zip(moving, moving[1:])]
+    assert max(gaps) <= 0.5, gaps
+    assert state == "Stopped" and item.Text == "OutOfService"  # a stop not yet cleared
+
+
+def test_users_file_keeps_a_salted_hash_private_and_refuses_what_others_may_write(tmp_path):
+    from rbcnc.console import users
+
+    path = str(tmp_path / "users")
+    users.add("mes", "a-long-secret", path)
+    users.add("line2", "a-long-secret", path)
+    text = open(path).read()
+    assert "a-long-secret" not in text
+    hashes = users.load(path).hashes
+    assert hashes["mes"] != hashes["line2"]  # a salt each
+    assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
+    found = users.load(path)
+    assert found.check("mes", "a-long-secret") and not found.check("mes", "a-long-secreT")
+    assert not found.check("nobody", "a-long-secret")
+    with pytest.raises(users.UsersError, match="at least 8"):
+        users.add("short", "1234567", path)
+    os.chmod(path, 0o666)
+    with pytest.raises(users.UsersError, match="can be written by others"):
+        users.load(path)
+
+
+def test_off_loopback_it_needs_a_user_and_a_policy_other_than_none():
+    from rbcnc.console.opcua import OpcUaSettings, exposure_problem
+    from rbcnc.console.users import Users
+
+    someone = Users("users", {"mes": "scrypt$..."})
+    nobody = Users("users", {})
+    assert exposure_problem(OpcUaSettings("127.0.0.1", policies=("none",)), nobody) is None
+    assert "at least one user" in exposure_problem(OpcUaSettings("0.0.0.0", policies=("sign",)), nobody)
+    assert "other than None" in exposure_problem(OpcUaSettings("10.0.0.5", policies=("none",)), someone)
+    assert exposure_problem(OpcUaSettings("10.0.0.5", policies=("none", "encrypt")), someone) is None
+
+
+@pytest.mark.slow
+def test_the_certificate_is_made_once_kept_private_and_an_encrypted_session_calls_methods(machine, tmp_path):
+    from pathlib import Path
+
+    from asyncua.crypto.cert_gen import setup_self_signed_certificate
+    from cryptography.x509.oid import ExtendedKeyUsageOID
+
+    from rbcnc.files import private
+
+    m = machine(policies=("sign", "encrypt"))
+    where = private.folder("opcua")
+    key, cert = os.path.join(where, "server-key.pem"), os.path.join(where, "server-cert.der")
+    assert stat.S_IMODE(os.stat(key).st_mode) == 0o600 and stat.S_IMODE(os.stat(where).st_mode) == 0o700
+    first = open(cert, "rb").read()
+    m.close()
+    again = machine(folder=m.folder, policies=("sign", "encrypt"))
+    assert open(cert, "rb").read() == first  # made once, kept
+    client_key, client_cert = tmp_path / "client-key.pem", tmp_path / "client-cert.der"
+    asyncio.run(setup_self_signed_certificate(Path(client_key), Path(client_cert), "urn:rbcnc:test-client",
+                                              "localhost", [ExtendedKeyUsageOID.CLIENT_AUTH], {"commonName": "test"}))
+
+    async def main():
+        security = f"Basic256Sha256,SignAndEncrypt,{client_cert},{client_key}"
+        async with connected(again.url, USER, PASSWORD, security=security) as client:
+            return await call(client, "Job/Start", "broken.rbp")
+
+    accepted, reason = asyncio.run(main())
+    assert accepted is False and "does not pass the checker" in reason
+
+    async def plain():
+        async with connected(again.url):
+            pass
+
+    with pytest.raises(Exception):  # noqa: B017 - no None policy offered: the plain channel is refused
+        asyncio.run(plain())
+
+
+@pytest.mark.slow
+def test_stop_over_opc_ua_during_a_run_on_the_drives_leaves_them_stopped(machine, drives, tmp_path):
+    from rbcnc.machine.link.cia402 import state_name
+
+    sim = drives(speedup=20)
+    m = machine(link=sim.url, speedup=1.0)
+
+    async def main():
+        async with connected(m.url, USER, PASSWORD) as client:
+            mode = await read(client, "MachineryBuildingBlocks/MachineryOperationMode/CurrentState")
+            accepted = await call(client, "Job/Start", "z-frame.rbp")
+            await until(client, "Job/Operation", lambda index: index >= 8)
+            executing = await read(client, "MachineryBuildingBlocks/MachineryItemState/CurrentState")
+            await call(client, "Job/Stop")
+            state = await until(client, "Job/State", lambda value: value in ("Stopped", "Faulted", "Ended"))
+            return mode, accepted, executing, state
+
+    mode, accepted, executing, state = asyncio.run(main())
+    assert mode.Text == "Processing" and accepted == [True, ""] and executing.Text == "Executing"
+    assert state == "Stopped", m.manager.current.report
+    assert "stopped over OPC UA" in m.manager.current.report
+    drives_now = sim.registers()
+    assert all(state_name(axis["statusword"]) != "operation enabled" for axis in drives_now.values()), drives_now
+
+
+@pytest.mark.slow
+def test_a_start_the_drives_refuse_changes_nothing_and_says_why(machine, drives):
+    sim = drives("--position", "X1=5", speedup=200)
+    m = machine(link=sim.url)
+
+    async def main():
+        async with connected(m.url, USER, PASSWORD) as client:
+            await until(client, "MachineryBuildingBlocks/MachineryItemState/CurrentState",
+                        lambda value: value.Text == "NotExecuting")
+            answer = await call(client, "Job/Start", "z-frame.rbp")
+            return answer, await read(client, "Job/State"), await read(client, "Monitoring/X1/ActualPosition")
+
+    (accepted, reason), state, x1 = asyncio.run(main())
+    assert accepted is False and "refused to start, nothing was sent" in reason and "X1: stands at 5.000" in reason
+    assert state == "Ready" and m.manager.current is None
+    assert x1 == pytest.approx(5.0, abs=0.01)  # the idle drives as they report themselves
