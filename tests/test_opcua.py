@@ -179,26 +179,41 @@ def test_values_come_by_subscription_at_least_twice_a_second_while_running(machi
 
     m = machine(speedup=20.0)
 
+    from asyncua import ua
+
     class Changes:
         def __init__(self):
             self.at = []
+            self.events = []
 
         def datachange_notification(self, node, value, data):
             self.at.append((time.monotonic(), value))
+
+        def event_notification(self, event):
+            self.events.append(event)
 
     async def main():
         async with connected(m.url, USER, PASSWORD) as client:
             handler = Changes()
             subscription = await client.create_subscription(100, handler)
             await subscription.subscribe_data_change(await at(client, "Monitoring/Z/ActualPosition"))
+            await subscription.subscribe_events((await machine_node(client))[0], ua.ObjectIds.BaseEventType)
             await call(client, "Job/Start", "z-frame.rbp")
             began = time.monotonic()
             await asyncio.sleep(3.0)
             await call(client, "Job/Stop")
             state = await until(client, "Job/State", lambda state: state == "Stopped")
-            return handler.at, began, state, await read(client, "MachineryBuildingBlocks/MachineryItemState/CurrentState")
+            for _ in range(40):
+                if handler.events:
+                    break
+                await asyncio.sleep(0.05)
+            return handler, began, state, await read(client, "MachineryBuildingBlocks/MachineryItemState/CurrentState")
 
-    changes, began, state, item = asyncio.run(main())
+    handler, began, state, item = asyncio.run(main())
+    changes = handler.at
+    report = m.manager.current.report
+    assert [event.Message.Text for event in handler.events] == [f"z-frame.rbp: {report}"]  # the console's words
+    assert handler.events[0].Severity == 600
     moving = [when for when, _ in changes if when >= began + 0.5]  # after the clamp closes, Z feeds the profile
     assert len(moving) >= 5, changes
     gaps = [b - a for a, b in zip(moving, moving[1:])]
@@ -317,3 +332,92 @@ def test_a_start_the_drives_refuse_changes_nothing_and_says_why(machine, drives)
     assert accepted is False and "refused to start, nothing was sent" in reason and "X1: stands at 5.000" in reason
     assert state == "Ready" and m.manager.current is None
     assert x1 == pytest.approx(5.0, abs=0.01)  # the idle drives as they report themselves
+
+
+def test_the_mes_example_in_the_docs_bends_a_part(machine, tmp_path):
+    import pathlib
+    import re
+    import subprocess
+    import sys
+
+    doc = (pathlib.Path(__file__).parent.parent / "docs" / "opcua.md").read_text()
+    example = re.search(r"```python\n(.*?)```", doc, re.S).group(1)
+    m = machine()
+    assert "opc.tcp://127.0.0.1:4840/rbcnc" in example and PASSWORD in example and USER in example
+    script = tmp_path / "mes.py"
+    script.write_text(example.replace("opc.tcp://127.0.0.1:4840/rbcnc", m.url))
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("z-frame.rbp Ended "), done.stdout
+    assert m.manager.parts_done == 1
+
+
+# ---------------------------------------------------------------------- the commands, as a user runs them
+def _cli(*args, stdin=None, env=None, timeout=60):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "rbcnc.cli", *map(str, args)], input=stdin, capture_output=True,
+                          text=True, timeout=timeout, env={**os.environ, **(env or {})})
+
+
+@pytest.mark.slow
+def test_opcua_user_adds_lists_and_removes_users_with_the_password_never_on_the_command_line(tmp_path):
+    path = tmp_path / "users"
+    added = _cli("opcua-user", "mes", "--users", path, "--password-stdin", stdin="a-long-secret\n")
+    short = _cli("opcua-user", "line2", "--users", path, "--password-stdin", stdin="short\n")
+    no_terminal = _cli("opcua-user", "line2", "--users", path, stdin="")
+    listed = _cli("opcua-user", "--list", "--users", path)
+    removed = _cli("opcua-user", "mes", "--remove", "--users", path)
+    again = _cli("opcua-user", "mes", "--remove", "--users", path)
+    assert added.returncode == 0 and f"added mes in {path}" in added.stderr
+    assert short.returncode == 1 and "at least 8 characters" in short.stderr
+    assert no_terminal.returncode == 2 and "--password-stdin" in no_terminal.stderr
+    assert listed.stdout.split() == ["mes"]
+    assert removed.returncode == 0 and again.returncode == 1 and "'mes' is not a user" in again.stderr
+    assert all("Traceback" not in done.stderr for done in (added, short, no_terminal, listed, removed, again))
+
+
+@pytest.mark.slow
+def test_off_loopback_the_command_refuses_to_start_without_a_user_or_with_only_none(tmp_path):
+    from rbcnc.console import users
+
+    lonely = _cli("opcua", "--host", "0.0.0.0", "--port", 1, "--programs", tmp_path,
+                  "--opcua-users", tmp_path / "nobody")
+    users.add("mes", "a-long-secret", str(tmp_path / "users"))
+    plain = _cli("opcua", "--host", "0.0.0.0", "--port", 1, "--programs", tmp_path, "--opcua-users",
+                 tmp_path / "users", "--opcua-security", "none")
+    assert lonely.returncode == 1 and "needs at least one user" in lonely.stderr and "rbcnc opcua-user" in lonely.stderr
+    assert plain.returncode == 1 and "a security policy other than None" in plain.stderr
+    assert "Traceback" not in lonely.stderr + plain.stderr
+
+
+@pytest.mark.slow
+def test_serve_with_opcua_answers_both_and_a_signal_ends_it(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    from .linkkit import free_port
+
+    folder = shop_folder(tmp_path)
+    port, opc = free_port(), free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "rbcnc.cli", "serve", "--programs", folder, "--port", str(port),
+                             "--opcua", str(opc), "--opcua-security", "none"], stderr=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, text=True)
+    try:
+        first, second = proc.stderr.readline(), proc.stderr.readline()
+        assert f"OPC UA listening on opc.tcp://127.0.0.1:{opc}/rbcnc" in first, first
+        assert f"rbcnc console on http://127.0.0.1:{port}/" in second, second
+
+        async def main():
+            async with connected(f"opc.tcp://127.0.0.1:{opc}/rbcnc") as client:
+                return await read(client, "Job/State"), await read(client, "Identification/SoftwareRevision")
+
+        assert asyncio.run(main())[0] == "Ready"
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(20) == -signal.SIGTERM
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

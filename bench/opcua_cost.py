@@ -1,0 +1,140 @@
+"""Benchmark: what the OPC UA server adds to a run on the drives, per operation.
+
+Starts `rbcnc drive-sim --speedup K` (K = 1000 by default) in a subprocess and
+runs a 200-move program on it through the console's run manager (the path a
+console or OPC UA start takes), timed from the run's start to its end, in
+rounds: without an OPC UA server, and with one serving the same run to a
+client subscribed to every value of the address space at a 100 ms publishing
+interval (the server reads the run ten times a second and writes what changed;
+its client is a real asyncua client in a thread of its own).  Prints the wall
+time per operation of each, the median over the rounds, and the difference:
+what OPC UA costs a run (target <= 1 ms an operation).
+
+Run: python bench/opcua_cost.py [--speedup K] [--moves N] [--rounds N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+import pathlib
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+VALUES = ["Identification/Model", "MachineryBuildingBlocks/MachineryItemState/CurrentState", "Job/Program",
+          "Job/State", "Job/Operation", "Job/OperationCount", "Job/Line", "Job/PartsDone",
+          "Results/LastPart/Ok", "Results/LastPart/FormedRadii",
+          *[f"Monitoring/{axis}/{name}" for axis in ("Z", "X1", "X2", "U", "P") for name in ("ActualPosition", "Force")]]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--speedup", type=float, default=1000.0)
+    parser.add_argument("--moves", type=int, default=200)
+    parser.add_argument("--rounds", type=int, default=5)
+    args = parser.parse_args()
+    os.environ.setdefault("RBCNC_CONFIG", tempfile.mkdtemp(prefix="rbcnc-bench-config-"))
+    folder = pathlib.Path(tempfile.mkdtemp())
+    lines = ["M10 P5", "F3000"]
+    for i in range(args.moves - 1):
+        lines.append(f"G1 Z{(i % 2) * 40 - 20} X1={(i % 5) * 0.5:.1f}" if i % 3 else f"G0 Z{(i % 2) * 30} X2={(i % 4) * 0.5:.1f}")
+    (folder / "moves.rbp").write_text("\n".join(lines) + "\nG28\nM30\n")  # ends where it starts: rounds follow
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    sim = subprocess.Popen([sys.executable, "-m", "rbcnc.cli", "drive-sim", "--port", str(port), "--speedup",
+                            str(args.speedup)], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    try:
+        assert "listening" in sim.stderr.readline()
+        threading.Thread(target=sim.stderr.read, daemon=True).start()
+        url = f"modbus://127.0.0.1:{port}"
+        times: dict[str, list[float]] = {"without OPC UA": [], "with OPC UA and a client subscribed to every value": []}
+        notifications: list[int] = []
+        for _ in range(args.rounds):
+            for name in list(times):
+                ops, seconds, notified = one_run(folder, url, with_opcua=name != "without OPC UA")
+                times[name].append(seconds / ops)
+                if notified is not None:
+                    notifications.append(notified)
+        print(f"a {ops}-operation run on drive-sim --speedup {args.speedup:g} through the run manager, "
+              f"{args.rounds} rounds, wall time per operation (median, spread)")
+        medians = {}
+        for name, values in times.items():
+            medians[name] = statistics.median(values)
+            print(f"  {name}: {medians[name] * 1000:.3f} ms  ({min(values) * 1000:.3f} - {max(values) * 1000:.3f})")
+        without, with_it = medians.values()
+        print(f"  OPC UA adds {(with_it - without) * 1000:+.3f} ms an operation (target <= 1 ms); the client got "
+              f"{statistics.median(notifications):.0f} data changes a run")
+    finally:
+        sim.kill()
+        sim.wait()
+
+
+def one_run(folder: pathlib.Path, url: str, with_opcua: bool) -> tuple[int, float, int | None]:
+    from rbcnc.console.app import machine_for
+    from rbcnc.console.opcua import MachineServer, OpcUaSettings, serve_in_thread, wait_ready
+    from rbcnc.console.server import settings_for
+    from rbcnc.console.users import Users
+
+    settings = settings_for("127.0.0.1", 1, str(folder), None, url, None, "plant", 1.0)
+    programs, manager = machine_for(settings)
+    server = client = None
+    counter: list[int] = [0]
+    if with_opcua:
+        with socket.socket() as sock:
+            sock.bind(("127.0.0.1", 0))
+            port = sock.getsockname()[1]
+        server = MachineServer(manager, programs, url, OpcUaSettings("127.0.0.1", port, ("none",)), Users("-", {}))
+        ready, errors = threading.Event(), list[BaseException]()
+        thread, stop = serve_in_thread(server, ready, errors)
+        wait_ready(ready, errors)
+        subscribed = threading.Event()
+        client = threading.Thread(target=subscribe, args=(f"opc.tcp://127.0.0.1:{port}/rbcnc", counter, subscribed),
+                                  daemon=True)
+        client.start()
+        subscribed.wait(30)
+    checked = programs.check("moves.rbp")
+    run = manager.start_checked("moves.rbp", str(folder / "moves.rbp"), checked, url, True)
+    run.thread.join()
+    assert run.state == "done", run.report
+    seconds = (run.finished or time.time()) - run.started
+    if server is not None:
+        counter.append(-1)  # the client stops
+        client.join(10)
+        stop()
+        thread.join(10)
+    return run.total, seconds, counter[0] if with_opcua else None
+
+
+def subscribe(url: str, counter: list[int], subscribed: threading.Event) -> None:
+    from asyncua import Client
+
+    class Count:
+        def datachange_notification(self, node, value, data):
+            counter[0] += 1
+
+    async def main() -> None:
+        async with Client(url) as client:
+            ns = await client.get_namespace_index("urn:rbcnc:opcua")
+            machine = await client.nodes.objects.get_child([f"{ns}:Machines", f"{ns}:jing2023"])
+            nodes = [await machine.get_child([f"{ns}:{part}" for part in path.split("/")]) for path in VALUES]
+            subscription = await client.create_subscription(100, Count())
+            await subscription.subscribe_data_change(nodes)
+            subscribed.set()
+            while counter[-1] != -1:
+                await asyncio.sleep(0.05)
+
+    asyncio.run(main())
+
+
+if __name__ == "__main__":
+    main()
