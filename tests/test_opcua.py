@@ -421,3 +421,25 @@ def test_serve_with_opcua_answers_both_and_a_signal_ends_it(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+@pytest.mark.slow
+def test_a_job_from_the_mes_on_the_drives_start_bent_results_read(machine, drives):
+    sim = drives(speedup=500)
+    m = machine(link=sim.url)
+
+    async def main():
+        async with connected(m.url, USER, PASSWORD) as client:
+            accepted = await call(client, "Job/Start", "z-frame.rbp")
+            await until(client, "Job/State", lambda state: state in ("Ended", "Stopped", "Faulted"), timeout=120)
+            values = {path: await read(client, path) for path in PATHS if path.startswith(("Results", "Job"))}
+            return accepted, values
+
+    accepted, values = asyncio.run(main())
+    assert accepted == [True, ""]
+    assert values["Job/State"] == "Ended", m.manager.current.report
+    assert values["Job/PartsDone"] == 1 and values["Results/LastPart/Program"] == "z-frame.rbp"
+    targets, formed = values["Results/LastPart/TargetRadii"], values["Results/LastPart/FormedRadii"]
+    assert targets == [1000.0, 1000.0, 1000.0]  # the Z-frame's pre-bends and its roll, R1000
+    assert all(800 < radius < 1200 for radius in formed), formed  # the part the drives' own readings bent
+    assert values["Results/LastPart/Ok"] is all(abs(r / 1000 - 1) <= 0.005 for r in formed)  # TOLERANCE 0.5

@@ -279,12 +279,21 @@ class MachineServer:
             return "NotAvailable"
         if (run is not None and run.state in ("stopped", "failed")) or self._drive_fault():
             return "OutOfService"  # a fault or a stop not yet cleared (the next start clears it)
+        if self._drives_enabled():
+            return "Executing"  # another master has the drives (rbcnc run --link from a terminal, say)
         return "NotExecuting"
 
     def _drive_fault(self) -> bool:
         from rbcnc.machine.link.cia402 import is_fault
 
         return self.drives is not None and any(is_fault(status.statusword) for status in self.drives.values())
+
+    def _drives_enabled(self) -> bool:
+        from rbcnc.machine.link.cia402 import state_name
+
+        if self.drives is None or self.profile.link.end_state != "disabled":  # (enabled: they hold after a run)
+            return False
+        return any(state_name(status.statusword) == "operation enabled" for status in self.drives.values())
 
     async def _update(self) -> None:
         from asyncua import ua
