@@ -157,15 +157,18 @@ def test_a_refused_start_changes_nothing_says_why_and_raises_an_event(machine):
             subscription = await client.create_subscription(50, handler)
             machine_object, _ = await machine_node(client)
             await subscription.subscribe_events(machine_object, ua.ObjectIds.BaseEventType)
+            on_server = Events()  # a client's event view, on the Server object, sees them too
+            await (await client.create_subscription(50, on_server)).subscribe_events()
             broken = await call(client, "Job/Start", "broken.rbp")
             missing = await call(client, "Job/Start", "../etc/passwd")
             for _ in range(100):
-                if len(handler.seen) >= 2:
+                if len(handler.seen) >= 2 and len(on_server.seen) >= 2:
                     break
                 await asyncio.sleep(0.05)
-            return broken, missing, handler.seen, await read(client, "Job/State")
+            return broken, missing, handler.seen, await read(client, "Job/State"), on_server.seen
 
-    broken, missing, seen, state = asyncio.run(main())
+    broken, missing, seen, state, on_server = asyncio.run(main())
+    assert [event.Message.Text for event in on_server] == [event.Message.Text for event in seen]
     assert broken[0] is False and "broken.rbp does not pass the checker (2 errors): it does not run" in broken[1]
     assert missing[0] is False and "not a program of the programs folder" in missing[1]
     assert state == "Ready" and m.manager.current is None

@@ -214,7 +214,12 @@ class MachineServer:
         await self._variable(ns, last, "Ok", "last.ok", False, ua.VariantType.Boolean)
         await self._variable(ns, last, "TargetRadii", "last.targets", [], ua.VariantType.Double, array=True)
         await self._variable(ns, last, "FormedRadii", "last.formed", [], ua.VariantType.Double, array=True)
-        self.events = await server.get_event_generator(ua.ObjectIds.BaseEventType, machine)
+        # raised on the machine object and, as a server reports what its notifiers report, on the Server object
+        # (where a client's event view subscribes by default)
+        self.events = [await server.get_event_generator(ua.ObjectIds.BaseEventType, machine),
+                       await server.get_event_generator(ua.ObjectIds.BaseEventType, ua.ObjectIds.Server)]
+        for generator in self.events:
+            generator.event.SourceNode = machine.nodeid
 
     async def _variable(self, ns: int, parent, name: str, key: str, value: Any, kind: Any, array: bool = False) -> None:
         from asyncua import ua
@@ -348,9 +353,10 @@ class MachineServer:
             notice = self.notices.get_nowait()
             if notice.kind == "ended":
                 continue  # a part done is a result, not an event
-            self.events.event.Severity = {"fault": 800, "stopped": 600, "refused": 400}.get(notice.kind, 300)
-            self.events.event.SourceName = self.profile.name
-            await self.events.trigger(message=notice.message[:1000])
+            for generator in self.events:
+                generator.event.Severity = {"fault": 800, "stopped": 600, "refused": 400}.get(notice.kind, 300)
+                generator.event.SourceName = self.profile.name
+                await generator.trigger(message=notice.message[:1000])
 
     # ------------------------------------------------------------------ methods
     async def _start(self, parent, program) -> list:
