@@ -8,7 +8,10 @@ line-arc-line), then:
   pass of that length can take on this machine);
 - **the bent part against the drawing** (``rbcnc verify --against``: the drawing's own entities, after the
   best rigid fit), on the project's plant (``--physics plant``) and on the compiler's own prior (``prior``:
-  what the ramps alone cost).
+  what the ramps alone cost);
+- **pieces and Z rests**: the continuous passes' pieces, and the set-points Z gets for them on the drives (each a
+  rest of the profile; the side roll's set-points stream ahead of Z, and Z comes to rest only where the plan
+  slows it by more than a fifth).
 
 Run: python bench/continuous.py
 """
@@ -82,9 +85,21 @@ def deviation(program: pathlib.Path, drawing: pathlib.Path, physics: str) -> flo
     return float(json.loads(found.stdout)["max_deviation_mm"])
 
 
+def z_rests(program: pathlib.Path) -> tuple[int, int]:
+    """The continuous passes' pieces, and the rests of the profile on the drives: Z's set-points for them (the
+    side roll's set-points stream ahead of Z; piece by piece, rest to rest, the two would be equal)."""
+    sys.path.insert(0, str(ROOT))
+    from rbcnc.interp.compile import compile_file
+    from rbcnc.machine.link.stream import rests
+
+    compiled = compile_file(str(program))
+    return rests(list(compiled.ops), compiled.setup.machine.axes["Z"].rate)
+
+
 def main() -> None:
     print(f"# continuous passes, {time.strftime('%Y-%m-%d')}, python {sys.version.split()[0]}")
-    print(f"{'drawing':<16} {'G72s':>5} {'cycle s':>9} {'one pass s':>11} {'ratio':>6} {'plant mm':>9} {'prior mm':>9}")
+    print(f"{'drawing':<16} {'G72s':>5} {'cycle s':>9} {'one pass s':>11} {'ratio':>6} {'plant mm':>9} {'prior mm':>9} "
+          f"{'pieces':>7} {'Z rests':>8}")
     with tempfile.TemporaryDirectory() as folder_name:
         folder = pathlib.Path(folder_name)
         for name, make in (("spiral 800 arcs", spiral), ("quarter ellipse", ellipse), ("line-arc-line", line_arc_line)):
@@ -97,8 +112,10 @@ def main() -> None:
                 continue
             blocks = sum(1 for line in program.read_text(encoding="utf-8").splitlines() if line.startswith("G72"))
             took, peer = seconds(program), one_pass(program, folder)
+            pieces, rests = z_rests(program)
             print(f"{name:<16} {blocks:>5} {took:>9.1f} {peer:>11.1f} {took / peer:>6.2f} "
-                  f"{deviation(program, drawing, 'plant'):>9.3f} {deviation(program, drawing, 'prior'):>9.3f}")
+                  f"{deviation(program, drawing, 'plant'):>9.3f} {deviation(program, drawing, 'prior'):>9.3f} "
+                  f"{pieces:>7} {rests:>8}")
 
 
 if __name__ == "__main__":

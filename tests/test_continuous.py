@@ -223,3 +223,58 @@ def test_a_spiral_drawn_as_many_arcs_imports_as_a_few_changing_radii(tmp_path):
     found = subprocess.run([sys.executable, "-m", "rbcnc", "verify", str(program), "--physics", "prior", "--against",
                             str(drawing), "--json"], capture_output=True, text=True)
     assert json.loads(found.stdout)["max_deviation_mm"] < 0.2
+
+
+def test_on_the_drives_z_rests_only_where_the_plan_slows_it_by_more_than_a_fifth():
+    """The link's runs of a continuous pass (Z's one set-point each, the side roll's streamed): they cover the
+    pass, each ends at the pass's end or where Z must slow by more than a fifth, and Z rests far fewer times
+    than there are pieces."""
+    from rbcnc.machine.link import stream
+
+    result = compiled(HEAD + "G72 R1200 L300\nG72 R1000 L300\nG72 R0 L200\nG72 R900 L300\nM11\nG28\nM30\n")
+    ops, rate = list(result.ops), MACHINE.axes["Z"].rate
+    z, index, runs = 0.0, 0, []
+    while index < len(ops):
+        end = stream.streamed_run(ops, index, z, rate, set())
+        if end > index:
+            runs.append((index, end))
+        for op in ops[index:max(end, index + 1)]:
+            z = op.target("Z") if op.target("Z") is not None else z
+        index = max(end, index + 1)
+    pieces = [i for i, op in enumerate(ops) if op.blend or (i and ops[i - 1].blend)]
+    covered = {i for start, end in runs for i in range(start, end)}
+    assert len(covered) >= 0.8 * len(pieces) and covered <= set(pieces)
+    for start, end in runs:
+        speeds = [stream.z_velocity(op, rate) for op in ops[start:end]]
+        assert min(speeds) >= stream.RATIO * max(speeds)
+        assert all(op.blend for op in ops[start:end - 1])
+        after = ops[end] if end < len(ops) else None
+        if ops[end - 1].blend and after is not None:  # a run that ends inside the pass ends where Z must slow
+            assert stream.z_velocity(after, rate) < stream.RATIO * max(speeds) or \
+                stream.z_velocity(after, rate) * stream.RATIO > min(speeds)
+    assert stream.rests(ops, rate)[1] <= len(pieces) / 4
+
+
+@pytest.mark.slow
+def test_on_drive_sim_the_pass_streams_the_side_roll_ahead_of_one_z_set_point(drives, tmp_path):
+    program = tmp_path / "c.rbp"
+    program.write_text(HEAD + "G72 R1200 L300\nG72 R1000 L300\nG72 R0 L200\nG72 R900 L300\nM11\nG28\nM30\n",
+                       encoding="utf-8")
+    log, journal = tmp_path / "drives.log", tmp_path / "c.jsonl"
+    rack = drives("--material", "6063-T5", "--section", "Z H=40 B=20 T=2", speedup=50, log=log)
+    done = subprocess.run([sys.executable, "-m", "rbcnc.cli", "run", str(program), "--link", rack.url, "--journal",
+                           str(journal)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    events = [json.loads(line) for line in journal.read_text().splitlines() if line.strip()]
+    ops = compiled(program.read_text()).ops
+    assert {e["index"] for e in events if e["event"] == "done"} >= set(range(len(ops) - 1))  # every piece, journalled
+    streamed = [(e["index"], e["streamed"]) for e in events if e["event"] == "sent" and "streamed" in e]
+    inside = {i for start, count in streamed for i in range(start, start + count)}
+    assert len(inside) >= 30, streamed  # most of the pass's 40 pieces
+    z_writes = [w for line in log.read_text().splitlines() for w in json.loads(line).get("set", [])
+                if w["axis"] == "Z" and w["object"] == "target"]
+    z_moves = sum(1 for i, op in enumerate(ops) if op.target("Z") is not None and i not in inside)
+    assert len(z_writes) == z_moves + len(streamed)  # one Z set-point a streamed run: Z does not rest inside it
+    x2_writes = [w for line in log.read_text().splitlines() for w in json.loads(line).get("set", [])
+                 if w["axis"] == "X2" and w["object"] == "target"]
+    assert len(x2_writes) >= sum(1 for i in inside if ops[i].target("X2") is not None)  # each piece's side roll

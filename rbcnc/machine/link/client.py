@@ -39,7 +39,7 @@ from rbcnc.runtime.collector import held_off
 from ..motion import home_stages, op_duration
 from ..profile import GAUGE_RADIUS, GAUGE_STATUS, GAUGE_VALID, MachineProfile
 from ..safety import Monitor
-from . import cia402
+from . import cia402, stream
 from .bus import Bus, Endpoint, LinkError, RefusedRequest, StartRefused, parse_url
 from .journal import Journal, JournalError
 from .registers import RegisterMap
@@ -932,6 +932,154 @@ class DriveLink:
         elif op.kind == canon.MESSAGE:  # (MSG, …), and DEBUG and PRINT with their values
             self.say(f"{'message' if op.origin is None else op.origin} (line {op.line}): {op.message}")
 
+    # ------------------------------------------------------------------ continuous passes
+    def _held(self, ops: list[Op]) -> set[int]:
+        """The operations the loop at the machine adjusts or measures: moves to rest, never streamed."""
+        if self.loop is None:
+            return set()
+        return {index for index, op in enumerate(ops)
+                if (op.adjust is not None and self.measures) or (op.kind == canon.FEED and self.loop.wants(op.line))}
+
+    def _done(self, index: int, op: Op) -> None:
+        if self.journal:
+            measured = {"forces": _rounded(self.last_force), "peak": _rounded(self.peak)} \
+                if self.measures and self.peak else {}
+            self.journal.write(event="done", index=index, line=op.line, kind=op.kind, axes=dict(op.axes), **measured)
+
+    def _stream(self, ops: list[Op], start: int, end: int, monitor: Monitor, progress) -> None:
+        """Run ``ops[start:end]`` (stream.streamed_run) with one set-point for Z, to the last piece's end at the
+        slowest piece's velocity, and each piece's side-roll set-point sent as Z comes to it, timed to arrive as Z
+        reaches the piece's end.  Every piece is checked first as every move is (limits, interlocks, travel),
+        journalled as sent and done as Z passes it, and every poll watches every drive: a fault, a stop, a missed
+        deadline or a position outside its window goes through the stop path as anywhere else."""
+        m = self.map
+        axes = self.profile.axes
+        ahead = Monitor(self.profile)  # every piece checked before Z moves
+        ahead.position.update(monitor.position)
+        for index in range(start, end):
+            problems = ahead.problems(ops[index])
+            if problems:
+                self.index, self.op = index, ops[index]
+                raise LinkError(f"refused: {problems[0].message}", problems[0].axis)
+            for axis, target in ops[index].axes:
+                if not (math.isfinite(target) and axes[axis].min - 1e-9 <= target <= axes[axis].max + 1e-9):
+                    raise LinkError(f"refused: {axis}={target:g} is outside its travel {axes[axis].min:g} … "
+                                    f"{axes[axis].max:g}", axis)
+            ahead.apply(ops[index])
+        vz = min(stream.z_velocity(op, axes["Z"].rate) for op in ops[start:end])
+        vz = max(vz, 1.0 / m.scale["Z"])
+        z_from = monitor.position["Z"]
+        z_to = ops[end - 1].target("Z")
+        assert z_to is not None
+        sign = 1.0 if z_to > z_from else -1.0
+        window = self.profile.position_window("Z")
+        began = time.monotonic()
+        planned = abs(z_to - z_from) / vz + vz / axes["Z"].accel
+        deadline = began + planned * self.timing.deadline_factor + self.timing.deadline_slack
+
+        def write(axis: str, target: float, velocity: float) -> None:
+            counts = m.counts(axis, target)
+            words = (m.to_words(counts) + m.to_words(m.counts(axis, velocity), False)
+                     + m.to_words(m.counts(axis, axes[axis].accel), False))
+            first = m.address(axis, "target")
+            self.wrote = True
+            self.written_target[axis] = counts
+            if m.address(axis, "velocity") == first + 2 and m.address(axis, "acceleration") == first + 4:
+                self.bus.write(first, words, axis)
+            else:
+                self.bus.write(first, words[0:2], axis)
+                self.bus.write(m.address(axis, "velocity"), words[2:4], axis)
+                self.bus.write(m.address(axis, "acceleration"), words[4:6], axis)
+
+        def handshake(moving: list[str]) -> dict[str, AxisStatus]:
+            for axis in moving:  # the bit-4 edges together
+                self._write_cw(axis, cia402.NEW_SET_POINT)
+                self.set_points_sent += 1
+            status = self._wait("waiting for the set-point acknowledge",
+                                lambda s: all(s[a].statusword & cia402.SET_POINT_ACK for a in moving),
+                                self.timing.step_timeout)
+            for axis in moving:
+                self._write_cw(axis, cia402.ENABLE_OPERATION)
+            return status
+
+        def side_roll(op: Op, z_at: float, first: bool) -> list[str]:
+            """The piece's side-roll set-points, timed to arrive as Z reaches the piece's end."""
+            z_end = op.target("Z")
+            assert z_end is not None
+            seconds = abs(z_end - z_at) / vz + (vz / axes["Z"].accel if first else 0.0)
+            moving = []
+            for axis, target in op.axes:
+                if axis == "Z" or abs(target - monitor.position[axis]) <= 1e-9:
+                    continue
+                distance = abs(target - monitor.position[axis])
+                velocity = axes[axis].rate if seconds <= 0 else min(axes[axis].rate, distance / seconds)
+                write(axis, target, max(velocity, 1.0 / m.scale[axis]))
+                moving.append(axis)
+            return moving
+
+        travel = {axis: 0.0 for axis in stream.SIDE}  # how far each side roll moves over the run (its sensor check)
+        at = dict(monitor.position)
+        for op in ops[start:end]:
+            for axis, target in op.axes:
+                if axis in travel:
+                    travel[axis] += abs(target - at[axis])
+                    at[axis] = target
+        first_op = ops[start]
+        self.index, self.op = start, first_op
+        if self.journal:
+            self.journal.write(event="sent", index=start, line=first_op.line, kind=first_op.kind,
+                               axes=dict(first_op.axes), streamed=end - start)
+        self.peak = {}
+        write("Z", z_to, vz)
+        rolls = side_roll(first_op, z_from, True)
+        self.moving = ("Z", *rolls)
+        handshake(["Z", *rolls])
+        for index in range(start, end):
+            op = ops[index]
+            self.index, self.op = index, op
+            z_end = op.target("Z")
+            assert z_end is not None
+            targets = dict(op.axes)
+            last = index == end - 1
+
+            def reached(s: dict[str, AxisStatus], rolls=rolls, z_end=z_end, last=last) -> bool:
+                if any(not s[a].statusword & cia402.TARGET_REACHED or s[a].statusword & cia402.SET_POINT_ACK
+                       for a in rolls):
+                    return False
+                if last:
+                    return bool(s["Z"].statusword & cia402.TARGET_REACHED)
+                return (s["Z"].actual - z_end) * sign >= -window
+
+            status = self._wait(f"the continuous pass did not reach the end of line {op.line}'s piece within "
+                                f"{planned * self.timing.deadline_factor + self.timing.deadline_slack:.1f} s "
+                                f"(planned {planned:.2f} s)", reached, max(0.0, deadline - time.monotonic()), "Z")
+            for axis in rolls:
+                if abs(status[axis].actual - targets[axis]) > self.profile.position_window(axis) + 1e-9:
+                    raise LinkError(f"{axis} stopped at {status[axis].actual:.3f}, "
+                                    f"{status[axis].actual - targets[axis]:+.3f} from its target {targets[axis]:.3f} "
+                                    f"(window ±{self.profile.position_window(axis):g})", axis)
+            monitor.apply(op)
+            self._done(index, op)
+            if progress is not None:
+                progress(index, op)
+            if not last:
+                following = ops[index + 1]
+                self.index, self.op = index + 1, following
+                if self.journal:
+                    self.journal.write(event="sent", index=index + 1, line=following.line, kind=following.kind,
+                                       axes=dict(following.axes))
+                self.peak = {}
+                rolls = side_roll(following, status["Z"].actual, False)
+                if rolls:
+                    handshake(rolls)
+        self.motion_time += time.monotonic() - began
+        self.moving = ()
+        if self.measures:
+            self._check_sensors(travel)
+        if abs(status["Z"].actual - z_to) > window + 1e-9:
+            raise LinkError(f"Z stopped at {status['Z'].actual:.3f}, {status['Z'].actual - z_to:+.3f} from its target "
+                            f"{z_to:.3f} (window ±{window:g})", "Z")
+
     # ------------------------------------------------------------------ the run
     def run(self, ops: list[Op], plan: StartPlan | None = None, progress=None) -> None:
         """Check the drives, enable them and execute ``ops`` from ``plan.first``.
@@ -1019,11 +1167,18 @@ class DriveLink:
         monitor.position.update(position)
         if plan.first and self.loop is not None:
             self._take_up_loop(ops, plan)
-        for index in range(plan.first, len(ops)):
+        held = self._held(ops)
+        index = plan.first
+        while index < len(ops):
             op = ops[index]
             self.index, self.op = index, op
             if self.stop_requested is not None:
                 raise LinkError(self.stop_requested)
+            end = stream.streamed_run(ops, index, monitor.position["Z"], self.profile.axes["Z"].rate, held)
+            if end > index:  # a continuous pass: Z's one set-point, the side roll's streamed ahead of it
+                self._stream(ops, index, end, monitor, progress)
+                index = end
+                continue
             problems = monitor.problems(op)
             if problems:
                 raise LinkError(f"refused: {problems[0].message}", problems[0].axis)
@@ -1036,15 +1191,12 @@ class DriveLink:
                 self._close_loop(op, index, monitor.position)
             elif self.loop is not None and op.kind == canon.FEED and self.loop.wants(op.line):
                 self._measure_pass(op, index)
-            if self.journal:
-                measured = {"forces": _rounded(self.last_force), "peak": _rounded(self.peak)} \
-                    if self.measures and self.peak else {}
-                self.journal.write(event="done", index=index, line=op.line, kind=op.kind, axes=dict(op.axes),
-                                   **measured)
+            self._done(index, op)
             if progress is not None:
                 progress(index, op)
             if op.kind == canon.END:
                 break
+            index += 1
         self._finish()
         if self.measures and not self.heard_torque:
             self.say("the drives reported no torque through the whole run (every reading 0): this machine measured "
