@@ -10,7 +10,13 @@ its client is a real asyncua client in a thread of its own).  Prints the wall
 time per operation of each, the median over the rounds, and the difference:
 what OPC UA costs a run (target <= 1 ms an operation).
 
-Run: python bench/opcua_cost.py [--speedup K] [--moves N] [--rounds N]
+Then Stop under load: the Z-frame started over OPC UA on a drive-sim at ×5
+(with ``--log``), eight anonymous clients reading every value as fast as the
+server answers, and Stop called over OPC UA in the middle of a feed: the
+call's round trip, and the time from the call to the last quick stop the
+drive-sim logged (its own clock), over several stops.
+
+Run: python bench/opcua_cost.py [--speedup K] [--moves N] [--rounds N] [--stops N]
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ def main() -> None:
     parser.add_argument("--speedup", type=float, default=1000.0)
     parser.add_argument("--moves", type=int, default=200)
     parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--stops", type=int, default=3)
     args = parser.parse_args()
     os.environ.setdefault("RBCNC_CONFIG", tempfile.mkdtemp(prefix="rbcnc-bench-config-"))
     folder = pathlib.Path(tempfile.mkdtemp())
@@ -74,6 +81,96 @@ def main() -> None:
         without, with_it = medians.values()
         print(f"  OPC UA adds {(with_it - without) * 1000:+.3f} ms an operation (target <= 1 ms); the client got "
               f"{statistics.median(notifications):.0f} data changes a run")
+    finally:
+        sim.kill()
+        sim.wait()
+    if args.stops > 0:
+        found = [stop_under_load() for _ in range(args.stops)]
+        calls, stops = [f[0] for f in found], [f[1] for f in found]
+        print(f"Stop over OPC UA with 8 clients reading every value as fast as they can, {len(found)} stops: "
+              f"answered in {statistics.median(calls) * 1000:.1f} ms median ({max(calls) * 1000:.1f} worst), the last "
+              f"quick stop {statistics.median(stops) * 1000:.1f} ms after the call ({max(stops) * 1000:.1f} worst)")
+
+
+def stop_under_load() -> tuple[float, float]:
+    """(Stop's round trip, the call to the drive-sim's last quick stop), seconds."""
+    import json
+    import shutil
+
+    from asyncua import Client
+
+    from rbcnc.console import users
+    from rbcnc.console.app import machine_for
+    from rbcnc.console.opcua import MachineServer, OpcUaSettings, serve_in_thread, wait_ready
+    from rbcnc.console.server import settings_for
+
+    folder = pathlib.Path(tempfile.mkdtemp())
+    shutil.copy(ROOT / "programs" / "z-frame.rbp", folder / "z-frame.rbp")
+    users.add("mes", "a-long-secret", str(folder / "users"))
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    log = folder / "sim.log"
+    sim = subprocess.Popen([sys.executable, "-m", "rbcnc.cli", "drive-sim", "--port", str(port), "--speedup", "5",
+                            "--log", str(log)], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    try:
+        assert "listening" in sim.stderr.readline()
+        threading.Thread(target=sim.stderr.read, daemon=True).start()
+        url = f"modbus://127.0.0.1:{port}"
+        settings = settings_for("127.0.0.1", 1, str(folder), None, url, None, "plant", 1.0)
+        programs, manager = machine_for(settings)
+        with socket.socket() as sock:
+            sock.bind(("127.0.0.1", 0))
+            opc = sock.getsockname()[1]
+        server = MachineServer(manager, programs, url, OpcUaSettings("127.0.0.1", opc, ("none",)),
+                               users.load(str(folder / "users")))
+        ready, errors = threading.Event(), list[BaseException]()
+        thread, stop = serve_in_thread(server, ready, errors)
+        wait_ready(ready, errors)
+        endpoint = f"opc.tcp://127.0.0.1:{opc}/rbcnc"
+
+        async def nodes_of(client):
+            ns = await client.get_namespace_index("urn:rbcnc:opcua")
+            machine = await client.nodes.objects.get_child([f"{ns}:Machines", f"{ns}:jing2023"])
+            return ns, machine, [await machine.get_child([f"{ns}:{p}" for p in path.split("/")]) for path in VALUES]
+
+        async def reader(done: asyncio.Event) -> None:
+            async with Client(endpoint) as client:
+                _, _, nodes = await nodes_of(client)
+                while not done.is_set():
+                    await client.read_values(nodes)
+
+        async def main() -> tuple[float, float]:
+            done = asyncio.Event()
+            readers = [asyncio.ensure_future(reader(done)) for _ in range(8)]
+            client = Client(endpoint)
+            client.set_user("mes")
+            client.set_password("a-long-secret")
+            async with client:
+                ns, machine, _ = await nodes_of(client)
+                job = await machine.get_child([f"{ns}:Job"])
+                accepted, why = await job.call_method(f"{ns}:Start", "z-frame.rbp")
+                assert accepted, why
+                while manager.current.link is None or manager.current.link.op is None \
+                        or manager.current.link.op.kind != "feed" or (manager.current.link.index or 0) < 6:
+                    await asyncio.sleep(0.005)
+                await asyncio.sleep(0.05)
+                called = time.time()
+                await job.call_method(f"{ns}:Stop")
+                answered = time.time() - called
+            done.set()
+            await asyncio.gather(*readers, return_exceptions=True)
+            manager.current.thread.join(30)
+            stops = [json.loads(line)["t"] for line in log.read_text().splitlines()
+                     if '"quick stop"' in line and json.loads(line)["t"] >= called]
+            assert len(stops) == 5, stops
+            return answered, max(stops) - called
+
+        try:
+            return asyncio.run(main())
+        finally:
+            stop()
+            thread.join(10)
     finally:
         sim.kill()
         sim.wait()
