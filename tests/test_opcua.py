@@ -446,3 +446,38 @@ def test_a_job_from_the_mes_on_the_drives_start_bent_results_read(machine, drive
     assert targets == [1000.0, 1000.0, 1000.0]  # the Z-frame's pre-bends and its roll, R1000
     assert all(800 < radius < 1200 for radius in formed), formed  # the part the drives' own readings bent
     assert values["Results/LastPart/Ok"] is all(abs(r / 1000 - 1) <= 0.005 for r in formed)  # TOLERANCE 0.5
+
+
+@pytest.mark.slow
+def test_a_run_from_a_terminal_shows_in_opc_ua_and_its_stop_takes_its_own_stop_path(machine, drives, tmp_path):
+    import subprocess
+    import sys
+
+    from rbcnc.machine.link.cia402 import state_name
+
+    sim = drives(speedup=5)
+    m = machine(link=sim.url)
+    program = m.folder / "z-frame.rbp"
+    terminal = subprocess.Popen([sys.executable, "-m", "rbcnc.cli", "run", str(program), "--link", sim.url],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        async def main():
+            async with connected(m.url, USER, PASSWORD) as client:
+                state = await until(client, "Job/State", lambda value: value == "Running", timeout=30)
+                program_shown = await read(client, "Job/Program")
+                item = await read(client, "MachineryBuildingBlocks/MachineryItemState/CurrentState")
+                busy = await call(client, "Job/Start", "ring.rbp")  # the drives are another master's now
+                await call(client, "Job/Stop")
+                after = await until(client, "Job/State", lambda value: value != "Running", timeout=30)
+                return state, program_shown, item, busy, after
+
+        state, shown, item, busy, after = asyncio.run(main())
+        code = terminal.wait(30)
+    finally:
+        if terminal.poll() is None:
+            terminal.kill()
+    assert (state, shown, item.Text) == ("Running", "z-frame.rbp", "Executing")
+    assert busy[0] is False and m.manager.current is None
+    assert after == "Stopped" and code not in (0, None), terminal.stderr.read()[-800:]
+    drives_now = sim.registers()
+    assert all(state_name(axis["statusword"]) != "operation enabled" for axis in drives_now.values()), drives_now

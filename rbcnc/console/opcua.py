@@ -107,6 +107,7 @@ class MachineServer:
         self.drives: dict[str, Any] | None = None  # the idle drives' last reading (None: not read, or no answer)
         self.drives_answer = link is None  # the simulated machine is always there
         self.verified: dict[tuple[str, str], bool] = {}  # (name, password digest) -> a check that passed
+        self.foreign: Foreign | None = None  # a run of a program of the folder from a terminal, on these drives
         self.url = f"opc.tcp://{_shown_host(settings.host)}:{settings.port}/{PATH}"
 
     # ------------------------------------------------------------------ the server
@@ -250,6 +251,10 @@ class MachineServer:
             found["operation"] = 0 if index is None else (snap["total"] if run.state == "done" else index + 1)
             found["operations"] = int(snap["total"] or 0)
             found["line"] = int(snap["line"] or 0)
+        foreign = self.foreign
+        if foreign is not None and (run is None or not run.active) and (run is None or foreign.began > run.started):
+            found.update(program=foreign.program, job_state=foreign.state, operation=foreign.operation,
+                         operations=foreign.operations, line=foreign.line)
         if (run is None or not run.active) and self.drives is not None:
             positions = {axis: status.actual for axis, status in self.drives.items()}
             forces = {axis: status.force for axis, status in self.drives.items() if status.force is not None}
@@ -278,7 +283,7 @@ class MachineServer:
         return found
 
     def _item_state(self, run: ConsoleRun | None) -> str:
-        if run is not None and run.active:
+        if (run is not None and run.active) or (self.foreign is not None and self.foreign.state == "Running"):
             return "Executing"
         if not self.drives_answer:
             return "NotAvailable"
@@ -332,6 +337,12 @@ class MachineServer:
                 if self.manager.current is None or not self.manager.current.active:
                     self.drives = status
                     self.drives_answer = status is not None
+                    found = await asyncio.to_thread(foreign_run, self.folder, str(endpoint))
+                    if found is not None or (self.foreign is not None and self.foreign.state == "Running"):
+                        self.foreign = found or foreign_after(self.foreign, self.folder)
+                        if self.foreign is not None and self.foreign.state == "Ended" and not self.foreign.counted:
+                            self.foreign.counted = True
+                            self.manager.parts_done += 1
             else:
                 self.drives, self.drives_answer = None, True
             await asyncio.sleep(PROBE)
@@ -394,8 +405,10 @@ class MachineServer:
 
     async def _stop(self, parent) -> list:
         run = self.manager.current  # on the loop, at once: the link's one stop path takes it at its next poll
-        if run is not None:
+        if run is not None and run.active:
             run.press_stop("stopped over OPC UA")
+        elif self.foreign is not None and self.foreign.state == "Running":
+            self.foreign.interrupt()  # a run from a terminal: its Ctrl-C, which takes its link's one stop path
         return []
 
     async def _continue(self, parent) -> Any:
@@ -406,6 +419,102 @@ class MachineServer:
             bad: Any = ua.StatusCodes.BadInvalidState
             return ua.StatusCode(bad)
         return []
+
+
+@dataclass
+class Foreign:
+    """A run from a terminal (``rbcnc run --link``) of a program of the folder, on this server's drives, as its
+    journal tells it (the program's default journal, beside it)."""
+
+    program: str
+    journal: str
+    pid: int
+    began: float
+    state: str  # Running, Ended, Stopped
+    operation: int
+    operations: int
+    line: int
+    counted: bool = False
+
+    def interrupt(self) -> None:
+        """Ctrl-C to the run's process (its own stop path: quick stop, journal, watchdog), once it is sure the
+        process is that run's: an rbcnc process whose command line names the program."""
+        import signal
+
+        if _runs(self.pid, self.program):
+            try:
+                os.kill(self.pid, signal.SIGINT)
+            except OSError:
+                pass
+
+
+FOREIGN_AGE = 600.0  # s: a journal not written for longer belongs to no run under way (a run writes every move)
+
+
+def foreign_run(folder: ProgramFolder, endpoint: str) -> Foreign | None:
+    """The run under way from a terminal of a program of ``folder`` on the drives at ``endpoint``, if any: its
+    journal written lately, its start (or resume) naming a process that is alive and an rbcnc run of it."""
+    for name in folder.names():
+        found = _journal_run(folder, name, endpoint)
+        if found is not None and found.state == "Running":
+            return found
+    return None
+
+
+def foreign_after(before: Foreign | None, folder: ProgramFolder) -> Foreign | None:
+    """The run from a terminal seen under way before, as its journal tells it now it has gone (ended, stopped)."""
+    if before is None:
+        return None
+    after = _journal_run(folder, before.program, None, before.pid)
+    if after is None or after.state == "Running":  # its process died without a word: the drives' watchdog
+        return Foreign(before.program, before.journal, before.pid, before.began, "Stopped", before.operation,
+                       before.operations, before.line)
+    return after
+
+
+def _journal_run(folder: ProgramFolder, name: str, endpoint: str | None, pid: int | None = None) -> Foreign | None:
+    from rbcnc.jobs import linked
+    from rbcnc.machine.link import journal as journals
+
+    try:
+        journal = linked.default_journal(folder.path(name))
+        if time.time() - os.stat(journal).st_mtime > FOREIGN_AGE:
+            return None
+        seen = journals.glance(journal, 50)
+    except (NotInFolder, OSError, journals.JournalError):
+        return None
+    began = [e for e in [seen.start, *seen.tail] if e.get("event") in ("start", "resume")]
+    latest = began[-1] if began else seen.start
+    who, at, where = latest.get("pid"), latest.get("t"), seen.start.get("endpoint")
+    if not isinstance(who, int) or isinstance(who, bool) or not isinstance(at, int | float):
+        return None
+    if (pid is not None and who != pid) or (endpoint is not None and where != endpoint):
+        return None
+    stopped = seen.stopped is not None and isinstance(seen.stopped.get("t"), int | float) and seen.stopped["t"] >= at
+    moves = seen.start.get("moves")
+    lines = [e.get("line") for e in seen.tail if e.get("event") in ("sent", "done") and isinstance(e.get("line"), int)]
+    if seen.finished():
+        state = "Ended"
+    elif stopped:
+        state = "Stopped"
+    elif _runs(who, name):
+        state = "Running"
+    else:
+        return None
+    return Foreign(name, journal, who, float(at), state, seen.next_index + (state == "Running"),
+                   moves if isinstance(moves, int) and not isinstance(moves, bool) else 0,
+                   lines[-1] if lines else 0)
+
+
+def _runs(pid: int, program: str) -> bool:
+    """Process ``pid`` is alive and is an rbcnc run of ``program`` (Linux: its command line)."""
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as handle:
+            words = handle.read(64 * 1024).split(b"\0")
+    except OSError:
+        return False
+    said = b" ".join(words)
+    return b"rbcnc" in said and b"run" in words and any(word.endswith(program.encode()) for word in words)
 
 
 def _same(before: Any, after: Any) -> bool:
