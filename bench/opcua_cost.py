@@ -131,8 +131,8 @@ def stop_under_load() -> tuple[float, float]:
 
         async def nodes_of(client):
             ns = await client.get_namespace_index("urn:rbcnc:opcua")
-            machine = await client.nodes.objects.get_child([f"{ns}:Machines", f"{ns}:jing2023"])
-            return ns, machine, [await machine.get_child([f"{ns}:{p}" for p in path.split("/")]) for path in VALUES]
+            machine = await named(await named(client.nodes.objects, "Machines"), "jing2023")
+            return ns, machine, await value_nodes(client)
 
         async def reader(done: asyncio.Event) -> None:
             async with Client(endpoint) as client:
@@ -212,6 +212,25 @@ def one_run(folder: pathlib.Path, url: str, with_opcua: bool) -> tuple[int, floa
     return run.total, seconds, counter[0] if with_opcua else None
 
 
+async def named(node, name: str):
+    """The child of ``node`` of that browse name, in whichever namespace (a browse path by its names)."""
+    for child in await node.get_children():
+        if (await child.read_browse_name()).Name == name:
+            return child
+    raise LookupError(name)
+
+
+async def value_nodes(client) -> list:
+    machine = await named(await named(client.nodes.objects, "Machines"), "jing2023")
+    nodes = []
+    for path in VALUES:
+        node = machine
+        for part in path.split("/"):
+            node = await named(node, part)
+        nodes.append(node)
+    return nodes
+
+
 def subscribe(url: str, counter: list[int], subscribed: threading.Event) -> None:
     from asyncua import Client
 
@@ -221,9 +240,7 @@ def subscribe(url: str, counter: list[int], subscribed: threading.Event) -> None
 
     async def main() -> None:
         async with Client(url) as client:
-            ns = await client.get_namespace_index("urn:rbcnc:opcua")
-            machine = await client.nodes.objects.get_child([f"{ns}:Machines", f"{ns}:jing2023"])
-            nodes = [await machine.get_child([f"{ns}:{part}" for part in path.split("/")]) for path in VALUES]
+            nodes = await value_nodes(client)
             subscription = await client.create_subscription(100, Count())
             await subscription.subscribe_data_change(nodes)
             subscribed.set()

@@ -74,14 +74,25 @@ async def connected(url, user=None, password=None, security=None):
         yield client
 
 
+async def child(node, name):
+    """The child of ``node`` whose browse name is ``name``, in whichever namespace (as a client follows a
+    browse path by its names)."""
+    for found in await node.get_children():
+        if (await found.read_browse_name()).Name == name:
+            return found
+    raise AssertionError(f"no {name} under {node}")
+
+
 async def machine_node(client, name="jing2023"):
     ns = await client.get_namespace_index(NAMESPACE)
-    return await client.nodes.objects.get_child([f"{ns}:Machines", f"{ns}:{name}"]), ns
+    return await child(await child(client.nodes.objects, "Machines"), name), ns
 
 
 async def at(client, path):
-    machine, ns = await machine_node(client)
-    return await machine.get_child([f"{ns}:{part}" for part in path.split("/")])
+    node, _ = await machine_node(client)
+    for part in path.split("/"):
+        node = await child(node, part)
+    return node
 
 
 async def read(client, path):

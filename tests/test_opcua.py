@@ -51,9 +51,21 @@ def test_every_browse_path_of_the_spec_reads_with_its_type(machine):
             outputs = await (await start.get_child(["0:OutputArguments"])).read_value()
             machine_object, _ = await machine_node(client)
             notifier = await machine_object.read_event_notifier()
-            return found, [a.Name for a in arguments], [a.Name for a in outputs], notifier
+            machinery = await client.get_namespace_index("http://opcfoundation.org/UA/Machinery/")
+            types = {path: await (await at(client, path)).read_type_definition()
+                     for path in ("Identification", "MachineryBuildingBlocks/MachineryItemState",
+                                  "MachineryBuildingBlocks/MachineryOperationMode")}
+            state_id = await (await at(client, "MachineryBuildingBlocks/MachineryItemState/CurrentState/Id")).read_value()
+            state = (await client.get_node(state_id).read_browse_name()).Name
+            names = [(await node.read_browse_name()).Name for node in await (await at(client, "Identification")).get_children()]
+            return found, [a.Name for a in arguments], [a.Name for a in outputs], notifier, types, machinery, state, names
 
-    found, arguments, outputs, notifier = asyncio.run(main())
+    found, arguments, outputs, notifier, types, machinery, state, names = asyncio.run(main())
+    assert types == {"Identification": ua.NodeId(1012, machinery),  # the companion NodeSets' own types
+                     "MachineryBuildingBlocks/MachineryItemState": ua.NodeId(1002, machinery),
+                     "MachineryBuildingBlocks/MachineryOperationMode": ua.NodeId(1008, machinery)}
+    assert state == "NotExecuting"  # CurrentState's Id: the type's state of that name
+    assert not any(name.startswith("<") for name in names), names
     assert found["Identification/Model"].Text.startswith("Four-roll CNC profile bending machine")
     assert found["Identification/SoftwareRevision"].startswith("rbcnc ")
     assert found["MachineryBuildingBlocks/MachineryItemState/CurrentState"].Text == "NotExecuting"

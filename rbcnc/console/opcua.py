@@ -4,10 +4,12 @@ An MES, a SCADA or a dashboard reads the machine and gives it jobs over OPC
 UA.  The server shows the run the console's :class:`RunManager` holds — the
 same object the console's pages read — so a part started from either shows
 in both, and Start and Stop go through the manager's one start path and the
-link's one stop path.  The address space follows the OPC UA companion
-specifications' browse names (OPC 40001-1 Machinery, 40001-3 Job
-Management), in rbcnc's own namespace (``NAMESPACE``): docs/opcua.md says
-why and lists every node.
+link's one stop path.  The address space loads the OPC Foundation's DI and
+Machinery NodeSets (shipped under their MIT licence: nodesets/NOTICE.md) and
+uses their types for the machine's identification and its two state
+machines; what they do not define (the axes, the job, the results) is in
+rbcnc's own namespace (``NAMESPACE``) with the spec's browse names.
+docs/opcua.md lists every node.
 
 The values are read from the run on the server's own event loop ten times a
 second and written only when they change; Stop is answered on that loop at
@@ -36,6 +38,12 @@ from .session import ConsoleRun, Notice, Refused, RunManager
 from .users import Users
 
 NAMESPACE = "urn:rbcnc:opcua"
+DI = "http://opcfoundation.org/UA/DI/"
+MACHINERY = "http://opcfoundation.org/UA/Machinery/"
+MACHINES = 1001  # Machinery's Machines folder (its NodeSet's numeric ids)
+MACHINE_IDENTIFICATION = 1012  # MachineIdentificationType
+ITEM_STATE_MACHINE = 1002  # MachineryItemState_StateMachineType
+OPERATION_MODE_MACHINE = 1008  # MachineryOperationModeStateMachineType
 PATH = "rbcnc"  # opc.tcp://HOST:PORT/rbcnc
 UPDATE = 0.1  # s between reads of the run: subscriptions see a change within this
 PROBE = 1.0  # s between reads of idle drives (positions, faults, whether they answer)
@@ -108,6 +116,8 @@ class MachineServer:
         self.drives_answer = link is None  # the simulated machine is always there
         self.verified: dict[tuple[str, str], bool] = {}  # (name, password digest) -> a check that passed
         self.foreign: Foreign | None = None  # a run of a program of the folder from a terminal, on these drives
+        self.states: dict[str, tuple[dict[str, Any], Any]] = {}  # state machine -> (its type's states, CurrentState/Id)
+        self.ns = 0
         self.url = f"opc.tcp://{_shown_host(settings.host)}:{settings.port}/{PATH}"
 
     # ------------------------------------------------------------------ the server
@@ -169,52 +179,84 @@ class MachineServer:
 
     # ------------------------------------------------------------------ the address space
     async def _build(self, server) -> None:
+        """The address space: the OPC Foundation's DI and Machinery NodeSets loaded (nodesets/NOTICE.md), the
+        machine under Machinery's ``Machines`` with its Identification (MachineIdentificationType), its
+        MachineryItemState and MachineryOperationMode (Machinery's state machines), and rbcnc's own Monitoring,
+        Job and Results beside them."""
         from asyncua import ua
 
+        from rbcnc import __version__
+        from rbcnc.files.packaged import folder
+
+        nodesets = folder("rbcnc.console", "nodesets")
+        for name in ("Opc.Ua.Di.NodeSet2.xml", "Opc.Ua.Machinery.NodeSet2.xml"):
+            await server.import_xml(os.path.join(nodesets, name))
+        di = await server.get_namespace_index(DI)
+        mi = await server.get_namespace_index(MACHINERY)
         ns = await server.register_namespace(NAMESPACE)
-        machines = await server.nodes.objects.add_folder(ns, "Machines")
-        machine = await machines.add_object(ns, self.profile.name)
+        self.ns = ns
+        machines = server.get_node(_node(MACHINES, mi))
+        name = self.profile.name
+        machine = await machines.add_object(self._id(ns, ""), ua.QualifiedName(name, ns))
         self.machine_node = machine
         said = self.profile.identification or {}
-        identification = await machine.add_object(ns, "Identification")
-        from rbcnc import __version__
-
-        await identification.add_variable(ns, "Manufacturer", ua.LocalizedText(said.get("manufacturer", "")))
-        await identification.add_variable(ns, "Model", ua.LocalizedText(said.get("model", self.profile.description)))
-        await identification.add_variable(ns, "SerialNumber", said.get("serial_number", ""), ua.VariantType.String)
-        await identification.add_variable(ns, "SoftwareRevision", f"rbcnc {__version__}", ua.VariantType.String)
-        blocks = await machine.add_object(ns, "MachineryBuildingBlocks")
-        item = await blocks.add_object(ns, "MachineryItemState")
-        mode = await blocks.add_object(ns, "MachineryOperationMode")
-        await self._variable(ns, item, "CurrentState", "item_state", ua.LocalizedText("NotAvailable"),
-                             ua.VariantType.LocalizedText)
-        await self._variable(ns, mode, "CurrentState", "operation_mode",
-                             ua.LocalizedText("None" if self.link is None else "Processing"), ua.VariantType.LocalizedText)
-        monitoring = await machine.add_object(ns, "Monitoring")
+        identification = await machine.add_object(self._id(ns, "Identification"), ua.QualifiedName("Identification", di),
+                                                  objecttype=_node(MACHINE_IDENTIFICATION, mi))
+        for placeholder in await identification.get_children():  # a type's <placeholders> are not instances
+            if (await placeholder.read_browse_name()).Name.startswith("<"):
+                await server.delete_nodes([placeholder], recursive=True)
+        for child, value in (("Manufacturer", ua.LocalizedText(said.get("manufacturer", ""))),
+                             ("Model", ua.LocalizedText(said.get("model", self.profile.description))),
+                             ("SerialNumber", said.get("serial_number", "")),
+                             ("SoftwareRevision", f"rbcnc {__version__}")):
+            node = await identification.get_child([ua.QualifiedName(child, di)])
+            kind = ua.VariantType.LocalizedText if isinstance(value, ua.LocalizedText) else ua.VariantType.String
+            await node.write_value(ua.DataValue(ua.Variant(value, kind)))
+        blocks = await machine.add_folder(self._id(ns, "MachineryBuildingBlocks"),
+                                          ua.QualifiedName("MachineryBuildingBlocks", di))
+        for key, browse, machine_type, first in (("item_state", "MachineryItemState", ITEM_STATE_MACHINE, "NotAvailable"),
+                                         ("operation_mode", "MachineryOperationMode", OPERATION_MODE_MACHINE,
+                                          "None" if self.link is None else "Processing")):
+            state_machine = await blocks.add_object(self._id(ns, f"MachineryBuildingBlocks.{browse}"),
+                                                    ua.QualifiedName(browse, mi), objecttype=_node(machine_type, mi))
+            await machine.add_reference(state_machine, _node(ua.ObjectIds.HasAddIn, 0))
+            current = await state_machine.get_child(["0:CurrentState"])
+            self.states[key] = ({(await state.read_browse_name()).Name: state.nodeid
+                                 for state in await server.get_node(_node(machine_type, mi)).get_children()},
+                                await current.get_child(["0:Id"]))
+            self.shown.nodes[key] = current
+            self.shown.types[key] = (ua.VariantType.LocalizedText, False)
+            self.shown.values[key] = None
+            await self._write_state(key, first)
+        monitoring = await machine.add_object(self._id(ns, "Monitoring"), ua.QualifiedName("Monitoring", ns))
         for axis in AXES_SHOWN:
-            node = await monitoring.add_object(ns, axis)
-            await self._variable(ns, node, "ActualPosition", f"position.{axis}", 0.0, ua.VariantType.Double)
-            await self._variable(ns, node, "Force", f"force.{axis}", math.nan, ua.VariantType.Double)
-        job = await machine.add_object(ns, "Job")
-        await self._variable(ns, job, "Program", "program", "", ua.VariantType.String)
-        await self._variable(ns, job, "State", "job_state", "Ready", ua.VariantType.String)
-        for name, key in (("Operation", "operation"), ("OperationCount", "operations"), ("Line", "line"),
-                          ("PartsDone", "parts")):
-            await self._variable(ns, job, name, key, 0, ua.VariantType.UInt32)
+            node = await monitoring.add_object(self._id(ns, f"Monitoring.{axis}"), ua.QualifiedName(axis, ns))
+            await self._variable(ns, node, f"Monitoring.{axis}", "ActualPosition", f"position.{axis}", 0.0,
+                                 ua.VariantType.Double)
+            await self._variable(ns, node, f"Monitoring.{axis}", "Force", f"force.{axis}", math.nan,
+                                 ua.VariantType.Double)
+        job = await machine.add_object(self._id(ns, "Job"), ua.QualifiedName("Job", ns))
+        await self._variable(ns, job, "Job", "Program", "program", "", ua.VariantType.String)
+        await self._variable(ns, job, "Job", "State", "job_state", "Ready", ua.VariantType.String)
+        for browse, key in (("Operation", "operation"), ("OperationCount", "operations"), ("Line", "line"),
+                            ("PartsDone", "parts")):
+            await self._variable(ns, job, "Job", browse, key, 0, ua.VariantType.UInt32)
         program = _argument("Program", ua.ObjectIds.String, "a program of the console's programs folder, by name")
         accepted = _argument("Accepted", ua.ObjectIds.Boolean, "the part was started")
         reason = _argument("Reason", ua.ObjectIds.String, "why not (empty when started)")
-        await job.add_method(ns, "Start", self._start, [program], [accepted, reason])
-        await job.add_method(ns, "Stop", self._stop, [], [])
-        await job.add_method(ns, "Continue", self._continue, [], [])
-        results = await machine.add_object(ns, "Results")
-        last = await results.add_object(ns, "LastPart")
-        await self._variable(ns, last, "Program", "last.program", "", ua.VariantType.String)
-        await self._variable(ns, last, "When", "last.when", datetime.datetime(1601, 1, 1, tzinfo=datetime.UTC),
+        await job.add_method(self._id(ns, "Job.Start"), ua.QualifiedName("Start", ns), self._start, [program],
+                             [accepted, reason])
+        await job.add_method(self._id(ns, "Job.Stop"), ua.QualifiedName("Stop", ns), self._stop, [], [])
+        await job.add_method(self._id(ns, "Job.Continue"), ua.QualifiedName("Continue", ns), self._continue, [], [])
+        results = await machine.add_object(self._id(ns, "Results"), ua.QualifiedName("Results", ns))
+        last = await results.add_object(self._id(ns, "Results.LastPart"), ua.QualifiedName("LastPart", ns))
+        where = "Results.LastPart"
+        await self._variable(ns, last, where, "Program", "last.program", "", ua.VariantType.String)
+        await self._variable(ns, last, where, "When", "last.when", datetime.datetime(1601, 1, 1, tzinfo=datetime.UTC),
                              ua.VariantType.DateTime)
-        await self._variable(ns, last, "Ok", "last.ok", False, ua.VariantType.Boolean)
-        await self._variable(ns, last, "TargetRadii", "last.targets", [], ua.VariantType.Double, array=True)
-        await self._variable(ns, last, "FormedRadii", "last.formed", [], ua.VariantType.Double, array=True)
+        await self._variable(ns, last, where, "Ok", "last.ok", False, ua.VariantType.Boolean)
+        await self._variable(ns, last, where, "TargetRadii", "last.targets", [], ua.VariantType.Double, array=True)
+        await self._variable(ns, last, where, "FormedRadii", "last.formed", [], ua.VariantType.Double, array=True)
         # raised on the machine object and, as a server reports what its notifiers report, on the Server object
         # (where a client's event view subscribes by default)
         self.events = [await server.get_event_generator(ua.ObjectIds.BaseEventType, machine),
@@ -222,10 +264,17 @@ class MachineServer:
         for generator in self.events:
             generator.event.SourceNode = machine.nodeid
 
-    async def _variable(self, ns: int, parent, name: str, key: str, value: Any, kind: Any, array: bool = False) -> None:
+    def _id(self, ns: int, path: str):
+        """A stable NodeId: the machine's name and the node's path (a client may keep it between sessions)."""
+
+        return _node(f"{self.profile.name}.{path}" if path else self.profile.name, ns)
+
+    async def _variable(self, ns: int, parent, where: str, name: str, key: str, value: Any, kind: Any,
+                        array: bool = False) -> None:
         from asyncua import ua
 
-        node = await parent.add_variable(ns, name, ua.Variant(value, kind, is_array=array) if array else value, kind)
+        node = await parent.add_variable(self._id(ns, f"{where}.{name}"), ua.QualifiedName(name, ns),
+                                         ua.Variant(value, kind, is_array=array) if array else value, kind)
         if array:
             await node.write_value_rank(1)
             await node.write_array_dimensions([0])
@@ -233,13 +282,25 @@ class MachineServer:
         self.shown.types[key] = (kind, array)
         self.shown.values[key] = value
 
+    async def _write_state(self, key: str, state: str) -> None:
+        """A state machine's CurrentState (its text, and its Id: the type's state of that name)."""
+        from asyncua import ua
+
+        states, id_node = self.states[key]
+        self.shown.values[key] = state
+        await self.shown.nodes[key].write_value(ua.DataValue(ua.Variant(ua.LocalizedText(state),
+                                                                         ua.VariantType.LocalizedText)))
+        if state in states:
+            await id_node.write_value(ua.DataValue(ua.Variant(states[state], ua.VariantType.NodeId)))
+
     # ------------------------------------------------------------------ values
     def values(self) -> dict[str, Any]:
         """Every value the server shows, read from the run (the console's own state) and the drives."""
-        from asyncua import ua
 
         run = self.manager.current
-        found: dict[str, Any] = {}
+        if run is not None and run.state == "starting" and not run.accepted:  # it may still be refused, and a
+            run = self.manager.previous                                         # refused start changes nothing
+        found: dict[str, Any] = {"program": "", "job_state": "Ready", "operation": 0, "operations": 0, "line": 0}
         positions: dict[str, float] = {}
         forces: dict[str, float] = {}
         if run is not None:
@@ -279,7 +340,7 @@ class MachineServer:
             found["last.ok"] = last.ok
             found["last.targets"] = list(last.target_radii)
             found["last.formed"] = list(last.formed_radii)
-        found["item_state"] = ua.LocalizedText(self._item_state(run))
+        found["item_state"] = self._item_state(run)
         return found
 
     def _item_state(self, run: ConsoleRun | None) -> str:
@@ -310,6 +371,9 @@ class MachineServer:
 
         for key, value in self.values().items():
             if _same(self.shown.values.get(key), value):
+                continue
+            if key in self.states:
+                await self._write_state(key, value)
                 continue
             kind, array = self.shown.types[key]
             self.shown.values[key] = value
@@ -515,6 +579,13 @@ def _runs(pid: int, program: str) -> bool:
         return False
     said = b" ".join(words)
     return b"rbcnc" in said and b"run" in words and any(word.endswith(program.encode()) for word in words)
+
+
+def _node(identifier: Any, ns: Any) -> Any:
+    """A NodeId (asyncua's annotations name its own integer and string types; Python's serve)."""
+    from asyncua import ua
+
+    return ua.NodeId(identifier, ns)
 
 
 def _same(before: Any, after: Any) -> bool:

@@ -86,6 +86,7 @@ class ConsoleRun:
     trace: list[dict[str, float]] = field(default_factory=list, repr=False)  # on the drives: their readings
     on_end: Any = field(default=None, repr=False)  # the manager's: the part's results and the notices
     refused_start: bool = False  # on the drives: it ended before anything was sent (the start was refused)
+    accepted: bool = False  # its start was answered as accepted (until then it may still be refused)
 
     # ------------------------------------------------------------------ state
     @property
@@ -248,6 +249,7 @@ class RunManager:
         self.physics = physics
         self.speedup = speedup
         self.current: ConsoleRun | None = None
+        self.previous: ConsoleRun | None = None
         self._lock = threading.Lock()
         self._count = 0
         self.parts_done = 0  # parts ended since the manager was made
@@ -273,13 +275,16 @@ class RunManager:
                 raise Refused(f"{name} does not pass the checker ({errors_said(checked.errors)}): it does not run",
                               422)
             if not on_link:
-                return self.start_sim(name, checked.compiled)
+                run = self.start_sim(name, checked.compiled)
+                run.accepted = True
+                return run
             if link is None:
                 raise Refused("this console has no drive link (start it with --link URL)", 400)
             previous = self.current
             run = self.start_link(name, path, link, None, reset_faults, ask)
             run.wait_started(START_WAIT)  # the drives' own start checks (positions, faults) answer first
             if not (run.state == "failed" and run.refused_start):
+                run.accepted = True
                 return run
             with self._lock:  # refused by the drives before anything was sent: the machine is as it was
                 if self.current is run:
@@ -318,6 +323,7 @@ class RunManager:
                 raise RunBusy(f"{current.program} is running on {where_now} ({current.state}{at}): "
                               "stop it or let it finish first")
             self._count += 1
+            self.previous = current  # what the machine showed before this start (kept while it may be refused)
             self.current = ConsoleRun(self._count, program, path, where, total, source_lines(path), resumed,
                                       on_end=self._ended)
             return self.current
