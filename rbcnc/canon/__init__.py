@@ -19,6 +19,7 @@ from .ops import (
     UNCLAMP,
     VALUE_KINDS,
     Adjust,
+    Aim,
     Op,
     ordered,
     printed,
@@ -26,4 +27,4 @@ from .ops import (
 from .text import format_op, trace
 
 __all__ = ["AXES", "CLAMP", "DWELL", "END", "FEED", "HOME", "KINDS", "MESSAGE", "RAPID", "STOP", "UNCLAMP", "VALUE_KINDS",
-           "Adjust", "Op", "format_op", "ordered", "printed", "trace"]
+           "Adjust", "Aim", "Op", "format_op", "ordered", "printed", "trace"]

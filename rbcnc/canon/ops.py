@@ -44,6 +44,18 @@ class Adjust(NamedTuple):
         return {"axis": self.axis, "radius": self.radius, "low": self.low, "high": self.high, "measure": self.measure}
 
 
+class Aim(NamedTuple):
+    """What a piece of a continuous pass aims at where it ends (docs/canon.md): the finished curvature the plan
+    gives there, and the side-roll feed a unit of curvature takes there (the slope of the plan's own
+    curvature table), so that a gauge along the pass can correct the feed (forming/inline.py)."""
+
+    curvature: float  # 1/mm of finished curvature (0: straight)
+    feed_per_curvature: float  # mm of feed per 1/mm of finished curvature (0: none to correct with)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"curvature": self.curvature, "feed_per_curvature": self.feed_per_curvature}
+
+
 class Op(NamedTuple):
     """One canonical operation (immutable; a NamedTuple because a program makes
     one per block and tuples are built three times faster than frozen dataclasses)."""
@@ -62,6 +74,7 @@ class Op(NamedTuple):
     block_col: int = 1
     adjust: Adjust | None = None  # a feed the loop at the machine may move within a checked band
     blend: bool = False  # a FEED of a continuous pass that runs on into the next operation without stopping
+    aim: Aim | None = None  # a piece of a continuous pass: the curvature it aims at where it ends, and its slope
 
     @property
     def column(self) -> int:
@@ -89,6 +102,7 @@ class Op(NamedTuple):
             "origin": self.origin,
             "adjust": None if self.adjust is None else self.adjust.to_json(),
             "blend": self.blend,
+            "aim": None if self.aim is None else self.aim.to_json(),
         }
 
 

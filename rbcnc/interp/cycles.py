@@ -308,11 +308,11 @@ def _continuous(draft: Draft, col: int, radius: float, rcol: int, start: float, 
         aim = feed if end_radius is None else _feed_at(draft, rcol, at_ramp_end)
         points = _ramp(draft, rcol, rolling, at_ramp_end, aim, start, ramp_to) if aim != rolling.feed else \
             [(ramp_to, aim)]
-        _pieces(draft, col, points, rolling.stop, rolling.feed, rate, fastest, explanation, origin)
+        _pieces(draft, col, points, rolling.stop, rolling.feed, rate, fastest, explanation, origin, table=_table(draft, rcol))
     stop = finish - out_half
     if end_radius is None:
         draft.move(col, canon.FEED, {"Z": stop}, feed=draft.feed_rate(), origin=label, explain=explanation,
-                   blend=onward)
+                   blend=onward, aim=_aim(_table(draft, rcol), draft.position.get("X2", feed)))
     else:  # the radius changes along the segment: the feed follows the curvature, piece by piece
         here = draft.position["Z"]
         was = draft.position.get("X2", 0.0)
@@ -325,7 +325,7 @@ def _continuous(draft: Draft, col: int, radius: float, rcol: int, start: float, 
             z = here + (stop - here) * index / pieces
             share = (z - start) / length
             points.append((z, _feed_giving(table, first + (last - first) * share)))
-        _pieces(draft, col, points, here, was, rate, fastest, explanation, label, last_blend=onward)
+        _pieces(draft, col, points, here, was, rate, fastest, explanation, label, last_blend=onward, table=table)
     if onward:
         draft.set_rolling(Rolling("X2", draft.position.get("X2", last_feed), last_radius, finish, stop,
                                   draft.block.line))
@@ -339,15 +339,29 @@ def _continuous(draft: Draft, col: int, radius: float, rcol: int, start: float, 
 
 
 def _pieces(draft: Draft, col: int, points: list[tuple[float, float]], at: float, was: float, rate: float,
-            fastest: float, explanation: Explanation | None, origin: str, last_blend: bool = True) -> None:
-    """FEED pieces to each (Z, X2) of ``points``, Z slowed where the side roll could not keep up (as G1 must)."""
+            fastest: float, explanation: Explanation | None, origin: str, last_blend: bool = True,
+            table: tuple[list[float], list[float]] | None = None) -> None:
+    """FEED pieces to each (Z, X2) of ``points``, Z slowed where the side roll could not keep up (as G1 must);
+    each with what it aims at where it ends (``table``: the curve's finished curvatures)."""
     for index, (to, step) in enumerate(points):
         speed = rate
         if step != was and to > at:
             speed = min(rate, fastest * (to - at) / abs(step - was))
         draft.move(col, canon.FEED, {"Z": to, "X2": round(step, 6)}, feed=speed, explain=explanation, origin=origin,
-                   blend=last_blend or index < len(points) - 1)
+                   blend=last_blend or index < len(points) - 1, aim=None if table is None else _aim(table, step))
         at, was = to, step
+
+
+def _aim(table: tuple[list[float], list[float]], feed: float) -> canon.Aim:
+    """What a piece ending at ``feed`` aims at: the finished curvature the curve's table gives there, and the feed
+    a unit of curvature takes there (0 where the table is flat: nothing to correct with)."""
+    feeds, values = table
+    if feed <= 0:
+        return canon.Aim(0.0, 0.0)
+    index = min(max(bisect.bisect_left(feeds, feed), 1), len(feeds) - 1)
+    f0, f1, k0, k1 = feeds[index - 1], feeds[index], values[index - 1], values[index]
+    curvature = k0 + (k1 - k0) * (min(feed, f1) - f0) / (f1 - f0) if f1 > f0 else k1
+    return canon.Aim(curvature, (f1 - f0) / (k1 - k0) if k1 > k0 else 0.0)
 
 
 def _radius_at(first: float, last: float, share: float) -> float:

@@ -237,14 +237,15 @@ class Draft:
             self.explanations[len(self.ops) - 1] = explain
 
     def move(self, col: int, kind: str, targets: dict[str, float], feed: float | None = None, origin: str | None = None,
-             explain: Explanation | None = None, adjust: canon.Adjust | None = None, blend: bool = False) -> None:
+             explain: Explanation | None = None, adjust: canon.Adjust | None = None, blend: bool = False,
+             aim: canon.Aim | None = None) -> None:
         """Move the axes that are not already there (a rapid with nothing to do is left out)."""
         position = self.position
         changed = {axis: value for axis, value in targets.items() if position.get(axis) != value}
         if not changed and kind == canon.RAPID:
             return
         self.emit(col=col, kind=kind, axes=canon.ordered(changed or targets), feed=feed, origin=origin,
-                  explain=explain, adjust=adjust, blend=blend)
+                  explain=explain, adjust=adjust, blend=blend, aim=aim)
 
     def set_span(self, span: Span | None) -> None:
         """The G72 default span this block leaves open (None: it closes the open one)."""

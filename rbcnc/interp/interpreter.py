@@ -440,10 +440,10 @@ class Interpreter:
             # Op._make: the record's fields in order, without the keyword call (a tenth of this path)
             if code == 0:
                 op = Op._make((canon.RAPID, block.line, targets, None, None, None, False, seq, "G0", block,
-                               plain.g_col or plain.first_col, None, False))
+                               plain.g_col or plain.first_col, None, False, None))
             else:
                 op = Op._make((canon.FEED, block.line, targets, feed, None, None, False, seq, "G1", block,
-                               plain.g_col or plain.z_col, None, False))
+                               plain.g_col or plain.z_col, None, False, None))
             self.ops.append(op)
             position = self.position
             for axis, target in targets:

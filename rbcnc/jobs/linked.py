@@ -58,18 +58,51 @@ def _corrected_axes(compiled: Compiled, first: int) -> dict[str, tuple[float, fl
     return found
 
 
-def _state_before(compiled: Compiled, first: int, adjusted: dict | None = None) -> dict:
+def _state_before(compiled: Compiled, first: int, adjusted: dict | None = None, inline: dict | None = None) -> dict:
     """Every axis' position once operations 0 … first-1 are done (``adjusted``: index -> (axis, feed),
-    the corrections a journal says the force loop made: a resumed part keeps them)."""
+    the corrections a journal says the force loop made; ``inline``: those the gauge along a continuous pass made,
+    each within the correction band of its piece's plan: a resumed part keeps them)."""
     if compiled.setup is None:
         raise SetupError("the program did not compile: nothing was sent to the drives")
-    monitor = Monitor(compiled.setup.machine)
+    machine = compiled.setup.machine
+    monitor = Monitor(machine)
     for index, op in enumerate(compiled.ops[:first]):
+        planned = dict(monitor.position)
         monitor.apply(op)
         if adjusted and index in adjusted and op.adjust is not None and adjusted[index][0] == op.adjust.axis:
             axis, feed = adjusted[index]
             monitor.position[axis] = min(max(feed, op.adjust.low), op.adjust.high)
+        if inline and index in inline and op.aim is not None:
+            axis, feed = inline[index]
+            held = op.target(axis)
+            plan = planned[axis] if held is None else held
+            band = machine.correction_band * plan
+            monitor.position[axis] = min(max(feed, plan - band), plan + band)
     return dict(monitor.position)
+
+
+def _along_the_pass(compiled: Compiled, first: int, state: dict) -> dict[str, tuple[float, float]]:
+    """Where the axes may stand when a run stopped in a continuous pass: Z had one set-point for the run of the
+    pass and ran on while its pieces were journalled (and through its quick stop), so it stands anywhere along the
+    rest of the pass, and the side rolls anywhere between the pieces' feeds (and, where the gauge along the pass
+    corrects, within the band of their plan): the link takes up the pass at the piece Z stands in."""
+    ops = compiled.ops
+    machine = compiled.setup.machine if compiled.setup is not None else None
+    assert machine is not None
+    last = first
+    while last + 1 < len(ops) and ops[last].blend:
+        last += 1
+    band = machine.correction_band if machine.gauge is not None else 0.0
+    found = {}
+    for axis in ("Z", "X1", "X2"):
+        values: list[float] = [state[axis]]
+        for op in ops[first:last + 1]:
+            target = op.target(axis)
+            if target is not None:
+                values.append(target)
+        low, high = min(values), max(values)
+        found[axis] = (low, high) if axis == "Z" else (low * (1 - band), high * (1 + band))
+    return found
 
 
 def command(program: str, url: str, *extra: str) -> str:
@@ -152,7 +185,7 @@ def _resume_plan(compiled: Compiled, program: str, url: str, path: str, program_
     first = record.next_index()
     if record.finished() or first >= len(ops):
         raise SetupError(f"{path} says the part was finished: nothing to resume")
-    state = _state_before(compiled, first, record.adjusted())
+    state = _state_before(compiled, first, record.adjusted(), record.inline_feeds())
     on_the_way = {}
     if record.sent_without_done(first) is not None:
         on_the_way = {axis: (state[axis], target) for axis, target in ops[first].axes}
@@ -163,6 +196,8 @@ def _resume_plan(compiled: Compiled, program: str, url: str, path: str, program_
             # band the check accepted; the operation runs again from there, and the loop reads the piece anew
             start, target = on_the_way[adjust.axis]
             on_the_way[adjust.axis] = (min(start, target, adjust.low), max(start, target, adjust.high))
+    if compiled.setup is not None and ops[first].kind == "feed" and (ops[first].blend or (first and ops[first - 1].blend)):
+        on_the_way.update(_along_the_pass(compiled, first, state))
     expected = {axis: value for axis, value in state.items() if axis not in on_the_way}
     measured = {e["index"]: e for e in record.events if e.get("event") == "measured"
                 and isinstance(e.get("index"), int) and not isinstance(e.get("index"), bool) and e["index"] < first}

@@ -158,6 +158,8 @@ class SimResult:
     stops: list[tuple[int, bool]] = field(default_factory=list)  # (line, optional)
     applied: list = field(default_factory=list)  # forming.control.Applied: what the force loop did
     measured: list = field(default_factory=list)  # forming.control.PassMeasure: the radii measured after passes
+    inline: list = field(default_factory=list)  # forming.inline.InlineUpdate: the gauge along continuous passes
+    said: list = field(default_factory=list)  # what the loops at the machine said (a metre the gauge did not judge)
 
 
 class SimulatedMachine:
@@ -174,6 +176,9 @@ class SimulatedMachine:
         self.ask = ask
         self.monitor = Monitor(profile, workpiece.length if workpiece else None)
         self._forming = _Forming(profile, workpiece) if workpiece is not None else None
+        self._inline: Any = None  # forming.inline.InlineLoop: the continuous pass under way, read by the gauge
+        self._plan_feed = 0.0  # the exit-side roll's planned feed there (before the in-line correction)
+        self._aimed: canon.Aim | None = None  # what the last piece aimed at where it ended
 
     @property
     def position(self) -> dict:
@@ -195,7 +200,13 @@ class SimulatedMachine:
             if op.adjust is not None and self.controller is not None and self._forming is not None:
                 op = self._adjusted(index, op, result)
             seconds = op_duration(op, self.position, self.profile, index > 0 and ops[index - 1].blend)
-            if self._forming is not None:
+            if self._inline_wanted(op):
+                rolled = self._along_the_gauge(op, result)
+                if rolled is None:
+                    break
+                op = rolled
+            elif self._forming is not None:
+                self._inline = None  # a continuous pass ends with the first operation that is not one of its pieces
                 self._forming.follow(op, self.position, self.monitor.clamped())
             self.monitor.apply(op)
             if self.loop is not None and op.kind == canon.FEED and self.loop.wants(op.line):
@@ -214,6 +225,71 @@ class SimulatedMachine:
         if self._forming is not None:
             result.part = self._forming.part()
         return result
+
+    INLINE_STEP = 10.0  # mm of Z between two readings of the gauge along a continuous pass
+
+    def _inline_wanted(self, op: Op) -> bool:
+        """A piece of a continuous pass on a machine whose gauge reads along it (and whose profile lets a
+        correction move a feed)."""
+        gauge = self.profile.gauge
+        return (op.aim is not None and op.kind == canon.FEED and op.target("Z") is not None and gauge is not None
+                and self.measure == "gauge" and self.profile.correction_band > 0 and self._forming is not None
+                and self.workpiece is not None and self.monitor.clamped())
+
+    def _along_the_gauge(self, op: Op, result: SimResult) -> Op | None:
+        """Roll ``op`` in steps of ``INLINE_STEP`` mm, the gauge read at each (the material ``distance`` back) and
+        the exit roll's feed corrected from what it read (forming/inline.py); the op as it was rolled (None: the
+        corrected feed failed the machine's checks, ``result.problem`` says which)."""
+        from rbcnc.forming.inline import InlineLoop
+
+        assert op.aim is not None and self._forming is not None and self.profile.gauge is not None
+        gauge = self.profile.gauge
+        z_from, target = self.position["Z"], op.target("Z")
+        assert target is not None
+        z_to: float = target
+        forward = z_to > z_from
+        side = "X2" if forward else "X1"
+        if self._inline is None or self._inline.forward != forward:
+            self._inline = InlineLoop(z_from, forward, gauge.accuracy, self.profile.correction_band, gauge.chord)
+            self._plan_feed = self.position[side]
+            self._aimed = op.aim
+        loop = self._inline
+        limits = self.profile.limits(side)
+        plan_from = self._plan_feed
+        held = op.target(side)
+        plan_to: float = plan_from if held is None else held
+        aim_from = self._aimed or op.aim
+        steps = max(1, math.ceil(abs(z_to - z_from) / self.INLINE_STEP))
+        elapsed = sum(result.durations)
+        commanded = self.position[side]
+        for step in range(1, steps + 1):
+            share = step / steps
+            z = z_from + (z_to - z_from) * share
+            curvature = aim_from.curvature + (op.aim.curvature - aim_from.curvature) * share
+            slope = op.aim.feed_per_curvature if share >= 1 else aim_from.feed_per_curvature + (
+                op.aim.feed_per_curvature - aim_from.feed_per_curvature) * share
+            planned = plan_from + (plan_to - plan_from) * share
+            commanded = loop.feed(planned, curvature, slope, max(limits.min, 0.0), limits.max)
+            piece = Op(canon.FEED, op.line, canon.ordered({"Z": z, side: commanded}), feed=op.feed, blend=op.blend)
+            problems = self.monitor.problems(piece)
+            if problems:
+                result.problem, result.failed_op = problems[0], op
+                return None
+            self._forming.follow(piece, self.position, True)
+            self.monitor.apply(piece)
+            loop.bending(z, curvature)
+            at = z - gauge.distance if forward else z + gauge.distance
+            loop.read(at, self._forming.finished_radius_at(at, gauge.chord), elapsed)
+            update = loop.metre_passed(at, elapsed)
+            if update is not None:
+                result.inline.append(update)
+                loop.now_bending(z)
+            result.said.extend(loop.said)
+            loop.said.clear()
+        self._plan_feed, self._aimed = plan_to, op.aim
+        targets = dict(op.axes)
+        targets[side] = commanded
+        return op._replace(axes=canon.ordered(targets))
 
     def _measure_pass(self, op: Op, result: SimResult) -> None:
         """The radius of the pass just rolled: the gauge's (the plant's finished radius at the feed sent, on
@@ -341,6 +417,26 @@ class _Forming:
         self.feed[mask] = np.maximum(self.feed[mask], np.where(engaged, feed, 0.0))
         if (overhang >= reach).all():
             self.prebend[side] = False
+
+    def finished_radius_at(self, at: float, chord: float) -> float | None:
+        """mm: what a gauge over ``chord`` centred on material ``at`` reads of the finished part (None: off the
+        piece, or some of it not bent): the radius of the mean finished curvature under it."""
+        np = self.np
+        low, high = at - chord / 2, at + chord / 2
+        if low < 0 or high > self.piece.length:
+            return None
+        window = slice(int(np.searchsorted(self.s, low, "left")), int(np.searchsorted(self.s, high, "right")))
+        feeds = self.feed[window]
+        if not len(feeds) or float(feeds.min()) <= 0:
+            return None
+        if self.piece.physics == "plant":
+            finished = plant_for(self.rolls, self.piece.section, self.piece.material,
+                                 self.profile.side_roll_stiffness).finished_for_feeds(feeds)
+        else:
+            section, material = self.piece.section, self.piece.material
+            finished = np.array([bend(section, material, k).finished_curvature for k in self.kappa[window]])
+        curvature = float(np.mean(finished))
+        return 1.0 / curvature if curvature > 0 else None
 
     def part(self) -> FormedPart:
         if self.piece.physics == "plant":

@@ -31,6 +31,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from rbcnc import canon
 from rbcnc.canon import AXES, Op
@@ -188,6 +189,10 @@ class DriveLink:
         self._range: dict[str, tuple[int, int]] = {}  # axis -> the lowest and highest reading during the move
         self._readings: dict[str, int] = {}  # axis -> how many readings during the move
         self.heard_torque = False  # any reading but 0 so far
+        self._inline: Any = None  # forming.inline.InlineLoop: the gauge along the continuous pass under way
+        self._inline_plan = 0.0  # the exit roll's planned feed where the pass stands (before its correction)
+        self._inline_read = 0.0  # Z at the gauge's last reading
+        self._inline_end = math.nan  # Z where the last streamed run of the pass ended
 
     @property
     def keepalive(self) -> float:
@@ -407,6 +412,8 @@ class DriveLink:
         monitor.position.update(position)
         for index in range(plan.first, len(ops)):
             problems = monitor.problems(ops[index])
+            if index == plan.first and ops[index].aim is not None:
+                problems = stream.checked(problems)  # a resumed pass: the exit roll where the gauge's correction left it
             if problems:
                 error = StartRefused(f"refused to start, nothing was sent: from the positions read, operation {index} "
                                      f"(line {ops[index].line}) would be unsafe: {problems[0].message}", problems[0].axis)
@@ -940,6 +947,78 @@ class DriveLink:
         return {index for index, op in enumerate(ops)
                 if (op.adjust is not None and self.measures) or (op.kind == canon.FEED and self.loop.wants(op.line))}
 
+    INLINE_STEP = 10.0  # mm of Z between two readings of the gauge along a continuous pass
+
+    def _inline_loop(self, op: Op, z_from: float, forward: bool, feed: float):
+        """The gauge's loop along the continuous pass ``op`` begins or goes on with (forming/inline.py); None on a
+        machine whose gauge reads nothing along it, or whose profile lets no correction move a feed."""
+        from rbcnc.forming.inline import InlineLoop
+
+        gauge = self.profile.gauge
+        if (gauge is None or self.no_gauge or self.measure != "gauge" or self.profile.correction_band <= 0
+                or op.aim is None):
+            self._inline = None
+            return None
+        if self._inline is None or self._inline.forward != forward or self._inline_end != z_from:
+            self._inline = InlineLoop(z_from, forward, gauge.accuracy, self.profile.correction_band, gauge.chord)
+            self._inline_plan = feed
+            self._inline_read = z_from
+        return self._inline
+
+    def _gauge_along(self, loop, op: Op, index: int, z: float, sign: float, feed: float) -> bool:
+        """Every ``INLINE_STEP`` mm of Z: the pinch's material noted, the gauge read (the material ``distance``
+        back) and judged; True when a metre of the pass ended and the correction changed."""
+        gauge = self.profile.gauge
+        assert gauge is not None and op.aim is not None
+        self._inline_end = z
+        if abs(z - self._inline_read) < self.INLINE_STEP:
+            return False
+        self._inline_read = z
+        loop.bending(z, op.aim.curvature)
+        try:
+            words = self.bus.read(gauge.base, GAUGE_RADIUS + 2, "gauge")
+        except RefusedRequest:
+            self.no_gauge = True
+            self.say("the drive rack refuses reads of the gauge's registers (link.bases.gauge): the continuous pass "
+                     "runs as planned")
+            return False
+        radius = self.map.from_words(words[GAUGE_RADIUS:GAUGE_RADIUS + 2]) / 1000.0 \
+            if words[GAUGE_STATUS] & GAUGE_VALID else None
+        at = z - sign * gauge.distance
+        now = time.monotonic()
+        loop.read(at, radius if radius and radius > 0 else None, now)
+        update = loop.metre_passed(at, now)
+        for text in loop.said:
+            self.say(text)
+        loop.said.clear()
+        if update is None:
+            return False
+        loop.now_bending(z)
+        if self.journal:
+            self.journal.write(event="inline", index=index, line=op.line, **update.to_json())
+        self.say(f"the gauge along the pass (line {op.line}): the metre to {update.at:.0f} mm read {update.readings} "
+                 f"times, {100 * (update.bias - 1):+.2f} % of curvature off the aim; the feeds from here on corrected "
+                 f"by {100 * (update.correction - 1):+.2f} % of their curvature")
+        return True
+
+    def _taken_up(self, ops: list[Op], first: int, z: float) -> int:
+        """Where a resume takes up a continuous pass: the piece Z stands in (Z ran on past the pieces journalled
+        while the pass streamed, and through its quick stop); the pieces it passed are journalled done as passed
+        (their material went through the rolls)."""
+        index = first
+        while (index + 1 < len(ops) and ops[index].kind == canon.FEED and ops[index].blend
+               and ops[index].target("Z") is not None):
+            start = ops[index - 1].target("Z") if index and ops[index - 1].target("Z") is not None else z
+            end = ops[index].target("Z")
+            assert end is not None and start is not None
+            if (end - start) * (end - z) > 1e-9:  # Z has not reached this piece's end: it is the one to go on with
+                break
+            if self.journal:
+                self.journal.write(event="done", index=index, line=ops[index].line, kind=ops[index].kind,
+                                   axes=dict(ops[index].axes), passed=True)
+            index += 1
+        return index
+
     def _done(self, index: int, op: Op) -> None:
         if self.journal:
             measured = {"forces": _rounded(self.last_force), "peak": _rounded(self.peak)} \
@@ -957,7 +1036,7 @@ class DriveLink:
         ahead = Monitor(self.profile)  # every piece checked before Z moves
         ahead.position.update(monitor.position)
         for index in range(start, end):
-            problems = ahead.problems(ops[index])
+            problems = stream.checked(ahead.problems(ops[index]))
             if problems:
                 self.index, self.op = index, ops[index]
                 raise LinkError(f"refused: {problems[0].message}", problems[0].axis)
@@ -1002,14 +1081,35 @@ class DriveLink:
                 self._write_cw(axis, cia402.ENABLE_OPERATION)
             return status
 
+        side = "X2" if sign > 0 else "X1"  # the exit-side roll: the one that bends, the one the gauge corrects
+        inline = self._inline_loop(ops[start], z_from, sign > 0, monitor.position[side])
+        sent: dict[str, float] = {}  # the side-roll targets sent for the piece under way
+
+        def commanded(op: Op) -> dict[str, float]:
+            """The piece's side-roll targets: the plan's, the exit roll's corrected by the gauge along the pass."""
+            found = {axis: target for axis, target in op.axes if axis != "Z"}
+            if inline is not None and op.aim is not None:
+                planned = found.get(side, self._inline_plan)
+                found[side] = inline.feed(planned, op.aim.curvature, op.aim.feed_per_curvature,
+                                          max(axes[side].min, 0.0), axes[side].max)
+            return found
+
         def side_roll(op: Op, z_at: float, first: bool) -> list[str]:
             """The piece's side-roll set-points, timed to arrive as Z reaches the piece's end."""
             z_end = op.target("Z")
             assert z_end is not None
             seconds = abs(z_end - z_at) / vz + (vz / axes["Z"].accel if first else 0.0)
+            targets = commanded(op)
+            if inline is not None and targets != {a: t for a, t in op.axes if a != "Z"}:
+                corrected = op._replace(axes=canon.ordered({**dict(op.axes), **targets}))
+                problems = stream.checked(monitor.problems(corrected))
+                if problems:
+                    raise LinkError(f"refused: {problems[0].message}", problems[0].axis)
+            sent.clear()
             moving = []
-            for axis, target in op.axes:
-                if axis == "Z" or abs(target - monitor.position[axis]) <= 1e-9:
+            for axis, target in targets.items():
+                sent[axis] = target
+                if abs(target - monitor.position[axis]) <= 1e-9:
                     continue
                 distance = abs(target - monitor.position[axis])
                 velocity = axes[axis].rate if seconds <= 0 else min(axes[axis].rate, distance / seconds)
@@ -1039,10 +1139,9 @@ class DriveLink:
             self.index, self.op = index, op
             z_end = op.target("Z")
             assert z_end is not None
-            targets = dict(op.axes)
             last = index == end - 1
 
-            def reached(s: dict[str, AxisStatus], rolls=rolls, z_end=z_end, last=last) -> bool:
+            def reached(s: dict[str, AxisStatus], rolls: list[str], z_end: float = z_end, last: bool = last) -> bool:
                 if any(not s[a].statusword & cia402.TARGET_REACHED or s[a].statusword & cia402.SET_POINT_ACK
                        for a in rolls):
                     return False
@@ -1050,16 +1149,39 @@ class DriveLink:
                     return bool(s["Z"].statusword & cia402.TARGET_REACHED)
                 return (s["Z"].actual - z_end) * sign >= -window
 
-            status = self._wait(f"the continuous pass did not reach the end of line {op.line}'s piece within "
-                                f"{planned * self.timing.deadline_factor + self.timing.deadline_slack:.1f} s "
-                                f"(planned {planned:.2f} s)", reached, max(0.0, deadline - time.monotonic()), "Z")
+            what = (f"the continuous pass did not reach the end of line {op.line}'s piece within "
+                    f"{planned * self.timing.deadline_factor + self.timing.deadline_slack:.1f} s (planned {planned:.2f} s)")
+            while True:
+                status = self.status()
+                self._polled(status)
+                if inline is not None and op.aim is not None and self._gauge_along(inline, op, index, status["Z"].actual,
+                                                                                   sign, status[side].actual):
+                    retarget = commanded(op)  # the correction changed: the exit roll's set-point for this piece again
+                    if abs(retarget.get(side, sent.get(side, 0.0)) - sent.get(side, retarget.get(side, 0.0))) > 1e-6:
+                        monitor.position[side] = status[side].actual
+                        rolls = side_roll(op, status["Z"].actual, False)
+                        if rolls:
+                            handshake(rolls)
+                        continue
+                if reached(status, rolls):
+                    break
+                if time.monotonic() > deadline:
+                    raise LinkError(f"{what}: not within {max(0.0, deadline - began):.2f} s", "Z")
+                time.sleep(self.timing.poll)
             for axis in rolls:
-                if abs(status[axis].actual - targets[axis]) > self.profile.position_window(axis) + 1e-9:
+                if abs(status[axis].actual - sent[axis]) > self.profile.position_window(axis) + 1e-9:
                     raise LinkError(f"{axis} stopped at {status[axis].actual:.3f}, "
-                                    f"{status[axis].actual - targets[axis]:+.3f} from its target {targets[axis]:.3f} "
+                                    f"{status[axis].actual - sent[axis]:+.3f} from its target {sent[axis]:.3f} "
                                     f"(window ±{self.profile.position_window(axis):g})", axis)
-            monitor.apply(op)
-            self._done(index, op)
+            rolled = op._replace(axes=canon.ordered({**dict(op.axes), **sent})) if sent else op
+            plan = op.target(side)
+            if inline is not None and self.journal and side in sent \
+                    and abs(sent[side] - (self._inline_plan if plan is None else plan)) > 1e-9:
+                self.journal.write(event="inline_feed", index=index, line=op.line, axis=side, feed=round(sent[side], 6))
+            if plan is not None:
+                self._inline_plan = plan
+            monitor.apply(rolled)
+            self._done(index, rolled)
             if progress is not None:
                 progress(index, op)
             if not last:
@@ -1168,7 +1290,7 @@ class DriveLink:
         if plan.first and self.loop is not None:
             self._take_up_loop(ops, plan)
         held = self._held(ops)
-        index = plan.first
+        index = self._taken_up(ops, plan.first, monitor.position["Z"]) if plan.first else plan.first
         while index < len(ops):
             op = ops[index]
             self.index, self.op = index, op

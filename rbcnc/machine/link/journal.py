@@ -270,6 +270,18 @@ class JournalRecord:
                 found[index] = (axis, float(feed))
         return found
 
+    def inline_feeds(self) -> dict[int, tuple[str, float]]:
+        """index -> (axis, feed) of every piece of a continuous pass the gauge along it corrected (inline_feed)."""
+        found: dict[int, tuple[str, float]] = {}
+        for e in self.events:
+            if e.get("event") != "inline_feed":
+                continue
+            index, axis, feed = e.get("index"), e.get("axis"), e.get("feed")
+            if isinstance(index, int) and not isinstance(index, bool) and axis in ("X1", "X2") \
+                    and isinstance(feed, (int, float)) and not isinstance(feed, bool) and math.isfinite(feed):
+                found[index] = (axis, float(feed))
+        return found
+
     def finished(self) -> bool:
         """The part is done: the end line is there, or every operation the start line counted is done
         (a run that died writing its end line).  The one reading ``journal show`` and ``--resume`` share."""

@@ -28,6 +28,13 @@ RATIO = 0.8  # the slowest piece of a run is at least this share of its fastest 
 SIDE = ("X1", "X2")
 
 
+def checked(problems: list) -> list:
+    """A streamed piece's problems: all but the side roll's keeping pace with Z (E513). Streamed, the side roll
+    moves at its own velocity, never above its rate, and the piece ends when it has arrived; what the monitor
+    checks besides (travel, the clamp, the interlocks) holds for every piece as for any move."""
+    return [problem for problem in problems if problem.code != "E513"]
+
+
 def z_velocity(op: Op, rate: float) -> float:
     """mm/s the plan moves Z at in ``op`` (its feed, within the axis' rate)."""
     return min((op.feed or rate * 60) / 60, rate)
