@@ -9,6 +9,9 @@ line-arc-line), then:
 - **the bent part against the drawing** (``rbcnc verify --against``: the drawing's own entities, after the
   best rigid fit), on the project's plant (``--physics plant``) and on the compiler's own prior (``prior``:
   what the ramps alone cost);
+- **the gauge along the pass**: a 3.6 m part of two segments on a machine with a gauge, on the plant with the
+  prior alone (3–5 % off that plant), its second segment's radius error with the gauge read along the pass and
+  without, over three batches;
 - **pieces and Z rests**: the continuous passes' pieces, and the set-points Z gets for them on the drives (each a
   rest of the profile; the side roll's set-points stream ahead of Z, and Z comes to rest only where the plan
   slows it by more than a fifth).
@@ -118,5 +121,36 @@ def main() -> None:
                   f"{pieces:>7} {rests:>8}")
 
 
+def gauge_along() -> None:
+    """The second segment's radius error with the gauge along the pass, and without it."""
+    import yaml
+
+    sys.path.insert(0, str(ROOT))
+    from rbcnc.interp.compile import compile_file
+    from rbcnc.jobs.runs import execute
+    from rbcnc.machine.profile import load_profile
+
+    print("# the gauge along a continuous pass: G72 R1500 L1500, G72 R1200 L1500 (one pass), plant, prior alone")
+    print(f"{'batch':>6} {'line 8 without':>15} {'line 8 with gauge':>18} {'metres judged':>14} {'correction':>11}")
+    with tempfile.TemporaryDirectory() as folder_name:
+        folder = pathlib.Path(folder_name)
+        doc = yaml.safe_load(open(load_profile("jing2023").source))
+        doc["gauge"] = {"distance_mm": 450, "chord_mm": 300, "accuracy_mm": 0.5}
+        doc["name"] = "gauged"
+        (folder / "gauged.yaml").write_text(yaml.safe_dump(doc))
+        program = folder / "p.rbp"
+        program.write_text('MACHINE "gauged.yaml"\nMATERIAL "6063-T5"\nSECTION Z H=40 B=20 T=2\nSTOCK LENGTH=3600\n'
+                           "G70\nG0 Z300\nG72 R1500 L1500\nG72 R1200 L1500\nM11\nG28\nM30\n")
+        compiled = compile_file(str(program))
+        for batch in (0.92, 1.0, 1.08):
+            without = {s.line: s for s in execute(compiled, batch=batch, measure="off").segments}[8]
+            run = execute(compiled, batch=batch, measure="gauge")
+            with_gauge = {s.line: s for s in run.segments}[8]
+            last = run.sim.inline[-1].correction if run.sim.inline else 1.0
+            print(f"{batch:>6.2f} {without.error_pct:>+14.2f}% {with_gauge.error_pct:>+17.2f}% "
+                  f"{len(run.sim.inline):>14} {last:>11.4f}")
+
+
 if __name__ == "__main__":
     main()
+    gauge_along()

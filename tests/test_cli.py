@@ -105,7 +105,7 @@ def test_compile_json():
     feed = next(m for m in moves if m["kind"] == "feed")
     assert feed == {"kind": "feed", "line": 7, "column": 5, "seq": 40, "axes": {"Z": 200.0, "X1": 10.0}, "feed": 2400.0,
                     "seconds": None, "message": None, "optional": False, "origin": "G1", "adjust": None,
-                    "blend": False}
+                    "blend": False, "aim": None}
     assert moves[-1]["kind"] == "end"
     # docs/canon.md lists exactly these keys
     import re
