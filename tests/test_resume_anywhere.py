@@ -118,20 +118,24 @@ def test_from_block_accepts_a_side_roll_where_a_correction_put_it(drives, tmp_pa
     """Killed right after the force loop moved a side roll off its planned feed: --from-block at the next
     operation starts with it where the correction left it (inside the band the check accepted), not refused."""
     machine, program = _setup(tmp_path / "part")
-    rack = drives(*PIECE, speedup=100, machine=machine)
-    journal = tmp_path / "j.jsonl"
-    proc = subprocess.Popen(CLI + ["run", str(program), "--link", rack.url, "--journal", str(journal)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=program.parent)
-    deadline = time.monotonic() + 60
-    while proc.poll() is None and time.monotonic() < deadline:  # the third correction: the last pass's, after
-        if journal.exists() and journal.read_bytes().count(b'"event": "adjusted"') >= 3:  # the measured one
-            os.kill(proc.pid, signal.SIGSTOP)
+    for attempt in range(5):  # the kill must land between the correction's line and the next: a loaded machine
+        rack = drives(*PIECE, speedup=100, machine=machine)  # may let the run write one more first; then again
+        journal = tmp_path / f"j{attempt}.jsonl"
+        proc = subprocess.Popen(CLI + ["run", str(program), "--link", rack.url, "--journal", str(journal)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=program.parent)
+        deadline = time.monotonic() + 60
+        while proc.poll() is None and time.monotonic() < deadline:  # the third correction: the last pass's, after
+            if journal.exists() and journal.read_bytes().count(b'"event": "adjusted"') >= 3:  # the measured one
+                os.kill(proc.pid, signal.SIGSTOP)
+                break
+            time.sleep(0.0005)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+        events = _events(journal)
+        moved = [e for e in events if e["event"] == "adjusted"][-1]
+        if events[-1] is moved:
             break
-        time.sleep(0.0005)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait(10)
-    events = _events(journal)
-    moved = [e for e in events if e["event"] == "adjusted"][-1]
+        rack.stop()
     planned = next(e["planned"] for e in events if e["event"] == "adjust" and e["index"] == moved["index"])
     assert abs(moved["feed"] - planned) > 0.05 and events[-1] is moved, "no correction moved a side roll last"
     deadline = time.monotonic() + 5
