@@ -45,6 +45,7 @@ def _curvature(radius: float) -> float:
 
 
 CLOTHOID_LEAST = 3  # arcs in a row that one changing radius (G72 R K) may stand for
+FINE = 100  # a changing curve's arcs, before they merge into changing radii: this much tighter than the tolerance
 
 
 def _clothoids(found: list[Segment], tolerance: float) -> list[Segment]:
@@ -134,7 +135,13 @@ def segments(drawing: Drawing, tolerance_mm: float = 0.2) -> list[Segment]:
     def flush_run() -> None:
         if run:
             whole = len(run) == len(drawing.pieces)  # the run is the whole part: its start may move too
-            found.extend(_refined(run, _fit_free(run, tolerance_mm), whole))
+            arcs = _refined(run, _fit_free(run, tolerance_mm), whole)
+            # a curve whose curvature changes (an ellipse, a spline, a sampled polyline): fine arcs (a hundredth of
+            # the tolerance) merged into changing radii (G72 R… K…) where those keep within half of it; taken when
+            # they are no more than one segment more than constant arcs (an ellipse's quarter: 7 against 6, rolled
+            # in 1.02x one pass's time against 1.21x: no ramp between constant radii to slow the profile)
+            changing = _clothoids(_refined(run, _fit_free(run, tolerance_mm / FINE), whole), tolerance_mm)
+            found.extend(changing if len(changing) <= len(arcs) + 1 else arcs)
             run.clear()
 
     for number, piece in enumerate(drawing.pieces):
