@@ -61,6 +61,27 @@ def test_every_browse_path_of_the_spec_reads_with_its_type(machine):
             return found, [a.Name for a in arguments], [a.Name for a in outputs], notifier, types, machinery, state, names
 
     found, arguments, outputs, notifier, types, machinery, state, names = asyncio.run(main())
+
+    async def by_namespaces():  # as a client of another implementation resolves them: by browse path, with the
+        from asyncua import ua  # namespaces docs/opcua.md gives each browse name
+
+        async with connected(m.url) as client:
+            index = {uri: await client.get_namespace_index(uri) for uri in
+                     ("http://opcfoundation.org/UA/Machinery/", "http://opcfoundation.org/UA/DI/", "urn:rbcnc:opcua")}
+            mi, di, ns = index.values()
+            paths = {"Identification/Manufacturer": [(di, "Identification"), (di, "Manufacturer")],
+                     "MachineryBuildingBlocks/MachineryItemState/CurrentState":
+                         [(di, "MachineryBuildingBlocks"), (mi, "MachineryItemState"), (0, "CurrentState")],
+                     "Job/State": [(ns, "Job"), (ns, "State")], "Results/LastPart/Ok": [(ns, "Results"),
+                                                                                       (ns, "LastPart"), (ns, "Ok")]}
+            found = {}
+            for name, steps in paths.items():  # get_child: the TranslateBrowsePathsToNodeIds service
+                node = await client.nodes.objects.get_child([ua.QualifiedName(browse, namespace) for namespace, browse
+                                                             in [(mi, "Machines"), (ns, "jing2023"), *steps]])
+                found[name] = (await node.read_browse_name()).Name == steps[-1][1]
+            return found
+
+    assert all(asyncio.run(by_namespaces()).values())
     assert types == {"Identification": ua.NodeId(1012, machinery),  # the companion NodeSets' own types
                      "MachineryBuildingBlocks/MachineryItemState": ua.NodeId(1002, machinery),
                      "MachineryBuildingBlocks/MachineryOperationMode": ua.NodeId(1008, machinery)}
