@@ -514,3 +514,26 @@ def test_a_run_from_a_terminal_shows_in_opc_ua_and_its_stop_takes_its_own_stop_p
     assert after == "Stopped" and code not in (0, None), terminal.stderr.read()[-800:]
     drives_now = sim.registers()
     assert all(state_name(axis["statusword"]) != "operation enabled" for axis in drives_now.values()), drives_now
+
+
+def test_an_m0_holds_the_job_and_continue_over_opc_ua_goes_on(machine, tmp_path):
+    from asyncua.ua.uaerrors import BadInvalidState
+
+    m = machine(folder=shop_folder(tmp_path, with_m0=True))
+
+    async def main():
+        async with connected(m.url, USER, PASSWORD) as client:
+            with pytest.raises(BadInvalidState):  # nothing holds at an M0
+                await call(client, "Job/Continue")
+            accepted = await call(client, "Job/Start", "z-frame-m0.rbp")
+            held = await until(client, "Job/State", lambda state: state == "Held")
+            line = await read(client, "Job/Line")
+            item = await read(client, "MachineryBuildingBlocks/MachineryItemState/CurrentState")
+            await call(client, "Job/Continue")
+            ended = await until(client, "Job/State", lambda state: state == "Ended")
+            return accepted, held, line, item, ended
+
+    accepted, held, line, item, ended = asyncio.run(main())
+    assert accepted == [True, ""] and held == "Held" and ended == "Ended"
+    assert m.folder.joinpath("z-frame-m0.rbp").read_text().splitlines()[line - 1].startswith("N25 M0")
+    assert item.Text == "Executing"  # held at an M0, the machine is still executing its job
