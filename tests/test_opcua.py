@@ -537,3 +537,36 @@ def test_an_m0_holds_the_job_and_continue_over_opc_ua_goes_on(machine, tmp_path)
     assert accepted == [True, ""] and held == "Held" and ended == "Ended"
     assert m.folder.joinpath("z-frame-m0.rbp").read_text().splitlines()[line - 1].startswith("N25 M0")
     assert item.Text == "Executing"  # held at an M0, the machine is still executing its job
+
+
+@pytest.mark.slow
+def test_a_drive_fault_during_a_run_faults_the_job_and_raises_a_fault_event(machine, drives):
+    from asyncua import ua
+
+    sim = drives("--fault", "X2:2:0x7500", speedup=200)
+    m = machine(link=sim.url)
+
+    class Events:
+        def __init__(self):
+            self.seen = []
+
+        def event_notification(self, event):
+            self.seen.append(event)
+
+    async def main():
+        async with connected(m.url, USER, PASSWORD) as client:
+            handler = Events()
+            subscription = await client.create_subscription(50, handler)
+            await subscription.subscribe_events((await machine_node(client))[0], ua.ObjectIds.BaseEventType)
+            accepted = await call(client, "Job/Start", "z-frame.rbp")
+            state = await until(client, "Job/State", lambda value: value in ("Faulted", "Stopped", "Ended"), 60)
+            item = await read(client, "MachineryBuildingBlocks/MachineryItemState/CurrentState")
+            for _ in range(40):
+                if handler.seen:
+                    break
+                await asyncio.sleep(0.05)
+            return accepted, state, item, handler.seen
+
+    accepted, state, item, seen = asyncio.run(main())
+    assert accepted == [True, ""] and state == "Faulted" and item.Text == "OutOfService"
+    assert seen and seen[0].Severity == 800 and "X2 faulted" in seen[0].Message.Text, [e.Message.Text for e in seen]

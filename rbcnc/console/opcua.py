@@ -307,7 +307,7 @@ class MachineServer:
             snap = run.snapshot()
             positions, forces = snap["positions"], snap["forces"]
             found["program"] = run.program
-            found["job_state"] = JOB_STATES.get(run.state, "Ready")
+            found["job_state"] = "Faulted" if run.faulted else JOB_STATES.get(run.state, "Ready")
             index = snap["index"]
             found["operation"] = 0 if index is None else (snap["total"] if run.state == "done" else index + 1)
             found["operations"] = int(snap["total"] or 0)

@@ -87,6 +87,7 @@ class ConsoleRun:
     on_end: Any = field(default=None, repr=False)  # the manager's: the part's results and the notices
     refused_start: bool = False  # on the drives: it ended before anything was sent (the start was refused)
     accepted: bool = False  # its start was answered as accepted (until then it may still be refused)
+    faulted: bool = False  # on the drives: it ended on a drive's fault (not a stop that was asked for)
 
     # ------------------------------------------------------------------ state
     @property
@@ -311,7 +312,7 @@ class RunManager:
             self.parts_done += 1
             self.notify(Notice("ended", f"{run.program}: part done", run.program))
         elif state in ("stopped", "failed"):
-            self.notify(Notice("stopped" if state == "stopped" else "fault",
+            self.notify(Notice("stopped" if state == "stopped" and not run.faulted else "fault",
                                f"{run.program}: {report or state}", run.program))
 
     def _claim(self, program: str, path: str, where: str, total: int, resumed: bool = False) -> ConsoleRun:
@@ -482,6 +483,7 @@ class RunManager:
             advice = linked.stop_advice(exc, run.program, url, prepared.journal_path if link.journal else None)
             report = linked.stop_report(exc, run.lines, prepared.journal_path if link.journal else None, None)
             run.refused_start = not (exc.sent or link.wrote)  # the drives refused it: nothing was sent
+            run.faulted = " faulted: " in str(exc) or "fault" in set(getattr(exc, "stop_states", {}).values())
             run.end("stopped" if exc.sent or link.wrote else "failed", report.text,
                     "Resume finishes the part from its journal" if advice and "--resume" in advice else advice)
             return
