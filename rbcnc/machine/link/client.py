@@ -676,7 +676,6 @@ class DriveLink:
         return out
 
     def _move(self, op: Op, targets: tuple, position: dict, index: int) -> dict[str, AxisStatus]:
-        m = self.map
         for axis, target in targets:
             limits = self.profile.axes[axis]
             if not (math.isfinite(target) and limits.min - 1e-9 <= target <= limits.max + 1e-9):
@@ -687,27 +686,9 @@ class DriveLink:
         if not moves:
             return self.status()
         for axis, (velocity, accel) in moves.items():
-            target = dict(targets)[axis]
-            counts = m.counts(axis, target)
-            words = (m.to_words(counts) + m.to_words(m.counts(axis, velocity), False)
-                     + m.to_words(m.counts(axis, accel), False))
-            first = m.address(axis, "target")
-            self.wrote = True
-            self.written_target[axis] = counts  # before the write: a cut write must not look foreign
-            if m.address(axis, "velocity") == first + 2 and m.address(axis, "acceleration") == first + 4:
-                self.bus.write(first, words, axis)
-            else:
-                self.bus.write(first, words[0:2], axis)
-                self.bus.write(m.address(axis, "velocity"), words[2:4], axis)
-                self.bus.write(m.address(axis, "acceleration"), words[4:6], axis)
+            self._write_target(axis, dict(targets)[axis], velocity, accel)
         self.moving = tuple(moves)
-        for axis in moves:  # the bit-4 edges together
-            self._write_cw(axis, cia402.NEW_SET_POINT)
-            self.set_points_sent += 1
-        self._wait("waiting for the set-point acknowledge",
-                   lambda s: all(s[a].statusword & cia402.SET_POINT_ACK for a in moves), self.timing.step_timeout)
-        for axis in moves:
-            self._write_cw(axis, cia402.ENABLE_OPERATION)
+        self._handshake(list(moves))
         started = time.monotonic()
         deadline = seconds * self.timing.deadline_factor + self.timing.deadline_slack
         status = self._wait(
@@ -728,6 +709,34 @@ class DriveLink:
                 raise LinkError(
                     f"{axis} stopped at {status[axis].actual:.3f}, {status[axis].actual - target:+.3f} from its target "
                     f"{target:.3f} (window ±{window:g})", axis)
+        return status
+
+    def _write_target(self, axis: str, target: float, velocity: float, accel: float) -> None:
+        """An axis' target, profile velocity and acceleration (one write where the map keeps them together)."""
+        m = self.map
+        counts = m.counts(axis, target)
+        words = (m.to_words(counts) + m.to_words(m.counts(axis, velocity), False)
+                 + m.to_words(m.counts(axis, accel), False))
+        first = m.address(axis, "target")
+        self.wrote = True
+        self.written_target[axis] = counts  # before the write: a cut write must not look foreign
+        if m.address(axis, "velocity") == first + 2 and m.address(axis, "acceleration") == first + 4:
+            self.bus.write(first, words, axis)
+        else:
+            self.bus.write(first, words[0:2], axis)
+            self.bus.write(m.address(axis, "velocity"), words[2:4], axis)
+            self.bus.write(m.address(axis, "acceleration"), words[4:6], axis)
+
+    def _handshake(self, moving: list[str]) -> dict[str, AxisStatus]:
+        """The bit-4 edges of ``moving`` together, every set-point acknowledge waited for, bit 4 cleared."""
+        for axis in moving:
+            self._write_cw(axis, cia402.NEW_SET_POINT)
+            self.set_points_sent += 1
+        status = self._wait("waiting for the set-point acknowledge",
+                            lambda s: all(s[a].statusword & cia402.SET_POINT_ACK for a in moving),
+                            self.timing.step_timeout)
+        for axis in moving:
+            self._write_cw(axis, cia402.ENABLE_OPERATION)
         return status
 
     SAMPLES = 24  # force readings averaged at rest (the drives' noise and their 1 ‰ steps) …
@@ -821,18 +830,12 @@ class DriveLink:
         values: list[float] = []
         started = time.monotonic()
         while len(values) < self.GAUGE_SAMPLES and time.monotonic() - started < self.SAMPLE_TIME:
-            try:
-                words = self.bus.read(gauge.base, GAUGE_RADIUS + 2, "gauge")
-            except RefusedRequest:
-                self.no_gauge = True
-                self.say("the drive rack refuses reads of the gauge's registers (link.bases.gauge): this machine "
-                         "measures no radius; the passes run from the force")
+            radius = self._gauge_radius("this machine measures no radius; the passes run from the force")
+            if self.no_gauge:
                 return None
             self.check_drives()
-            if words[GAUGE_STATUS] & GAUGE_VALID:
-                radius = self.map.from_words(words[GAUGE_RADIUS:GAUGE_RADIUS + 2]) / 1000.0
-                if radius > 0:
-                    values.append(radius)
+            if radius is not None:
+                values.append(radius)
             time.sleep(self.timing.poll)
         if not values:
             self.say("the gauge gave no valid reading after the pass (status bit 10 clear, or 0): the next pass "
@@ -843,6 +846,22 @@ class DriveLink:
                      f"accuracy ({gauge.accuracy:g} mm): the next pass runs from the force")
             return None
         return sorted(values)[len(values) // 2]
+
+    def _gauge_radius(self, without: str) -> float | None:
+        """One reading of the gauge's block: its radius when valid and not 0 (None: no reading).  A rack that
+        refuses the registers has no gauge: said once with what follows (``without``), and ``no_gauge`` set."""
+        gauge = self.profile.gauge
+        assert gauge is not None
+        try:
+            words = self.bus.read(gauge.base, GAUGE_RADIUS + 2, "gauge")
+        except RefusedRequest:
+            self.no_gauge = True
+            self.say(f"the drive rack refuses reads of the gauge's registers (link.bases.gauge): {without}")
+            return None
+        if not words[GAUGE_STATUS] & GAUGE_VALID:
+            return None
+        radius = self.map.from_words(words[GAUGE_RADIUS:GAUGE_RADIUS + 2]) / 1000.0
+        return radius if radius > 0 else None
 
     def _answer(self, question):
         """The operator's answer to ``question()`` (None when the input ends), asked in a thread of its own
@@ -975,18 +994,12 @@ class DriveLink:
             return False
         self._inline_read = z
         loop.bending(z, op.aim.curvature)
-        try:
-            words = self.bus.read(gauge.base, GAUGE_RADIUS + 2, "gauge")
-        except RefusedRequest:
-            self.no_gauge = True
-            self.say("the drive rack refuses reads of the gauge's registers (link.bases.gauge): the continuous pass "
-                     "runs as planned")
+        radius = self._gauge_radius("the continuous pass runs as planned")
+        if self.no_gauge:
             return False
-        radius = self.map.from_words(words[GAUGE_RADIUS:GAUGE_RADIUS + 2]) / 1000.0 \
-            if words[GAUGE_STATUS] & GAUGE_VALID else None
         at = z - sign * gauge.distance
         now = time.monotonic()
-        loop.read(at, radius if radius and radius > 0 else None, now)
+        loop.read(at, radius, now)
         update = loop.metre_passed(at, now)
         for text in loop.said:
             self.say(text)
@@ -1057,29 +1070,7 @@ class DriveLink:
         deadline = began + planned * self.timing.deadline_factor + self.timing.deadline_slack
 
         def write(axis: str, target: float, velocity: float) -> None:
-            counts = m.counts(axis, target)
-            words = (m.to_words(counts) + m.to_words(m.counts(axis, velocity), False)
-                     + m.to_words(m.counts(axis, axes[axis].accel), False))
-            first = m.address(axis, "target")
-            self.wrote = True
-            self.written_target[axis] = counts
-            if m.address(axis, "velocity") == first + 2 and m.address(axis, "acceleration") == first + 4:
-                self.bus.write(first, words, axis)
-            else:
-                self.bus.write(first, words[0:2], axis)
-                self.bus.write(m.address(axis, "velocity"), words[2:4], axis)
-                self.bus.write(m.address(axis, "acceleration"), words[4:6], axis)
-
-        def handshake(moving: list[str]) -> dict[str, AxisStatus]:
-            for axis in moving:  # the bit-4 edges together
-                self._write_cw(axis, cia402.NEW_SET_POINT)
-                self.set_points_sent += 1
-            status = self._wait("waiting for the set-point acknowledge",
-                                lambda s: all(s[a].statusword & cia402.SET_POINT_ACK for a in moving),
-                                self.timing.step_timeout)
-            for axis in moving:
-                self._write_cw(axis, cia402.ENABLE_OPERATION)
-            return status
+            self._write_target(axis, target, velocity, axes[axis].accel)
 
         side = "X2" if sign > 0 else "X1"  # the exit-side roll: the one that bends, the one the gauge corrects
         inline = self._inline_loop(ops[start], z_from, sign > 0, monitor.position[side])
@@ -1133,7 +1124,7 @@ class DriveLink:
         write("Z", z_to, vz)
         rolls = side_roll(first_op, z_from, True)
         self.moving = ("Z", *rolls)
-        handshake(["Z", *rolls])
+        self._handshake(["Z", *rolls])
         for index in range(start, end):
             op = ops[index]
             self.index, self.op = index, op
@@ -1161,7 +1152,7 @@ class DriveLink:
                         monitor.position[side] = status[side].actual
                         rolls = side_roll(op, status["Z"].actual, False)
                         if rolls:
-                            handshake(rolls)
+                            self._handshake(rolls)
                         continue
                 if reached(status, rolls):
                     break
@@ -1193,7 +1184,7 @@ class DriveLink:
                 self.peak = {}
                 rolls = side_roll(following, status["Z"].actual, False)
                 if rolls:
-                    handshake(rolls)
+                    self._handshake(rolls)
         self.motion_time += time.monotonic() - began
         self.moving = ()
         if self.measures:
