@@ -41,14 +41,11 @@ def serve(settings: Settings, host: str, say, opcua=None) -> None:
     signals in this one — a signal stops a run first, then closes the server, then takes its course.
     ``opcua`` (OpcUaSettings): the OPC UA server too, over the same run, on an event loop of its own."""
     import asyncio
-    import signal
     import socket
     import tempfile
     import threading
 
     import uvicorn
-
-    from rbcnc.machine.link.client import ending_signals
 
     from . import front
 
@@ -70,25 +67,15 @@ def serve(settings: Settings, host: str, say, opcua=None) -> None:
     server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False, timeout_graceful_shutdown=5,
                                            lifespan="on"))
     thread = threading.Thread(target=server.run, kwargs={"sockets": [inner]}, name="rbcnc-console")
-    said: list[int] = []
+    signals = _Ending(manager, "the console")
 
     async def main() -> None:
-        loop = asyncio.get_running_loop()
         ended = asyncio.Event()
 
-        def on_signal(sig: int) -> None:
-            said.append(sig)
-            current = manager.current
-            if current is not None and current.active:  # the drives first, through the link's stop path
-                current.press_stop(f"the console was shut down (signal {sig})")
+        def closing() -> None:
             server.should_exit = True
-            ended.set()
 
-        for sig in ending_signals():
-            try:
-                loop.add_signal_handler(sig, on_signal, sig)
-            except (OSError, ValueError, RuntimeError):
-                continue
+        signals.catch(asyncio.get_running_loop(), ended, closing)
         gate = await front.start(listening, inner_path)
         thread.start()
         say(f"rbcnc console on {url_of(settings, host)}  (programs {settings.programs}, curves "
@@ -100,7 +87,6 @@ def serve(settings: Settings, host: str, say, opcua=None) -> None:
         await waiting  # (its graceful shutdown runs a stopping run to its end: see app's lifespan)
         gate.close()
 
-    previous = {sig: signal.getsignal(sig) for sig in ending_signals()}
     try:
         asyncio.run(main())
     finally:
@@ -111,10 +97,7 @@ def serve(settings: Settings, host: str, say, opcua=None) -> None:
                 os.unlink(path) if path == inner_path else os.rmdir(path)
             except OSError:
                 pass
-    if said:  # the signal takes its course (Ctrl-C: KeyboardInterrupt) now the machine is stopped, the server closed
-        handler = previous.get(said[0])
-        signal.signal(said[0], handler if handler is not None else signal.SIG_DFL)
-        signal.raise_signal(said[0])
+    signals.take_course()
 
 
 def _bind(host: str, port: int):
@@ -163,34 +146,18 @@ def serve_opcua(settings: Settings, opcua, say) -> None:
     """``rbcnc opcua``: the OPC UA server alone (a machine without a console), until a signal, which stops a
     run first (the drives through the link's stop path), then the server, then takes its course."""
     import asyncio
-    import signal
-
-    from rbcnc.machine.link.client import ending_signals
 
     from . import users
     from .opcua import MachineServer
 
     folder, manager = machine_for(settings)
     server = MachineServer(manager, folder, settings.link, opcua, users.load(opcua.users), say)
-    said: list[int] = []
+    signals = _Ending(manager, "the OPC UA server")
 
     async def main() -> None:
-        loop = asyncio.get_running_loop()
         ended = asyncio.Event()
-
-        def on_signal(sig: int) -> None:
-            said.append(sig)
-            current = manager.current
-            if current is not None and current.active:
-                current.press_stop(f"the OPC UA server was shut down (signal {sig})")
-            ended.set()
-
         await server.start()
-        for sig in ending_signals():
-            try:
-                loop.add_signal_handler(sig, on_signal, sig)
-            except (OSError, ValueError, RuntimeError):
-                continue
+        signals.catch(asyncio.get_running_loop(), ended)
         say(f"rbcnc OPC UA server listening on {server.url}  (machine {server.profile.name}; programs {settings.programs}; "
             f"{'drives at ' + settings.link if settings.link else 'the simulated machine'}; security "
             f"{', '.join(opcua.policies)}; {len(server.users.hashes)} user(s); Ctrl-C stops it)")
@@ -200,9 +167,47 @@ def serve_opcua(settings: Settings, opcua, say) -> None:
             await asyncio.to_thread(manager.shutdown, "the OPC UA server was shut down")
             await server.stop()
 
-    previous = {sig: signal.getsignal(sig) for sig in ending_signals()}
     asyncio.run(main())
-    if said:
-        handler = previous.get(said[0])
-        signal.signal(said[0], handler if handler is not None else signal.SIG_DFL)
-        signal.raise_signal(said[0])
+    signals.take_course()
+
+
+class _Ending:
+    """A server's ending signals (Ctrl-C, SIGTERM, and every other catchable one whose default ends the process):
+    caught on its event loop, where each stops a run first (the drives through the link's stop path), then
+    ``closing`` and ``ended``; once the server has closed, the first takes its default course."""
+
+    def __init__(self, manager, what: str) -> None:
+        import signal
+
+        from rbcnc.machine.link.client import ending_signals
+
+        self.manager = manager
+        self.what = what
+        self.said: list[int] = []
+        self.previous = {sig: signal.getsignal(sig) for sig in ending_signals()}
+
+    def catch(self, loop, ended, closing=None) -> None:
+        for sig in self.previous:
+            try:
+                loop.add_signal_handler(sig, self._heard, sig, ended, closing)
+            except (OSError, ValueError, RuntimeError):
+                continue
+
+    def _heard(self, sig: int, ended, closing) -> None:
+        self.said.append(sig)
+        current = self.manager.current
+        if current is not None and current.active:  # the drives first, through the link's stop path
+            current.press_stop(f"{self.what} was shut down (signal {sig})")
+        if closing is not None:
+            closing()
+        ended.set()
+
+    def take_course(self) -> None:
+        """The first signal heard takes its course (Ctrl-C: KeyboardInterrupt) now the machine is stopped and
+        the server closed."""
+        import signal
+
+        if self.said:
+            handler = self.previous.get(self.said[0])
+            signal.signal(self.said[0], handler if handler is not None else signal.SIG_DFL)
+            signal.raise_signal(self.said[0])

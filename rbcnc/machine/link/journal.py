@@ -260,21 +260,17 @@ class JournalRecord:
 
     def adjusted(self) -> dict[int, tuple[str, float]]:
         """index -> (axis, feed) of every correction the force loop sent and saw done (a resume keeps them)."""
-        found: dict[int, tuple[str, float]] = {}
-        for e in self.events:
-            if e.get("event") != "adjusted":
-                continue
-            index, axis, feed = e.get("index"), e.get("axis"), e.get("feed")
-            if isinstance(index, int) and not isinstance(index, bool) and axis in ("X1", "X2") \
-                    and isinstance(feed, (int, float)) and not isinstance(feed, bool) and math.isfinite(feed):
-                found[index] = (axis, float(feed))
-        return found
+        return self._side_roll_feeds("adjusted")
 
     def inline_feeds(self) -> dict[int, tuple[str, float]]:
         """index -> (axis, feed) of every piece of a continuous pass the gauge along it corrected (inline_feed)."""
+        return self._side_roll_feeds("inline_feed")
+
+    def _side_roll_feeds(self, kind: str) -> dict[int, tuple[str, float]]:
+        """index -> (axis, feed) of the ``kind`` lines that name a side roll and a finite feed (others ignored)."""
         found: dict[int, tuple[str, float]] = {}
         for e in self.events:
-            if e.get("event") != "inline_feed":
+            if e.get("event") != kind:
                 continue
             index, axis, feed = e.get("index"), e.get("axis"), e.get("feed")
             if isinstance(index, int) and not isinstance(index, bool) and axis in ("X1", "X2") \
