@@ -34,33 +34,19 @@ def folder() -> str | None:
     return path
 
 
-def _private(info: os.stat_result) -> bool:
-    return stat.S_ISREG(info.st_mode) and info.st_uid == os.geteuid() and not info.st_mode & 0o022
-
-
 def read(name: str) -> bytes | None:
+    """The entry ``name`` (None: no cache, no such entry, or one that fails the checks private.read makes: a
+    regular file of this user's that nobody else may write, at most MAX_ENTRY bytes, opened without following
+    a symlink)."""
+    from .private import read as read_private
+
     where = folder()
     if where is None:
         return None
     try:
-        fd = os.open(os.path.join(where, name), os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+        return read_private(os.path.join(where, name), MAX_ENTRY)
     except OSError:
         return None
-    try:
-        info = os.fstat(fd)
-        if not _private(info) or info.st_size > MAX_ENTRY:
-            return None
-        chunks = []
-        while True:
-            chunk = os.read(fd, 1 << 16)
-            if not chunk:
-                break
-            chunks.append(chunk)
-        return b"".join(chunks)
-    except OSError:
-        return None
-    finally:
-        os.close(fd)
 
 
 def write(name: str, data: bytes) -> None:

@@ -6,7 +6,8 @@ kept: a key made once, the users the operator added.  The folder is created
 0700 and its owner and mode are checked before every use; a file in it is
 opened without following a symlink, and refused unless it is the user's own
 and nobody else may write it.  ``RBCNC_CONFIG`` names another folder (a test,
-a second machine on one PC); it is held to the same checks.
+a second machine on one PC); it is held to the same checks.  The cache reads
+its entries with the same :func:`read`.
 """
 
 from __future__ import annotations
@@ -55,14 +56,15 @@ def read(path: str, limit: int) -> bytes:
         if info.st_mode & 0o022:
             raise NotPrivate(f"{path} can be written by others (mode {stat.S_IMODE(info.st_mode):04o}): "
                              f"chmod 600 {path}")
-        if info.st_size > limit:
-            raise NotPrivate(f"{path} is larger than {limit} bytes: not read")
-        chunks = []
-        while True:
+        chunks, size = [], 0
+        while size <= limit:  # (the size read, not the one stat gave: a file may grow meanwhile)
             chunk = os.read(fd, 1 << 16)
             if not chunk:
                 break
             chunks.append(chunk)
-        return b"".join(chunks)[:limit]
+            size += len(chunk)
+        if info.st_size > limit or size > limit:
+            raise NotPrivate(f"{path} is larger than {limit} bytes: not read")
+        return b"".join(chunks)
     finally:
         os.close(fd)
