@@ -10,6 +10,16 @@ import click
 from .common import complete_machines, examples, fail
 
 
+def simulated_options(func):
+    """The curve store and the simulated machine's physics and time, shared by serve and opcua."""
+    func = click.option("--speedup", type=click.FloatRange(min=0.1, max=10_000), default=1.0, show_default=True,
+                        help="The simulated machine's time: 1 is real time, 10 ten times faster.")(func)
+    func = click.option("--physics", type=click.Choice(["plant", "prior"]), default="plant", show_default=True,
+                        help="How the simulated machine forms the part (as in rbcnc run).")(func)
+    return click.option("--curves", "curves_dir", type=click.Path(file_okay=False), default=None,
+                        help="The curve store (default: RBCNC_CURVES, else curves/ in the programs folder).")(func)
+
+
 def opcua_options(func):
     """The OPC UA server's options, shared by serve --opcua and opcua."""
     func = click.option("--machine", default=None, shell_complete=complete_machines,
@@ -42,16 +52,11 @@ def lsp_command():
 @click.option("--port", type=click.IntRange(1, 65535), default=8080, show_default=True, help="TCP port.")
 @click.option("--programs", "programs_dir", type=click.Path(file_okay=False, exists=True), default=".",
               show_default=True, help="The folder of part programs the console shows, runs and takes uploads into.")
-@click.option("--curves", "curves_dir", type=click.Path(file_okay=False), default=None,
-              help="The curve store (default: RBCNC_CURVES, else curves/ in the programs folder).")
 @click.option("--sim", "use_sim", is_flag=True, help="Run on the simulated machine (the default).")
 @click.option("--link", "link_url", default=None, metavar="modbus://HOST:PORT[/UNIT]",
               help="Also run on the drives at this address.")
 @click.option("--token", default=None, help="The access token (default: a new one, printed with the URL).")
-@click.option("--physics", type=click.Choice(["plant", "prior"]), default="plant", show_default=True,
-              help="How the simulated machine forms the part (as in rbcnc run).")
-@click.option("--speedup", type=click.FloatRange(min=0.1, max=10_000), default=1.0, show_default=True,
-              help="The simulated machine's time: 1 is real time, 10 ten times faster.")
+@simulated_options
 @click.option("--opcua", "opcua_port", type=click.IntRange(1, 65535), default=None, metavar="PORT",
               help="Also serve OPC UA on this port (opc.tcp://HOST:PORT/rbcnc) over the same run: docs/opcua.md.")
 @opcua_options
@@ -82,14 +87,9 @@ def serve_command(host, port, programs_dir, curves_dir, use_sim, link_url, token
 @click.option("--port", type=click.IntRange(1, 65535), default=4840, show_default=True, help="TCP port.")
 @click.option("--programs", "programs_dir", type=click.Path(file_okay=False, exists=True), default=".",
               show_default=True, help="The folder of part programs Start takes its program from.")
-@click.option("--curves", "curves_dir", type=click.Path(file_okay=False), default=None,
-              help="The curve store (default: RBCNC_CURVES, else curves/ in the programs folder).")
 @click.option("--link", "link_url", default=None, metavar="modbus://HOST:PORT[/UNIT]",
               help="Run on the drives at this address (default: the simulated machine).")
-@click.option("--physics", type=click.Choice(["plant", "prior"]), default="plant", show_default=True,
-              help="How the simulated machine forms the part (as in rbcnc run).")
-@click.option("--speedup", type=click.FloatRange(min=0.1, max=10_000), default=1.0, show_default=True,
-              help="The simulated machine's time: 1 is real time, 10 ten times faster.")
+@simulated_options
 @opcua_options
 def opcua_command(host, port, programs_dir, curves_dir, link_url, physics, speedup, security, users_file, machine):
     """Serve the machine over OPC UA: its identification, state, axes, the job (Start a program of the folder,
