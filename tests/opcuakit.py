@@ -60,6 +60,16 @@ class Machine:
         self.http.__exit__(None, None, None)
 
 
+class Events:
+    """A subscription's handler that keeps the events it is given."""
+
+    def __init__(self):
+        self.seen = []
+
+    def event_notification(self, event):
+        self.seen.append(event)
+
+
 @contextlib.asynccontextmanager
 async def connected(url, user=None, password=None, security=None):
     from asyncua import Client

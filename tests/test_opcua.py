@@ -7,7 +7,7 @@ import stat
 import pytest
 
 from .consolekit import post, shop_folder, wait_state
-from .opcuakit import METHODS, PASSWORD, PATHS, USER, Machine, at, call, connected, machine_node, read, until
+from .opcuakit import METHODS, PASSWORD, PATHS, USER, Events, Machine, at, call, connected, machine_node, read, until
 
 BAD = "O1 if\nO1 endif\n%\n"  # does not pass the checker (E211)
 
@@ -176,13 +176,6 @@ def test_a_refused_start_changes_nothing_says_why_and_raises_an_event(machine):
     from asyncua import ua
 
     m = machine()
-
-    class Events:
-        def __init__(self):
-            self.seen = []
-
-        def event_notification(self, event):
-            self.seen.append(event)
 
     async def main():
         async with connected(m.url, USER, PASSWORD) as client:
@@ -545,13 +538,6 @@ def test_a_drive_fault_during_a_run_faults_the_job_and_raises_a_fault_event(mach
 
     sim = drives("--fault", "X2:2:0x7500", speedup=200)
     m = machine(link=sim.url)
-
-    class Events:
-        def __init__(self):
-            self.seen = []
-
-        def event_notification(self, event):
-            self.seen.append(event)
 
     async def main():
         async with connected(m.url, USER, PASSWORD) as client:
