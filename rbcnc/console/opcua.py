@@ -106,7 +106,10 @@ class MachineServer:
         self.settings = settings
         self.users = users
         self.say = say or (lambda text: None)
+        from rbcnc.machine.safety import Monitor
+
         self.profile = load_profile(settings.machine or DEFAULT_MACHINE)
+        self.at_rest = dict(Monitor(self.profile).position)  # the machine's start state: shown before any run
         self.shown = _Shown()
         self.server: Any = None
         self.events: Any = None
@@ -320,9 +323,7 @@ class MachineServer:
             positions = {axis: status.actual for axis, status in self.drives.items()}
             forces = {axis: status.force for axis, status in self.drives.items() if status.force is not None}
         if not positions:
-            from rbcnc.machine.safety import Monitor
-
-            positions = dict(Monitor(self.profile).position)
+            positions = self.at_rest
         for axis in AXES_SHOWN:
             found[f"position.{axis}"] = float(positions.get(axis, 0.0))
             force = forces.get(axis)
