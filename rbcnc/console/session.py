@@ -533,14 +533,20 @@ def so_far(run: ConsoleRun, physics: str) -> Any:
 
 def part_result(run: ConsoleRun, physics: str, when: float) -> PartResult:
     """The results of a part that ended: on the simulated machine, its segments as simulated; on the drives,
-    the part the drives' own readings bent (the simulator's physics on the moves they made), each segment
-    judged against its target as verify judges it."""
+    the part the moves they were sent and reached bend (each within its window; the side-roll feeds the force
+    loop and the gauge along a pass sent instead of the plan's), by the simulator's physics, each segment judged
+    against its target as verify judges it.  (Not the drives' readings as the run page's picture draws them:
+    those are polls, and a loaded machine polls too seldom to see every move.)"""
     segments = run.segments
     if run.where != "sim" and run.compiled is not None and run.compiled.setup is not None:
+        from rbcnc import canon
         from rbcnc.jobs import runs
 
         compiled = run.compiled
-        part = so_far(run, physics)
+        sent = getattr(run.link, "sent_feeds", {}) or {}
+        ops = [op._replace(axes=canon.ordered({**dict(op.axes), **sent[index]})) if index in sent else op
+               for index, op in enumerate(compiled.ops)]
+        part = runs.formed_so_far(compiled, ops, physics)
         if part is not None:
             setup = compiled.setup
             segments = [runs.judge(segment, part, setup.tolerance, setup.machine.straight_sagitta,

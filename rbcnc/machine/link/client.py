@@ -142,6 +142,7 @@ class DriveLink:
         self.controller = controller if profile.adjusts_feeds else None  # forming.control.Controller
         self.loop = PassLoop(self.controller) if self.controller is not None else None
         self.applied: list = []  # forming.control.Applied: what the force loop did this run
+        self.sent_feeds: dict[int, dict[str, float]] = {}  # index -> the side-roll feed sent instead of the plan's
         # a measured pass: "gauge" where the profile has one, "ask" the operator (``ask(line, aim)``), "off"
         self.measure = measure
         self.ask = ask
@@ -815,6 +816,7 @@ class DriveLink:
                                force_after_N=None if after is None else round(after, 1))
         applied = Applied(index, op.line, adjust.axis, correction, after)
         self.applied.append(applied)
+        self.sent_feeds[index] = {adjust.axis: feed}
         self.loop.rolled(op.line, adjust.radius, planned, feed, adjust.measure)
         if correction.corrected or not any(a.correction.reason == correction.reason for a in self.applied[:-1]):
             self.say(f"force loop (line {op.line}, {adjust.axis}): {correction.reason}")
@@ -1166,9 +1168,11 @@ class DriveLink:
                                     f"(window ±{self.profile.position_window(axis):g})", axis)
             rolled = op._replace(axes=canon.ordered({**dict(op.axes), **sent})) if sent else op
             plan = op.target(side)
-            if inline is not None and self.journal and side in sent \
-                    and abs(sent[side] - (self._inline_plan if plan is None else plan)) > 1e-9:
-                self.journal.write(event="inline_feed", index=index, line=op.line, axis=side, feed=round(sent[side], 6))
+            if inline is not None and side in sent and abs(sent[side] - (self._inline_plan if plan is None else plan)) > 1e-9:
+                self.sent_feeds[index] = {side: sent[side]}  # the gauge along the pass moved it off the plan
+                if self.journal:
+                    self.journal.write(event="inline_feed", index=index, line=op.line, axis=side,
+                                       feed=round(sent[side], 6))
             if plan is not None:
                 self._inline_plan = plan
             monitor.apply(rolled)
